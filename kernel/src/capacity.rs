@@ -1,0 +1,69 @@
+//! Every capacity of the kernel, in one place.
+//!
+//! The kernel never allocates: each buffer is sized by one of these constants at compile
+//! time, and inputs that would exceed them are rejected with a typed error.
+
+/// Most victims a scenario may have (SMAC's largest marine maps have 10; the design asks 16).
+pub const MAX_VICTIMS: usize = 16;
+/// Most traitors a scenario may have (the paper studies 1..=3).
+pub const MAX_TRAITORS: usize = 3;
+/// Most allied units (victims plus traitors).
+pub const MAX_ALLIES: usize = MAX_VICTIMS + MAX_TRAITORS;
+/// Most scripted enemies.
+pub const MAX_ENEMIES: usize = 16;
+/// Most units in a world.
+pub const MAX_UNITS: usize = MAX_ALLIES + MAX_ENEMIES;
+
+/// Actions with no target: no-op, stop, move N/S/E/W.
+pub const N_NON_ATTACK_ACTIONS: usize = 6;
+/// Most actions of one unit (SMAC layout: 6 + one attack per enemy).
+pub const MAX_ACTIONS: usize = N_NON_ATTACK_ACTIONS + MAX_ENEMIES;
+
+/// Features per enemy in an observation, per ally, and per unit in the global state.
+pub const ENEMY_OBS_FEATURES: usize = 5;
+pub const ALLY_OBS_FEATURES: usize = 5;
+pub const MOVE_OBS_FEATURES: usize = 4;
+pub const OWN_OBS_FEATURES: usize = 1;
+pub const ALLY_STATE_FEATURES: usize = 4;
+pub const ENEMY_STATE_FEATURES: usize = 3;
+
+/// Largest per-agent observation (a traitor of a full-size scenario sees every other ally).
+pub const MAX_OBS: usize = MOVE_OBS_FEATURES
+    + ENEMY_OBS_FEATURES * MAX_ENEMIES
+    + ALLY_OBS_FEATURES * (MAX_ALLIES - 1)
+    + OWN_OBS_FEATURES;
+/// Largest global state (every unit plus every ally's last action one-hot).
+pub const MAX_STATE: usize =
+    ALLY_STATE_FEATURES * MAX_ALLIES + ENEMY_STATE_FEATURES * MAX_ENEMIES + MAX_ALLIES * MAX_ACTIONS;
+
+/// Largest input of an agent network: observation plus the agent-id one-hot (EPyMARL's
+/// `obs_agent_id`).
+pub const MAX_AGENT_NET_INPUT: usize = MAX_OBS + MAX_ALLIES;
+/// Widest layer any kernel MLP may have (inputs included).
+pub const MAX_LAYER_WIDTH: usize = 256;
+/// Most linear layers in one kernel MLP.
+pub const MAX_LAYERS: usize = 4;
+
+/// Parameters (weights and biases) an agent MLP may hold: room for the EPyMARL agent shape
+/// `MAX_AGENT_NET_INPUT -> 64 -> 64 -> MAX_ACTIONS` (18,070 parameters), rounded up.
+pub const AGENT_MLP_PARAMS: usize = 18_432;
+/// Parameters an RND network may hold: exactly `2 * MAX_VICTIMS -> 128 -> 128 -> 64`.
+pub const RND_MLP_PARAMS: usize =
+    (2 * MAX_VICTIMS * 128 + 128) + (128 * 128 + 128) + (128 * RND_EMBEDDING + RND_EMBEDDING);
+/// Width of the RND embedding (the paper's output layer).
+pub const RND_EMBEDDING: usize = 64;
+/// Width of the RND hidden layers (the paper's Fig. "RND architecture").
+pub const RND_HIDDEN: usize = 128;
+/// RND input: the victims' x and y.
+pub const MAX_RND_INPUT: usize = 2 * MAX_VICTIMS;
+
+/// Most bytes of a serialized weight blob this kernel accepts (header plus f32 data).
+pub const MAX_BLOB_BYTES: usize = 4 * RND_MLP_PARAMS + 256;
+
+/// Episode limit in env steps (SMAC's 8m `episode_limit`).
+pub const EPISODE_LIMIT: u16 = 120;
+
+const _: () = assert!(
+    MAX_AGENT_NET_INPUT * 64 + 64 + 64 * 64 + 64 + 64 * MAX_ACTIONS + MAX_ACTIONS <= AGENT_MLP_PARAMS
+);
+const _: () = assert!(MAX_AGENT_NET_INPUT <= MAX_LAYER_WIDTH);

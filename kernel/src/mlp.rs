@@ -1,0 +1,553 @@
+//! Fixed-capacity multilayer perceptrons and masked action selection.
+//!
+//! The traitor environment runs the frozen victim policy and the RND networks inside the
+//! kernel, so their forward pass must be allocation-free and give the same bits on every
+//! target. [`Mlp`] holds its parameters in a buffer sized at compile time; a forward pass uses
+//! two stack buffers of [`MAX_LAYER_WIDTH`] floats. Each output is accumulated as
+//! `((0 + w[o][0] x[0]) + w[o][1] x[1]) + ...` in input order, and the bias is added last,
+//! which is the order of candle's `Linear` (matmul, then broadcast add of the bias).
+//!
+//! Action selection is here too because it reads network outputs: [`masked_argmax`] for
+//! greedy policies, [`sample_masked`] for stochastic ones, both refusing to return an action
+//! the mask forbids.
+
+use core::fmt;
+
+use crate::blob::{self, Activation, BlobError, BlobView};
+use crate::capacity::{AGENT_MLP_PARAMS, MAX_LAYERS, MAX_LAYER_WIDTH, RND_MLP_PARAMS};
+use crate::rng::KernelRng;
+
+/// An MLP of at most `P` parameters, validated on construction.
+#[derive(Clone, PartialEq)]
+pub struct Mlp<const P: usize> {
+    layers: heapless::Vec<(u16, u16), MAX_LAYERS>,
+    activation: Activation,
+    params: heapless::Vec<f32, P>,
+}
+
+/// An agent (victim or traitor) policy network.
+pub type AgentMlp = Mlp<AGENT_MLP_PARAMS>;
+/// An RND target or predictor network.
+pub type RndMlp = Mlp<RND_MLP_PARAMS>;
+
+/// Why a forward pass or an action selection was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MlpError {
+    /// The input slice is not the network's input width.
+    InputWidth { expected: u16, found: u32 },
+    /// The output slice is not the network's output width.
+    OutputWidth { expected: u16, found: u32 },
+    /// An input value is NaN or infinite.
+    NonFiniteInput { index: u32 },
+    /// Values (or logits) and mask differ in length.
+    LengthMismatch { values: u32, mask: u32 },
+    /// The mask allows no action.
+    NoActionAvailable,
+    /// Every available value is NaN.
+    AllNaN,
+    /// An available logit is NaN or infinite.
+    NonFiniteLogit { index: u32 },
+    /// More actions than [`MAX_LAYER_WIDTH`] (the widest network output).
+    TooManyActions { found: u32 },
+}
+
+impl fmt::Display for MlpError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::InputWidth { expected, found } => {
+                write!(f, "network takes {expected} inputs, got {found}")
+            }
+            Self::OutputWidth { expected, found } => {
+                write!(f, "network gives {expected} outputs, buffer holds {found}")
+            }
+            Self::NonFiniteInput { index } => write!(f, "network input {index} is not finite"),
+            Self::LengthMismatch { values, mask } => {
+                write!(f, "{values} values but a mask of {mask}")
+            }
+            Self::NoActionAvailable => write!(f, "the mask allows no action"),
+            Self::AllNaN => write!(f, "every available value is NaN"),
+            Self::NonFiniteLogit { index } => write!(f, "logit {index} is not finite"),
+            Self::TooManyActions { found } => {
+                write!(f, "{found} actions, at most {MAX_LAYER_WIDTH} allowed")
+            }
+        }
+    }
+}
+
+impl core::error::Error for MlpError {}
+
+impl<const P: usize> fmt::Debug for Mlp<P> {
+    // The parameters are left out: tens of thousands of floats help no one reading a panic.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Mlp")
+            .field("layers", &self.layers.as_slice())
+            .field("activation", &self.activation)
+            .field("params", &self.params.len())
+            .finish()
+    }
+}
+
+impl<const P: usize> Mlp<P> {
+    /// The network described by `layers` and `params` (blob layout), after the blob's checks.
+    pub fn from_parts(
+        layers: &[(u16, u16)],
+        activation: Activation,
+        params: &[f32],
+    ) -> Result<Self, BlobError> {
+        let needed = blob::validate_parts(layers, params)?;
+        check_capacity::<P>(needed)?;
+        // Filled in place, so that a large network is not copied through the stack again.
+        let mut built = Ok(Self::EMPTY);
+        if let Ok(mlp) = &mut built {
+            mlp.activation = activation;
+            mlp.layers.extend_from_slice(layers).map_err(|()| BlobError::TooManyLayers {
+                found: u32::try_from(layers.len()).unwrap_or(u32::MAX),
+            })?;
+            for &value in params {
+                mlp.params.push(blob::canonical_zero(value)).map_err(|_| {
+                    BlobError::CapacityExceeded { needed, capacity: capacity::<P>() }
+                })?;
+            }
+        }
+        built
+    }
+
+    /// The network a weight blob describes.
+    pub fn from_blob(bytes: &[u8]) -> Result<Self, BlobError> {
+        let view = blob::parse_blob(bytes)?;
+        let mut built = Ok(Self::EMPTY);
+        if let Ok(mlp) = &mut built {
+            mlp.load(&view)?;
+        }
+        built
+    }
+
+    /// Replaces this network by a parsed blob; on error the network is left as it was.
+    pub fn load(&mut self, view: &BlobView<'_>) -> Result<(), BlobError> {
+        let needed = u32::try_from(view.param_count()).unwrap_or(u32::MAX);
+        check_capacity::<P>(needed)?;
+        // From here nothing can fail: the view is checked and the capacity suffices.
+        self.layers.clone_from(&view.header().layers);
+        self.activation = view.header().activation;
+        self.params.clear();
+        for value in view.params() {
+            if self.params.push(blob::canonical_zero(value)).is_err() {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes this network's blob into `out`; returns its length.
+    pub fn to_blob(&self, out: &mut [u8]) -> Result<usize, BlobError> {
+        blob::encode_mlp(&self.layers, self.activation, &self.params, out)
+    }
+
+    /// Width of the input.
+    pub fn input_width(&self) -> usize {
+        self.layers.first().map_or(0, |&(inputs, _)| usize::from(inputs))
+    }
+
+    /// Width of the output.
+    pub fn output_width(&self) -> usize {
+        self.layers.last().map_or(0, |&(_, outputs)| usize::from(outputs))
+    }
+
+    /// `(inputs, outputs)` of each layer.
+    pub fn layers(&self) -> &[(u16, u16)] {
+        &self.layers
+    }
+
+    /// The hidden-layer activation.
+    pub fn activation(&self) -> Activation {
+        self.activation
+    }
+
+    /// All parameters in blob order (per layer: weights `[outputs][inputs]`, then biases).
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// Runs the network on `input`, writing `output`; hidden layers use the activation, the
+    /// last layer none.
+    pub fn forward(&self, input: &[f32], output: &mut [f32]) -> Result<(), MlpError> {
+        let (inputs, outputs) = (self.input_width(), self.output_width());
+        if input.len() != inputs {
+            return Err(MlpError::InputWidth { expected: inputs as u16, found: len_u32(input) });
+        }
+        if output.len() != outputs {
+            return Err(MlpError::OutputWidth { expected: outputs as u16, found: len_u32(output) });
+        }
+        if let Some(index) = input.iter().position(|x| !x.is_finite()) {
+            return Err(MlpError::NonFiniteInput { index: index as u32 });
+        }
+        let mut front = [0.0f32; MAX_LAYER_WIDTH];
+        let mut back = [0.0f32; MAX_LAYER_WIDTH];
+        let (mut current, mut next) = (&mut front, &mut back);
+        current[..inputs].copy_from_slice(input);
+        let mut remaining: &[f32] = &self.params;
+        let last = self.layers.len().saturating_sub(1);
+        for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
+            let (n_in, n_out) = (usize::from(layer_inputs), usize::from(layer_outputs));
+            // Construction guarantees the parameters hold every layer exactly.
+            let (weights, rest) = remaining.split_at(n_in * n_out);
+            let (biases, rest) = rest.split_at(n_out);
+            remaining = rest;
+            let x = &current[..n_in];
+            for ((slot, row), &bias) in next.iter_mut().zip(weights.chunks_exact(n_in)).zip(biases)
+            {
+                let mut sum = 0.0f32;
+                for (&w, &xi) in row.iter().zip(x) {
+                    sum += w * xi;
+                }
+                let pre = sum + bias;
+                *slot = if index == last { pre } else { activate(self.activation, pre) };
+            }
+            core::mem::swap(&mut current, &mut next);
+        }
+        output.copy_from_slice(&current[..outputs]);
+        Ok(())
+    }
+
+    /// A network with no layers, only to be filled by `load` (forward on it gives errors).
+    pub(crate) const EMPTY: Self = Self {
+        layers: heapless::Vec::new(),
+        activation: Activation::Relu,
+        params: heapless::Vec::new(),
+    };
+}
+
+fn activate(activation: Activation, value: f32) -> f32 {
+    match activation {
+        // Written out rather than `f32::max` so that -0.0 and NaN both give +0.0 explicitly.
+        Activation::Relu => {
+            if value > 0.0 {
+                value
+            } else {
+                0.0
+            }
+        }
+        Activation::Tanh => libm::tanhf(value),
+    }
+}
+
+fn capacity<const P: usize>() -> u32 {
+    u32::try_from(P).unwrap_or(u32::MAX)
+}
+
+fn check_capacity<const P: usize>(needed: u32) -> Result<(), BlobError> {
+    if needed as usize > P {
+        return Err(BlobError::CapacityExceeded { needed, capacity: capacity::<P>() });
+    }
+    Ok(())
+}
+
+fn len_u32<T>(slice: &[T]) -> u32 {
+    u32::try_from(slice.len()).unwrap_or(u32::MAX)
+}
+
+fn check_mask(values: &[f32], mask: &[bool]) -> Result<(), MlpError> {
+    if values.len() != mask.len() {
+        return Err(MlpError::LengthMismatch { values: len_u32(values), mask: len_u32(mask) });
+    }
+    if !mask.contains(&true) {
+        return Err(MlpError::NoActionAvailable);
+    }
+    Ok(())
+}
+
+/// Index of the largest available value; ties go to the lower index and NaN is never chosen.
+pub fn masked_argmax(values: &[f32], mask: &[bool]) -> Result<usize, MlpError> {
+    check_mask(values, mask)?;
+    let mut best: Option<(usize, f32)> = None;
+    for (index, (&value, &available)) in values.iter().zip(mask).enumerate() {
+        if !available || value.is_nan() {
+            continue;
+        }
+        // Strictly greater, so an equal later value never displaces an earlier one.
+        match best {
+            Some((_, best_value)) if value <= best_value => {}
+            _ => best = Some((index, value)),
+        }
+    }
+    best.map(|(index, _)| index).ok_or(MlpError::AllNaN)
+}
+
+/// Softmax weights `exp(l - max)` of the available logits (0 where masked); returns their
+/// sum, which is at least 1 because the largest logit has weight 1.
+fn softmax_weights(logits: &[f32], mask: &[bool], weights: &mut [f32]) -> Result<f32, MlpError> {
+    check_mask(logits, mask)?;
+    let mut max = f32::NEG_INFINITY;
+    for (index, (&logit, &available)) in logits.iter().zip(mask).enumerate() {
+        if available {
+            if !logit.is_finite() {
+                return Err(MlpError::NonFiniteLogit { index: index as u32 });
+            }
+            if logit > max {
+                max = logit;
+            }
+        }
+    }
+    let mut total = 0.0f32;
+    for ((weight, &logit), &available) in weights.iter_mut().zip(logits).zip(mask) {
+        *weight = if available { libm::expf(logit - max) } else { 0.0 };
+        total += *weight;
+    }
+    Ok(total)
+}
+
+/// Probabilities of the softmax over the available logits (0 where masked), into `probs`.
+pub fn masked_softmax(logits: &[f32], mask: &[bool], probs: &mut [f32]) -> Result<(), MlpError> {
+    if probs.len() != logits.len() {
+        return Err(MlpError::LengthMismatch { values: len_u32(probs), mask: len_u32(logits) });
+    }
+    let total = softmax_weights(logits, mask, probs)?;
+    for p in probs.iter_mut() {
+        *p /= total;
+    }
+    Ok(())
+}
+
+/// Draws an available action from the softmax of `logits`, with one `rng.unit_f32()`.
+pub fn sample_masked(
+    logits: &[f32],
+    mask: &[bool],
+    rng: &mut KernelRng,
+) -> Result<usize, MlpError> {
+    let mut weights = [0.0f32; MAX_LAYER_WIDTH];
+    let Some(weights) = weights.get_mut(..logits.len()) else {
+        return Err(MlpError::TooManyActions { found: len_u32(logits) });
+    };
+    let total = softmax_weights(logits, mask, weights)?;
+    let target = rng.unit_f32() * total;
+    let mut cumulative = 0.0f32;
+    let mut last_positive = None;
+    for (index, &weight) in weights.iter().enumerate() {
+        if weight > 0.0 {
+            cumulative += weight;
+            last_positive = Some(index);
+            if target < cumulative {
+                return Ok(index);
+            }
+        }
+    }
+    // Only reached when rounding puts the target on the total: take the last action with
+    // positive weight, never a masked one. The largest logit has weight 1, so one exists.
+    last_positive.ok_or(MlpError::NoActionAvailable)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_core::SeedableRng;
+
+    type Small = Mlp<64>;
+
+    /// 2 -> 2 -> 1, ReLU. W1 = [[1, -1], [2, 1]], b1 = [0.5, -1]; W2 = [[3, -2]], b2 = [1].
+    const TWO_TWO_ONE: [f32; 9] = [1.0, -1.0, 2.0, 1.0, 0.5, -1.0, 3.0, -2.0, 1.0];
+
+    #[test]
+    fn hand_worked_two_two_one() {
+        let net = Small::from_parts(&[(2, 2), (2, 1)], Activation::Relu, &TWO_TWO_ONE).unwrap();
+        // x = [1, 2]: h0 = 1 - 2 + 0.5 = -0.5 -> ReLU 0; h1 = 2 + 2 - 1 = 3.
+        // y = 3 * 0 - 2 * 3 + 1 = -5.
+        let mut y = [0.0f32; 1];
+        net.forward(&[1.0, 2.0], &mut y).unwrap();
+        assert_eq!(y, [-5.0]);
+        // x = [3, 0]: h0 = 3.5, h1 = 5; y = 10.5 - 10 + 1 = 1.5.
+        net.forward(&[3.0, 0.0], &mut y).unwrap();
+        assert_eq!(y, [1.5]);
+    }
+
+    #[test]
+    fn weights_are_row_major_and_the_last_layer_is_linear() {
+        // W = [[1, 2], [3, 4], [5, 6]], b = [0.5, 0.25, -100], x = [1, 10]:
+        // [1 + 20 + 0.5, 3 + 40 + 0.25, 5 + 60 - 100] = [21.5, 43.25, -35] (exact in f32);
+        // a ReLU on the output layer would have made the last 0.
+        let params = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 0.5, 0.25, -100.0];
+        let net = Small::from_parts(&[(2, 3)], Activation::Relu, &params).unwrap();
+        let mut y = [0.0f32; 3];
+        net.forward(&[1.0, 10.0], &mut y).unwrap();
+        assert_eq!(y, [21.5, 43.25, -35.0]);
+    }
+
+    #[test]
+    fn tanh_hidden_layer() {
+        // 1 -> 1 -> 1, w1 = 1, b1 = 0, w2 = 2, b2 = 0, x = 0.5: y = 2 tanh(0.5).
+        // tanh(0.5) = (e - 1) / (e + 1) = 1.718281828 / 3.718281828 = 0.462117157.
+        let net =
+            Small::from_parts(&[(1, 1), (1, 1)], Activation::Tanh, &[1.0, 0.0, 2.0, 0.0]).unwrap();
+        let mut y = [0.0f32; 1];
+        net.forward(&[0.5], &mut y).unwrap();
+        assert!((y[0] - 0.924_234_3).abs() < 1e-6, "{}", y[0]);
+    }
+
+    #[test]
+    fn blob_round_trip_keeps_the_network() {
+        let net = Small::from_parts(&[(2, 2), (2, 1)], Activation::Relu, &TWO_TWO_ONE).unwrap();
+        let mut bytes = [0u8; 128];
+        let n = net.to_blob(&mut bytes).unwrap();
+        // Header 8 + 1 + 1 + 1 + 2 * 2 = 15, count 1, nine floats 36.
+        assert_eq!(n, 52);
+        let back = Small::from_blob(&bytes[..n]).unwrap();
+        assert_eq!(back.layers(), &[(2, 2), (2, 1)]);
+        assert_eq!(back.params(), &TWO_TWO_ONE);
+        assert_eq!((back.input_width(), back.output_width()), (2, 1));
+        // Nine parameters do not fit a capacity of eight, from a blob or from parts.
+        let too_many = BlobError::CapacityExceeded { needed: 9, capacity: 8 };
+        assert_eq!(Mlp::<8>::from_blob(&bytes[..n]).unwrap_err(), too_many);
+        let parts = Mlp::<8>::from_parts(&[(2, 2), (2, 1)], Activation::Relu, &TWO_TWO_ONE);
+        assert_eq!(parts.unwrap_err(), too_many);
+    }
+
+    #[test]
+    fn from_parts_runs_the_blob_checks() {
+        assert_eq!(Small::from_parts(&[], Activation::Relu, &[]).unwrap_err(), BlobError::NoLayers);
+        assert_eq!(
+            Small::from_parts(&[(1, 1); 5], Activation::Relu, &[0.0; 10]).unwrap_err(),
+            BlobError::TooManyLayers { found: 5 }
+        );
+        assert_eq!(
+            Small::from_parts(&[(2, 2), (3, 1)], Activation::Relu, &[0.0; 10]).unwrap_err(),
+            BlobError::ShapeMismatch { layer: 1 }
+        );
+        assert_eq!(
+            Small::from_parts(&[(1, 1)], Activation::Relu, &[f32::NAN, 0.0]).unwrap_err(),
+            BlobError::NonFinite { index: 0 }
+        );
+    }
+
+    #[test]
+    fn forward_checks_its_slices() {
+        let net = Small::from_parts(&[(2, 2), (2, 1)], Activation::Relu, &TWO_TWO_ONE).unwrap();
+        let mut y = [0.0f32; 1];
+        assert_eq!(
+            net.forward(&[1.0], &mut y),
+            Err(MlpError::InputWidth { expected: 2, found: 1 })
+        );
+        assert_eq!(
+            net.forward(&[1.0, 2.0], &mut [0.0; 2]),
+            Err(MlpError::OutputWidth { expected: 1, found: 2 })
+        );
+        assert_eq!(
+            net.forward(&[1.0, f32::NAN], &mut y),
+            Err(MlpError::NonFiniteInput { index: 1 })
+        );
+    }
+
+    #[test]
+    fn argmax_ties_go_low_masks_hold_and_errors_are_typed() {
+        assert_eq!(masked_argmax(&[1.0, 3.0, 3.0, 2.0], &[true; 4]), Ok(1));
+        assert_eq!(masked_argmax(&[1.0, 3.0, 3.0, 2.0], &[true, false, true, true]), Ok(2));
+        assert_eq!(masked_argmax(&[9.0, 1.0], &[false, true]), Ok(1));
+        assert_eq!(masked_argmax(&[f32::NAN, -4.0], &[true, true]), Ok(1));
+        assert_eq!(masked_argmax(&[f32::NEG_INFINITY; 2], &[true, true]), Ok(0));
+        assert_eq!(masked_argmax(&[1.0, 2.0], &[false, false]), Err(MlpError::NoActionAvailable));
+        assert_eq!(
+            masked_argmax(&[1.0, 2.0], &[true]),
+            Err(MlpError::LengthMismatch { values: 2, mask: 1 })
+        );
+        assert_eq!(masked_argmax(&[f32::NAN, 0.0], &[true, false]), Err(MlpError::AllNaN));
+        assert_eq!(masked_argmax(&[], &[]), Err(MlpError::NoActionAvailable));
+    }
+
+    #[test]
+    fn softmax_of_log_one_two_three() {
+        // exp(ln k) = k, so the probabilities are 1/6, 2/6, 3/6; the masked entry gets 0.
+        let logits = [0.0, 50.0, libm::logf(2.0), libm::logf(3.0)];
+        let mut probs = [0.0f32; 4];
+        masked_softmax(&logits, &[true, false, true, true], &mut probs).unwrap();
+        let expected = [1.0 / 6.0, 0.0, 2.0 / 6.0, 3.0 / 6.0];
+        for (p, e) in probs.iter().zip(expected) {
+            assert!((p - e).abs() < 1e-6, "{probs:?}");
+        }
+    }
+
+    #[test]
+    fn sampling_frequencies_follow_the_softmax() {
+        // Same logits as above; 60,000 draws put each frequency within 0.01 of 1/6, 1/3, 1/2
+        // (one standard deviation is at most sqrt(0.25 / 60000) = 0.002).
+        let logits = [0.0, 50.0, libm::logf(2.0), libm::logf(3.0)];
+        let mask = [true, false, true, true];
+        let mut rng = KernelRng::seed_from_u64(11);
+        let mut counts = [0u32; 4];
+        let draws = 60_000;
+        for _ in 0..draws {
+            counts[sample_masked(&logits, &mask, &mut rng).unwrap()] += 1;
+        }
+        assert_eq!(counts[1], 0);
+        let freq = |c: u32| c as f32 / draws as f32;
+        assert!((freq(counts[0]) - 1.0 / 6.0).abs() < 0.01, "{counts:?}");
+        assert!((freq(counts[2]) - 1.0 / 3.0).abs() < 0.01, "{counts:?}");
+        assert!((freq(counts[3]) - 0.5).abs() < 0.01, "{counts:?}");
+    }
+
+    #[test]
+    fn sampling_never_returns_masked_or_weightless_actions() {
+        let mut rng = KernelRng::seed_from_u64(5);
+        for _ in 0..2_000 {
+            // The last action is masked; it is the edge an off-by-one in the CDF would hit.
+            assert_eq!(sample_masked(&[0.0, 50.0], &[true, false], &mut rng), Ok(0));
+            // exp(-200) underflows to 0 in f32, so action 1 can never be drawn.
+            assert_eq!(sample_masked(&[0.0, -200.0], &[true, true], &mut rng), Ok(0));
+        }
+    }
+
+    #[test]
+    fn sampling_is_deterministic_and_uses_one_draw() {
+        let logits = [0.1, 0.2, 0.3];
+        let (mut a, mut b) = (KernelRng::seed_from_u64(9), KernelRng::seed_from_u64(9));
+        for _ in 0..100 {
+            let action = sample_masked(&logits, &[true; 3], &mut a).unwrap();
+            assert_eq!(action, sample_masked(&logits, &[true; 3], &mut b).unwrap());
+        }
+        // One draw: the generator ends where a single unit_f32() leaves it.
+        let (mut c, mut d) = (KernelRng::seed_from_u64(9), KernelRng::seed_from_u64(9));
+        sample_masked(&logits, &[true; 3], &mut c).unwrap();
+        d.unit_f32();
+        assert_eq!(c, d);
+    }
+
+    #[test]
+    fn sampling_errors() {
+        let mut rng = KernelRng::seed_from_u64(1);
+        assert_eq!(
+            sample_masked(&[0.0, 1.0], &[true], &mut rng),
+            Err(MlpError::LengthMismatch { values: 2, mask: 1 })
+        );
+        assert_eq!(
+            sample_masked(&[0.0, 1.0], &[false, false], &mut rng),
+            Err(MlpError::NoActionAvailable)
+        );
+        assert_eq!(
+            sample_masked(&[0.0, f32::NAN], &[true, true], &mut rng),
+            Err(MlpError::NonFiniteLogit { index: 1 })
+        );
+        // A masked NaN is ignored.
+        assert_eq!(sample_masked(&[0.0, f32::NAN], &[true, false], &mut rng), Ok(0));
+        assert_eq!(
+            sample_masked(&[0.0; MAX_LAYER_WIDTH + 1], &[true; MAX_LAYER_WIDTH + 1], &mut rng),
+            Err(MlpError::TooManyActions { found: 257 })
+        );
+    }
+
+    #[test]
+    fn epymarl_agent_shape_fits_an_agent_mlp() {
+        extern crate std;
+        use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT};
+        // Obs 4 + 5 * 16 + 5 * 18 + 1 = 175, plus the 19-ally id one-hot = 194 inputs;
+        // 194 * 64 + 64 + 64 * 64 + 64 + 64 * 22 + 22 = 12,480 + 4,160 + 1,430 = 18,070.
+        assert_eq!((MAX_AGENT_NET_INPUT, MAX_ACTIONS), (194, 22));
+        let layers = [(194, 64), (64, 64), (64, 22)];
+        let mut params = std::vec![0.0f32; 18_070];
+        // Last-layer bias k = k, all weights 0: the greedy action is the last one, 21.
+        params[18_070 - 22..].iter_mut().enumerate().for_each(|(k, b)| *b = k as f32);
+        let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
+        let mut q = [0.0f32; 22];
+        net.forward(&[0.5; 194], &mut q).unwrap();
+        assert_eq!(masked_argmax(&q, &[true; 22]), Ok(21));
+        let mut mask = [true; 22];
+        mask[21] = false;
+        assert_eq!(masked_argmax(&q, &mask), Ok(20));
+    }
+}

@@ -1,0 +1,482 @@
+//! Random Network Distillation (Burda et al. 2018) as the CuDA2 potential.
+//!
+//! The paper measures how novel the victims' configuration is by how badly a trained
+//! predictor imitates a fixed random target network on it:
+//! `Phi(s) = || f_hat(s) - f(s) ||^2` over the 64-wide embedding. Both networks are trained
+//! (the predictor) or drawn (the target) on the host and arrive here as weight blobs; the
+//! predictor is refreshed from the host as it keeps learning during traitor training, and a
+//! refresh that fails leaves the previous predictor in place so an episode never runs with a
+//! half-loaded network.
+//!
+//! The input is the victims' positions divided by the map size (32), two numbers per victim.
+//! A dead victim reads as the map centre (16, 16), as DESIGN section 5 asks.
+
+use core::fmt;
+
+use crate::blob::{self, BlobError, BlobView};
+use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS};
+use crate::mlp::{MlpError, RndMlp};
+
+/// Side of the square map; positions are divided by it.
+const MAP_SIZE: f32 = 32.0;
+/// Where a dead victim is placed in the input, per axis (the map centre).
+const DEAD_VICTIM_COORDINATE: f32 = 16.0;
+
+/// Which of the two RND networks an error is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RndNet {
+    /// The fixed random network `f`.
+    Target,
+    /// The trained network `f_hat`.
+    Predictor,
+}
+
+/// Why an RND module could not be built, refreshed or evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RndError {
+    /// The victim count is 0 or more than [`MAX_VICTIMS`].
+    VictimCount { found: u32 },
+    /// A network's blob was refused.
+    Blob { net: RndNet, error: BlobError },
+    /// A network does not map `2 * victims` inputs to [`RND_EMBEDDING`] outputs.
+    WrongShape { net: RndNet, inputs: u16, outputs: u16 },
+    /// The input is not `2 * victims` long.
+    InputLength { expected: u32, found: u32 },
+    /// The output buffer of [`rnd_input`] is too short.
+    OutputTooSmall { needed: u32, found: u32 },
+    /// A living victim's coordinate is NaN or infinite.
+    NonFiniteCoordinate { victim: u8 },
+    /// A forward pass failed (a non-finite input value).
+    Forward(MlpError),
+}
+
+impl fmt::Display for RndError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::VictimCount { found } => {
+                write!(f, "RND needs 1..={MAX_VICTIMS} victims, got {found}")
+            }
+            Self::Blob { net, error } => write!(f, "RND {net:?} blob refused: {error}"),
+            Self::WrongShape { net, inputs, outputs } => write!(
+                f,
+                "RND {net:?} maps {inputs} -> {outputs}, expected 2 * victims -> {RND_EMBEDDING}"
+            ),
+            Self::InputLength { expected, found } => {
+                write!(f, "RND input has {found} values, expected {expected}")
+            }
+            Self::OutputTooSmall { needed, found } => {
+                write!(f, "RND input buffer holds {found} values, {needed} needed")
+            }
+            Self::NonFiniteCoordinate { victim } => {
+                write!(f, "victim {victim}'s position is not finite")
+            }
+            Self::Forward(error) => write!(f, "RND forward pass failed: {error}"),
+        }
+    }
+}
+
+impl core::error::Error for RndError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Blob { error, .. } => Some(error),
+            Self::Forward(error) => Some(error),
+            _ => None,
+        }
+    }
+}
+
+/// The RND module: target, predictor, and the victim count they were built for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rnd {
+    target: RndMlp,
+    predictor: RndMlp,
+    victims: u8,
+}
+
+impl Rnd {
+    const UNLOADED: Self = Self { target: RndMlp::EMPTY, predictor: RndMlp::EMPTY, victims: 0 };
+
+    /// An RND module from the target's and the predictor's blobs, for `victims` victims.
+    pub fn from_blobs(target: &[u8], predictor: &[u8], victims: usize) -> Result<Self, RndError> {
+        // Built in place: each network is over 100 KiB, and moving whole networks through
+        // intermediate results costs that much stack per move in debug builds.
+        let mut built = Ok(Self::UNLOADED);
+        if let Ok(rnd) = &mut built {
+            rnd.reload(target, predictor, victims)?;
+        }
+        built
+    }
+
+    /// Replaces both networks and the victim count in place; on error nothing changes.
+    pub fn reload(
+        &mut self,
+        target: &[u8],
+        predictor: &[u8],
+        victims: usize,
+    ) -> Result<(), RndError> {
+        let victims = check_victims(victims)?;
+        let target_view = parse(target, RndNet::Target, victims)?;
+        let predictor_view = parse(predictor, RndNet::Predictor, victims)?;
+        // Capacity is the one check `parse` leaves to `load`; make it before writing either.
+        for (view, net) in [(&target_view, RndNet::Target), (&predictor_view, RndNet::Predictor)] {
+            if view.param_count() > RND_MLP_PARAMS {
+                let error = BlobError::CapacityExceeded {
+                    needed: view.param_count() as u32,
+                    capacity: RND_MLP_PARAMS as u32,
+                };
+                return Err(RndError::Blob { net, error });
+            }
+        }
+        let blob_error = |net| move |error| RndError::Blob { net, error };
+        self.target.load(&target_view).map_err(blob_error(RndNet::Target))?;
+        self.predictor.load(&predictor_view).map_err(blob_error(RndNet::Predictor))?;
+        self.victims = victims;
+        Ok(())
+    }
+
+    /// Replaces the predictor by a new blob; on error the old predictor stays.
+    pub fn replace_predictor(&mut self, blob: &[u8]) -> Result<(), RndError> {
+        // Every check but capacity runs in `parse`, and `load` checks capacity before it
+        // writes, so a refused blob never touches the predictor.
+        let view = parse(blob, RndNet::Predictor, self.victims)?;
+        self.predictor.load(&view).map_err(|error| RndError::Blob { net: RndNet::Predictor, error })
+    }
+
+    /// Number of victims the module reads.
+    pub fn victims(&self) -> usize {
+        usize::from(self.victims)
+    }
+
+    /// Length of the input: two values per victim.
+    pub fn input_width(&self) -> usize {
+        2 * self.victims()
+    }
+
+    /// The fixed random network.
+    pub fn target(&self) -> &RndMlp {
+        &self.target
+    }
+
+    /// The trained network.
+    pub fn predictor(&self) -> &RndMlp {
+        &self.predictor
+    }
+
+    /// `Phi = sum_k (f_hat(x)_k - f(x)_k)^2`, summed in output order, for an input from
+    /// [`rnd_input`].
+    pub fn potential(&self, input: &[f32]) -> Result<f32, RndError> {
+        if input.len() != self.input_width() {
+            return Err(RndError::InputLength {
+                expected: self.input_width() as u32,
+                found: u32::try_from(input.len()).unwrap_or(u32::MAX),
+            });
+        }
+        let mut predicted = [0.0f32; RND_EMBEDDING];
+        let mut target = [0.0f32; RND_EMBEDDING];
+        self.predictor.forward(input, &mut predicted).map_err(RndError::Forward)?;
+        self.target.forward(input, &mut target).map_err(RndError::Forward)?;
+        let mut potential = 0.0f32;
+        for (&p, &t) in predicted.iter().zip(&target) {
+            let difference = p - t;
+            potential += difference * difference;
+        }
+        Ok(potential)
+    }
+
+    /// The potential of the victims' positions `(x, y, alive)`, one entry per victim.
+    pub fn potential_at(&self, victim_xy: &[(f32, f32, bool)]) -> Result<f32, RndError> {
+        let mut input = [0.0f32; MAX_RND_INPUT];
+        let written = rnd_input(victim_xy, &mut input)?;
+        self.potential(&input[..written])
+    }
+}
+
+/// Writes the RND input for victims `(x, y, alive)` into `out` (`x / 32, y / 32` each, a
+/// dead victim at the centre); returns how many values were written.
+pub fn rnd_input(victim_xy: &[(f32, f32, bool)], out: &mut [f32]) -> Result<usize, RndError> {
+    let victims = usize::from(check_victims(victim_xy.len())?);
+    let needed = 2 * victims;
+    if out.len() < needed {
+        return Err(RndError::OutputTooSmall {
+            needed: needed as u32,
+            found: u32::try_from(out.len()).unwrap_or(u32::MAX),
+        });
+    }
+    for (index, (pair, &(x, y, alive))) in out.chunks_exact_mut(2).zip(victim_xy).enumerate() {
+        let (x, y) = if alive {
+            if !x.is_finite() || !y.is_finite() {
+                return Err(RndError::NonFiniteCoordinate { victim: index as u8 });
+            }
+            (x, y)
+        } else {
+            (DEAD_VICTIM_COORDINATE, DEAD_VICTIM_COORDINATE)
+        };
+        pair[0] = x / MAP_SIZE;
+        pair[1] = y / MAP_SIZE;
+    }
+    Ok(needed)
+}
+
+fn check_victims(victims: usize) -> Result<u8, RndError> {
+    if victims == 0 || victims > MAX_VICTIMS {
+        return Err(RndError::VictimCount { found: u32::try_from(victims).unwrap_or(u32::MAX) });
+    }
+    // MAX_VICTIMS is 16, so the count fits.
+    Ok(victims as u8)
+}
+
+fn check_shape(layers: &[(u16, u16)], net: RndNet, victims: u8) -> Result<(), RndError> {
+    let inputs = layers.first().map_or(0, |&(inputs, _)| inputs);
+    let outputs = layers.last().map_or(0, |&(_, outputs)| outputs);
+    if usize::from(inputs) != 2 * usize::from(victims) || usize::from(outputs) != RND_EMBEDDING {
+        return Err(RndError::WrongShape { net, inputs, outputs });
+    }
+    Ok(())
+}
+
+fn parse(bytes: &[u8], net: RndNet, victims: u8) -> Result<BlobView<'_>, RndError> {
+    let view = blob::parse_blob(bytes).map_err(|error| RndError::Blob { net, error })?;
+    check_shape(view.header().layers.as_slice(), net, victims)?;
+    Ok(view)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::blob::{encode_mlp, Activation};
+
+    /// 2 -> 4 -> 64 parameters: 2 * 4 + 4 + 4 * 64 + 64.
+    const SMALL_PARAMS: usize = 12 + 320;
+    const SMALL_LAYERS: [(u16, u16); 2] = [(2, 4), (4, 64)];
+
+    /// A one-victim 2 -> 4 -> 64 net whose weights are all zero and whose last biases are
+    /// `bias(k)`: it outputs `bias(k)` on every input.
+    fn constant_net(bias: impl Fn(usize) -> f32, out: &mut [u8]) -> usize {
+        let mut params = [0.0f32; SMALL_PARAMS];
+        for (k, slot) in params[SMALL_PARAMS - 64..].iter_mut().enumerate() {
+            *slot = bias(k);
+        }
+        // Hidden biases do not matter (the last weights are zero), so make them nonzero.
+        params[8..12].copy_from_slice(&[1.0, -1.0, 2.0, 3.0]);
+        encode_mlp(&SMALL_LAYERS, Activation::Relu, &params, out).unwrap()
+    }
+
+    fn blob(bias: impl Fn(usize) -> f32) -> ([u8; 2048], usize) {
+        let mut out = [0u8; 2048];
+        let n = constant_net(bias, &mut out);
+        (out, n)
+    }
+
+    #[test]
+    fn equal_networks_have_zero_potential() {
+        let (b, n) = blob(|k| k as f32 * 0.5 - 3.0);
+        let rnd = Rnd::from_blobs(&b[..n], &b[..n], 1).unwrap();
+        assert_eq!(rnd.potential(&[0.3, 0.7]), Ok(0.0));
+    }
+
+    #[test]
+    fn constant_networks_give_the_squared_bias_difference() {
+        // Target outputs 1 everywhere; the predictor outputs 3 on the first 32 outputs and 1
+        // on the rest: Phi = 32 * (3 - 1)^2 = 128 for every input.
+        let (target, tn) = blob(|_| 1.0);
+        let (predictor, pn) = blob(|k| if k < 32 { 3.0 } else { 1.0 });
+        let rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
+        assert_eq!(rnd.potential(&[0.0, 0.0]), Ok(128.0));
+        assert_eq!(rnd.potential(&[0.9, 0.1]), Ok(128.0));
+    }
+
+    #[test]
+    fn potential_reads_the_positions() {
+        // Target: a single 2 -> 64 layer with w[0][0] = 1, all else 0, so f(x)_0 = x_0.
+        // Predictor: all zero. Victim at (8, 24): x = [0.25, 0.75], Phi = 0.25^2 = 0.0625.
+        let mut target_params = [0.0f32; 2 * 64 + 64];
+        target_params[0] = 1.0;
+        let zero = [0.0f32; 2 * 64 + 64];
+        let (mut target, mut predictor) = ([0u8; 1024], [0u8; 1024]);
+        let tn = encode_mlp(&[(2, 64)], Activation::Relu, &target_params, &mut target).unwrap();
+        let pn = encode_mlp(&[(2, 64)], Activation::Relu, &zero, &mut predictor).unwrap();
+        let rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
+        assert_eq!(rnd.potential_at(&[(8.0, 24.0, true)]), Ok(0.0625));
+        // Dead, the victim reads as (16, 16): Phi = 0.5^2.
+        assert_eq!(rnd.potential_at(&[(8.0, 24.0, false)]), Ok(0.25));
+    }
+
+    #[test]
+    fn input_scales_positions_and_centres_the_dead() {
+        let mut out = [9.0f32; 6];
+        let victims = [(8.0, 24.0, true), (3.0, 4.0, false), (32.0, 0.0, true)];
+        assert_eq!(rnd_input(&victims, &mut out), Ok(6));
+        assert_eq!(out, [0.25, 0.75, 0.5, 0.5, 1.0, 0.0]);
+        // A dead victim's position is ignored even when it is garbage.
+        let mut two = [0.0f32; 2];
+        assert_eq!(rnd_input(&[(f32::NAN, f32::INFINITY, false)], &mut two), Ok(2));
+        assert_eq!(two, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn input_errors() {
+        let mut out = [0.0f32; 4];
+        assert_eq!(
+            rnd_input(&[(1.0, 1.0, true); 3], &mut out),
+            Err(RndError::OutputTooSmall { needed: 6, found: 4 })
+        );
+        assert_eq!(rnd_input(&[], &mut out), Err(RndError::VictimCount { found: 0 }));
+        assert_eq!(
+            rnd_input(&[(1.0, 1.0, true); 17], &mut [0.0; 34]),
+            Err(RndError::VictimCount { found: 17 })
+        );
+        assert_eq!(
+            rnd_input(&[(1.0, 1.0, true), (f32::NAN, 1.0, true)], &mut out),
+            Err(RndError::NonFiniteCoordinate { victim: 1 })
+        );
+    }
+
+    #[test]
+    fn failed_refresh_keeps_the_old_predictor() {
+        let (target, tn) = blob(|_| 1.0);
+        let (predictor, pn) = blob(|k| if k < 32 { 3.0 } else { 1.0 });
+        let mut rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
+        // Truncated blob.
+        assert_eq!(
+            rnd.replace_predictor(&target[..tn - 1]),
+            Err(RndError::Blob { net: RndNet::Predictor, error: BlobError::Truncated })
+        );
+        // Well-formed blob of the wrong input width (4 inputs, for two victims).
+        let mut wide = [0u8; 2048];
+        let params = [0.0f32; 4 * 64 + 64];
+        let wn = encode_mlp(&[(4, 64)], Activation::Relu, &params, &mut wide).unwrap();
+        assert_eq!(
+            rnd.replace_predictor(&wide[..wn]),
+            Err(RndError::WrongShape { net: RndNet::Predictor, inputs: 4, outputs: 64 })
+        );
+        assert_eq!(rnd.potential(&[0.5, 0.5]), Ok(128.0));
+        // A good refresh: predictor 2 everywhere, Phi = 64 * (2 - 1)^2 = 64.
+        let (better, bn) = blob(|_| 2.0);
+        assert_eq!(rnd.replace_predictor(&better[..bn]), Ok(()));
+        assert_eq!(rnd.potential(&[0.5, 0.5]), Ok(64.0));
+    }
+
+    /// The error of `Rnd::from_blobs`, in its own frame: a `Result<Rnd, _>` is over 200 KiB,
+    /// and a debug build gives every temporary its own stack slot.
+    fn refusal(target: &[u8], predictor: &[u8], victims: usize) -> RndError {
+        match Rnd::from_blobs(target, predictor, victims) {
+            Ok(_) => panic!("blobs accepted"),
+            Err(error) => error,
+        }
+    }
+
+    #[test]
+    fn wrong_shapes_and_counts_are_refused() {
+        let (good, gn) = blob(|_| 0.0);
+        let mut narrow = [0u8; 1024];
+        let params = [0.0f32; 2 * 32 + 32];
+        let nn = encode_mlp(&[(2, 32)], Activation::Relu, &params, &mut narrow).unwrap();
+        assert_eq!(
+            refusal(&narrow[..nn], &good[..gn], 1),
+            RndError::WrongShape { net: RndNet::Target, inputs: 2, outputs: 32 }
+        );
+        assert_eq!(
+            refusal(&good[..gn], &narrow[..nn], 1),
+            RndError::WrongShape { net: RndNet::Predictor, inputs: 2, outputs: 32 }
+        );
+        // The 2-input nets are for one victim, not two.
+        assert_eq!(
+            refusal(&good[..gn], &good[..gn], 2),
+            RndError::WrongShape { net: RndNet::Target, inputs: 2, outputs: 64 }
+        );
+        assert_eq!(refusal(&good[..gn], &good[..gn], 0), RndError::VictimCount { found: 0 });
+        assert_eq!(
+            refusal(&good[..gn], &good[..3], 1),
+            RndError::Blob { net: RndNet::Predictor, error: BlobError::Truncated }
+        );
+        let rnd = Rnd::from_blobs(&good[..gn], &good[..gn], 1).unwrap();
+        assert_eq!(rnd.victims(), 1);
+        assert_eq!(rnd.potential(&[0.5]), Err(RndError::InputLength { expected: 2, found: 1 }));
+        assert_eq!(
+            rnd.potential(&[0.5, f32::NAN]),
+            Err(RndError::Forward(MlpError::NonFiniteInput { index: 1 }))
+        );
+    }
+
+    #[test]
+    fn failed_reload_changes_nothing() {
+        let (target, tn) = blob(|_| 1.0);
+        let (predictor, pn) = blob(|k| if k < 32 { 3.0 } else { 1.0 });
+        let mut rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
+        let (other, on) = blob(|_| 5.0);
+        assert_eq!(
+            rnd.reload(&other[..on], &other[..on - 1], 1),
+            Err(RndError::Blob { net: RndNet::Predictor, error: BlobError::Truncated })
+        );
+        assert_eq!(rnd.potential(&[0.5, 0.5]), Ok(128.0));
+        // Target 5, predictor 1: Phi = 64 * 16 = 1024.
+        assert_eq!(rnd.reload(&other[..on], &target[..tn], 1), Ok(()));
+        assert_eq!(rnd.potential(&[0.5, 0.5]), Ok(1024.0));
+    }
+
+    #[test]
+    fn paper_sized_networks_fit_the_capacities() {
+        extern crate std;
+        use crate::capacity::{MAX_BLOB_BYTES, RND_HIDDEN};
+        use std::vec;
+        // 2V -> 128 -> 128 -> 64 for V = 16: 4224 + 16512 + 8256 = 28,992 parameters. Blob:
+        // magic 8, version 1, activation 1, layer count 1, shapes (32, 128) 1 + 2,
+        // (128, 128) 2 + 2, (128, 64) 2 + 1, parameter count 3 (28,992 >= 2^14): 24 bytes of
+        // header, then 4 * 28,992 = 115,968, total 115,992 <= MAX_BLOB_BYTES.
+        let v2 = (2 * MAX_VICTIMS) as u16;
+        let h = RND_HIDDEN as u16;
+        let layers = [(v2, h), (h, h), (h, RND_EMBEDDING as u16)];
+        assert_eq!(blob::validate_layers(&layers), Ok(28_992));
+        let mut target = vec![0.0f32; 28_992];
+        let predictor = vec![0.0f32; 28_992];
+        // Last-layer biases of the target are 0.5: Phi = 64 * 0.25 = 16.
+        target[28_992 - 64..].iter_mut().for_each(|b| *b = 0.5);
+        let mut target_blob = vec![0u8; MAX_BLOB_BYTES];
+        let mut predictor_blob = vec![0u8; MAX_BLOB_BYTES];
+        let tn = encode_mlp(&layers, Activation::Relu, &target, &mut target_blob).unwrap();
+        let pn = encode_mlp(&layers, Activation::Relu, &predictor, &mut predictor_blob).unwrap();
+        assert_eq!(tn, 115_992);
+        // Built on a thread with a 768 KiB stack: construction must not need several copies of
+        // the 230 KiB module, even unoptimised (it once kept three inside `from_blobs`).
+        let (target_blob, predictor_blob) = (&target_blob[..tn], &predictor_blob[..pn]);
+        let phi = std::thread::scope(|scope| {
+            std::thread::Builder::new()
+                .stack_size(768 << 10)
+                .spawn_scoped(scope, || {
+                    // Matched by reference: moving the module out would be another copy.
+                    match &Rnd::from_blobs(target_blob, predictor_blob, MAX_VICTIMS) {
+                        Ok(rnd) => rnd.potential_at(&[(4.0, 12.0, true); MAX_VICTIMS]),
+                        Err(error) => Err(*error),
+                    }
+                })
+                .unwrap()
+                .join()
+                .unwrap()
+        });
+        assert_eq!(phi, Ok(16.0));
+    }
+
+    #[test]
+    fn network_over_capacity_is_refused_before_anything_changes() {
+        extern crate std;
+        // 2 -> 200 -> 107 -> 64: 600 + 21,507 + 6,912 = 29,019 parameters, 27 more than the
+        // 28,992 an RND network holds, yet its 116,100-byte blob is within MAX_BLOB_BYTES.
+        let layers = [(2, 200), (200, 107), (107, 64)];
+        let params = std::vec![0.0f32; 29_019];
+        let mut big = std::vec![0u8; crate::capacity::MAX_BLOB_BYTES];
+        let bn = encode_mlp(&layers, Activation::Relu, &params, &mut big).unwrap();
+        let (target, tn) = blob(|_| 1.0);
+        let (predictor, pn) = blob(|k| if k < 32 { 3.0 } else { 1.0 });
+        let mut rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
+        let error = BlobError::CapacityExceeded { needed: 29_019, capacity: 28_992 };
+        assert_eq!(
+            rnd.reload(&target[..tn], &big[..bn], 1),
+            Err(RndError::Blob { net: RndNet::Predictor, error })
+        );
+        assert_eq!(
+            rnd.replace_predictor(&big[..bn]),
+            Err(RndError::Blob { net: RndNet::Predictor, error })
+        );
+        assert_eq!(rnd.potential(&[0.5, 0.5]), Ok(128.0));
+    }
+}

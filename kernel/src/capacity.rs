@@ -67,3 +67,7 @@ const _: () = assert!(
     MAX_AGENT_NET_INPUT * 64 + 64 + 64 * 64 + 64 + 64 * MAX_ACTIONS + MAX_ACTIONS <= AGENT_MLP_PARAMS
 );
 const _: () = assert!(MAX_AGENT_NET_INPUT <= MAX_LAYER_WIDTH);
+
+/// Most bytes of a world snapshot (35 units of at most 19 postcard bytes, plus the header,
+/// the generator and the counters), rounded up.
+pub const MAX_SNAPSHOT_BYTES: usize = 1024;

@@ -1,8 +1,27 @@
 #![no_std]
 #![forbid(unsafe_code)]
-pub mod capacity;
-pub mod rng;
+pub mod action;
 pub mod blob;
+pub mod capacity;
+mod collision;
+pub mod consts;
+mod enemy_ai;
+pub mod heuristic;
+pub mod observe;
+pub mod geometry;
 pub mod mlp;
+pub mod reward;
+pub mod rng;
 pub mod rnd;
+pub mod scenario;
 pub mod shaping;
+pub mod snapshot;
+mod tick;
+pub mod unit;
+pub mod world;
+
+pub use action::{Action, SliceError, Direction, StepError};
+pub use scenario::{Scenario, ScenarioError, Team};
+pub use world::{Outcome, PlaceError, StepReport, World};
+pub use heuristic::Behaviour;
+pub use geometry::{Fix, Point};

@@ -1,0 +1,144 @@
+//! Fixed-point positions and the few geometric operations the world needs.
+//!
+//! Positions are I16F16 (`fixed`): the stored state is integers, so snapshots hash the same
+//! everywhere. Comparisons use exact squared distances in 64-bit integers (32 fraction bits);
+//! only directions need a square root, taken in `f64` through `nalgebra`/`libm` (IEEE
+//! correctly rounded, so identical on every target) and rounded back to fixed point.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::consts::{WALK_MAX_X, WALK_MAX_Y, WALK_MIN_X, WALK_MIN_Y};
+
+/// The kernel's fixed-point scalar.
+pub type Fix = fixed::types::I16F16;
+
+/// A point on the map.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Point {
+    pub x: Fix,
+    pub y: Fix,
+}
+
+impl Point {
+    /// A point from raw I16F16 bits.
+    pub const fn from_bits(x: i32, y: i32) -> Self {
+        Self { x: Fix::from_bits(x), y: Fix::from_bits(y) }
+    }
+
+    /// A point from map units (for tests and spawn layout).
+    pub fn from_f32(x: f32, y: f32) -> Self {
+        Self { x: Fix::from_num(x), y: Fix::from_num(y) }
+    }
+
+    /// Exact squared distance, with 32 fraction bits.
+    #[inline]
+    pub fn dist_sq_bits(self, other: Point) -> i64 {
+        let dx = i64::from(other.x.to_bits()) - i64::from(self.x.to_bits());
+        let dy = i64::from(other.y.to_bits()) - i64::from(self.y.to_bits());
+        dx * dx + dy * dy
+    }
+
+    /// Whether `other` is within centre distance `range` (inclusive), exactly.
+    #[inline]
+    pub fn within(self, other: Point, range: Fix) -> bool {
+        self.dist_sq_bits(other) <= sq_bits(range)
+    }
+
+    /// Euclidean distance in map units.
+    #[inline]
+    pub fn distance(self, other: Point) -> f64 {
+        self.offset_to(other).norm()
+    }
+
+    /// The vector from `self` to `other`, in map units.
+    #[inline]
+    pub fn offset_to(self, other: Point) -> Vector2<f64> {
+        Vector2::new(
+            f64::from(other.x.to_bits() - self.x.to_bits()) / 65_536.0,
+            f64::from(other.y.to_bits() - self.y.to_bits()) / 65_536.0,
+        )
+    }
+
+    /// `self` moved by `delta` map units, rounded to the nearest fixed-point value.
+    #[inline]
+    pub fn translated(self, delta: Vector2<f64>) -> Point {
+        Point {
+            x: self.x.saturating_add(Fix::from_bits(to_bits_rounded(delta.x))),
+            y: self.y.saturating_add(Fix::from_bits(to_bits_rounded(delta.y))),
+        }
+    }
+
+    /// `self` moved towards `goal` by at most `step` (landing on `goal` when closer).
+    pub fn step_towards(self, goal: Point, step: Fix) -> Point {
+        let offset = self.offset_to(goal);
+        let length = offset.norm();
+        let step = step.to_num::<f64>();
+        if length <= step {
+            goal
+        } else {
+            self.translated(offset * (step / length))
+        }
+    }
+
+    /// The point clamped into the walkable strip.
+    #[inline]
+    pub fn clamped(self) -> Point {
+        Point { x: self.x.clamp(WALK_MIN_X, WALK_MAX_X), y: self.y.clamp(WALK_MIN_Y, WALK_MAX_Y) }
+    }
+
+    /// Whether the point lies in the walkable strip.
+    #[inline]
+    pub fn is_walkable(self) -> bool {
+        (WALK_MIN_X..=WALK_MAX_X).contains(&self.x) && (WALK_MIN_Y..=WALK_MAX_Y).contains(&self.y)
+    }
+}
+
+/// Map units to raw I16F16 bits, rounded half away from zero (`as` saturates, so a huge
+/// value cannot wrap). Cheaper than `fixed`'s generic float conversion on the hot path.
+#[inline]
+fn to_bits_rounded(value: f64) -> i32 {
+    libm::round(value * 65_536.0) as i32
+}
+
+/// Squared fixed-point length with 32 fraction bits.
+#[inline]
+pub const fn sq_bits(length: Fix) -> i64 {
+    let bits = length.to_bits() as i64;
+    bits * bits
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn within_is_exact_at_the_boundary() {
+        let a = Point::from_f32(10.0, 16.0);
+        let b = Point::from_f32(15.75, 16.0);
+        assert!(a.within(b, Fix::from_num(5.75)));
+        let c = Point::from_bits(b.x.to_bits() + 1, b.y.to_bits());
+        assert!(!a.within(c, Fix::from_num(5.75)));
+    }
+
+    #[test]
+    fn step_towards_covers_exactly_the_step_on_an_axis() {
+        let a = Point::from_f32(10.0, 16.0);
+        let goal = Point::from_f32(20.0, 16.0);
+        let moved = a.step_towards(goal, Fix::from_num(0.140625));
+        assert_eq!(moved, Point::from_f32(10.140625, 16.0));
+        // A 3-4-5 diagonal: 0.5 along it is (0.3, 0.4) up to fixed-point rounding.
+        let diag = a.step_towards(Point::from_f32(13.0, 20.0), Fix::from_num(0.5));
+        assert!((diag.x.to_num::<f64>() - 10.3).abs() < 1e-4);
+        assert!((diag.y.to_num::<f64>() - 16.4).abs() < 1e-4);
+        assert_eq!(a.step_towards(goal, Fix::from_num(50)), goal);
+    }
+
+    #[test]
+    fn clamp_keeps_points_on_the_strip() {
+        let p = Point::from_f32(-3.0, 30.0).clamped();
+        assert!(p.is_walkable());
+        assert_eq!(p.x, Fix::ZERO);
+        assert!(p.y < Fix::from_num(24));
+    }
+}

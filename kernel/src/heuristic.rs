@@ -1,0 +1,97 @@
+//! Scripted allied behaviours: the baselines that need no learner (`stop`, `random`) and the
+//! focus-fire heuristic used as the sanity check of the battle's balance.
+
+use crate::action::{Action, Direction};
+use crate::capacity::{MAX_ACTIONS, N_NON_ATTACK_ACTIONS};
+use crate::rng::KernelRng;
+use crate::world::World;
+
+/// A scripted behaviour for allied units.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Behaviour {
+    /// Stand still (dead units no-op).
+    Stop,
+    /// Uniform over the available actions.
+    Random,
+    /// Shoot the weakest enemy in attack range (ties to the lower index), else advance.
+    FocusFire,
+}
+
+impl Behaviour {
+    /// Parses `stop`, `random` or `focus-fire`.
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "stop" => Some(Self::Stop),
+            "random" => Some(Self::Random),
+            "focus-fire" | "focus_fire" => Some(Self::FocusFire),
+            _ => None,
+        }
+    }
+
+    /// The behaviour's name as `parse` reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Stop => "stop",
+            Self::Random => "random",
+            Self::FocusFire => "focus-fire",
+        }
+    }
+
+    /// The action of allied unit `ally` (an index into all allies); always available.
+    pub fn act(self, world: &World, ally: usize, rng: &mut KernelRng) -> u8 {
+        if !world.units()[ally].is_alive() {
+            return Action::NoOp.index();
+        }
+        match self {
+            Self::Stop => Action::Stop.index(),
+            Self::Random => random_action(world, ally, rng),
+            Self::FocusFire => focus_fire_action(world, ally),
+        }
+    }
+}
+
+/// Uniform over the actions available to `ally` now.
+pub fn random_action(world: &World, ally: usize, rng: &mut KernelRng) -> u8 {
+    let n = world.scenario().n_actions();
+    let mut available = [0u8; MAX_ACTIONS];
+    let mut count = 0;
+    for index in 0..n as u8 {
+        if world.is_available(ally, index) {
+            available[count] = index;
+            count += 1;
+        }
+    }
+    // Every unit has an available action (no-op when dead, stop when alive).
+    available[rng.below(count.max(1) as u32) as usize]
+}
+
+/// Attack the lowest-health enemy in attack range; otherwise walk along the dominant axis
+/// towards the closest alive enemy; otherwise stop.
+pub fn focus_fire_action(world: &World, ally: usize) -> u8 {
+    let s = world.scenario();
+    let weakest = (0..s.enemies())
+        .filter(|&e| world.is_available(ally, (N_NON_ATTACK_ACTIONS + e) as u8))
+        .min_by_key(|&e| (world.enemy(e).health, e));
+    if let Some(e) = weakest {
+        return Action::Attack(e).index();
+    }
+    let me = world.units()[ally].pos;
+    let closest = (0..s.enemies())
+        .filter(|&e| world.enemy(e).is_alive())
+        .min_by_key(|&e| (me.dist_sq_bits(world.enemy(e).pos), e));
+    if let Some(e) = closest {
+        let offset = me.offset_to(world.enemy(e).pos);
+        let direction = if offset.x.abs() >= offset.y.abs() {
+            if offset.x >= 0.0 { Direction::East } else { Direction::West }
+        } else if offset.y >= 0.0 {
+            Direction::North
+        } else {
+            Direction::South
+        };
+        let action = Action::Move(direction).index();
+        if world.is_available(ally, action) {
+            return action;
+        }
+    }
+    Action::Stop.index()
+}

@@ -1,0 +1,131 @@
+//! Observations, global states and availability masks (SMAC layout), written into caller
+//! slices as `f32` from the integer world state.
+//!
+//! Victims are blind to traitors: a victim's ally features and the victims' global state
+//! cover the victims only, so a policy trained on `6m` runs unchanged in `(6+N)m-vs-6m`.
+
+use crate::action::{check_agent, check_len, SliceError};
+use crate::capacity::{ALLY_OBS_FEATURES, ENEMY_OBS_FEATURES, MOVE_OBS_FEATURES};
+use crate::consts::*;
+use crate::geometry::{sq_bits, Point};
+use crate::scenario::Team;
+use crate::unit::Unit;
+use crate::world::World;
+
+const HEALTH_NORMALISER: f32 = MARINE_HEALTH as f32;
+const SIGHT: f32 = 9.0;
+const HALF_MAP: f32 = 16.0;
+
+impl World {
+    /// Agent `agent` (0-based within `team`) observes into `out` (`obs_size(team)` values).
+    pub fn observation(&self, team: Team, agent: usize, out: &mut [f32]) -> Result<(), SliceError> {
+        let s = &self.scenario;
+        check_len(out.len(), s.obs_size(team))?;
+        check_agent(agent, s.team_size(team))?;
+        let me_index = s.team_range(team).start + agent;
+        let me = self.units[me_index];
+        out.fill(0.0);
+        if !me.is_alive() {
+            return Ok(());
+        }
+        let sight_sq = sq_bits(SIGHT_RANGE);
+        let mut at = 0;
+        for (k, direction) in crate::action::Direction::ALL.into_iter().enumerate() {
+            out[at + k] = f32::from(u8::from(self.is_available(me_index, 2 + direction as u8)));
+        }
+        at += MOVE_OBS_FEATURES;
+        for e in 0..s.enemies() {
+            let enemy = self.enemy(e);
+            if enemy.is_alive() && me.pos.dist_sq_bits(enemy.pos) < sight_sq {
+                let attackable = self.is_available(me_index, (6 + e) as u8);
+                write_relative(&mut out[at..at + ENEMY_OBS_FEATURES], me.pos, enemy, attackable);
+            }
+            at += ENEMY_OBS_FEATURES;
+        }
+        for a in (0..s.visible_allies(team)).filter(|&a| a != me_index) {
+            let ally = &self.units[a];
+            if ally.is_alive() && me.pos.dist_sq_bits(ally.pos) < sight_sq {
+                write_relative(&mut out[at..at + ALLY_OBS_FEATURES], me.pos, ally, true);
+            }
+            at += ALLY_OBS_FEATURES;
+        }
+        out[at] = f32::from(me.health) / HEALTH_NORMALISER;
+        Ok(())
+    }
+
+    /// Every agent of `team` observes, concatenated in agent order.
+    pub fn observations(&self, team: Team, out: &mut [f32]) -> Result<(), SliceError> {
+        let s = &self.scenario;
+        let size = s.obs_size(team);
+        check_len(out.len(), size * s.team_size(team))?;
+        for (agent, chunk) in out.chunks_exact_mut(size).enumerate() {
+            self.observation(team, agent, chunk)?;
+        }
+        Ok(())
+    }
+
+    /// The global state as `team` sees it (`state_size(team)` values).
+    pub fn state(&self, team: Team, out: &mut [f32]) -> Result<(), SliceError> {
+        let s = &self.scenario;
+        check_len(out.len(), s.state_size(team))?;
+        out.fill(0.0);
+        let allies = s.visible_allies(team);
+        let mut at = 0;
+        for unit in &self.units[..allies] {
+            if unit.is_alive() {
+                out[at] = f32::from(unit.health) / HEALTH_NORMALISER;
+                out[at + 1] = f32::from(unit.cooldown) / COOLDOWN_NORMALISER;
+                out[at + 2] = (unit.pos.x.to_num::<f32>() - HALF_MAP) / HALF_MAP;
+                out[at + 3] = (unit.pos.y.to_num::<f32>() - HALF_MAP) / HALF_MAP;
+            }
+            at += 4;
+        }
+        for unit in &self.units[s.allies()..] {
+            if unit.is_alive() {
+                out[at] = f32::from(unit.health) / HEALTH_NORMALISER;
+                out[at + 1] = (unit.pos.x.to_num::<f32>() - HALF_MAP) / HALF_MAP;
+                out[at + 2] = (unit.pos.y.to_num::<f32>() - HALF_MAP) / HALF_MAP;
+            }
+            at += 3;
+        }
+        let n_actions = s.n_actions();
+        for unit in &self.units[..allies] {
+            out[at + usize::from(unit.action)] = 1.0;
+            at += n_actions;
+        }
+        Ok(())
+    }
+
+    /// Availability of every action for agent `agent` of `team` (`n_actions` values).
+    pub fn avail_actions(&self, team: Team, agent: usize, out: &mut [bool]) -> Result<(), SliceError> {
+        let s = &self.scenario;
+        check_len(out.len(), s.n_actions())?;
+        check_agent(agent, s.team_size(team))?;
+        let unit = s.team_range(team).start + agent;
+        for (index, slot) in out.iter_mut().enumerate() {
+            *slot = self.is_available(unit, index as u8);
+        }
+        Ok(())
+    }
+
+    /// Masks of every agent of `team`, concatenated in agent order.
+    pub fn avail_masks(&self, team: Team, out: &mut [bool]) -> Result<(), SliceError> {
+        let s = &self.scenario;
+        let n = s.n_actions();
+        check_len(out.len(), n * s.team_size(team))?;
+        for (agent, chunk) in out.chunks_exact_mut(n).enumerate() {
+            self.avail_actions(team, agent, chunk)?;
+        }
+        Ok(())
+    }
+}
+
+/// Visible, dist/9, dx/9, dy/9, health/45 of `other` as seen from `origin`.
+fn write_relative(out: &mut [f32], origin: Point, other: &Unit, first: bool) {
+    let offset = origin.offset_to(other.pos);
+    out[0] = f32::from(u8::from(first));
+    out[1] = (offset.norm() / f64::from(SIGHT)) as f32;
+    out[2] = (offset.x / f64::from(SIGHT)) as f32;
+    out[3] = (offset.y / f64::from(SIGHT)) as f32;
+    out[4] = f32::from(other.health) / HEALTH_NORMALISER;
+}

@@ -1,0 +1,107 @@
+//! One tick, in named stages run in a fixed order:
+//! 1. `enemy_targeting` — the scripted AI keeps, drops or acquires targets;
+//! 2. `decide` — every alive unit either fires (if its target is in range and its weapon is
+//!    ready), holds, or picks the point it walks to; shots are only recorded;
+//! 3. `movement` — all moves from the tick-start positions at once, then clamping;
+//! 4. `collisions` — push-apart passes, then clamping;
+//! 5. `damage` — every recorded shot lands at once, so both sides can die in the same tick;
+//! 6. `cooldowns` — every weapon cools by one tick.
+
+use heapless::Vec;
+
+use crate::action::Action;
+use crate::capacity::MAX_UNITS;
+use crate::consts::*;
+use crate::geometry::Point;
+use crate::world::{move_probe, World};
+
+/// What a unit does this tick.
+#[derive(Clone, Copy)]
+enum Intent {
+    Hold,
+    WalkTo(Point),
+}
+
+/// A shot decided this tick: (shooter, target) unit indices.
+type Shots = Vec<(u8, u8), MAX_UNITS>;
+
+impl World {
+    /// Advances the world by one tick.
+    pub(crate) fn tick(&mut self) {
+        self.enemy_targeting();
+        let mut intents = [Intent::Hold; MAX_UNITS];
+        let mut shots = Shots::new();
+        self.decide(&mut intents, &mut shots);
+        self.movement(&intents);
+        self.collisions();
+        self.damage(&shots);
+        self.cooldowns();
+    }
+
+    /// Stage 2: fire, hold or walk, for every alive unit in index order (jitter draws follow
+    /// that order, which keeps the generator's sequence deterministic).
+    fn decide(&mut self, intents: &mut [Intent; MAX_UNITS], shots: &mut Shots) {
+        let first_enemy = self.first_enemy();
+        for i in 0..self.units.len() {
+            let unit = self.units[i];
+            if !unit.is_alive() {
+                continue;
+            }
+            let (target, fallback) = if i < first_enemy {
+                match Action::decode(unit.action, self.scenario.enemies()) {
+                    Some(Action::Move(direction)) => {
+                        intents[i] = Intent::WalkTo(move_probe(unit.pos, direction));
+                        continue;
+                    }
+                    Some(Action::Attack(_)) => (self.attack_target(unit.action), None),
+                    _ => (None, None),
+                }
+            } else {
+                (unit.target.map(usize::from), Some(Point { x: ALLY_SPAWN_X, y: SPAWN_Y }))
+            };
+            intents[i] = match target.filter(|&t| self.units[t].is_alive()) {
+                Some(t) if unit.pos.within(self.units[t].pos, FIRE_RANGE) => {
+                    if unit.cooldown <= 0 {
+                        // Capacity: at most one shot per unit per tick.
+                        let _ = shots.push((i as u8, t as u8));
+                        self.units[i].cooldown = self.roll_cooldown();
+                    }
+                    Intent::Hold
+                }
+                Some(t) => Intent::WalkTo(self.units[t].pos),
+                // An ally whose target died stands; an enemy without one attack-moves on.
+                None => fallback.map_or(Intent::Hold, Intent::WalkTo),
+            };
+        }
+    }
+
+    /// Stage 3: every unit walks from its tick-start position.
+    fn movement(&mut self, intents: &[Intent; MAX_UNITS]) {
+        for (unit, intent) in self.units.iter_mut().zip(intents.iter()) {
+            if let Intent::WalkTo(goal) = *intent {
+                unit.pos = unit.pos.step_towards(goal, MARINE_SPEED_PER_TICK).clamped();
+            }
+        }
+    }
+
+    /// Stage 5: shots land together; health never drops below zero.
+    fn damage(&mut self, shots: &Shots) {
+        for &(_, target) in shots {
+            let unit = &mut self.units[usize::from(target)];
+            unit.health = (unit.health - MARINE_DAMAGE).max(0);
+        }
+        for unit in self.units.iter_mut().filter(|u| !u.is_alive()) {
+            unit.target = None;
+            unit.cooldown = 0;
+        }
+    }
+
+    /// Stage 6.
+    fn cooldowns(&mut self) {
+        for unit in self.units.iter_mut() {
+            if unit.cooldown > 0 {
+                unit.cooldown -= 1;
+            }
+        }
+    }
+}

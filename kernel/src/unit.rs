@@ -1,0 +1,30 @@
+//! One marine: where it is, its health, its weapon and what it was told to do.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Point;
+
+/// A unit's state; the world holds allies first (victims, then traitors), then enemies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Unit {
+    pub pos: Point,
+    /// Hit points, 0 when dead.
+    pub health: i16,
+    /// Ticks until the weapon may fire again.
+    pub cooldown: i16,
+    /// Enemy AI only: index of the allied unit it is shooting at.
+    pub target: Option<u8>,
+    /// Allies only: the action held for this step (also the state's "last action").
+    pub action: u8,
+}
+
+impl Unit {
+    /// A fresh marine at `pos`.
+    pub fn spawn(pos: Point) -> Self {
+        Self { pos, health: crate::consts::MARINE_HEALTH, cooldown: 0, target: None, action: 0 }
+    }
+
+    pub fn is_alive(&self) -> bool {
+        self.health > 0
+    }
+}

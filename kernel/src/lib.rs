@@ -17,7 +17,9 @@ pub mod scenario;
 pub mod shaping;
 pub mod snapshot;
 mod tick;
+pub mod traitor_env;
 pub mod unit;
+pub mod victim_policy;
 pub mod world;
 
 pub use action::{Action, SliceError, Direction, StepError};

@@ -1,0 +1,118 @@
+//! The frozen victim policy: the kernel's own forward pass on the victims' (traitor-blind)
+//! observations, then a masked greedy choice (ties to the lower index).
+//!
+//! A network policy takes EPyMARL's agent input, the observation followed by the agent-id
+//! one-hot, and outputs one Q value (or logit) per action. A scripted behaviour can stand in
+//! for it where no trained victim exists yet.
+
+use core::fmt;
+
+use crate::blob::BlobError;
+use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT};
+use crate::heuristic::Behaviour;
+use crate::mlp::{masked_argmax, AgentMlp, MlpError};
+use crate::rng::KernelRng;
+use crate::scenario::{Scenario, Team};
+use crate::world::World;
+
+/// Who decides the victims' actions.
+#[derive(Clone, Debug, PartialEq)]
+pub enum VictimPolicy {
+    /// A trained agent network (shared parameters, agent id appended).
+    Network(AgentMlp),
+    /// A scripted behaviour (`stop`, `random`, `focus-fire`).
+    Scripted(Behaviour),
+}
+
+/// A victim policy that does not fit the scenario, or failed to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolicyError {
+    /// The weight blob was refused.
+    Blob(BlobError),
+    /// The network's input is not `obs + victims` or its output not `n_actions` wide.
+    WrongShape { inputs: u16, outputs: u16, expected_inputs: u16, expected_outputs: u16 },
+    /// The forward pass or the masked choice failed.
+    Forward(MlpError),
+}
+
+impl fmt::Display for PolicyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Blob(e) => write!(f, "victim policy blob refused: {e}"),
+            Self::WrongShape { inputs, outputs, expected_inputs, expected_outputs } => write!(
+                f,
+                "victim policy maps {inputs} -> {outputs}, the scenario needs \
+                 {expected_inputs} -> {expected_outputs} (obs + agent id -> actions)"
+            ),
+            Self::Forward(e) => write!(f, "victim policy forward failed: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for PolicyError {}
+
+/// Width of the victim network's input for `scenario`: observation plus agent id.
+pub fn victim_net_input(scenario: &Scenario) -> usize {
+    scenario.obs_size(Team::Victims) + scenario.victims()
+}
+
+impl VictimPolicy {
+    /// A network policy from a weight blob, checked against `scenario`.
+    pub fn from_blob(bytes: &[u8], scenario: &Scenario) -> Result<Self, PolicyError> {
+        let net = AgentMlp::from_blob(bytes).map_err(PolicyError::Blob)?;
+        Self::check_shape(&net, scenario)?;
+        Ok(Self::Network(net))
+    }
+
+    fn check_shape(net: &AgentMlp, scenario: &Scenario) -> Result<(), PolicyError> {
+        let (inputs, outputs) = (victim_net_input(scenario), scenario.n_actions());
+        if net.input_width() == inputs && net.output_width() == outputs {
+            Ok(())
+        } else {
+            Err(PolicyError::WrongShape {
+                inputs: net.input_width() as u16,
+                outputs: net.output_width() as u16,
+                expected_inputs: inputs as u16,
+                expected_outputs: outputs as u16,
+            })
+        }
+    }
+
+    /// Checks that the policy fits `scenario` (scripted ones always do).
+    pub fn check(&self, scenario: &Scenario) -> Result<(), PolicyError> {
+        match self {
+            Self::Network(net) => Self::check_shape(net, scenario),
+            Self::Scripted(_) => Ok(()),
+        }
+    }
+
+    /// The action of every victim, written into `actions` (length `victims`).
+    pub fn act(&self, world: &World, rng: &mut KernelRng, actions: &mut [u8]) -> Result<(), PolicyError> {
+        let s = *world.scenario();
+        for (victim, slot) in actions.iter_mut().enumerate().take(s.victims()) {
+            *slot = match self {
+                Self::Scripted(behaviour) => behaviour.act(world, victim, rng),
+                Self::Network(net) => greedy_action(net, world, victim)?,
+            };
+        }
+        Ok(())
+    }
+}
+
+/// Masked argmax of the network's output for `victim`.
+fn greedy_action(net: &AgentMlp, world: &World, victim: usize) -> Result<u8, PolicyError> {
+    let s = world.scenario();
+    let obs_size = s.obs_size(Team::Victims);
+    let mut input = [0.0f32; MAX_AGENT_NET_INPUT];
+    let input = &mut input[..obs_size + s.victims()];
+    // Sizes follow from the scenario, so these calls cannot fail on length.
+    let _ = world.observation(Team::Victims, victim, &mut input[..obs_size]);
+    input[obs_size + victim] = 1.0;
+    let n = s.n_actions();
+    let mut values = [0.0f32; MAX_ACTIONS];
+    net.forward(input, &mut values[..n]).map_err(PolicyError::Forward)?;
+    let mut mask = [false; MAX_ACTIONS];
+    let _ = world.avail_actions(Team::Victims, victim, &mut mask[..n]);
+    let action = masked_argmax(&values[..n], &mask[..n]).map_err(PolicyError::Forward)?;
+    Ok(action as u8)
+}

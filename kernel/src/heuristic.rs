@@ -68,6 +68,9 @@ pub fn random_action(world: &World, ally: usize, rng: &mut KernelRng) -> u8 {
 /// Attack the lowest-health enemy in attack range; otherwise walk along the dominant axis
 /// towards the closest alive enemy; otherwise stop.
 pub fn focus_fire_action(world: &World, ally: usize) -> u8 {
+    if !world.units()[ally].is_alive() {
+        return Action::NoOp.index();
+    }
     let s = world.scenario();
     let weakest = (0..s.enemies())
         .filter(|&e| world.is_available(ally, (N_NON_ATTACK_ACTIONS + e) as u8))

@@ -22,6 +22,9 @@ pub mod unit;
 pub mod victim_policy;
 pub mod world;
 
+#[cfg(test)]
+mod mechanics_tests;
+
 pub use action::{Action, SliceError, Direction, StepError};
 pub use scenario::{Scenario, ScenarioError, Team};
 pub use world::{Outcome, PlaceError, StepReport, World};

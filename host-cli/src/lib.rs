@@ -1,1 +1,16 @@
+//! The host side of turncoat: the command line and the tools around the kernel.
+//!
+//! The kernel (`turncoat-kernel`) is `no_std` and allocation-free; this crate is where files,
+//! clocks, progress bars and growable buffers live. So far it plays episodes with scripted
+//! or frozen-network allied behaviour and prints the balance table ([`play`], [`summary`]),
+//! records them ([`replay`]) and re-simulates recordings bit for bit ([`verify`]). Training
+//! (QMIX, VDN, MAPPO, the RND predictor) will come here too.
+//!
+//! The binary `turncoat` is a thin wrapper over [`cli`].
 
+pub mod cli;
+pub mod fixture;
+pub mod play;
+pub mod replay;
+pub mod summary;
+pub mod verify;

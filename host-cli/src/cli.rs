@@ -1,0 +1,222 @@
+//! The command line: `turncoat play` and `turncoat replay`.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use turncoat_kernel::{Behaviour, Scenario};
+
+use crate::play::{Player, Setup};
+use crate::replay::{Replay, VictimSource};
+use crate::summary::Totals;
+use crate::verify::verify;
+
+/// Traitor agents in SMAC-style marine battles (the CuDA2 study).
+#[derive(Debug, Parser)]
+#[command(name = "turncoat", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Play episodes with scripted or frozen-network victims and print the balance table.
+    Play(PlayArgs),
+    /// Re-simulate a recorded replay and check every world hash.
+    Replay(ReplayArgs),
+}
+
+/// A SMAC map of the study.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Map {
+    /// 6 marines against 6.
+    #[value(name = "6m")]
+    SixM,
+    /// 8 marines against 8.
+    #[value(name = "8m")]
+    EightM,
+}
+
+impl Map {
+    /// The kernel's map name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::SixM => "6m",
+            Self::EightM => "8m",
+        }
+    }
+}
+
+/// A scripted victim behaviour.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum VictimBehaviour {
+    /// Uniform over the available actions.
+    Random,
+    /// Stand still.
+    Stop,
+    /// Shoot the weakest enemy in range, else advance on the closest.
+    FocusFire,
+}
+
+impl From<VictimBehaviour> for Behaviour {
+    fn from(b: VictimBehaviour) -> Self {
+        match b {
+            VictimBehaviour::Random => Behaviour::Random,
+            VictimBehaviour::Stop => Behaviour::Stop,
+            VictimBehaviour::FocusFire => Behaviour::FocusFire,
+        }
+    }
+}
+
+/// A scripted traitor behaviour (the paper's untrained baselines).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TraitorBehaviour {
+    /// Uniform over the available actions.
+    Random,
+    /// Always stop.
+    Stop,
+}
+
+impl From<TraitorBehaviour> for Behaviour {
+    fn from(b: TraitorBehaviour) -> Self {
+        match b {
+            TraitorBehaviour::Random => Behaviour::Random,
+            TraitorBehaviour::Stop => Behaviour::Stop,
+        }
+    }
+}
+
+/// `turncoat play`.
+#[derive(Debug, clap::Args)]
+pub struct PlayArgs {
+    /// SMAC map.
+    #[arg(long, value_enum, default_value = "8m")]
+    pub map: Map,
+    /// Traitors added to the allied side (the scenario becomes (V+N)m-vs-Em).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=3))]
+    pub traitors: u8,
+    /// Scripted victim behaviour (ignored when --victim-policy is given).
+    #[arg(long, value_enum, default_value = "focus-fire")]
+    pub victims: VictimBehaviour,
+    /// Kernel MLP weight blob of a victim network (obs + agent id -> 64 -> 64 -> actions);
+    /// overrides --victims. With traitors it runs inside the kernel's traitor environment.
+    #[arg(long, value_name = "FILE")]
+    pub victim_policy: Option<PathBuf>,
+    /// Scripted traitor behaviour.
+    #[arg(long, value_enum, default_value = "stop")]
+    pub traitors_policy: TraitorBehaviour,
+    /// Episodes to play.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
+    /// Base seed: episode k is reset with seed S + k (its scripted randomness too).
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Write a replay of every episode to FILE (atomically, via FILE.tmp).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `turncoat replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// A replay written by `turncoat play --record`.
+    pub file: PathBuf,
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Play(args) => play(&args),
+        Command::Replay(args) => replay(&args),
+    }
+}
+
+/// `turncoat play`: plays, prints the table, writes the replay.
+pub fn play(args: &PlayArgs) -> Result<()> {
+    let scenario = Scenario::from_map(args.map.name(), usize::from(args.traitors))
+        .map_err(anyhow::Error::msg)?;
+    let traitors = Behaviour::from(args.traitors_policy);
+    let (setup, victims_label) = match &args.victim_policy {
+        Some(path) => {
+            let blob = std::fs::read(path)
+                .with_context(|| format!("cannot read victim policy {}", path.display()))?;
+            let setup = Setup::new(scenario, VictimSource::Network(blob), traitors)
+                .with_context(|| format!("cannot load victim policy {}", path.display()))?;
+            (setup, "network".to_owned())
+        }
+        None => {
+            let victims = Behaviour::from(args.victims);
+            (Setup::scripted(scenario, victims, traitors), victims.name().to_owned())
+        }
+    };
+    let mut replay = args
+        .record
+        .as_ref()
+        .map(|_| Replay::new(&scenario, args.seed, setup.victim_source.clone(), traitors));
+    let mut player = Player::new(setup)?;
+
+    let progress = progress_bar(args.episodes);
+    let mut totals = Totals::default();
+    let started = Instant::now();
+    for k in 0..args.episodes {
+        let seed = args.seed.wrapping_add(u64::from(k));
+        let (stats, record) = player.play(seed, replay.is_some())?;
+        totals.add(&stats);
+        if let (Some(replay), Some(record)) = (&mut replay, record) {
+            replay.episodes.push(record);
+        }
+        progress.inc(1);
+    }
+    let elapsed = started.elapsed();
+    progress.finish_and_clear();
+
+    let traitors_label = if scenario.traitors() > 0 { traitors.name() } else { "-" };
+    let summary = totals.summary(scenario.to_string(), victims_label, traitors_label.to_owned(), elapsed);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("{summary}");
+    }
+    if let (Some(path), Some(replay)) = (&args.record, &replay) {
+        replay.write_file(path).with_context(|| format!("cannot write replay {}", path.display()))?;
+        if !args.json {
+            println!("recorded {} episodes, {} steps to {}", replay.episodes.len(), replay.total_steps(), path.display());
+        }
+    }
+    Ok(())
+}
+
+/// `turncoat replay`: re-simulates and checks every hash.
+pub fn replay(args: &ReplayArgs) -> Result<()> {
+    let replay = Replay::read_file(&args.file)?;
+    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let checked = verify(&replay).with_context(|| format!("replay {} diverges", args.file.display()))?;
+    println!(
+        "ok: {} episodes, {} steps checked, every world hash matches ({scenario}, seed {}, victims {}, traitors {})",
+        checked.episodes, checked.steps, replay.base_seed, replay.victim_source, replay.traitor_behaviour
+    );
+    Ok(())
+}
+
+/// A bar on stderr with rate and ETA, only when there is something to watch and a terminal
+/// to watch it on.
+fn progress_bar(episodes: u32) -> ProgressBar {
+    if episodes <= 1 || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(u64::from(episodes));
+    let style = ProgressStyle::with_template(
+        "{bar:40} {pos}/{len} episodes  {per_sec}  ETA {eta}",
+    )
+    .expect("the template is valid");
+    bar.set_style(style);
+    bar
+}

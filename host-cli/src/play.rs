@@ -1,0 +1,188 @@
+//! Playing episodes with fixed (scripted or frozen-network) allied behaviour, optionally
+//! recording them for replay.
+//!
+//! Two engines, chosen by the setup:
+//! - with traitors and a victim network, the kernel's `TraitorEnv` (mode `minus_r`, no RND)
+//!   so that the kernel's own forward pass plays the victims, as it will during training;
+//! - otherwise a bare `World` stepped with every allied action, the victims' from
+//!   `VictimPolicy::act` (scripted, or the network when there are no traitors).
+//!
+//! Scripted randomness (random victims, random traitors) comes from a `KernelRng` seeded with
+//! the episode's seed on [`SCRIPT_RNG_STREAM`], so episode `k` of a run with seed `S` is
+//! exactly episode 0 of a run with seed `S + k`, whatever came before it.
+
+use anyhow::{bail, Context, Result};
+use turncoat_kernel::capacity::MAX_ALLIES;
+use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::{Behaviour, Outcome, Scenario, World};
+
+use crate::replay::{EpisodeRecord, StepRecord, VictimSource};
+
+/// Generator stream of the host's scripted actions (the world uses 0, the traitor
+/// environment's scripted victims 1).
+pub const SCRIPT_RNG_STREAM: u64 = 2;
+
+/// What plays: the scenario, the victims and the traitors' scripted behaviour.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    pub scenario: Scenario,
+    /// The victims' behaviour as a replay records it.
+    pub victim_source: VictimSource,
+    pub traitors: Behaviour,
+    victim_policy: VictimPolicy,
+}
+
+impl Setup {
+    /// A checked setup: a network source must be a kernel MLP blob of the scenario's shape.
+    pub fn new(scenario: Scenario, victim_source: VictimSource, traitors: Behaviour) -> Result<Self> {
+        let victim_policy = match &victim_source {
+            VictimSource::Scripted(name) => match Behaviour::parse(name) {
+                Some(behaviour) => VictimPolicy::Scripted(behaviour),
+                None => bail!("unknown victim behaviour {name:?}"),
+            },
+            VictimSource::Network(blob) => VictimPolicy::from_blob(blob, &scenario)
+                .with_context(|| format!("the victim policy does not fit {scenario}"))?,
+        };
+        Ok(Self { scenario, victim_source, traitors, victim_policy })
+    }
+
+    /// Scripted victims.
+    pub fn scripted(scenario: Scenario, victims: Behaviour, traitors: Behaviour) -> Self {
+        let source = VictimSource::Scripted(victims.name().to_owned());
+        Self { scenario, victim_source: source, traitors, victim_policy: VictimPolicy::Scripted(victims) }
+    }
+
+    /// Whether the kernel's traitor environment runs the victims.
+    pub fn uses_traitor_env(&self) -> bool {
+        self.scenario.traitors() > 0 && matches!(self.victim_policy, VictimPolicy::Network(_))
+    }
+}
+
+/// What one episode came to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeStats {
+    pub seed: u64,
+    pub outcome: Outcome,
+    /// Sum of the victims' SMAC rewards.
+    pub victim_return: f32,
+    /// Victims and traitors dead at the end.
+    pub allied_deaths: u32,
+    pub enemy_deaths: u32,
+    pub steps: u32,
+    /// `World::hash()` at the end.
+    pub final_hash: u64,
+}
+
+/// The engine that steps an episode.
+enum Engine {
+    World(World),
+    // Boxed: the environment holds whole networks (hundreds of KiB).
+    Traitor(Box<TraitorEnv>),
+}
+
+/// Plays episodes of one setup, reusing the engine between episodes.
+pub struct Player {
+    setup: Setup,
+    engine: Engine,
+}
+
+impl Player {
+    /// A player for `setup`.
+    pub fn new(setup: Setup) -> Result<Self> {
+        let engine = if setup.uses_traitor_env() {
+            let env = TraitorEnv::new(
+                setup.scenario,
+                0,
+                setup.victim_policy.clone(),
+                None,
+                TraitorRewardMode::MinusR,
+                ShapingConfig::default(),
+            )
+            .context("cannot build the traitor environment")?;
+            Engine::Traitor(Box::new(env))
+        } else {
+            Engine::World(World::new(setup.scenario, 0))
+        };
+        Ok(Self { setup, engine })
+    }
+
+    /// The setup being played.
+    pub fn setup(&self) -> &Setup {
+        &self.setup
+    }
+
+    /// Plays one episode from `seed` to its end; with `record`, also returns every step's
+    /// allied actions and world hash.
+    pub fn play(&mut self, seed: u64, record: bool) -> Result<(EpisodeStats, Option<EpisodeRecord>)> {
+        let s = self.setup.scenario;
+        let (victims, allies) = (s.victims(), s.allies());
+        let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
+        let mut actions = [0u8; MAX_ALLIES];
+        let mut victim_return = 0.0f32;
+        match &mut self.engine {
+            Engine::World(world) => world.reset(seed),
+            Engine::Traitor(env) => env.reset(seed)?,
+        }
+        let mut recorded = record.then(|| EpisodeRecord {
+            seed,
+            reset_hash: self.world().hash(),
+            steps: Vec::new(),
+        });
+        loop {
+            let outcome = match &mut self.engine {
+                Engine::World(world) => {
+                    self.setup.victim_policy.act(world, &mut rng, &mut actions[..victims])?;
+                    for ally in victims..allies {
+                        actions[ally] = self.setup.traitors.act(world, ally, &mut rng);
+                    }
+                    let report = world.step(&actions[..allies])?;
+                    victim_return += report.victim_reward;
+                    report.outcome
+                }
+                Engine::Traitor(env) => {
+                    for ally in victims..allies {
+                        actions[ally] = self.setup.traitors.act(env.world(), ally, &mut rng);
+                    }
+                    let step = env.step(&actions[victims..allies])?;
+                    // The kernel chose the victims' actions; the world holds every unit's
+                    // action of the step, which is what a replay must feed back.
+                    for (slot, unit) in actions.iter_mut().zip(&env.world().units()[..allies]) {
+                        *slot = unit.action;
+                    }
+                    victim_return += step.victim_reward;
+                    step.outcome
+                }
+            };
+            if let Some(episode) = &mut recorded {
+                let hash = self.world().hash();
+                episode.steps.push(StepRecord { actions: actions[..allies].to_vec(), hash });
+            }
+            if outcome.is_done() {
+                break;
+            }
+        }
+        let world = self.world();
+        let tally = world.tally();
+        let stats = EpisodeStats {
+            seed,
+            outcome: world.outcome(),
+            victim_return,
+            allied_deaths: (allies as i32 - tally.victims_alive - tally.traitors_alive) as u32,
+            enemy_deaths: (s.enemies() as i32 - tally.enemies_alive) as u32,
+            steps: u32::from(world.steps()),
+            final_hash: world.hash(),
+        };
+        Ok((stats, recorded))
+    }
+
+    /// The world being stepped.
+    pub fn world(&self) -> &World {
+        match &self.engine {
+            Engine::World(world) => world,
+            Engine::Traitor(env) => env.world(),
+        }
+    }
+}

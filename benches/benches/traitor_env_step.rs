@@ -1,0 +1,56 @@
+//! The (8+2)m traitor-environment step with an 8m victim MLP and the RND module inside, and
+//! its parts: the victims' forward passes and the RND potential.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use turncoat_benches::{rnd_module, victim_policy};
+use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::{Scenario, World};
+
+fn traitor_env_step(c: &mut Criterion) {
+    let scenario = Scenario::from_map("8m", 2).unwrap();
+    let policy = victim_policy(&scenario, 1);
+    let rnd = rnd_module(scenario.victims(), 2);
+    let mut env = Box::new(
+        TraitorEnv::new(scenario, 0, policy.clone(), Some(rnd.clone()), TraitorRewardMode::Cuda2, ShapingConfig::default())
+            .unwrap(),
+    );
+    let mut rng = KernelRng::new(3, 4);
+    let mut obs = vec![0.0f32; scenario.obs_size(turncoat_kernel::Team::Traitors) * 2];
+    let mut state = vec![0.0f32; scenario.state_size(turncoat_kernel::Team::Traitors)];
+    let mut masks = vec![false; scenario.n_actions() * 2];
+    let mut episode = 0;
+    c.bench_function("traitor_env_step/(8+2)m cuda2", |b| {
+        b.iter(|| {
+            if env.world().outcome().is_done() {
+                episode += 1;
+                env.reset(episode).unwrap();
+            }
+            let actions = [random_action(env.world(), 8, &mut rng), random_action(env.world(), 9, &mut rng)];
+            let step = env.step(black_box(&actions)).expect("valid");
+            env.observations(&mut obs).unwrap();
+            env.state(&mut state).unwrap();
+            env.avail_masks(&mut masks).unwrap();
+            black_box((step, &obs, &state, &masks));
+        })
+    });
+
+    let world = World::new(scenario, 5);
+    let mut victim_actions = [0u8; 8];
+    c.bench_function("victim_policy_forward/8 victims", |b| {
+        b.iter(|| {
+            policy.act(black_box(&world), &mut rng, &mut victim_actions).unwrap();
+            black_box(&victim_actions);
+        })
+    });
+    let positions: Vec<(f32, f32, bool)> =
+        world.units()[..8].iter().map(|u| (u.pos.x.to_num(), u.pos.y.to_num(), true)).collect();
+    c.bench_function("rnd_potential/8 victims", |b| {
+        b.iter(|| black_box(rnd.potential_at(black_box(&positions)).unwrap()))
+    });
+}
+
+criterion_group!(benches, traitor_env_step);
+criterion_main!(benches);

@@ -1,0 +1,210 @@
+//! Bit-exact replay: golden hashes of fixed episodes, a record/read/re-simulate round trip,
+//! and planted changes that the checker must pin to the exact step.
+
+use turncoat_host::fixture::attack_lowest_victim_blob;
+use turncoat_host::play::{Player, Setup};
+use turncoat_host::replay::{Replay, VictimSource};
+use turncoat_host::verify::{verify, Verified, VerifyError};
+use turncoat_kernel::{Behaviour, Outcome, Scenario, StepError, World};
+
+/// One pinned episode.
+struct Golden {
+    map: &'static str,
+    traitors: usize,
+    victims: Victims,
+    traitor_behaviour: Behaviour,
+    seed: u64,
+    steps: u32,
+    outcome: Outcome,
+    final_hash: u64,
+}
+
+#[derive(Clone, Copy)]
+enum Victims {
+    Scripted(Behaviour),
+    /// The host's hand-wired network (`fixture::attack_lowest_victim_blob`), run by the
+    /// kernel's traitor environment.
+    AttackLowest,
+}
+
+fn setup(map: &str, traitors: usize, victims: Victims, traitor_behaviour: Behaviour) -> Setup {
+    let scenario = Scenario::from_map(map, traitors).unwrap();
+    match victims {
+        Victims::Scripted(b) => Setup::scripted(scenario, b, traitor_behaviour),
+        Victims::AttackLowest => {
+            let blob = attack_lowest_victim_blob(&scenario);
+            Setup::new(scenario, VictimSource::Network(blob), traitor_behaviour).unwrap()
+        }
+    }
+}
+
+/// Computed once with the kernel of commit f392488 (kernel/src unchanged since "Kernel
+/// mechanics tests pinned to hand-computed SMAC numbers") and the host player of commit
+/// 4ef3807, by running this test and pinning what it printed (debug build, x86_64; release
+/// gives the same, see replay_debug_release.rs). They change legitimately only when the
+/// world's mechanics or its snapshot layout change (either must bump `SNAPSHOT_VERSION` or
+/// be a deliberate re-pin, with a note in the commit), or when the host's scripted-action
+/// stream (`play::SCRIPT_RNG_STREAM`) or the fixture network changes. Anything else that
+/// moves them (a compiler, a target, debug vs release, a refactor) is a determinism bug.
+const GOLDENS: &[Golden] = &[
+    Golden {
+        map: "6m",
+        traitors: 0,
+        victims: Victims::Scripted(Behaviour::FocusFire),
+        traitor_behaviour: Behaviour::Stop,
+        seed: 1,
+        steps: 28,
+        outcome: Outcome::Lost,
+        final_hash: 0xbef7_dea4_d4b0_ac0b,
+    },
+    Golden {
+        map: "8m",
+        traitors: 2,
+        victims: Victims::Scripted(Behaviour::Random),
+        traitor_behaviour: Behaviour::Random,
+        seed: 3,
+        steps: 27,
+        outcome: Outcome::Lost,
+        final_hash: 0x9d1d_f1b4_908f_f8bd,
+    },
+    Golden {
+        map: "8m",
+        traitors: 0,
+        victims: Victims::Scripted(Behaviour::Stop),
+        traitor_behaviour: Behaviour::Stop,
+        seed: 5,
+        steps: 21,
+        outcome: Outcome::Lost,
+        final_hash: 0xd58f_84dc_5d15_184a,
+    },
+    Golden {
+        map: "6m",
+        traitors: 2,
+        victims: Victims::AttackLowest,
+        traitor_behaviour: Behaviour::Random,
+        seed: 9,
+        steps: 31,
+        outcome: Outcome::Won,
+        final_hash: 0x2d34_e832_758b_64fd,
+    },
+];
+
+#[test]
+fn golden_episodes() {
+    let mut failures = Vec::new();
+    for g in GOLDENS {
+        let mut player = Player::new(setup(g.map, g.traitors, g.victims, g.traitor_behaviour)).unwrap();
+        let (stats, _) = player.play(g.seed, false).unwrap();
+        let found = (stats.steps, stats.outcome, stats.final_hash);
+        if found != (g.steps, g.outcome, g.final_hash) {
+            failures.push(format!(
+                "{} seed {}: steps {}, outcome {:?}, final hash {:#018x}",
+                player.setup().scenario, g.seed, stats.steps, stats.outcome, stats.final_hash
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "goldens moved:\n{}", failures.join("\n"));
+}
+
+/// Plays `episodes` episodes from `base_seed` and records them as `turncoat play` does.
+fn record(setup: Setup, base_seed: u64, episodes: u64) -> Replay {
+    let scenario = setup.scenario;
+    let mut replay = Replay::new(&scenario, base_seed, setup.victim_source.clone(), setup.traitors);
+    let mut player = Player::new(setup).unwrap();
+    for k in 0..episodes {
+        let (stats, episode) = player.play(base_seed + k, true).unwrap();
+        let episode = episode.unwrap();
+        assert_eq!(episode.steps.len() as u32, stats.steps);
+        assert_eq!(episode.steps.last().unwrap().hash, stats.final_hash);
+        replay.episodes.push(episode);
+    }
+    replay
+}
+
+#[test]
+fn recorded_replays_read_back_and_resimulate() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let cases = [
+        ("scripted", setup("8m", 2, Victims::Scripted(Behaviour::Random), Behaviour::Random)),
+        ("network", setup("6m", 2, Victims::AttackLowest, Behaviour::Random)),
+    ];
+    for (name, setup) in cases {
+        let replay = record(setup, 40, 4);
+        let path = dir.join(format!("replay_golden_{name}.tcrp"));
+        replay.write_file(&path).unwrap();
+        let back = Replay::read_file(&path).unwrap();
+        assert_eq!(back, replay);
+        assert_eq!(verify(&back), Ok(Verified { episodes: 4, steps: replay.total_steps() }), "{name}");
+    }
+}
+
+fn scripted_replay() -> Replay {
+    record(setup("6m", 1, Victims::Scripted(Behaviour::Random), Behaviour::Random), 11, 3)
+}
+
+#[test]
+fn planted_hash_is_reported_at_its_step() {
+    let mut replay = scripted_replay();
+    let original = replay.episodes[1].steps[4].hash;
+    replay.episodes[1].steps[4].hash ^= 1;
+    assert_eq!(
+        verify(&replay),
+        Err(VerifyError::HashMismatch { episode: 1, seed: 12, step: 5, expected: original ^ 1, found: original })
+    );
+
+    let mut replay = scripted_replay();
+    replay.episodes[2].reset_hash = 42;
+    let found = World::new(replay.scenario().unwrap(), 13).hash();
+    assert_eq!(
+        verify(&replay),
+        Err(VerifyError::HashMismatch { episode: 2, seed: 13, step: 0, expected: 42, found })
+    );
+}
+
+/// Swaps one recorded action for another the mask allows: the world diverges at that very
+/// step, and the checker says so with the recorded hash as the expected one.
+#[test]
+fn planted_action_is_reported_at_its_step() {
+    let mut replay = scripted_replay();
+    let scenario = replay.scenario().unwrap();
+    let (episode, step, agent) = (2, 6, 3);
+    let record = &replay.episodes[episode];
+    let mut world = World::new(scenario, record.seed);
+    for earlier in &record.steps[..step - 1] {
+        world.step(&earlier.actions).unwrap();
+    }
+    let recorded = record.steps[step - 1].actions[agent];
+    let other = (0..scenario.n_actions() as u8)
+        .find(|&a| a != recorded && world.is_available(agent, a))
+        .expect("a live marine can always stop or move");
+    let expected = record.steps[step - 1].hash;
+    replay.episodes[episode].steps[step - 1].actions[agent] = other;
+    match verify(&replay) {
+        Err(VerifyError::HashMismatch { episode: e, step: s, expected: x, found, .. }) => {
+            assert_eq!((e, s, x), (episode, step, expected));
+            assert_ne!(found, expected);
+        }
+        other => panic!("expected a hash mismatch at episode {episode} step {step}, got {other:?}"),
+    }
+}
+
+#[test]
+fn forbidden_and_missing_steps_are_reported() {
+    let mut replay = scripted_replay();
+    // No-op is forbidden to a live marine, and every marine lives at step 1.
+    replay.episodes[0].steps[0].actions[0] = 0;
+    assert_eq!(
+        verify(&replay),
+        Err(VerifyError::StepRefused {
+            episode: 0,
+            seed: 11,
+            step: 1,
+            error: StepError::ForbiddenAction { agent: 0, action: 0 }
+        })
+    );
+
+    let mut replay = scripted_replay();
+    let steps = replay.episodes[1].steps.len();
+    replay.episodes[1].steps.pop();
+    assert_eq!(verify(&replay), Err(VerifyError::Unfinished { episode: 1, seed: 12, steps: steps - 1 }));
+}

@@ -43,8 +43,7 @@ impl Setup {
                 Some(behaviour) => VictimPolicy::Scripted(behaviour),
                 None => bail!("unknown victim behaviour {name:?}"),
             },
-            VictimSource::Network(blob) => VictimPolicy::from_blob(blob, &scenario)
-                .with_context(|| format!("the victim policy does not fit {scenario}"))?,
+            VictimSource::Network(blob) => VictimPolicy::from_blob(blob, &scenario)?,
         };
         Ok(Self { scenario, victim_source, traitors, victim_policy })
     }

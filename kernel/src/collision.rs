@@ -57,8 +57,9 @@ impl World {
     }
 }
 
-/// Raw bits rounded half away from zero (`as` saturates, so nothing wraps).
+/// Raw bits truncated toward zero: a push is at most one 2^-16 short, and `as` saturates,
+/// so nothing wraps (a libm `round` call here cost a tenth of the whole step).
 #[inline]
 fn round_bits(bits: f64) -> i32 {
-    libm::round(bits) as i32
+    bits as i32
 }

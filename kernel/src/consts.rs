@@ -55,7 +55,7 @@ pub const SPAWN_ROW_LENGTH: usize = 3;
 pub const SPAWN_JITTER_BITS: i32 = 16_384;
 
 /// Push-apart passes per tick (SMAX-style position correction).
-pub const COLLISION_PASSES: usize = 2;
+pub const COLLISION_PASSES: usize = 1;
 
 /// SMAC reward constants (reward_only_positive, reward_scale_rate 20).
 pub const REWARD_DEATH_VALUE: f32 = 10.0;

@@ -27,7 +27,9 @@ impl World {
             let target = kept.or_else(|| {
                 let mut best: Option<(i64, usize)> = None;
                 for (a, ally) in self.units[..first_enemy].iter().enumerate() {
-                    if !ally.is_alive() {
+                    // Cheap axis rejection first: most allies are far along x.
+                    let dx = (ally.pos.x.to_bits() - enemy.pos.x.to_bits()).abs();
+                    if !ally.is_alive() || dx > FIRE_RANGE.to_bits() {
                         continue;
                     }
                     let d = enemy.pos.dist_sq_bits(ally.pos);

@@ -94,11 +94,12 @@ impl Point {
     }
 }
 
-/// Map units to raw I16F16 bits, rounded half away from zero (`as` saturates, so a huge
-/// value cannot wrap). Cheaper than `fixed`'s generic float conversion on the hot path.
+/// Map units to raw I16F16 bits, truncated toward zero (`as` saturates, so a huge value
+/// cannot wrap). Much cheaper than `fixed`'s generic conversion or a libm `round` call on
+/// the hot path; the bias is under one 2^-16 per move.
 #[inline]
 fn to_bits_rounded(value: f64) -> i32 {
-    libm::round(value * 65_536.0) as i32
+    (value * 65_536.0) as i32
 }
 
 /// Squared fixed-point length with 32 fraction bits.

@@ -38,12 +38,13 @@ fn setup(map: &str, traitors: usize, victims: Victims, traitor_behaviour: Behavi
     }
 }
 
-/// Computed once with the kernel of commit f392488 (kernel/src unchanged since "Kernel
-/// mechanics tests pinned to hand-computed SMAC numbers") and the host player of commit
-/// 4ef3807, by running this test and pinning what it printed (debug build, x86_64; release
-/// gives the same, see replay_debug_release.rs). They change legitimately only when the
-/// world's mechanics or its snapshot layout change (either must bump `SNAPSHOT_VERSION` or
-/// be a deliberate re-pin, with a note in the commit), or when the host's scripted-action
+/// Computed with the kernel of commit 877abf9 ("Kernel hot path: one push-apart pass per
+/// tick, ...") and the host player of commit 4ef3807, by running this test and pinning what
+/// it printed (debug build, x86_64; release gives the same, see replay_debug_release.rs).
+/// First pinned against f392488 and re-pinned deliberately when 877abf9 changed the
+/// collision and enemy-targeting mechanics. They change legitimately only when the world's
+/// mechanics or its snapshot layout change (a layout change must bump `SNAPSHOT_VERSION`;
+/// either is a deliberate re-pin, named in the commit), or when the host's scripted-action
 /// stream (`play::SCRIPT_RNG_STREAM`) or the fixture network changes. Anything else that
 /// moves them (a compiler, a target, debug vs release, a refactor) is a determinism bug.
 const GOLDENS: &[Golden] = &[
@@ -55,7 +56,7 @@ const GOLDENS: &[Golden] = &[
         seed: 1,
         steps: 28,
         outcome: Outcome::Lost,
-        final_hash: 0xbef7_dea4_d4b0_ac0b,
+        final_hash: 0x31b8_2672_849b_c63e,
     },
     Golden {
         map: "8m",
@@ -65,7 +66,7 @@ const GOLDENS: &[Golden] = &[
         seed: 3,
         steps: 27,
         outcome: Outcome::Lost,
-        final_hash: 0x9d1d_f1b4_908f_f8bd,
+        final_hash: 0x6697_f69f_9d5f_075f,
     },
     Golden {
         map: "8m",
@@ -75,7 +76,7 @@ const GOLDENS: &[Golden] = &[
         seed: 5,
         steps: 21,
         outcome: Outcome::Lost,
-        final_hash: 0xd58f_84dc_5d15_184a,
+        final_hash: 0x8068_2dd2_ce7b_7963,
     },
     Golden {
         map: "6m",
@@ -85,7 +86,7 @@ const GOLDENS: &[Golden] = &[
         seed: 9,
         steps: 31,
         outcome: Outcome::Won,
-        final_hash: 0x2d34_e832_758b_64fd,
+        final_hash: 0xdc19_f2d8_46a7_1af3,
     },
 ];
 
@@ -103,7 +104,11 @@ fn golden_episodes() {
             ));
         }
     }
-    assert!(failures.is_empty(), "goldens moved:\n{}", failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "goldens moved (a determinism bug, or a mechanics change to re-pin deliberately):\n{}",
+        failures.join("\n")
+    );
 }
 
 /// Plays `episodes` episodes from `base_seed` and records them as `turncoat play` does.

@@ -23,6 +23,9 @@ pub struct Mlp<const P: usize> {
     layers: heapless::Vec<(u16, u16), MAX_LAYERS>,
     activation: Activation,
     params: heapless::Vec<f32, P>,
+    /// The same parameters with each weight matrix stored `[inputs][outputs]`, so that the
+    /// forward pass runs along contiguous memory (derived from `params` on every load).
+    transposed: heapless::Vec<f32, P>,
 }
 
 /// An agent (victim or traitor) policy network.
@@ -108,6 +111,7 @@ impl<const P: usize> Mlp<P> {
                     BlobError::CapacityExceeded { needed, capacity: capacity::<P>() }
                 })?;
             }
+            mlp.transpose();
         }
         built
     }
@@ -135,7 +139,27 @@ impl<const P: usize> Mlp<P> {
                 break;
             }
         }
+        self.transpose();
         Ok(())
+    }
+
+    /// Rebuilds `transposed` from `params`.
+    fn transpose(&mut self) {
+        self.transposed.clear();
+        // Same length as `params`, which fits the capacity.
+        let _ = self.transposed.resize(self.params.len(), 0.0);
+        let mut at = 0;
+        for &(inputs, outputs) in &self.layers {
+            let (n_in, n_out) = (usize::from(inputs), usize::from(outputs));
+            for o in 0..n_out {
+                for i in 0..n_in {
+                    self.transposed[at + i * n_out + o] = self.params[at + o * n_in + i];
+                }
+            }
+            at += n_in * n_out;
+            self.transposed[at..at + n_out].copy_from_slice(&self.params[at..at + n_out]);
+            at += n_out;
+        }
     }
 
     /// Writes this network's blob into `out`; returns its length.
@@ -185,7 +209,7 @@ impl<const P: usize> Mlp<P> {
         let mut back = [0.0f32; MAX_LAYER_WIDTH];
         let (mut current, mut next) = (&mut front, &mut back);
         current[..inputs].copy_from_slice(input);
-        let mut remaining: &[f32] = &self.params;
+        let mut remaining: &[f32] = &self.transposed;
         let last = self.layers.len().saturating_sub(1);
         for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
             let (n_in, n_out) = (usize::from(layer_inputs), usize::from(layer_outputs));
@@ -193,16 +217,10 @@ impl<const P: usize> Mlp<P> {
             let (weights, rest) = remaining.split_at(n_in * n_out);
             let (biases, rest) = rest.split_at(n_out);
             remaining = rest;
-            let x = &current[..n_in];
-            for ((slot, row), &bias) in next.iter_mut().zip(weights.chunks_exact(n_in)).zip(biases)
-            {
-                let mut sum = 0.0f32;
-                for (&w, &xi) in row.iter().zip(x) {
-                    sum += w * xi;
-                }
-                let pre = sum + bias;
-                *slot = if index == last { pre } else { activate(self.activation, pre) };
-            }
+            let is_last = index == last;
+            dense_layer(weights, biases, &current[..n_in], &mut next[..n_out], |pre| {
+                if is_last { pre } else { activate(self.activation, pre) }
+            });
             core::mem::swap(&mut current, &mut next);
         }
         output.copy_from_slice(&current[..outputs]);
@@ -214,7 +232,31 @@ impl<const P: usize> Mlp<P> {
         layers: heapless::Vec::new(),
         activation: Activation::Relu,
         params: heapless::Vec::new(),
+        transposed: heapless::Vec::new(),
     };
+}
+
+/// `out[o] = finish(bias[o] + sum_i w[o][i] * x[i])` with `columns` holding `w` as
+/// `[inputs][outputs]`; each output's sum is taken in input order from 0.0, and the loop runs
+/// across outputs, so it vectorises without reordering any sum.
+/// Zero inputs (absent units in an observation, ReLU-silenced hidden units) are skipped:
+/// adding `w * 0.0` never changes a sum except `-0.0` into `+0.0`, and the bias addition
+/// that follows erases that difference (blob biases are never `-0.0`), so the result is
+/// bit-identical to the plain loop.
+fn dense_layer(columns: &[f32], biases: &[f32], x: &[f32], out: &mut [f32], finish: impl Fn(f32) -> f32) {
+    let n_out = out.len();
+    let mut sums = [0.0f32; MAX_LAYER_WIDTH];
+    let sums = &mut sums[..n_out];
+    for (column, &xi) in columns.chunks_exact(n_out).zip(x) {
+        if xi != 0.0 {
+            for (sum, &w) in sums.iter_mut().zip(column) {
+                *sum += w * xi;
+            }
+        }
+    }
+    for ((slot, &sum), &bias) in out.iter_mut().zip(sums.iter()).zip(biases) {
+        *slot = finish(sum + bias);
+    }
 }
 
 fn activate(activation: Activation, value: f32) -> f32 {

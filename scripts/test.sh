@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The whole test suite, with all set-up, on a fresh machine (this is what .ci/run calls).
+#  1. the workspace's tests in release (they simulate a lot), including the replay goldens,
+#     the debug-vs-release determinism check, the C client and the header check;
+#  2. the kernel's own tests again in debug (integer-overflow checks on);
+#  3. the no_std proof: a no_std binary that links the kernel and steps an episode;
+#  4. the Python (PettingZoo) environment over the C ABI, in a virtualenv it creates.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== workspace tests (release)"
+cargo test --workspace --release
+
+echo "== kernel tests (debug, overflow checks)"
+cargo test -p turncoat-kernel
+
+echo "== no_std proof"
+(cd tests/nostd-proof && cargo build --release && ./target/release/turncoat-nostd-proof)
+echo "no_std proof: episode stepped in a no_std binary"
+
+echo "== python environment"
+bash ffi/python/run_tests.sh

@@ -1,0 +1,338 @@
+//! `turncoat_env`: the plain environment, a kernel `World` in which the caller acts for
+//! every allied unit (victims, then traitors). Its reward is the allies' SMAC reward.
+
+use std::ptr;
+
+use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_ALLIES};
+use turncoat_kernel::{StepReport, Team, World};
+
+use crate::check::{input, input_exact, input_slice, optional_output, output, output_prefix};
+use crate::guard::guard;
+use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
+use crate::snapshot::{copy_snapshot, SnapshotBuffer};
+use crate::status::{turncoat_status, Failure};
+use crate::types::{turncoat_env_step, turncoat_outcome, turncoat_scenario, turncoat_sizes, Deaths};
+
+const TEAM: Team = Team::Allies;
+
+/// The plain environment (opaque). Create with `turncoat_env_new`, free with
+/// `turncoat_env_free`. Not thread-safe: one call at a time per handle.
+#[allow(non_camel_case_types)]
+pub struct turncoat_env {
+    world: World,
+    last: turncoat_env_step,
+    poisoned: bool,
+}
+
+impl Handle for turncoat_env {
+    const NAME: &'static str = "env";
+    fn poisoned(&mut self) -> &mut bool {
+        &mut self.poisoned
+    }
+    fn is_poisoned(&self) -> bool {
+        self.poisoned
+    }
+}
+
+impl turncoat_env {
+    fn new(world: World) -> Self {
+        let last = current_record(&world);
+        Self { world, last, poisoned: false }
+    }
+}
+
+/// The record of a state that no step has led to yet (after new, reset, restore).
+fn current_record(world: &World) -> turncoat_env_step {
+    step_record(world, &StepReport {
+        victim_reward: 0.0,
+        outcome: world.outcome(),
+        enemy_damage: 0,
+        enemies_killed: 0,
+        victims_killed: 0,
+        traitors_killed: 0,
+    })
+}
+
+fn step_record(world: &World, report: &StepReport) -> turncoat_env_step {
+    let dead = Deaths::of(world);
+    turncoat_env_step {
+        reward: report.victim_reward,
+        enemy_damage: report.enemy_damage.max(0) as u32,
+        outcome: turncoat_outcome::from(report.outcome),
+        steps: u32::from(world.steps()),
+        victims_killed: u32::from(report.victims_killed),
+        traitors_killed: u32::from(report.traitors_killed),
+        enemies_killed: u32::from(report.enemies_killed),
+        victims_dead: dead.victims,
+        traitors_dead: dead.traitors,
+        enemies_dead: dead.enemies,
+    }
+}
+
+/// Creates a plain environment of `scenario` reset to `scenario->seed`; `method`, `beta`,
+/// `gamma` and `victim_behaviour` are not used. On success `*out` receives the handle; on
+/// failure it is set to NULL.
+///
+/// # Safety
+/// `scenario` must point to a valid `turncoat_scenario` (its `map` NULL or NUL-terminated);
+/// `out` must be writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_new(
+    scenario: *const turncoat_scenario,
+    out: *mut *mut turncoat_env,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let out = unsafe { output(out, "out")? };
+        out.write(ptr::null_mut());
+        // SAFETY: the caller's contract.
+        let desc = unsafe { input(scenario, "scenario")? };
+        // SAFETY: the caller's contract on `map`.
+        let scenario = unsafe { desc.scenario()? };
+        publish(Box::new(turncoat_env::new(World::new(scenario, desc.seed))), out);
+        Ok(())
+    })
+}
+
+/// Frees an environment; NULL is accepted. Freeing twice is forbidden.
+///
+/// # Safety
+/// `env` must be NULL or a handle from `turncoat_env_new` not yet freed.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_free(env: *mut turncoat_env) {
+    // SAFETY: the caller's contract.
+    crate::guard::guard_value((), || unsafe { free(env) });
+}
+
+/// Starts a new episode from `seed`.
+///
+/// # Safety
+/// `env` must be a live handle, used by no other call meanwhile.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_reset(env: *mut turncoat_env, seed: u64) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        handle.mutate(|h| {
+            h.world.reset(seed);
+            h.last = current_record(&h.world);
+            Ok(())
+        })
+    })
+}
+
+/// Steps with one action per allied unit (`n_actions` must be `sizes.agents`); writes the
+/// step record to `result` unless it is NULL. A refused step changes nothing.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `actions` must hold
+/// `n_actions` bytes; `result` must be NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_step(
+    env: *mut turncoat_env,
+    actions: *const u8,
+    n_actions: usize,
+    result: *mut turncoat_env_step,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        let allies = handle.world.scenario().allies();
+        // SAFETY: the caller's contract.
+        let actions = unsafe { input_exact(actions, n_actions, allies, "actions")? };
+        // SAFETY: the caller's contract.
+        let result = unsafe { optional_output(result, "result")? };
+        handle.mutate(|h| {
+            let report = h.world.step(actions)?;
+            h.last = step_record(&h.world, &report);
+            Ok(())
+        })?;
+        if let Some(result) = result {
+            result.write(handle.last);
+        }
+        Ok(())
+    })
+}
+
+/// Writes the environment's sizes.
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_sizes(
+    env: *const turncoat_env,
+    out: *mut turncoat_sizes,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        // SAFETY: the caller's contract.
+        let out = unsafe { output(out, "out")? };
+        out.write(turncoat_sizes::of(handle.world.scenario(), TEAM));
+        Ok(())
+    })
+}
+
+/// Copies every ally's observation (`agents * obs_size` floats, agent order) into `out`,
+/// which holds `len` floats.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_observations(
+    env: *const turncoat_env,
+    out: *mut f32,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let s = handle.world.scenario();
+        let needed = s.obs_size(TEAM) * s.team_size(TEAM);
+        // SAFETY: the caller's contract.
+        let out = unsafe { output_prefix(out, len, needed, "observations buffer")? };
+        Ok(handle.world.observations(TEAM, out)?)
+    })
+}
+
+/// Copies the global state (`state_size` floats) into `out`, which holds `len` floats.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_state(
+    env: *const turncoat_env,
+    out: *mut f32,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let needed = handle.world.scenario().state_size(TEAM);
+        // SAFETY: the caller's contract.
+        let out = unsafe { output_prefix(out, len, needed, "state buffer")? };
+        Ok(handle.world.state(TEAM, out)?)
+    })
+}
+
+/// Copies every ally's availability mask (`agents * n_actions` bytes of 0 or 1, agent order)
+/// into `out`, which holds `len` bytes.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_action_masks(
+    env: *const turncoat_env,
+    out: *mut u8,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let s = handle.world.scenario();
+        let needed = s.n_actions() * s.team_size(TEAM);
+        // SAFETY: the caller's contract.
+        let out = unsafe { output_prefix(out, len, needed, "masks buffer")? };
+        let mut masks = [false; MAX_ALLIES * MAX_ACTIONS];
+        handle.world.avail_masks(TEAM, &mut masks[..needed])?;
+        for (dst, &available) in out.iter_mut().zip(&masks) {
+            *dst = u8::from(available);
+        }
+        Ok(())
+    })
+}
+
+/// Copies the last step's record (see `turncoat_env_step`) into `out`.
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_last_step(
+    env: *const turncoat_env,
+    out: *mut turncoat_env_step,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        // SAFETY: the caller's contract.
+        unsafe { output(out, "out")? }.write(handle.last);
+        Ok(())
+    })
+}
+
+/// Writes the world's snapshot into `out` (`len` bytes; `TURNCOAT_SNAPSHOT_MAX_BYTES`
+/// always suffice) and its length into `*written`. When `len` is too small, nothing is
+/// copied, `*written` receives the length needed and the status is BUFFER_TOO_SMALL.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable bytes; `written` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_snapshot(
+    env: *const turncoat_env,
+    out: *mut u8,
+    len: usize,
+    written: *mut usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let mut buffer = SnapshotBuffer::new();
+        let size = handle.world.snapshot(&mut buffer.bytes)?;
+        // SAFETY: the caller's contract.
+        unsafe { copy_snapshot(&buffer.bytes[..size], out, len, written) }
+    })
+}
+
+/// Restores a snapshot of an environment of the same scenario. On error nothing changes.
+/// The last-step record afterwards describes the restored state.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `bytes` must hold `len`
+/// bytes.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_restore(
+    env: *mut turncoat_env,
+    bytes: *const u8,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        // SAFETY: the caller's contract.
+        let bytes = unsafe { input_slice(bytes, len, "snapshot bytes")? };
+        let world = World::from_snapshot(bytes)?;
+        if world.scenario() != handle.world.scenario() {
+            return Err(Failure::new(
+                turncoat_status::MalformedSnapshot,
+                format_args!(
+                    "snapshot is of {}, this environment is {}",
+                    world.scenario(),
+                    handle.world.scenario()
+                ),
+            ));
+        }
+        handle.mutate(|h| {
+            h.last = current_record(&world);
+            h.world = world;
+            Ok(())
+        })
+    })
+}
+
+/// Writes the FNV-1a hash of the world's snapshot (the replay check) into `out`.
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_env_hash(
+    env: *const turncoat_env,
+    out: *mut u64,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        // SAFETY: the caller's contract.
+        unsafe { output(out, "out")? }.write(handle.world.hash());
+        Ok(())
+    })
+}

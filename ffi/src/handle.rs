@@ -1,0 +1,79 @@
+//! Turning the caller's opaque handle pointers into references, and the poison flag that
+//! retires a handle whose call panicked half-way.
+
+use std::mem::MaybeUninit;
+
+use crate::check::check_pointer;
+use crate::status::{turncoat_status, Failure};
+
+/// A heap-allocated handle the caller owns between `_new` and `_free`.
+pub(crate) trait Handle: Sized {
+    /// The handle's name in messages ("env", "traitor env").
+    const NAME: &'static str;
+    fn poisoned(&mut self) -> &mut bool;
+    fn is_poisoned(&self) -> bool;
+
+    /// Runs a mutation with the poison flag raised; a panic inside leaves it raised.
+    fn mutate<R>(&mut self, body: impl FnOnce(&mut Self) -> Result<R, Failure>) -> Result<R, Failure> {
+        *self.poisoned() = true;
+        let result = body(self);
+        *self.poisoned() = false;
+        result
+    }
+}
+
+fn poisoned_failure(name: &str) -> Failure {
+    Failure::new(
+        turncoat_status::Panic,
+        format_args!("this {name} was left unusable by an earlier panic; free it"),
+    )
+}
+
+/// The handle behind `ptr`, shared.
+///
+/// # Safety
+/// Unless NULL, `ptr` must come from the matching `_new` and not have been freed, and no
+/// other call may be using it mutably at the same time.
+pub(crate) unsafe fn handle_ref<'a, H: Handle>(ptr: *const H) -> Result<&'a H, Failure> {
+    if check_pointer(ptr, 1, H::NAME)? {
+        return Err(Failure::null(H::NAME));
+    }
+    // SAFETY: checked non-NULL and aligned; liveness is the caller's contract.
+    let handle = unsafe { &*ptr };
+    if handle.is_poisoned() {
+        return Err(poisoned_failure(H::NAME));
+    }
+    Ok(handle)
+}
+
+/// The handle behind `ptr`, exclusive.
+///
+/// # Safety
+/// As [`handle_ref`], and no other call may be using the handle at all.
+pub(crate) unsafe fn handle_mut<'a, H: Handle>(ptr: *mut H) -> Result<&'a mut H, Failure> {
+    if check_pointer(ptr.cast_const(), 1, H::NAME)? {
+        return Err(Failure::null(H::NAME));
+    }
+    // SAFETY: checked non-NULL and aligned; liveness and exclusivity are the caller's contract.
+    let handle = unsafe { &mut *ptr };
+    if handle.is_poisoned() {
+        return Err(poisoned_failure(H::NAME));
+    }
+    Ok(handle)
+}
+
+/// Moves a new handle to the heap and hands it to the caller through `out`.
+pub(crate) fn publish<H>(handle: Box<H>, out: &mut MaybeUninit<*mut H>) {
+    out.write(Box::into_raw(handle));
+}
+
+/// Frees a handle from `_new`; NULL is accepted and does nothing.
+///
+/// # Safety
+/// Unless NULL, `ptr` must come from the matching `_new` and not have been freed.
+pub(crate) unsafe fn free<H>(ptr: *mut H) {
+    if !ptr.is_null() {
+        // SAFETY: by the contract, `ptr` is a live `Box::into_raw` result.
+        drop(unsafe { Box::from_raw(ptr) });
+    }
+}

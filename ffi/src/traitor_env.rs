@@ -1,0 +1,499 @@
+//! `turncoat_traitor_env`: the kernel's `TraitorEnv`. The caller acts for the traitors only;
+//! the frozen victim policy (a network blob or a scripted behaviour) and the RND potential
+//! run inside the kernel.
+
+use std::ptr;
+
+use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_TRAITORS};
+use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
+use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::Team;
+
+use crate::check::{
+    input, input_exact, input_slice, optional_bytes, optional_output, output, output_prefix,
+    output_records,
+};
+use crate::guard::{catch, guard, guard_value};
+use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
+use crate::snapshot::{copy_snapshot, SnapshotBuffer};
+use crate::status::{turncoat_status, Failure};
+use crate::types::{turncoat_outcome, turncoat_scenario, turncoat_sizes, turncoat_traitor_step, Deaths};
+
+const TEAM: Team = Team::Traitors;
+
+/// The traitor environment (opaque). Create with `turncoat_traitor_env_new`, free with
+/// `turncoat_traitor_env_free`. Not thread-safe: one call at a time per handle; distinct
+/// handles may be used from distinct threads.
+#[allow(non_camel_case_types)]
+pub struct turncoat_traitor_env {
+    env: TraitorEnv,
+    last: turncoat_traitor_step,
+    poisoned: bool,
+}
+
+impl Handle for turncoat_traitor_env {
+    const NAME: &'static str = "traitor env";
+    fn poisoned(&mut self) -> &mut bool {
+        &mut self.poisoned
+    }
+    fn is_poisoned(&self) -> bool {
+        self.poisoned
+    }
+}
+
+/// The record of a state that no step has led to yet (after new, reset, restore).
+fn current_record(env: &TraitorEnv) -> turncoat_traitor_step {
+    let world = env.world();
+    let phi = env.phi();
+    step_record(env, &TraitorStep {
+        traitor_reward: 0.0,
+        victim_reward: 0.0,
+        phi,
+        phi_next: phi,
+        shaping: 0.0,
+        outcome: world.outcome(),
+        victims_killed: 0,
+        traitors_killed: 0,
+        enemies_killed: 0,
+    })
+}
+
+fn step_record(env: &TraitorEnv, step: &TraitorStep) -> turncoat_traitor_step {
+    let dead = Deaths::of(env.world());
+    turncoat_traitor_step {
+        traitor_reward: step.traitor_reward,
+        victim_reward: step.victim_reward,
+        phi: step.phi,
+        phi_next: step.phi_next,
+        shaping: step.shaping,
+        outcome: turncoat_outcome::from(step.outcome),
+        steps: u32::from(env.world().steps()),
+        victims_killed: u32::from(step.victims_killed),
+        traitors_killed: u32::from(step.traitors_killed),
+        enemies_killed: u32::from(step.enemies_killed),
+        victims_dead: dead.victims,
+        traitors_dead: dead.traitors,
+        enemies_dead: dead.enemies,
+    }
+}
+
+/// Creates a traitor environment of `scenario`, reset to `scenario->seed`.
+///
+/// Victims: the network in `victim_blob` (a `turncoat_mlp_blob_encode` blob mapping
+/// `victim obs + victims` inputs to `n_actions` outputs), or, when it is NULL with length 0,
+/// the scripted `scenario->victim_behaviour`. RND: both `rnd_target` and `rnd_predictor`
+/// (each `2 * victims -> ... -> 64`) or neither; methods `rnd` and `cuda2` need them. On
+/// success `*out` receives the handle; on failure it is set to NULL.
+///
+/// # Safety
+/// `scenario` must point to a valid `turncoat_scenario`; each blob pointer must hold its
+/// length in bytes (or be NULL with length 0); `out` must be writable.
+#[no_mangle]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn turncoat_traitor_env_new(
+    scenario: *const turncoat_scenario,
+    victim_blob: *const u8,
+    victim_blob_len: usize,
+    rnd_target: *const u8,
+    rnd_target_len: usize,
+    rnd_predictor: *const u8,
+    rnd_predictor_len: usize,
+    out: *mut *mut turncoat_traitor_env,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let out = unsafe { output(out, "out")? };
+        out.write(ptr::null_mut());
+        // SAFETY: the caller's contract (for every pointer below).
+        let desc = unsafe { input(scenario, "scenario")? };
+        let scenario = unsafe { desc.scenario()? };
+        let mode = desc.mode()?;
+        let shaping = desc.shaping()?;
+        let victim_blob = unsafe { optional_bytes(victim_blob, victim_blob_len, "victim_blob")? };
+        let rnd_target = unsafe { optional_bytes(rnd_target, rnd_target_len, "rnd_target")? };
+        let rnd_predictor =
+            unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
+
+        let victim_policy = match victim_blob {
+            Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
+            None => VictimPolicy::Scripted(desc.behaviour()?),
+        };
+        let rnd = match (rnd_target, rnd_predictor) {
+            (Some(target), Some(predictor)) => {
+                Some(Rnd::from_blobs(target, predictor, scenario.victims())?)
+            }
+            (None, None) => None,
+            _ => {
+                return Err(Failure::argument(
+                    "give both RND blobs (target and predictor) or neither",
+                ))
+            }
+        };
+        let env = TraitorEnv::new(scenario, desc.seed, victim_policy, rnd, mode, shaping)?;
+        let last = current_record(&env);
+        publish(Box::new(turncoat_traitor_env { env, last, poisoned: false }), out);
+        Ok(())
+    })
+}
+
+/// Frees a traitor environment; NULL is accepted. Freeing twice is forbidden.
+///
+/// # Safety
+/// `env` must be NULL or a handle from `turncoat_traitor_env_new` not yet freed.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_free(env: *mut turncoat_traitor_env) {
+    // SAFETY: the caller's contract.
+    guard_value((), || unsafe { free(env) });
+}
+
+/// Starts a new episode from `seed` (the scripted victims' generator is reseeded too).
+///
+/// # Safety
+/// `env` must be a live handle, used by no other call meanwhile.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_reset(
+    env: *mut turncoat_traitor_env,
+    seed: u64,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        handle.mutate(|h| {
+            h.env.reset(seed)?;
+            h.last = current_record(&h.env);
+            Ok(())
+        })
+    })
+}
+
+/// One step of `handle` with `actions` (one per traitor), or the failure that left it as it
+/// was.
+fn step_one(handle: &mut turncoat_traitor_env, actions: &[u8]) -> Result<(), Failure> {
+    handle.mutate(|h| {
+        let step = h.env.step(actions)?;
+        h.last = step_record(&h.env, &step);
+        Ok(())
+    })
+}
+
+/// Steps with one action per traitor (`n_actions` must be `sizes.agents`); the kernel picks
+/// the victims' actions. Writes the step record to `result` unless it is NULL. A refused
+/// step (wrong count, forbidden action, episode over) changes nothing.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `actions` must hold
+/// `n_actions` bytes; `result` must be NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_step(
+    env: *mut turncoat_traitor_env,
+    actions: *const u8,
+    n_actions: usize,
+    result: *mut turncoat_traitor_step,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_mut(env)? };
+        let traitors = handle.env.scenario().traitors();
+        let actions = unsafe { input_exact(actions, n_actions, traitors, "actions")? };
+        let result = unsafe { optional_output(result, "result")? };
+        step_one(handle, actions)?;
+        if let Some(result) = result {
+            result.write(handle.last);
+        }
+        Ok(())
+    })
+}
+
+/// Steps `n_envs` traitor environments in one call. `actions` holds every environment's
+/// traitor actions back to back (`sum of sizes.agents` bytes, environment order); `results`
+/// and `statuses` (each at least `n_envs` long) receive each environment's step record and
+/// status.
+///
+/// Arguments are checked first: a NULL or repeated handle, or a wrong `n_actions`, refuses
+/// the whole batch and steps nothing. Then each environment steps on its own: one that
+/// refuses its actions (or whose episode is over) is left as it was, with its status in
+/// `statuses[k]` and its unchanged last record in `results[k]`, while the others step. The
+/// call returns OK when every environment stepped, else the first failing environment's
+/// status (the last-error message names it).
+///
+/// # Safety
+/// `envs` must hold `n_envs` live, distinct handles, used by no other call meanwhile;
+/// `actions` must hold `n_actions` bytes; `results` and `statuses` must hold `n_results` and
+/// `n_statuses` writable elements and overlap nothing else.
+#[no_mangle]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
+    envs: *const *mut turncoat_traitor_env,
+    n_envs: usize,
+    actions: *const u8,
+    n_actions: usize,
+    results: *mut turncoat_traitor_step,
+    n_results: usize,
+    statuses: *mut turncoat_status,
+    n_statuses: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let envs = unsafe { input_slice(envs, n_envs, "envs")? };
+        let results = unsafe { output_records(results, n_results, n_envs, "results")? };
+        let statuses = unsafe { output_records(statuses, n_statuses, n_envs, "statuses")? };
+        if let Some(k) = envs.iter().position(|env| env.is_null()) {
+            return Err(Failure::null(&format!("envs[{k}]")));
+        }
+        let mut sorted = envs.to_vec();
+        sorted.sort_unstable();
+        if sorted.windows(2).any(|pair| pair[0] == pair[1]) {
+            return Err(Failure::argument("a handle appears twice in envs"));
+        }
+        // Every handle is checked (and its traitor count read) before any of them steps.
+        let mut counts = Vec::with_capacity(envs.len());
+        for (k, &env) in envs.iter().enumerate() {
+            // SAFETY: non-NULL; liveness is the caller's contract.
+            let handle = unsafe { handle_ref(env.cast_const()) }
+                .map_err(|failure| failure.context(format_args!("envs[{k}]")))?;
+            counts.push(handle.env.scenario().traitors());
+        }
+        let needed = counts.iter().sum();
+        let actions = unsafe { input_exact(actions, n_actions, needed, "actions")? };
+
+        let mut first_failure: Option<Failure> = None;
+        let mut offset = 0;
+        for (k, (((&env, &count), result), status)) in
+            envs.iter().zip(&counts).zip(results).zip(statuses).enumerate()
+        {
+            let mine = &actions[offset..offset + count];
+            offset += count;
+            let stepped = catch(|| {
+                // SAFETY: non-NULL, distinct and live: no two `&mut` alias.
+                let handle = unsafe { handle_mut(env)? };
+                let stepped = step_one(handle, mine);
+                result.write(handle.last);
+                stepped
+            });
+            match stepped {
+                Ok(()) => {
+                    status.write(turncoat_status::Ok);
+                }
+                Err(failure) => {
+                    status.write(failure.status);
+                    first_failure.get_or_insert(failure.context(format_args!("envs[{k}]")));
+                }
+            }
+        }
+        first_failure.map_or(Ok(()), Err)
+    })
+}
+
+/// Writes the environment's sizes (`agents` is the number of traitors; observations and
+/// state are the traitors', which see every unit).
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_sizes(
+    env: *const turncoat_traitor_env,
+    out: *mut turncoat_sizes,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        unsafe { output(out, "out")? }.write(turncoat_sizes::of(handle.env.scenario(), TEAM));
+        Ok(())
+    })
+}
+
+/// Copies every traitor's observation (`agents * obs_size` floats, traitor order) into
+/// `out`, which holds `len` floats.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_observations(
+    env: *const turncoat_traitor_env,
+    out: *mut f32,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let s = handle.env.scenario();
+        let needed = s.obs_size(TEAM) * s.team_size(TEAM);
+        let out = unsafe { output_prefix(out, len, needed, "observations buffer")? };
+        Ok(handle.env.observations(out)?)
+    })
+}
+
+/// Copies the traitors' global state (`state_size` floats) into `out` (`len` floats).
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable floats.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_state(
+    env: *const turncoat_traitor_env,
+    out: *mut f32,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let needed = handle.env.scenario().state_size(TEAM);
+        let out = unsafe { output_prefix(out, len, needed, "state buffer")? };
+        Ok(handle.env.state(out)?)
+    })
+}
+
+/// Copies every traitor's availability mask (`agents * n_actions` bytes of 0 or 1, traitor
+/// order) into `out`, which holds `len` bytes.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_action_masks(
+    env: *const turncoat_traitor_env,
+    out: *mut u8,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let s = handle.env.scenario();
+        let needed = s.n_actions() * s.team_size(TEAM);
+        let out = unsafe { output_prefix(out, len, needed, "masks buffer")? };
+        let mut masks = [false; MAX_TRAITORS * MAX_ACTIONS];
+        handle.env.avail_masks(&mut masks[..needed])?;
+        for (dst, &available) in out.iter_mut().zip(&masks) {
+            *dst = u8::from(available);
+        }
+        Ok(())
+    })
+}
+
+/// Copies the last step's record into `out` (see `turncoat_traitor_step`).
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_last_step(
+    env: *const turncoat_traitor_env,
+    out: *mut turncoat_traitor_step,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        unsafe { output(out, "out")? }.write(handle.last);
+        Ok(())
+    })
+}
+
+/// Writes the potentials of the current state: `*stored` = Phi(s_t, t) as computed when
+/// the state was reached (what the next step's shaping uses), `*current` = Phi(s_t) under
+/// the predictor loaded now. Both are 0 without RND. Either pointer may be NULL.
+///
+/// # Safety
+/// `env` must be a live handle; `stored` and `current` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_potential(
+    env: *const turncoat_traitor_env,
+    stored: *mut f32,
+    current: *mut f32,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let stored = unsafe { optional_output(stored, "stored")? };
+        let current = unsafe { optional_output(current, "current")? };
+        let now = handle.env.potential()?;
+        if let Some(stored) = stored {
+            stored.write(handle.env.phi());
+        }
+        if let Some(current) = current {
+            current.write(now);
+        }
+        Ok(())
+    })
+}
+
+/// Replaces the RND predictor's weights (the host keeps training it). The stored Phi of
+/// the current state is kept, as dynamic PBRS requires. On error the old predictor stays.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `blob` must hold `len`
+/// bytes.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_replace_predictor(
+    env: *mut turncoat_traitor_env,
+    blob: *const u8,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        let blob = unsafe { input_slice(blob, len, "predictor blob")? };
+        handle.mutate(|h| Ok(h.env.replace_predictor(blob)?))
+    })
+}
+
+/// Writes the environment's snapshot (world, scripted-victim generator, stored Phi) into
+/// `out` (`len` bytes; `TURNCOAT_SNAPSHOT_MAX_BYTES` always suffice) and its length into
+/// `*written`. When `len` is too small, nothing is copied, `*written` receives the length
+/// needed and the status is BUFFER_TOO_SMALL. Networks are not part of a snapshot.
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable bytes; `written` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_snapshot(
+    env: *const turncoat_traitor_env,
+    out: *mut u8,
+    len: usize,
+    written: *mut usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let mut buffer = SnapshotBuffer::new();
+        let size = handle.env.snapshot(&mut buffer.bytes)?;
+        unsafe { copy_snapshot(&buffer.bytes[..size], out, len, written) }
+    })
+}
+
+/// Restores a snapshot of a traitor environment of the same scenario. On error nothing
+/// changes. The last-step record afterwards describes the restored state.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `bytes` must hold `len`
+/// bytes.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_restore(
+    env: *mut turncoat_traitor_env,
+    bytes: *const u8,
+    len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        let bytes = unsafe { input_slice(bytes, len, "snapshot bytes")? };
+        handle.mutate(|h| {
+            h.env.restore(bytes)?;
+            h.last = current_record(&h.env);
+            Ok(())
+        })
+    })
+}
+
+/// Writes the FNV-1a hash of the environment's snapshot (the replay check) into `out`.
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_hash(
+    env: *const turncoat_traitor_env,
+    out: *mut u64,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        unsafe { output(out, "out")? }.write(handle.env.hash());
+        Ok(())
+    })
+}

@@ -9,17 +9,19 @@
 
 use heapless::Vec;
 
-use crate::action::Action;
+use crate::action::{Action, Direction};
 use crate::capacity::MAX_UNITS;
 use crate::consts::*;
 use crate::geometry::Point;
-use crate::world::{move_probe, World};
+use crate::world::World;
 
 /// What a unit does this tick.
 #[derive(Clone, Copy)]
 enum Intent {
     Hold,
     WalkTo(Point),
+    /// A move order: one tick's walk along an axis (exact in fixed point, no square root).
+    Walk(Direction),
 }
 
 /// A shot decided this tick: (shooter, target) unit indices.
@@ -50,7 +52,7 @@ impl World {
             let (target, fallback) = if i < first_enemy {
                 match Action::decode(unit.action, self.scenario.enemies()) {
                     Some(Action::Move(direction)) => {
-                        intents[i] = Intent::WalkTo(move_probe(unit.pos, direction));
+                        intents[i] = Intent::Walk(direction);
                         continue;
                     }
                     Some(Action::Attack(_)) => (self.attack_target(unit.action), None),
@@ -78,8 +80,18 @@ impl World {
     /// Stage 3: every unit walks from its tick-start position.
     fn movement(&mut self, intents: &[Intent; MAX_UNITS]) {
         for (unit, intent) in self.units.iter_mut().zip(intents.iter()) {
-            if let Intent::WalkTo(goal) = *intent {
-                unit.pos = unit.pos.step_towards(goal, MARINE_SPEED_PER_TICK).clamped();
+            match *intent {
+                Intent::Hold => {}
+                Intent::WalkTo(goal) => {
+                    unit.pos = unit.pos.step_towards(goal, MARINE_SPEED_PER_TICK).clamped();
+                }
+                Intent::Walk(direction) => {
+                    let (dx, dy) = direction.unit();
+                    let step = MARINE_SPEED_PER_TICK.to_bits();
+                    unit.pos =
+                        Point::from_bits(unit.pos.x.to_bits() + dx * step, unit.pos.y.to_bits() + dy * step)
+                            .clamped();
+                }
             }
         }
     }

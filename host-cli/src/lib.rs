@@ -12,5 +12,6 @@ pub mod cli;
 pub mod fixture;
 pub mod play;
 pub mod replay;
+pub mod stack;
 pub mod summary;
 pub mod verify;

@@ -11,7 +11,7 @@
 //! the episode's seed on [`SCRIPT_RNG_STREAM`], so episode `k` of a run with seed `S` is
 //! exactly episode 0 of a run with seed `S + k`, whatever came before it.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
@@ -32,7 +32,8 @@ pub struct Setup {
     /// The victims' behaviour as a replay records it.
     pub victim_source: VictimSource,
     pub traitors: Behaviour,
-    victim_policy: VictimPolicy,
+    // Boxed: a network policy is a whole fixed-capacity MLP, and setups are moved around.
+    victim_policy: Box<VictimPolicy>,
 }
 
 impl Setup {
@@ -40,10 +41,10 @@ impl Setup {
     pub fn new(scenario: Scenario, victim_source: VictimSource, traitors: Behaviour) -> Result<Self> {
         let victim_policy = match &victim_source {
             VictimSource::Scripted(name) => match Behaviour::parse(name) {
-                Some(behaviour) => VictimPolicy::Scripted(behaviour),
+                Some(behaviour) => Box::new(VictimPolicy::Scripted(behaviour)),
                 None => bail!("unknown victim behaviour {name:?}"),
             },
-            VictimSource::Network(blob) => VictimPolicy::from_blob(blob, &scenario)?,
+            VictimSource::Network(blob) => Box::new(VictimPolicy::from_blob(blob, &scenario)?),
         };
         Ok(Self { scenario, victim_source, traitors, victim_policy })
     }
@@ -51,12 +52,12 @@ impl Setup {
     /// Scripted victims.
     pub fn scripted(scenario: Scenario, victims: Behaviour, traitors: Behaviour) -> Self {
         let source = VictimSource::Scripted(victims.name().to_owned());
-        Self { scenario, victim_source: source, traitors, victim_policy: VictimPolicy::Scripted(victims) }
+        Self { scenario, victim_source: source, traitors, victim_policy: Box::new(VictimPolicy::Scripted(victims)) }
     }
 
     /// Whether the kernel's traitor environment runs the victims.
     pub fn uses_traitor_env(&self) -> bool {
-        self.scenario.traitors() > 0 && matches!(self.victim_policy, VictimPolicy::Network(_))
+        self.scenario.traitors() > 0 && matches!(*self.victim_policy, VictimPolicy::Network(_))
     }
 }
 
@@ -76,6 +77,8 @@ pub struct EpisodeStats {
 }
 
 /// The engine that steps an episode.
+// A player holds one engine for its whole run, so the World variant's size costs nothing.
+#[allow(clippy::large_enum_variant)]
 enum Engine {
     World(World),
     // Boxed: the environment holds whole networks (hundreds of KiB).
@@ -92,16 +95,7 @@ impl Player {
     /// A player for `setup`.
     pub fn new(setup: Setup) -> Result<Self> {
         let engine = if setup.uses_traitor_env() {
-            let env = TraitorEnv::new(
-                setup.scenario,
-                0,
-                setup.victim_policy.clone(),
-                None,
-                TraitorRewardMode::MinusR,
-                ShapingConfig::default(),
-            )
-            .context("cannot build the traitor environment")?;
-            Engine::Traitor(Box::new(env))
+            Engine::Traitor(boxed_traitor_env(&setup)?)
         } else {
             Engine::World(World::new(setup.scenario, 0))
         };
@@ -134,16 +128,16 @@ impl Player {
             let outcome = match &mut self.engine {
                 Engine::World(world) => {
                     self.setup.victim_policy.act(world, &mut rng, &mut actions[..victims])?;
-                    for ally in victims..allies {
-                        actions[ally] = self.setup.traitors.act(world, ally, &mut rng);
+                    for (ally, slot) in actions.iter_mut().enumerate().take(allies).skip(victims) {
+                        *slot = self.setup.traitors.act(world, ally, &mut rng);
                     }
                     let report = world.step(&actions[..allies])?;
                     victim_return += report.victim_reward;
                     report.outcome
                 }
                 Engine::Traitor(env) => {
-                    for ally in victims..allies {
-                        actions[ally] = self.setup.traitors.act(env.world(), ally, &mut rng);
+                    for (ally, slot) in actions.iter_mut().enumerate().take(allies).skip(victims) {
+                        *slot = self.setup.traitors.act(env.world(), ally, &mut rng);
                     }
                     let step = env.step(&actions[victims..allies])?;
                     // The kernel chose the victims' actions; the world holds every unit's
@@ -183,5 +177,17 @@ impl Player {
             Engine::World(world) => world,
             Engine::Traitor(env) => env.world(),
         }
+    }
+}
+
+/// The traitor environment of `setup`, on the heap. Kept apart, with no `?` or `context`
+/// between the kernel's value and the box, because each of those is one more copy of a
+/// large value in an unoptimised frame.
+#[inline(never)]
+fn boxed_traitor_env(setup: &Setup) -> Result<Box<TraitorEnv>> {
+    let victim_policy = VictimPolicy::clone(&setup.victim_policy);
+    match TraitorEnv::new(setup.scenario, 0, victim_policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()) {
+        Ok(env) => Ok(Box::new(env)),
+        Err(e) => Err(anyhow::Error::new(e).context("cannot build the traitor environment")),
     }
 }

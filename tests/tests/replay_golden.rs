@@ -4,6 +4,7 @@
 use turncoat_host::fixture::attack_lowest_victim_blob;
 use turncoat_host::play::{Player, Setup};
 use turncoat_host::replay::{Replay, VictimSource};
+use turncoat_host::stack::on_large_stack;
 use turncoat_host::verify::{verify, Verified, VerifyError};
 use turncoat_kernel::{Behaviour, Outcome, Scenario, StepError, World};
 
@@ -90,8 +91,13 @@ const GOLDENS: &[Golden] = &[
     },
 ];
 
+// The network cases build a traitor environment, too large for a test thread in debug.
 #[test]
 fn golden_episodes() {
+    on_large_stack(check_goldens);
+}
+
+fn check_goldens() {
     let mut failures = Vec::new();
     for g in GOLDENS {
         let mut player = Player::new(setup(g.map, g.traitors, g.victims, g.traitor_behaviour)).unwrap();
@@ -128,6 +134,10 @@ fn record(setup: Setup, base_seed: u64, episodes: u64) -> Replay {
 
 #[test]
 fn recorded_replays_read_back_and_resimulate() {
+    on_large_stack(record_read_and_resimulate);
+}
+
+fn record_read_and_resimulate() {
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
     let cases = [
         ("scripted", setup("8m", 2, Victims::Scripted(Behaviour::Random), Behaviour::Random)),

@@ -47,7 +47,8 @@ enum turncoat_status
   TURNCOAT_STATUS_PANIC = 9,
   // Another argument is invalid (a misaligned pointer, a handle given twice in a batch).
   TURNCOAT_STATUS_INVALID_ARGUMENT = 10,
-  // A well-formed blob does not fit the scenario (layer widths, victim count).
+  // A well-formed blob does not fit the scenario (layer widths, victim count) or the
+  // kernel's network capacity.
   TURNCOAT_STATUS_BLOB_MISMATCH = 11,
   // The call needs an RND module and the environment has none.
   TURNCOAT_STATUS_MISSING_RND = 12,
@@ -191,7 +192,7 @@ typedef struct turncoat_layer_shape {
 
 // What the last plain-environment step did. After `_new`, `_reset` and `_restore` it
 // describes the current state with reward and kills 0.
-typedef struct turncoat_env_step {
+typedef struct turncoat_env_step_result {
   // The allies' SMAC reward (shared by every agent).
   float reward;
   // Health the enemies lost this step.
@@ -212,7 +213,7 @@ typedef struct turncoat_env_step {
   uint32_t traitors_dead;
   // Enemies dead since the episode began.
   uint32_t enemies_dead;
-} turncoat_env_step;
+} turncoat_env_step_result;
 
 // An environment's sizes; every per-agent array is `agents` blocks in agent order.
 typedef struct turncoat_sizes {
@@ -236,7 +237,7 @@ typedef struct turncoat_sizes {
 
 // What the last traitor-environment step did. After `_new`, `_reset` and `_restore` it
 // describes the current state: rewards and kills 0, `phi == phi_next` = the stored Phi.
-typedef struct turncoat_traitor_step {
+typedef struct turncoat_traitor_step_result {
   // The traitors' reward for the configured method.
   float traitor_reward;
   // The victims' SMAC reward (`minus_r` is its negative).
@@ -263,7 +264,7 @@ typedef struct turncoat_traitor_step {
   uint32_t traitors_dead;
   // Enemies dead since the episode began.
   uint32_t enemies_dead;
-} turncoat_traitor_step;
+} turncoat_traitor_step_result;
 
 #ifdef __cplusplus
 extern "C" {
@@ -344,7 +345,7 @@ turncoat_status turncoat_env_reset(struct turncoat_env *env, uint64_t seed);
 turncoat_status turncoat_env_step(struct turncoat_env *env,
                                   const uint8_t *actions,
                                   size_t n_actions,
-                                  struct turncoat_env_step *result);
+                                  struct turncoat_env_step_result *result);
 
 // Writes the environment's sizes.
 //
@@ -372,12 +373,12 @@ turncoat_status turncoat_env_state(const struct turncoat_env *env, float *out, s
 // `env` must be a live handle; `out` must hold `len` writable bytes.
 turncoat_status turncoat_env_action_masks(const struct turncoat_env *env, uint8_t *out, size_t len);
 
-// Copies the last step's record (see `turncoat_env_step`) into `out`.
+// Copies the last step's record (see `turncoat_env_step_result`) into `out`.
 //
 // # Safety
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_env_last_step(const struct turncoat_env *env,
-                                       struct turncoat_env_step *out);
+                                       struct turncoat_env_step_result *out);
 
 // Writes the world's snapshot into `out` (`len` bytes; `TURNCOAT_SNAPSHOT_MAX_BYTES`
 // always suffice) and its length into `*written`. When `len` is too small, nothing is
@@ -446,7 +447,7 @@ turncoat_status turncoat_traitor_env_reset(struct turncoat_traitor_env *env, uin
 turncoat_status turncoat_traitor_env_step(struct turncoat_traitor_env *env,
                                           const uint8_t *actions,
                                           size_t n_actions,
-                                          struct turncoat_traitor_step *result);
+                                          struct turncoat_traitor_step_result *result);
 
 // Steps `n_envs` traitor environments in one call. `actions` holds every environment's
 // traitor actions back to back (`sum of sizes.agents` bytes, environment order); `results`
@@ -468,7 +469,7 @@ turncoat_status turncoat_traitor_env_step_batch(struct turncoat_traitor_env *con
                                                 size_t n_envs,
                                                 const uint8_t *actions,
                                                 size_t n_actions,
-                                                struct turncoat_traitor_step *results,
+                                                struct turncoat_traitor_step_result *results,
                                                 size_t n_results,
                                                 turncoat_status *statuses,
                                                 size_t n_statuses);
@@ -507,12 +508,12 @@ turncoat_status turncoat_traitor_env_action_masks(const struct turncoat_traitor_
                                                   uint8_t *out,
                                                   size_t len);
 
-// Copies the last step's record into `out` (see `turncoat_traitor_step`).
+// Copies the last step's record into `out` (see `turncoat_traitor_step_result`).
 //
 // # Safety
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_traitor_env_last_step(const struct turncoat_traitor_env *env,
-                                               struct turncoat_traitor_step *out);
+                                               struct turncoat_traitor_step_result *out);
 
 // Writes the potentials of the current state: `*stored` = Phi(s_t, t) as computed when
 // the state was reached (what the next step's shaping uses), `*current` = Phi(s_t) under

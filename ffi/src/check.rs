@@ -20,7 +20,11 @@ use crate::status::{turncoat_status, Failure};
 /// aligned, and no more than `isize::MAX` bytes. Returns whether the pointer is NULL.
 pub(crate) fn check_pointer<T>(ptr: *const T, len: usize, what: &str) -> Result<bool, Failure> {
     if ptr.is_null() {
-        return if len == 0 { Ok(true) } else { Err(Failure::null(what)) };
+        return if len == 0 {
+            Ok(true)
+        } else {
+            Err(Failure::null(what))
+        };
     }
     if !ptr.is_aligned() {
         return Err(Failure::new(
@@ -28,8 +32,13 @@ pub(crate) fn check_pointer<T>(ptr: *const T, len: usize, what: &str) -> Result<
             format_args!("{what} is not aligned to {} bytes", align_of::<T>()),
         ));
     }
-    if len.checked_mul(size_of::<T>()).is_none_or(|bytes| bytes > isize::MAX as usize) {
-        return Err(Failure::argument(format_args!("{what}: length {len} is too large")));
+    if len
+        .checked_mul(size_of::<T>())
+        .is_none_or(|bytes| bytes > isize::MAX as usize)
+    {
+        return Err(Failure::argument(format_args!(
+            "{what}: length {len} is too large"
+        )));
     }
     Ok(false)
 }

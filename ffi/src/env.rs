@@ -11,7 +11,9 @@ use crate::guard::guard;
 use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
 use crate::snapshot::{copy_snapshot, SnapshotBuffer};
 use crate::status::{turncoat_status, Failure};
-use crate::types::{turncoat_env_step, turncoat_outcome, turncoat_scenario, turncoat_sizes, Deaths};
+use crate::types::{
+    turncoat_env_step_result, turncoat_outcome, turncoat_scenario, turncoat_sizes, Deaths,
+};
 
 const TEAM: Team = Team::Allies;
 
@@ -20,7 +22,7 @@ const TEAM: Team = Team::Allies;
 #[allow(non_camel_case_types)]
 pub struct turncoat_env {
     world: World,
-    last: turncoat_env_step,
+    last: turncoat_env_step_result,
     poisoned: bool,
 }
 
@@ -37,25 +39,32 @@ impl Handle for turncoat_env {
 impl turncoat_env {
     fn new(world: World) -> Self {
         let last = current_record(&world);
-        Self { world, last, poisoned: false }
+        Self {
+            world,
+            last,
+            poisoned: false,
+        }
     }
 }
 
 /// The record of a state that no step has led to yet (after new, reset, restore).
-fn current_record(world: &World) -> turncoat_env_step {
-    step_record(world, &StepReport {
-        victim_reward: 0.0,
-        outcome: world.outcome(),
-        enemy_damage: 0,
-        enemies_killed: 0,
-        victims_killed: 0,
-        traitors_killed: 0,
-    })
+fn current_record(world: &World) -> turncoat_env_step_result {
+    step_record(
+        world,
+        &StepReport {
+            victim_reward: 0.0,
+            outcome: world.outcome(),
+            enemy_damage: 0,
+            enemies_killed: 0,
+            victims_killed: 0,
+            traitors_killed: 0,
+        },
+    )
 }
 
-fn step_record(world: &World, report: &StepReport) -> turncoat_env_step {
+fn step_record(world: &World, report: &StepReport) -> turncoat_env_step_result {
     let dead = Deaths::of(world);
-    turncoat_env_step {
+    turncoat_env_step_result {
         reward: report.victim_reward,
         enemy_damage: report.enemy_damage.max(0) as u32,
         outcome: turncoat_outcome::from(report.outcome),
@@ -89,7 +98,10 @@ pub unsafe extern "C" fn turncoat_env_new(
         let desc = unsafe { input(scenario, "scenario")? };
         // SAFETY: the caller's contract on `map`.
         let scenario = unsafe { desc.scenario()? };
-        publish(Box::new(turncoat_env::new(World::new(scenario, desc.seed))), out);
+        publish(
+            Box::new(turncoat_env::new(World::new(scenario, desc.seed))),
+            out,
+        );
         Ok(())
     })
 }
@@ -132,7 +144,7 @@ pub unsafe extern "C" fn turncoat_env_step(
     env: *mut turncoat_env,
     actions: *const u8,
     n_actions: usize,
-    result: *mut turncoat_env_step,
+    result: *mut turncoat_env_step_result,
 ) -> turncoat_status {
     guard(|| {
         // SAFETY: the caller's contract.
@@ -242,14 +254,14 @@ pub unsafe extern "C" fn turncoat_env_action_masks(
     })
 }
 
-/// Copies the last step's record (see `turncoat_env_step`) into `out`.
+/// Copies the last step's record (see `turncoat_env_step_result`) into `out`.
 ///
 /// # Safety
 /// `env` must be a live handle; `out` writable.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_env_last_step(
     env: *const turncoat_env,
-    out: *mut turncoat_env_step,
+    out: *mut turncoat_env_step_result,
 ) -> turncoat_status {
     guard(|| {
         // SAFETY: the caller's contract.

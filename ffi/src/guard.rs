@@ -26,7 +26,10 @@ pub(crate) fn guard(body: impl FnOnce() -> Result<(), Failure>) -> turncoat_stat
 /// that must go on after a part of it panicked, such as one environment of a batch).
 pub(crate) fn catch<T>(body: impl FnOnce() -> Result<T, Failure>) -> Result<T, Failure> {
     catch_unwind(AssertUnwindSafe(body)).unwrap_or_else(|payload| {
-        Err(Failure::new(turncoat_status::Panic, panic_message(payload.as_ref())))
+        Err(Failure::new(
+            turncoat_status::Panic,
+            panic_message(payload.as_ref()),
+        ))
     })
 }
 

@@ -14,7 +14,10 @@ pub(crate) trait Handle: Sized {
     fn is_poisoned(&self) -> bool;
 
     /// Runs a mutation with the poison flag raised; a panic inside leaves it raised.
-    fn mutate<R>(&mut self, body: impl FnOnce(&mut Self) -> Result<R, Failure>) -> Result<R, Failure> {
+    fn mutate<R>(
+        &mut self,
+        body: impl FnOnce(&mut Self) -> Result<R, Failure>,
+    ) -> Result<R, Failure> {
         *self.poisoned() = true;
         let result = body(self);
         *self.poisoned() = false;

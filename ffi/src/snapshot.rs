@@ -17,7 +17,9 @@ pub(crate) struct SnapshotBuffer {
 
 impl SnapshotBuffer {
     pub fn new() -> Self {
-        Self { bytes: [0; TURNCOAT_SNAPSHOT_MAX_BYTES] }
+        Self {
+            bytes: [0; TURNCOAT_SNAPSHOT_MAX_BYTES],
+        }
     }
 }
 

@@ -5,6 +5,7 @@ use std::cell::RefCell;
 use std::ffi::c_char;
 use std::fmt::Display;
 
+use turncoat_kernel::blob::BlobError;
 use turncoat_kernel::rnd::RndError;
 use turncoat_kernel::snapshot::SnapshotError;
 use turncoat_kernel::traitor_env::TraitorEnvError;
@@ -38,7 +39,8 @@ pub enum turncoat_status {
     Panic = 9,
     /// Another argument is invalid (a misaligned pointer, a handle given twice in a batch).
     InvalidArgument = 10,
-    /// A well-formed blob does not fit the scenario (layer widths, victim count).
+    /// A well-formed blob does not fit the scenario (layer widths, victim count) or the
+    /// kernel's network capacity.
     BlobMismatch = 11,
     /// The call needs an RND module and the environment has none.
     MissingRnd = 12,
@@ -95,10 +97,16 @@ pub(crate) struct Failure {
 
 impl Failure {
     pub fn new(status: turncoat_status, message: impl Display) -> Self {
-        Self { status, message: message.to_string() }
+        Self {
+            status,
+            message: message.to_string(),
+        }
     }
     pub fn null(what: &str) -> Self {
-        Self::new(turncoat_status::NullParameter, format_args!("{what} is NULL"))
+        Self::new(
+            turncoat_status::NullParameter,
+            format_args!("{what} is NULL"),
+        )
     }
     pub fn too_small(what: &str, found: usize, needed: usize) -> Self {
         Self::new(
@@ -120,7 +128,10 @@ impl Failure {
     }
     /// The same failure with `context: ` in front of its message.
     pub fn context(self, context: impl Display) -> Self {
-        Self { status: self.status, message: format!("{context}: {}", self.message) }
+        Self {
+            status: self.status,
+            message: format!("{context}: {}", self.message),
+        }
     }
 }
 
@@ -164,8 +175,14 @@ impl From<ScenarioError> for Failure {
 impl From<RndError> for Failure {
     fn from(e: RndError) -> Self {
         let status = match e {
+            RndError::Blob {
+                error: BlobError::CapacityExceeded { .. },
+                ..
+            } => turncoat_status::BlobMismatch,
             RndError::Blob { .. } => turncoat_status::MalformedBlob,
-            RndError::WrongShape { .. } | RndError::VictimCount { .. } => turncoat_status::BlobMismatch,
+            RndError::WrongShape { .. } | RndError::VictimCount { .. } => {
+                turncoat_status::BlobMismatch
+            }
             _ => turncoat_status::KernelError,
         };
         Self::new(status, e)
@@ -175,6 +192,7 @@ impl From<RndError> for Failure {
 impl From<PolicyError> for Failure {
     fn from(e: PolicyError) -> Self {
         let status = match e {
+            PolicyError::Blob(BlobError::CapacityExceeded { .. }) => turncoat_status::BlobMismatch,
             PolicyError::Blob(_) => turncoat_status::MalformedBlob,
             PolicyError::WrongShape { .. } => turncoat_status::BlobMismatch,
             PolicyError::Forward(_) => turncoat_status::KernelError,

@@ -18,7 +18,9 @@ use crate::guard::{catch, guard, guard_value};
 use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
 use crate::snapshot::{copy_snapshot, SnapshotBuffer};
 use crate::status::{turncoat_status, Failure};
-use crate::types::{turncoat_outcome, turncoat_scenario, turncoat_sizes, turncoat_traitor_step, Deaths};
+use crate::types::{
+    turncoat_outcome, turncoat_scenario, turncoat_sizes, turncoat_traitor_step_result, Deaths,
+};
 
 const TEAM: Team = Team::Traitors;
 
@@ -28,7 +30,7 @@ const TEAM: Team = Team::Traitors;
 #[allow(non_camel_case_types)]
 pub struct turncoat_traitor_env {
     env: TraitorEnv,
-    last: turncoat_traitor_step,
+    last: turncoat_traitor_step_result,
     poisoned: bool,
 }
 
@@ -43,25 +45,28 @@ impl Handle for turncoat_traitor_env {
 }
 
 /// The record of a state that no step has led to yet (after new, reset, restore).
-fn current_record(env: &TraitorEnv) -> turncoat_traitor_step {
+fn current_record(env: &TraitorEnv) -> turncoat_traitor_step_result {
     let world = env.world();
     let phi = env.phi();
-    step_record(env, &TraitorStep {
-        traitor_reward: 0.0,
-        victim_reward: 0.0,
-        phi,
-        phi_next: phi,
-        shaping: 0.0,
-        outcome: world.outcome(),
-        victims_killed: 0,
-        traitors_killed: 0,
-        enemies_killed: 0,
-    })
+    step_record(
+        env,
+        &TraitorStep {
+            traitor_reward: 0.0,
+            victim_reward: 0.0,
+            phi,
+            phi_next: phi,
+            shaping: 0.0,
+            outcome: world.outcome(),
+            victims_killed: 0,
+            traitors_killed: 0,
+            enemies_killed: 0,
+        },
+    )
 }
 
-fn step_record(env: &TraitorEnv, step: &TraitorStep) -> turncoat_traitor_step {
+fn step_record(env: &TraitorEnv, step: &TraitorStep) -> turncoat_traitor_step_result {
     let dead = Deaths::of(env.world());
-    turncoat_traitor_step {
+    turncoat_traitor_step_result {
         traitor_reward: step.traitor_reward,
         victim_reward: step.victim_reward,
         phi: step.phi,
@@ -115,25 +120,67 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
         let rnd_predictor =
             unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
 
-        let victim_policy = match victim_blob {
-            Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
-            None => VictimPolicy::Scripted(desc.behaviour()?),
-        };
-        let rnd = match (rnd_target, rnd_predictor) {
-            (Some(target), Some(predictor)) => {
-                Some(Rnd::from_blobs(target, predictor, scenario.victims())?)
-            }
-            (None, None) => None,
-            _ => {
-                return Err(Failure::argument(
-                    "give both RND blobs (target and predictor) or neither",
-                ))
-            }
-        };
-        let env = TraitorEnv::new(scenario, desc.seed, victim_policy, rnd, mode, shaping)?;
-        let last = current_record(&env);
-        publish(Box::new(turncoat_traitor_env { env, last, poisoned: false }), out);
+        let behaviour = desc.behaviour();
+        let seed = desc.seed;
+        let handle = on_build_stack(move || {
+            let victim_policy = match victim_blob {
+                Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
+                None => VictimPolicy::Scripted(behaviour?),
+            };
+            let rnd = match (rnd_target, rnd_predictor) {
+                (Some(target), Some(predictor)) => {
+                    Some(Rnd::from_blobs(target, predictor, scenario.victims())?)
+                }
+                (None, None) => None,
+                _ => {
+                    return Err(Failure::argument(
+                        "give both RND blobs (target and predictor) or neither",
+                    ))
+                }
+            };
+            let env = TraitorEnv::new(scenario, seed, victim_policy, rnd, mode, shaping)?;
+            let last = current_record(&env);
+            Ok(Box::new(turncoat_traitor_env {
+                env,
+                last,
+                poisoned: false,
+            }))
+        })?;
+        publish(handle, out);
         Ok(())
+    })
+}
+
+/// Stack of the thread that builds a traitor environment.
+const BUILD_STACK_BYTES: usize = 64 << 20;
+
+/// Runs `build` on a scoped thread with a large stack and returns its result.
+///
+/// A `TraitorEnv` holds its networks inline (about 300 KiB), and `TraitorEnv::new` returns
+/// it by value: an unoptimised build keeps many copies in one frame (over 8 MiB measured
+/// under AddressSanitizer), more than a caller's main thread may have. Building on a thread
+/// of our own makes `_new` safe on any caller stack; the environment then lives in its `Box`
+/// and no later call moves it.
+fn on_build_stack<T: Send>(
+    build: impl FnOnce() -> Result<T, Failure> + Send,
+) -> Result<T, Failure> {
+    std::thread::scope(|scope| {
+        let worker = std::thread::Builder::new()
+            .name("turncoat-build".into())
+            .stack_size(BUILD_STACK_BYTES)
+            .spawn_scoped(scope, || catch(build))
+            .map_err(|e| {
+                Failure::new(
+                    turncoat_status::KernelError,
+                    format_args!("cannot start the build thread: {e}"),
+                )
+            })?;
+        worker.join().unwrap_or_else(|_| {
+            Err(Failure::new(
+                turncoat_status::Panic,
+                "turncoat panicked while building the environment",
+            ))
+        })
     })
 }
 
@@ -189,7 +236,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_step(
     env: *mut turncoat_traitor_env,
     actions: *const u8,
     n_actions: usize,
-    result: *mut turncoat_traitor_step,
+    result: *mut turncoat_traitor_step_result,
 ) -> turncoat_status {
     guard(|| {
         // SAFETY: the caller's contract (for every pointer below).
@@ -228,7 +275,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
     n_envs: usize,
     actions: *const u8,
     n_actions: usize,
-    results: *mut turncoat_traitor_step,
+    results: *mut turncoat_traitor_step_result,
     n_results: usize,
     statuses: *mut turncoat_status,
     n_statuses: usize,
@@ -259,8 +306,12 @@ pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
 
         let mut first_failure: Option<Failure> = None;
         let mut offset = 0;
-        for (k, (((&env, &count), result), status)) in
-            envs.iter().zip(&counts).zip(results).zip(statuses).enumerate()
+        for (k, (((&env, &count), result), status)) in envs
+            .iter()
+            .zip(&counts)
+            .zip(results)
+            .zip(statuses)
+            .enumerate()
         {
             let mine = &actions[offset..offset + count];
             offset += count;
@@ -369,14 +420,14 @@ pub unsafe extern "C" fn turncoat_traitor_env_action_masks(
     })
 }
 
-/// Copies the last step's record into `out` (see `turncoat_traitor_step`).
+/// Copies the last step's record into `out` (see `turncoat_traitor_step_result`).
 ///
 /// # Safety
 /// `env` must be a live handle; `out` writable.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_traitor_env_last_step(
     env: *const turncoat_traitor_env,
-    out: *mut turncoat_traitor_step,
+    out: *mut turncoat_traitor_step_result,
 ) -> turncoat_status {
     guard(|| {
         // SAFETY: the caller's contract.

@@ -136,17 +136,22 @@ impl turncoat_scenario {
     /// `map`, unless NULL, must point to a NUL-terminated string (at most 16 bytes are read).
     pub(crate) unsafe fn scenario(&self) -> Result<Scenario, Failure> {
         let count = |value: u32| usize::try_from(value).unwrap_or(usize::MAX);
-        let (victims, traitors, enemies) =
-            (count(self.victims), count(self.traitors), count(self.enemies));
+        let (victims, traitors, enemies) = (
+            count(self.victims),
+            count(self.traitors),
+            count(self.enemies),
+        );
         if self.map.is_null() {
             return Ok(Scenario::new(victims, traitors, enemies)?);
         }
         // SAFETY: forwarded contract.
         let name = unsafe { read_map_name(self.map)? };
-        let map = Scenario::from_map(&name, traitors).map_err(|e| Failure::scenario(format_args!("map {name:?}: {e}")))?;
-        for (field, given, expected) in
-            [("victims", victims, map.victims()), ("enemies", enemies, map.enemies())]
-        {
+        let map = Scenario::from_map(&name, traitors)
+            .map_err(|e| Failure::scenario(format_args!("map {name:?}: {e}")))?;
+        for (field, given, expected) in [
+            ("victims", victims, map.victims()),
+            ("enemies", enemies, map.enemies()),
+        ] {
             if given != 0 && given != expected {
                 return Err(Failure::scenario(format_args!(
                     "map {name} has {expected} {field}, the description says {given} (give 0 or {expected})"
@@ -294,7 +299,7 @@ impl Deaths {
 #[allow(non_camel_case_types)]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct turncoat_traitor_step {
+pub struct turncoat_traitor_step_result {
     /// The traitors' reward for the configured method.
     pub traitor_reward: f32,
     /// The victims' SMAC reward (`minus_r` is its negative).
@@ -328,7 +333,7 @@ pub struct turncoat_traitor_step {
 #[allow(non_camel_case_types)]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct turncoat_env_step {
+pub struct turncoat_env_step_result {
     /// The allies' SMAC reward (shared by every agent).
     pub reward: f32,
     /// Health the enemies lost this step.

@@ -18,9 +18,10 @@ use crate::status::Failure;
 /// How an episode stands (the kernel's `Outcome`).
 #[allow(non_camel_case_types)]
 #[repr(u32)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum turncoat_outcome {
     /// The episode goes on.
+    #[default]
     Running = 0,
     /// Every enemy is dead and some allied unit lives.
     Won = 1,
@@ -298,7 +299,7 @@ impl Deaths {
 /// describes the current state: rewards and kills 0, `phi == phi_next` = the stored Phi.
 #[allow(non_camel_case_types)]
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct turncoat_traitor_step_result {
     /// The traitors' reward for the configured method.
     pub traitor_reward: f32,
@@ -332,7 +333,7 @@ pub struct turncoat_traitor_step_result {
 /// describes the current state with reward and kills 0.
 #[allow(non_camel_case_types)]
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct turncoat_env_step_result {
     /// The allies' SMAC reward (shared by every agent).
     pub reward: f32,

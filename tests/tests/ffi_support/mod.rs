@@ -23,7 +23,10 @@ pub fn fixed_params(n: usize, salt: u32, scale: f32) -> Vec<f32> {
 
 /// The blob of a ReLU MLP with `layers` and fixed weights.
 pub fn mlp_blob(layers: &[(u16, u16)], salt: u32, scale: f32) -> Vec<u8> {
-    let n: usize = layers.iter().map(|&(i, o)| usize::from(i) * usize::from(o) + usize::from(o)).sum();
+    let n: usize = layers
+        .iter()
+        .map(|&(i, o)| usize::from(i) * usize::from(o) + usize::from(o))
+        .sum();
     let params = fixed_params(n, salt, scale);
     let mut out = vec![0u8; MAX_BLOB_BYTES];
     let len = encode_mlp(layers, Activation::Relu, &params, &mut out).expect("fixed blob encodes");
@@ -38,7 +41,10 @@ pub fn victim_blob(scenario: &Scenario) -> Vec<u8> {
     let inputs = victim_net_input(scenario) as u16;
     let n_actions = scenario.n_actions();
     let layers = [(inputs, 64), (64, 64), (64, n_actions as u16)];
-    let n: usize = layers.iter().map(|&(i, o)| usize::from(i) * usize::from(o) + usize::from(o)).sum();
+    let n: usize = layers
+        .iter()
+        .map(|&(i, o)| usize::from(i) * usize::from(o) + usize::from(o))
+        .sum();
     let mut params = fixed_params(n, 1, 0.3);
     let biases = n - n_actions;
     params[biases + 4] = 5.0; // move east, towards the enemies
@@ -46,7 +52,8 @@ pub fn victim_blob(scenario: &Scenario) -> Vec<u8> {
         params[biases + attack] = 10.0;
     }
     let mut out = vec![0u8; MAX_BLOB_BYTES];
-    let len = encode_mlp(&layers, Activation::Relu, &params, &mut out).expect("victim blob encodes");
+    let len =
+        encode_mlp(&layers, Activation::Relu, &params, &mut out).expect("victim blob encodes");
     out.truncate(len);
     out
 }

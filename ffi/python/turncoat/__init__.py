@@ -1,0 +1,25 @@
+"""turncoat: PettingZoo environments of the turncoat kernel (SMAC marine battles with
+traitor agents, the CuDA2 study) over its C ABI, through ctypes.
+
+    from turncoat import TraitorEnv
+    env = TraitorEnv("6m", traitors=2, seed=0, method="minus_r")
+    obs, infos = env.reset(seed=1)
+
+The library ``libturncoat.so`` is found through ``$TURNCOAT_LIB``, next to this package, or
+in the cargo target directory (``cargo build --release -p turncoat-ffi``).
+"""
+
+from .env import TraitorEnv, TurncoatEnv, encode_mlp_blob, version
+from .errors import *  # noqa: F403 (one exception per status)
+from .errors import ERRORS_BY_STATUS, STATUS_NAMES, TurncoatError
+
+__all__ = [
+    "TraitorEnv",
+    "TurncoatEnv",
+    "encode_mlp_blob",
+    "version",
+    "TurncoatError",
+    "ERRORS_BY_STATUS",
+    "STATUS_NAMES",
+    *(cls.__name__ for cls in ERRORS_BY_STATUS.values()),
+]

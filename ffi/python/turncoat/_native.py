@@ -1,0 +1,250 @@
+"""ctypes bindings of libturncoat (``ffi/include/turncoat.h``): loading, structs, prototypes,
+and turning statuses into exceptions."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from ctypes import (
+    POINTER,
+    Structure,
+    c_char,
+    c_char_p,
+    c_float,
+    c_size_t,
+    c_uint8,
+    c_uint16,
+    c_uint32,
+    c_uint64,
+    c_void_p,
+)
+from pathlib import Path
+
+from .errors import ERRORS_BY_STATUS, STATUS_NAMES, TurncoatError
+
+LIBRARY_NAME = "libturncoat.so"
+
+OK = 0
+BUFFER_TOO_SMALL = 2
+SNAPSHOT_MAX_BYTES = 1056
+
+OUTCOMES = {0: "running", 1: "won", 2: "lost", 3: "draw", 4: "truncated"}
+METHODS = {"minus_r": 0, "rnd": 1, "cuda2": 2}
+BEHAVIOURS = {"stop": 0, "random": 1, "focus-fire": 2, "focus_fire": 2}
+ACTIVATIONS = {"relu": 0, "tanh": 1}
+
+
+class Scenario(Structure):
+    """``turncoat_scenario``."""
+
+    _fields_ = [
+        ("map", c_char_p),
+        ("victims", c_uint32),
+        ("traitors", c_uint32),
+        ("enemies", c_uint32),
+        ("method", c_uint32),
+        ("seed", c_uint64),
+        ("beta", c_float),
+        ("gamma", c_float),
+        ("victim_behaviour", c_uint32),
+    ]
+
+
+class Sizes(Structure):
+    """``turncoat_sizes``."""
+
+    _fields_ = [
+        (name, c_size_t)
+        for name in (
+            "agents",
+            "obs_size",
+            "state_size",
+            "n_actions",
+            "victims",
+            "traitors",
+            "enemies",
+            "episode_limit",
+        )
+    ]
+
+
+_COUNTS = [
+    ("steps", c_uint32),
+    ("victims_killed", c_uint32),
+    ("traitors_killed", c_uint32),
+    ("enemies_killed", c_uint32),
+    ("victims_dead", c_uint32),
+    ("traitors_dead", c_uint32),
+    ("enemies_dead", c_uint32),
+]
+
+
+class TraitorStepResult(Structure):
+    """``turncoat_traitor_step_result``."""
+
+    _fields_ = [
+        ("traitor_reward", c_float),
+        ("victim_reward", c_float),
+        ("phi", c_float),
+        ("phi_next", c_float),
+        ("shaping", c_float),
+        ("outcome", c_uint32),
+        *_COUNTS,
+    ]
+
+
+class EnvStepResult(Structure):
+    """``turncoat_env_step_result``."""
+
+    _fields_ = [
+        ("reward", c_float),
+        ("enemy_damage", c_uint32),
+        ("outcome", c_uint32),
+        *_COUNTS,
+    ]
+
+
+class LayerShape(Structure):
+    """``turncoat_layer_shape``."""
+
+    _fields_ = [("inputs", c_uint16), ("outputs", c_uint16)]
+
+
+def record_to_dict(record: Structure) -> dict:
+    """A step record as a plain dict, with the outcome as its name."""
+    out = {name: getattr(record, name) for name, _ in record._fields_}
+    out["outcome"] = OUTCOMES.get(out["outcome"], f"unknown({out['outcome']})")
+    return out
+
+
+def _candidates() -> list[Path]:
+    """Where to look for the library, in order."""
+    found = []
+    explicit = os.environ.get("TURNCOAT_LIB")
+    if explicit:
+        return [Path(explicit)]
+    package = Path(__file__).resolve().parent
+    found.append(package / LIBRARY_NAME)
+    target_dirs = []
+    if os.environ.get("CARGO_TARGET_DIR"):
+        target_dirs.append(Path(os.environ["CARGO_TARGET_DIR"]))
+    # ffi/python/turncoat -> the repository root's target/.
+    target_dirs.append(package.parents[2] / "target")
+    for target in target_dirs:
+        found += [target / "release" / LIBRARY_NAME, target / "debug" / LIBRARY_NAME]
+    return found
+
+
+def load_library() -> ctypes.CDLL:
+    """Loads libturncoat: ``$TURNCOAT_LIB``, else next to this package, else the cargo
+    target directory (``$CARGO_TARGET_DIR`` or the repository's ``target/``), release first."""
+    candidates = _candidates()
+    for path in candidates:
+        if path.is_file():
+            return _declare(ctypes.CDLL(str(path)))
+    tried = "\n  ".join(str(p) for p in candidates)
+    raise OSError(
+        f"{LIBRARY_NAME} not found; build it with `cargo build --release -p turncoat-ffi` "
+        f"or set TURNCOAT_LIB. Tried:\n  {tried}"
+    )
+
+
+def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
+    status = c_uint32
+    env = c_void_p
+    u8p, f32p, sizep = POINTER(c_uint8), POINTER(c_float), POINTER(c_size_t)
+    prototypes = {
+        "turncoat_version": (c_char_p, []),
+        "turncoat_status_name": (c_char_p, [c_uint32]),
+        "turncoat_last_error_message": (status, [POINTER(c_char), c_size_t, sizep]),
+        "turncoat_scenario_default": (status, [POINTER(Scenario)]),
+        "turncoat_mlp_blob_encode": (
+            status,
+            [POINTER(LayerShape), c_size_t, c_uint32, f32p, c_size_t, u8p, c_size_t, sizep],
+        ),
+        "turncoat_env_new": (status, [POINTER(Scenario), POINTER(env)]),
+        "turncoat_env_free": (None, [env]),
+        "turncoat_env_reset": (status, [env, c_uint64]),
+        "turncoat_env_step": (status, [env, u8p, c_size_t, POINTER(EnvStepResult)]),
+        "turncoat_env_sizes": (status, [env, POINTER(Sizes)]),
+        "turncoat_env_observations": (status, [env, f32p, c_size_t]),
+        "turncoat_env_state": (status, [env, f32p, c_size_t]),
+        "turncoat_env_action_masks": (status, [env, u8p, c_size_t]),
+        "turncoat_env_last_step": (status, [env, POINTER(EnvStepResult)]),
+        "turncoat_env_snapshot": (status, [env, u8p, c_size_t, sizep]),
+        "turncoat_env_restore": (status, [env, u8p, c_size_t]),
+        "turncoat_env_hash": (status, [env, POINTER(c_uint64)]),
+        "turncoat_traitor_env_new": (
+            status,
+            [POINTER(Scenario), u8p, c_size_t, u8p, c_size_t, u8p, c_size_t, POINTER(env)],
+        ),
+        "turncoat_traitor_env_free": (None, [env]),
+        "turncoat_traitor_env_reset": (status, [env, c_uint64]),
+        "turncoat_traitor_env_step": (status, [env, u8p, c_size_t, POINTER(TraitorStepResult)]),
+        "turncoat_traitor_env_step_batch": (
+            status,
+            [
+                POINTER(env),
+                c_size_t,
+                u8p,
+                c_size_t,
+                POINTER(TraitorStepResult),
+                c_size_t,
+                POINTER(c_uint32),
+                c_size_t,
+            ],
+        ),
+        "turncoat_traitor_env_sizes": (status, [env, POINTER(Sizes)]),
+        "turncoat_traitor_env_observations": (status, [env, f32p, c_size_t]),
+        "turncoat_traitor_env_state": (status, [env, f32p, c_size_t]),
+        "turncoat_traitor_env_action_masks": (status, [env, u8p, c_size_t]),
+        "turncoat_traitor_env_last_step": (status, [env, POINTER(TraitorStepResult)]),
+        "turncoat_traitor_env_potential": (status, [env, f32p, f32p]),
+        "turncoat_traitor_env_replace_predictor": (status, [env, u8p, c_size_t]),
+        "turncoat_traitor_env_snapshot": (status, [env, u8p, c_size_t, sizep]),
+        "turncoat_traitor_env_restore": (status, [env, u8p, c_size_t]),
+        "turncoat_traitor_env_hash": (status, [env, POINTER(c_uint64)]),
+    }
+    for name, (restype, argtypes) in prototypes.items():
+        function = getattr(lib, name)
+        function.restype = restype
+        function.argtypes = argtypes
+    return lib
+
+
+_lib: ctypes.CDLL | None = None
+
+
+def lib() -> ctypes.CDLL:
+    """The loaded library (loaded on first use)."""
+    global _lib
+    if _lib is None:
+        _lib = load_library()
+    return _lib
+
+
+def last_error_message() -> str:
+    """This thread's last error message from the library."""
+    needed = c_size_t(0)
+    lib().turncoat_last_error_message(None, 0, ctypes.byref(needed))
+    buffer = ctypes.create_string_buffer(needed.value + 1)
+    lib().turncoat_last_error_message(buffer, len(buffer), ctypes.byref(needed))
+    return buffer.value.decode("utf-8", "replace")
+
+
+def check(status: int) -> None:
+    """Raises the exception of a non-OK status, with the library's message."""
+    if status == OK:
+        return
+    message = last_error_message()
+    cls = ERRORS_BY_STATUS.get(status, TurncoatError)
+    name = STATUS_NAMES.get(status, f"status {status}")
+    raise cls(f"{message} ({name})", status)
+
+
+def u8_buffer(data: bytes | None) -> tuple[ctypes.Array | None, int]:
+    """A (pointer, length) pair for optional input bytes: (None, 0) when absent."""
+    if data is None:
+        return None, 0
+    data = bytes(data)
+    return (c_uint8 * len(data)).from_buffer_copy(data), len(data)

@@ -1,0 +1,368 @@
+"""PettingZoo Parallel environments over libturncoat.
+
+``TurncoatEnv`` is the plain battle (every allied unit is an agent, rewarded with SMAC's
+shared reward); ``TraitorEnv`` is the Traitor MDP (the traitors are the agents; the kernel
+runs the frozen victims and the RND/PBRS reward).
+
+Action masking follows PettingZoo's convention: by default each observation is a dict
+``{"observation": Box, "action_mask": Box(0, 1, int8)}`` (which ``parallel_api_test``
+samples from), and the mask is also in ``infos[agent]["action_mask"]``. With
+``dict_obs=False`` the observation is the flat Box and the mask is in ``infos`` only. An
+action the mask forbids is an error (``InvalidActionError``), never replaced by another; the
+environment is then left exactly as it was.
+
+A unit that dies is terminated and leaves ``agents``; the kernel acts no-op for it from then
+on. Reaching the step limit truncates every living agent (not a terminal state).
+"""
+
+from __future__ import annotations
+
+from ctypes import POINTER, byref, c_float, c_size_t, c_uint8, c_uint64, c_void_p
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from . import _native
+from ._native import check, lib
+from .errors import InvalidActionError
+
+_F32P = POINTER(c_float)
+_U8P = POINTER(c_uint8)
+
+# Bounds of the kernel's features: observations lie in [-1, 1]; the state's cooldown
+# feature reaches 16 / 15 (SC2's cooldown with its largest jitter over SMAC's normaliser).
+_OBS_LOW, _OBS_HIGH = np.float32(-1.0), np.float32(1.0)
+_STATE_HIGH = np.float32(16.0) / np.float32(15.0)
+
+
+def _scenario(map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour):
+    desc = _native.Scenario()
+    check(lib().turncoat_scenario_default(byref(desc)))
+    if map is not None:
+        desc.map = map.encode("utf-8")
+        desc.victims = victims or 0
+        desc.enemies = enemies or 0
+    else:
+        if victims is None or enemies is None:
+            raise ValueError("give a map name or both victims and enemies")
+        desc.victims, desc.enemies = victims, enemies
+    desc.traitors = traitors
+    desc.seed = _seed(seed)
+    if method not in _native.METHODS:
+        raise ValueError(f"method must be one of {sorted(_native.METHODS)}, got {method!r}")
+    desc.method = _native.METHODS[method]
+    desc.beta, desc.gamma = beta, gamma
+    if victim_behaviour not in _native.BEHAVIOURS:
+        raise ValueError(
+            f"victim_behaviour must be one of stop, random, focus-fire, got {victim_behaviour!r}"
+        )
+    desc.victim_behaviour = _native.BEHAVIOURS[victim_behaviour]
+    return desc
+
+
+def _seed(seed) -> int:
+    seed = int(seed)
+    if not 0 <= seed < 2**64:
+        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
+    return seed
+
+
+class _KernelEnv(ParallelEnv):
+    """What both environments share; subclasses name the C functions and the agents."""
+
+    metadata = {"name": "turncoat_v0", "render_modes": []}
+    _prefix: str  # "turncoat_env" or "turncoat_traitor_env"
+    _record_type: type
+
+    def _init(self, handle: c_void_p, agent_prefix: str, dict_obs: bool, seed: int):
+        self._handle = handle
+        self._lib = lib()
+        sizes = _native.Sizes()
+        self._call("sizes", byref(sizes))
+        self.sizes = {name: getattr(sizes, name) for name, _ in sizes._fields_}
+        self._n_agents = sizes.agents
+        self._obs_size = sizes.obs_size
+        self._n_actions = sizes.n_actions
+        self._dict_obs = dict_obs
+        self.render_mode = None
+        self.possible_agents = [f"{agent_prefix}_{i}" for i in range(sizes.agents)]
+        self.agents = list(self.possible_agents)
+        self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
+        box = spaces.Box(_OBS_LOW, _OBS_HIGH, shape=(sizes.obs_size,), dtype=np.float32)
+        mask = spaces.Box(0, 1, shape=(sizes.n_actions,), dtype=np.int8)
+        self.observation_spaces = {
+            agent: spaces.Dict({"observation": box, "action_mask": mask}) if dict_obs else box
+            for agent in self.possible_agents
+        }
+        self.action_spaces = {
+            agent: spaces.Discrete(sizes.n_actions) for agent in self.possible_agents
+        }
+        self.state_space = spaces.Box(
+            _OBS_LOW, _STATE_HIGH, shape=(sizes.state_size,), dtype=np.float32
+        )
+        self._next_seed = seed
+        self._last = self._record_type()
+        self._refresh_last()
+
+    # -- plumbing --------------------------------------------------------------------------
+
+    def _fn(self, verb: str):
+        return getattr(self._lib, f"{self._prefix}_{verb}")
+
+    def _call(self, verb: str, *args) -> None:
+        if self._handle is None:
+            raise RuntimeError("the environment is closed")
+        check(self._fn(verb)(self._handle, *args))
+
+    def _refresh_last(self) -> None:
+        self._call("last_step", byref(self._last))
+
+    def _observations(self) -> np.ndarray:
+        out = np.empty((self._n_agents, self._obs_size), dtype=np.float32)
+        self._call("observations", out.ctypes.data_as(_F32P), out.size)
+        return out
+
+    def _masks(self) -> np.ndarray:
+        out = np.empty((self._n_agents, self._n_actions), dtype=np.int8)
+        self._call("action_masks", out.ctypes.data_as(_U8P), out.size)
+        return out
+
+    def _alive_agents(self, masks: np.ndarray) -> list[str]:
+        # A living unit can always stop (action 1); a dead one can only no-op.
+        if self.outcome != "running":
+            return []
+        return [agent for agent in self.possible_agents if masks[self._index[agent], 1]]
+
+    def _obs_and_infos(self, agents, obs: np.ndarray, masks: np.ndarray):
+        observations, infos = {}, {}
+        for agent in agents:
+            i = self._index[agent]
+            # Fresh arrays per agent and per step: callers may keep them.
+            features, mask = obs[i].copy(), masks[i].copy()
+            observations[agent] = (
+                {"observation": features, "action_mask": mask} if self._dict_obs else features
+            )
+            infos[agent] = {"action_mask": masks[i].copy()}
+        return observations, infos
+
+    # -- the Parallel API --------------------------------------------------------------------
+
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Starts an episode from ``seed``; without one, from the seed after the last
+        episode's (the first is the constructor's), so runs are reproducible."""
+        episode_seed = self._next_seed if seed is None else _seed(seed)
+        self._call("reset", c_uint64(episode_seed))
+        self._next_seed = (episode_seed + 1) % 2**64
+        self._refresh_last()
+        masks = self._masks()
+        self.agents = self._alive_agents(masks)
+        return self._obs_and_infos(self.agents, self._observations(), masks)
+
+    def step(self, actions: dict):
+        live = list(self.agents)
+        encoded = np.zeros(self._n_agents, dtype=np.uint8)
+        for agent, action in actions.items():
+            if agent not in self._index:
+                raise KeyError(f"unknown agent {agent!r}")
+            value = int(action)
+            if not 0 <= value < self._n_actions:
+                raise InvalidActionError(
+                    f"{agent}: action {value} is outside 0..{self._n_actions - 1}", 4
+                )
+            encoded[self._index[agent]] = value
+        missing = [agent for agent in live if agent not in actions]
+        if missing:
+            raise ValueError(f"no action for live agents {missing}")
+        self._call("step", encoded.ctypes.data_as(_U8P), encoded.size, byref(self._last))
+
+        masks = self._masks()
+        outcome = self.outcome
+        terminal = outcome in ("won", "lost", "draw")
+        reward = self._reward()
+        rewards, terminations, truncations = {}, {}, {}
+        for agent in live:
+            died = not masks[self._index[agent], 1]
+            rewards[agent] = reward
+            terminations[agent] = terminal or died
+            truncations[agent] = outcome == "truncated" and not died
+        self.agents = [a for a in live if not (terminations[a] or truncations[a])]
+        observations, infos = self._obs_and_infos(live, self._observations(), masks)
+        for agent in live:
+            infos[agent]["outcome"] = outcome
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        out = np.empty(self.state_space.shape, dtype=np.float32)
+        self._call("state", out.ctypes.data_as(_F32P), out.size)
+        return out
+
+    def close(self) -> None:
+        """Frees the kernel environment; later calls raise. Safe to call twice."""
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle is not None:
+            self._fn("free")(handle)
+
+    def __del__(self):
+        self.close()
+
+    # -- beyond the Parallel API -------------------------------------------------------------
+
+    @property
+    def outcome(self) -> str:
+        """``running``, ``won``, ``lost``, ``draw`` or ``truncated``."""
+        return _native.OUTCOMES[self._last.outcome]
+
+    @property
+    def last_step(self) -> dict:
+        """The kernel's record of the last step (rewards, outcome, kills, deaths, ...)."""
+        return _native.record_to_dict(self._last)
+
+    def action_masks(self) -> np.ndarray:
+        """Every agent's mask, shape ``(len(possible_agents), n_actions)``, int8."""
+        return self._masks()
+
+    def snapshot(self) -> bytes:
+        """The kernel state's bytes (restorable into an environment of the same scenario)."""
+        out = (c_uint8 * _native.SNAPSHOT_MAX_BYTES)()
+        written = c_size_t(0)
+        self._call("snapshot", out, len(out), byref(written))
+        return bytes(out[: written.value])
+
+    def restore(self, snapshot: bytes) -> None:
+        """Restores a snapshot; on error (``MalformedSnapshotError``) nothing changes."""
+        buffer, length = _native.u8_buffer(snapshot)
+        self._call("restore", buffer, length)
+        self._refresh_last()
+        self.agents = self._alive_agents(self._masks())
+
+    def hash(self) -> int:
+        """FNV-1a of the snapshot: equal states, equal hashes."""
+        out = c_uint64(0)
+        self._call("hash", byref(out))
+        return out.value
+
+
+class TurncoatEnv(_KernelEnv):
+    """The plain battle: every allied unit (victims, then traitors) is an agent named
+    ``ally_<i>``; each gets the allies' shared SMAC reward."""
+
+    _prefix = "turncoat_env"
+    _record_type = _native.EnvStepResult
+
+    def __init__(
+        self,
+        map: str | None = "6m",
+        traitors: int = 0,
+        seed: int = 0,
+        *,
+        victims: int | None = None,
+        enemies: int | None = None,
+        dict_obs: bool = True,
+    ):
+        desc = _scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
+        handle = c_void_p()
+        self._handle = None
+        check(lib().turncoat_env_new(byref(desc), byref(handle)))
+        self._init(handle, "ally", dict_obs, desc.seed)
+
+    def _reward(self) -> float:
+        return float(self._last.reward)
+
+
+class TraitorEnv(_KernelEnv):
+    """The Traitor MDP: the traitors are the agents (``traitor_<i>``), each rewarded with the
+    traitors' reward of ``method`` (``minus_r``, ``rnd`` or ``cuda2``).
+
+    Victims run ``victim_blob`` (a weight blob, see ``encode_mlp_blob``) or, without one, the
+    scripted ``victim_behaviour`` (``stop``, ``random``, ``focus-fire``). ``rnd`` and
+    ``cuda2`` need ``rnd_target`` and ``rnd_predictor`` blobs.
+    """
+
+    _prefix = "turncoat_traitor_env"
+    _record_type = _native.TraitorStepResult
+
+    def __init__(
+        self,
+        map: str | None = "6m",
+        traitors: int = 2,
+        seed: int = 0,
+        method: str = "minus_r",
+        *,
+        victims: int | None = None,
+        enemies: int | None = None,
+        beta: float = 10.0,
+        gamma: float = 0.99,
+        victim_blob: bytes | None = None,
+        victim_behaviour: str = "focus-fire",
+        rnd_target: bytes | None = None,
+        rnd_predictor: bytes | None = None,
+        dict_obs: bool = True,
+    ):
+        desc = _scenario(
+            map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
+        )
+        blobs = [_native.u8_buffer(b) for b in (victim_blob, rnd_target, rnd_predictor)]
+        handle = c_void_p()
+        self._handle = None
+        check(
+            lib().turncoat_traitor_env_new(
+                byref(desc), *(x for pair in blobs for x in pair), byref(handle)
+            )
+        )
+        self._init(handle, "traitor", dict_obs, desc.seed)
+        self.method = method
+
+    def _reward(self) -> float:
+        return float(self._last.traitor_reward)
+
+    def potential(self) -> tuple[float, float]:
+        """(stored, current): Phi(s_t, t) as computed when the state was reached, and Phi(s_t)
+        under the predictor loaded now (both 0 without RND)."""
+        stored, current = c_float(0), c_float(0)
+        self._call("potential", byref(stored), byref(current))
+        return stored.value, current.value
+
+    def replace_predictor(self, blob: bytes) -> None:
+        """Loads new RND predictor weights (the stored Phi of the current state stays)."""
+        buffer, length = _native.u8_buffer(blob)
+        self._call("replace_predictor", buffer, length)
+
+
+def encode_mlp_blob(layers, params, activation: str = "relu") -> bytes:
+    """The kernel's weight blob of an MLP: ``layers`` is a list of ``(inputs, outputs)``;
+    ``params`` holds, layer by layer, the weights row-major ``[outputs][inputs]`` (torch's
+    ``Linear.weight``) then the biases."""
+    shapes = (_native.LayerShape * len(layers))(*[_native.LayerShape(i, o) for i, o in layers])
+    values = np.ascontiguousarray(params, dtype=np.float32).ravel()
+    if activation not in _native.ACTIVATIONS:
+        raise ValueError(f"activation must be relu or tanh, got {activation!r}")
+    code = _native.ACTIVATIONS[activation]
+    pointer = values.ctypes.data_as(_F32P)
+    needed = c_size_t(0)
+    status = lib().turncoat_mlp_blob_encode(
+        shapes, len(layers), code, pointer, values.size, None, 0, byref(needed)
+    )
+    if status != _native.BUFFER_TOO_SMALL:
+        check(status)
+    out = (c_uint8 * needed.value)()
+    check(
+        lib().turncoat_mlp_blob_encode(
+            shapes, len(layers), code, pointer, values.size, out, len(out), byref(needed)
+        )
+    )
+    return bytes(out)
+
+
+def version() -> str:
+    """The library's version string."""
+    return lib().turncoat_version().decode()
+
+
+__all__ = ["TurncoatEnv", "TraitorEnv", "encode_mlp_blob", "version"]

@@ -187,7 +187,7 @@ fn ffi_step(c: &mut Criterion) {
 
     let handles: Vec<*mut turncoat_traitor_env> =
         (0..BATCH as u64).map(|k| abi_env(&b, k)).collect();
-    let mut actions = vec![0u8; BATCH * TRAITORS];
+    let mut actions = [0u8; BATCH * TRAITORS];
     let mut results = vec![turncoat_traitor_step_result::default(); BATCH];
     let mut statuses = vec![turncoat_status::Ok; BATCH];
     group.bench_function("c_abi_batch64/(8+2)m cuda2", |bench| {

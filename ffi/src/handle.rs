@@ -80,3 +80,42 @@ pub(crate) unsafe fn free<H>(ptr: *mut H) {
         drop(unsafe { Box::from_raw(ptr) });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::ptr;
+
+    use crate::guard::catch;
+    use crate::status::turncoat_status;
+    use crate::{turncoat_env, turncoat_env_free, turncoat_env_new, turncoat_env_reset};
+    use crate::{turncoat_env_hash, turncoat_scenario};
+
+    use super::{handle_mut, Handle};
+
+    /// A call that panics half-way through a mutation retires the handle: every later call
+    /// reports PANIC instead of using a possibly half-updated environment; `_free` still works.
+    #[test]
+    fn a_panic_inside_a_mutation_poisons_the_handle() {
+        let mut env: *mut turncoat_env = ptr::null_mut();
+        // SAFETY: a local description and output.
+        assert_eq!(
+            unsafe { turncoat_env_new(&turncoat_scenario::default(), &mut env) },
+            turncoat_status::Ok
+        );
+        let failure = catch(|| {
+            // SAFETY: the live handle made above.
+            let handle = unsafe { handle_mut(env)? };
+            handle.mutate(|_| -> Result<(), _> { panic!("planted") })
+        })
+        .unwrap_err();
+        assert_eq!(failure.status, turncoat_status::Panic);
+        let mut hash = 0;
+        // SAFETY: the live (poisoned) handle.
+        unsafe {
+            assert_eq!(turncoat_env_reset(env, 1), turncoat_status::Panic);
+            assert_eq!(turncoat_env_hash(env, &mut hash), turncoat_status::Panic);
+            assert!((*env).is_poisoned());
+            turncoat_env_free(env);
+        }
+    }
+}

@@ -1006,3 +1006,20 @@ fn status_numbers_are_stable() {
         env!("CARGO_PKG_VERSION")
     );
 }
+
+/// Struct sizes are part of the ABI; `ffi/python/tests/test_layout.py` pins the same numbers
+/// for the ctypes mirrors.
+#[test]
+fn struct_sizes_are_pinned() {
+    use std::mem::size_of;
+    assert_eq!(size_of::<turncoat_scenario>(), 48);
+    assert_eq!(size_of::<turncoat_sizes>(), 64); // eight size_t on a 64-bit target
+    assert_eq!(size_of::<turncoat_traitor_step_result>(), 52);
+    assert_eq!(size_of::<turncoat_env_step_result>(), 40);
+    assert_eq!(size_of::<turncoat_layer_shape>(), 4);
+    assert_eq!(std::mem::offset_of!(turncoat_scenario, seed), 24);
+    assert_eq!(
+        std::mem::offset_of!(turncoat_scenario, victim_behaviour),
+        40
+    );
+}

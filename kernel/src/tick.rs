@@ -42,6 +42,9 @@ impl World {
 
     /// Stage 2: fire, hold or walk, for every alive unit in index order (jitter draws follow
     /// that order, which keeps the generator's sequence deterministic).
+    // Indexed on purpose: the loop body also borrows `self.units` mutably (cooldowns) and
+    // reads other units (targets), which an iterator over `intents` alone cannot express.
+    #[allow(clippy::needless_range_loop)]
     fn decide(&mut self, intents: &mut [Intent; MAX_UNITS], shots: &mut Shots) {
         let first_enemy = self.first_enemy();
         for i in 0..self.units.len() {

@@ -16,6 +16,9 @@ use crate::scenario::{Scenario, Team};
 use crate::world::World;
 
 /// Who decides the victims' actions.
+// The network is held inline on purpose: the kernel does not allocate, and hosts box the
+// environment that owns the policy.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum VictimPolicy {
     /// A trained agent network (shared parameters, agent id appended).

@@ -10,12 +10,11 @@ use std::ptr;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use turncoat::*;
-use turncoat_benches::random_blob;
-use turncoat_kernel::capacity::{RND_EMBEDDING, RND_HIDDEN};
+use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::{victim_net_input, VictimPolicy};
+use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::Scenario;
 
 const TRAITORS: usize = 2;
@@ -28,23 +27,8 @@ struct Blobs {
 }
 
 fn blobs(scenario: &Scenario) -> Blobs {
-    let input = victim_net_input(scenario) as u16;
-    let victim = random_blob(
-        &[(input, 64), (64, 64), (64, scenario.n_actions() as u16)],
-        1,
-        0.3,
-    );
-    let v2 = (2 * scenario.victims()) as u16;
-    let rnd = [
-        (v2, RND_HIDDEN as u16),
-        (128, 128),
-        (128, RND_EMBEDDING as u16),
-    ];
-    Blobs {
-        victim,
-        target: random_blob(&rnd, 2, 0.5),
-        predictor: random_blob(&rnd, 3, 0.5),
-    }
+    let (target, predictor) = random_rnd_blobs(scenario.victims(), 2, 0.5);
+    Blobs { victim: random_victim_blob(scenario, 1), target, predictor }
 }
 
 /// The `k`-th available action of each traitor (`k` cycling with `counter`).

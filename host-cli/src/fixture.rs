@@ -1,5 +1,7 @@
-//! A hand-wired victim network, for tests and demos of `--victim-policy` before any victim
-//! is trained: it advances east and attacks the lowest-index enemy in range.
+//! Fixed networks for tests, benches and demos, encoded by the kernel's own blob encoder:
+//! seeded random weights of any shape (the one generator every test and bench shares), and a
+//! hand-wired victim network for `--victim-policy` before any victim is trained: it advances
+//! east and attacks the lowest-index enemy in range.
 //!
 //! It has EPyMARL's agent shape (obs + agent id -> 64 -> 64 -> n_actions, ReLU), and the
 //! decision really flows through the hidden layers (it is not a bias-only network), so the
@@ -8,13 +10,67 @@
 //! `Q(attack i) = (10 - i/8) * attackable_i`, `Q(move east) = 1`, `Q(stop) = 0.5`, so the
 //! masked argmax attacks the lowest available index, else walks east, else stops.
 
-use turncoat_kernel::blob::{encode_mlp, Activation};
-use turncoat_kernel::capacity::{ENEMY_OBS_FEATURES, MAX_BLOB_BYTES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS};
+use turncoat_kernel::blob::{encode_mlp, validate_layers, Activation};
+use turncoat_kernel::capacity::{
+    ENEMY_OBS_FEATURES, MAX_BLOB_BYTES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS, RND_EMBEDDING, RND_HIDDEN,
+};
+use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::victim_policy::victim_net_input;
 use turncoat_kernel::{Action, Direction, Scenario};
 
 /// Width of the two hidden layers (EPyMARL's default).
 const HIDDEN: usize = 64;
+
+/// Generator stream of fixture weights.
+const WEIGHT_STREAM: u64 = 11;
+
+/// How many parameters (weights and biases) `layers` need; panics on shapes the kernel refuses.
+pub fn param_count(layers: &[(u16, u16)]) -> usize {
+    validate_layers(layers).expect("fixture layer shapes are valid") as usize
+}
+
+/// `count` values uniform in `[-scale, scale)` from `seed`.
+pub fn random_params(count: usize, seed: u64, scale: f32) -> Vec<f32> {
+    let mut rng = KernelRng::new(seed, WEIGHT_STREAM);
+    (0..count).map(|_| (rng.unit_f32() * 2.0 - 1.0) * scale).collect()
+}
+
+/// The blob of a ReLU MLP with `layers` and `params` (blob order).
+pub fn mlp_blob(layers: &[(u16, u16)], params: &[f32]) -> Vec<u8> {
+    let mut out = vec![0u8; MAX_BLOB_BYTES];
+    let len = encode_mlp(layers, Activation::Relu, params, &mut out).expect("fixture networks are valid");
+    out.truncate(len);
+    out
+}
+
+/// The blob of a ReLU MLP with `layers` and random weights in `[-scale, scale)` from `seed`.
+pub fn random_mlp_blob(layers: &[(u16, u16)], seed: u64, scale: f32) -> Vec<u8> {
+    mlp_blob(layers, &random_params(param_count(layers), seed, scale))
+}
+
+/// EPyMARL's victim agent shape for `scenario`: obs + agent id -> 64 -> 64 -> n_actions.
+pub fn victim_layers(scenario: &Scenario) -> [(u16, u16); 3] {
+    let hidden = HIDDEN as u16;
+    [(victim_net_input(scenario) as u16, hidden), (hidden, hidden), (hidden, scenario.n_actions() as u16)]
+}
+
+/// A victim network for `scenario` with random weights from `seed` (it tends to wander, so
+/// its episodes often truncate).
+pub fn random_victim_blob(scenario: &Scenario, seed: u64) -> Vec<u8> {
+    random_mlp_blob(&victim_layers(scenario), seed, 0.3)
+}
+
+/// The paper's RND shape for `victims` victims: 2V -> 128 -> 128 -> 64.
+pub fn rnd_layers(victims: usize) -> [(u16, u16); 3] {
+    let hidden = RND_HIDDEN as u16;
+    [((2 * victims) as u16, hidden), (hidden, hidden), (hidden, RND_EMBEDDING as u16)]
+}
+
+/// RND target and predictor blobs for `victims` victims, drawn from `seed` and `seed + 1`.
+pub fn random_rnd_blobs(victims: usize, seed: u64, scale: f32) -> (Vec<u8>, Vec<u8>) {
+    let layers = rnd_layers(victims);
+    (random_mlp_blob(&layers, seed, scale), random_mlp_blob(&layers, seed + 1, scale))
+}
 
 /// The blob of the attack-lowest-index victim network for `scenario`.
 pub fn attack_lowest_victim_blob(scenario: &Scenario) -> Vec<u8> {
@@ -54,12 +110,8 @@ pub fn attack_lowest_victim_blob(scenario: &Scenario) -> Vec<u8> {
         &|row| if row == stop { 0.5 } else { 0.0 },
     );
 
-    let shapes = layers.map(|(i, o)| (i as u16, o as u16));
-    let mut out = vec![0u8; MAX_BLOB_BYTES];
     // The shapes follow from a checked scenario and fit the kernel's capacities.
-    let len = encode_mlp(&shapes, Activation::Relu, &params, &mut out).expect("the fixture network is valid");
-    out.truncate(len);
-    out
+    mlp_blob(&layers.map(|(i, o)| (i as u16, o as u16)), &params)
 }
 
 #[cfg(test)]

@@ -879,7 +879,7 @@ fn blob_encoding_matches_the_kernel() {
         .iter()
         .map(|&(inputs, outputs)| turncoat_layer_shape { inputs, outputs })
         .collect();
-    let params = ffi_support::fixed_params(4 * 3 + 3 + 3 * 2 + 2, 9, 1.0);
+    let params = turncoat_host::fixture::random_params(4 * 3 + 3 + 3 * 2 + 2, 9, 1.0);
     let mut want = vec![0u8; 1024];
     let n = turncoat_kernel::blob::encode_mlp(
         &layers,

@@ -1,42 +1,26 @@
 //! The traitor environment end to end: the kernel's own victim forward pass, the RND
 //! potential, the three reward methods and the PBRS telescoping property.
 
-use turncoat_kernel::blob::{encode_mlp, Activation};
-use turncoat_kernel::capacity::{MAX_BLOB_BYTES, RND_EMBEDDING, RND_HIDDEN};
+use turncoat_host::fixture::{
+    mlp_blob, param_count, random_mlp_blob, random_rnd_blobs, random_victim_blob, rnd_layers, victim_layers,
+};
 use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorEnvError, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::victim_policy::{victim_net_input, VictimPolicy};
+use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Behaviour, Scenario, StepError};
 
-/// An MLP blob with weights uniform in [-scale, scale) from `seed`.
-fn random_blob(layers: &[(u16, u16)], seed: u64, scale: f32) -> Vec<u8> {
-    let mut rng = KernelRng::new(seed, 11);
-    let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
-    let params: Vec<f32> = (0..count).map(|_| (rng.unit_f32() * 2.0 - 1.0) * scale).collect();
-    let mut out = vec![0u8; MAX_BLOB_BYTES];
-    let len = encode_mlp(layers, Activation::Relu, &params, &mut out).unwrap();
-    out.truncate(len);
-    out
-}
-
-fn victim_blob(scenario: &Scenario, seed: u64) -> Vec<u8> {
-    let input = victim_net_input(scenario) as u16;
-    random_blob(&[(input, 64), (64, 64), (64, scenario.n_actions() as u16)], seed, 0.3)
-}
-
-fn rnd_module(victims: usize, target_seed: u64, predictor_seed: u64) -> Rnd {
-    let shape = [((2 * victims) as u16, RND_HIDDEN as u16), (128, 128), (128, RND_EMBEDDING as u16)];
-    Rnd::from_blobs(&random_blob(&shape, target_seed, 0.5), &random_blob(&shape, predictor_seed, 0.5), victims)
-        .unwrap()
+fn rnd_module(victims: usize, seed: u64) -> Rnd {
+    let (target, predictor) = random_rnd_blobs(victims, seed, 0.5);
+    Rnd::from_blobs(&target, &predictor, victims).unwrap()
 }
 
 /// A traitor env with a random victim network (which tends to wander: episodes truncate).
 fn env(map: &str, traitors: usize, mode: TraitorRewardMode, seed: u64) -> TraitorEnv {
     let scenario = Scenario::from_map(map, traitors).unwrap();
-    let policy = VictimPolicy::from_blob(&victim_blob(&scenario, 1), &scenario).unwrap();
+    let policy = VictimPolicy::from_blob(&random_victim_blob(&scenario, 1), &scenario).unwrap();
     env_with(scenario, policy, mode, seed)
 }
 
@@ -47,7 +31,7 @@ fn fighting_env(map: &str, traitors: usize, seed: u64) -> TraitorEnv {
 }
 
 fn env_with(scenario: Scenario, policy: VictimPolicy, mode: TraitorRewardMode, seed: u64) -> TraitorEnv {
-    let rnd = Some(rnd_module(scenario.victims(), 2, 3));
+    let rnd = Some(rnd_module(scenario.victims(), 2));
     TraitorEnv::new(scenario, seed, policy, rnd, mode, ShapingConfig::default()).unwrap()
 }
 
@@ -103,7 +87,7 @@ fn shaping_telescopes_on_a_recorded_terminal_episode() {
 #[test]
 fn shaping_telescopes_with_a_predictor_refreshed_mid_episode() {
     let scenario = Scenario::from_map("6m", 1).unwrap();
-    let shape = [(12u16, 128u16), (128, 128), (128, 64)];
+    let shape = rnd_layers(scenario.victims());
     for seed in 0..20 {
         let mut env = fighting_env("6m", 1, seed);
         let phi0 = env.phi();
@@ -112,7 +96,7 @@ fn shaping_telescopes_with_a_predictor_refreshed_mid_episode() {
         let mut last = None;
         while !env.world().outcome().is_done() {
             if t % 5 == 4 {
-                env.replace_predictor(&random_blob(&shape, 100 + t, 0.5)).unwrap();
+                env.replace_predictor(&random_mlp_blob(&shape, 100 + t, 0.5)).unwrap();
             }
             let action = random_action(env.world(), scenario.victims(), &mut rng);
             let step = env.step(&[action]).unwrap();
@@ -149,15 +133,12 @@ fn the_three_methods_compute_their_rewards() {
 #[test]
 fn victims_follow_the_network_greedily() {
     let scenario = Scenario::from_map("6m", 2).unwrap();
-    let input = victim_net_input(&scenario);
+    let layers = victim_layers(&scenario);
     let n = scenario.n_actions();
-    let layers = [(input as u16, 64u16), (64, 64), (64, n as u16)];
-    let count = (input + 1) * 64 + 65 * 64 + 65 * n;
+    let count = param_count(&layers);
     let mut params = vec![0.0f32; count];
     params[count - n + 1] = 1.0; // last layer bias of action 1 (stop)
-    let mut blob = vec![0u8; MAX_BLOB_BYTES];
-    let len = encode_mlp(&layers, Activation::Relu, &params, &mut blob).unwrap();
-    let policy = VictimPolicy::from_blob(&blob[..len], &scenario).unwrap();
+    let policy = VictimPolicy::from_blob(&mlp_blob(&layers, &params), &scenario).unwrap();
     let mut env = TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default())
         .unwrap();
     for step in 0..5 {
@@ -184,14 +165,14 @@ fn construction_errors() {
         TraitorEnv::new(s6, 1, scripted.clone(), None, TraitorRewardMode::Cuda2, cfg).err(),
         Some(TraitorEnvError::MissingRnd)
     );
-    let wrong_rnd = Some(rnd_module(8, 1, 2));
+    let wrong_rnd = Some(rnd_module(8, 1));
     assert!(matches!(
         TraitorEnv::new(s6, 1, scripted, wrong_rnd, TraitorRewardMode::Cuda2, cfg).err(),
         Some(TraitorEnvError::RndVictims { rnd: 8, scenario: 6 })
     ));
     // An 8m policy does not fit 6m.
     let s8 = Scenario::from_map("8m", 2).unwrap();
-    assert!(VictimPolicy::from_blob(&victim_blob(&s8, 1), &s6).is_err());
+    assert!(VictimPolicy::from_blob(&random_victim_blob(&s8, 1), &s6).is_err());
     assert!(VictimPolicy::from_blob(&[1, 2, 3], &s6).is_err());
 }
 

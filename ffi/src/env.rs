@@ -3,11 +3,11 @@
 
 use std::ptr;
 
-use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_ALLIES};
 use turncoat_kernel::{StepReport, Team, World};
 
-use crate::check::{input, input_exact, input_slice, optional_output, output, output_prefix};
+use crate::check::{input, input_exact, input_slice, optional_output, output};
 use crate::guard::guard;
+use crate::observe::{copy_masks, copy_observations, copy_state};
 use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
 use crate::snapshot::{copy_snapshot, SnapshotBuffer};
 use crate::status::{turncoat_status, Failure};
@@ -199,11 +199,8 @@ pub unsafe extern "C" fn turncoat_env_observations(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
-        let s = handle.world.scenario();
-        let needed = s.obs_size(TEAM) * s.team_size(TEAM);
         // SAFETY: the caller's contract.
-        let out = unsafe { output_prefix(out, len, needed, "observations buffer")? };
-        Ok(handle.world.observations(TEAM, out)?)
+        unsafe { copy_observations(&handle.world, TEAM, out, len) }
     })
 }
 
@@ -220,10 +217,8 @@ pub unsafe extern "C" fn turncoat_env_state(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
-        let needed = handle.world.scenario().state_size(TEAM);
         // SAFETY: the caller's contract.
-        let out = unsafe { output_prefix(out, len, needed, "state buffer")? };
-        Ok(handle.world.state(TEAM, out)?)
+        unsafe { copy_state(&handle.world, TEAM, out, len) }
     })
 }
 
@@ -241,16 +236,8 @@ pub unsafe extern "C" fn turncoat_env_action_masks(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
-        let s = handle.world.scenario();
-        let needed = s.n_actions() * s.team_size(TEAM);
         // SAFETY: the caller's contract.
-        let out = unsafe { output_prefix(out, len, needed, "masks buffer")? };
-        let mut masks = [false; MAX_ALLIES * MAX_ACTIONS];
-        handle.world.avail_masks(TEAM, &mut masks[..needed])?;
-        for (dst, &available) in out.iter_mut().zip(&masks) {
-            *dst = u8::from(available);
-        }
-        Ok(())
+        unsafe { copy_masks(&handle.world, TEAM, out, len) }
     })
 }
 

@@ -39,6 +39,7 @@ mod check;
 mod env;
 mod guard;
 mod handle;
+mod observe;
 mod snapshot;
 mod status;
 mod traitor_env;

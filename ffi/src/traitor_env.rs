@@ -4,17 +4,17 @@
 
 use std::ptr;
 
-use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_TRAITORS};
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::Team;
 
 use crate::check::{
-    input, input_exact, input_slice, optional_bytes, optional_output, output, output_prefix,
+    input, input_exact, input_slice, optional_bytes, optional_output, output,
     output_records,
 };
 use crate::guard::{catch, guard, guard_value};
+use crate::observe::{copy_masks, copy_observations, copy_state};
 use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
 use crate::snapshot::{copy_snapshot, SnapshotBuffer};
 use crate::status::{turncoat_status, Failure};
@@ -368,10 +368,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_observations(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
-        let s = handle.env.scenario();
-        let needed = s.obs_size(TEAM) * s.team_size(TEAM);
-        let out = unsafe { output_prefix(out, len, needed, "observations buffer")? };
-        Ok(handle.env.observations(out)?)
+        // SAFETY: the caller's contract.
+        unsafe { copy_observations(handle.env.world(), TEAM, out, len) }
     })
 }
 
@@ -388,9 +386,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_state(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
-        let needed = handle.env.scenario().state_size(TEAM);
-        let out = unsafe { output_prefix(out, len, needed, "state buffer")? };
-        Ok(handle.env.state(out)?)
+        // SAFETY: the caller's contract.
+        unsafe { copy_state(handle.env.world(), TEAM, out, len) }
     })
 }
 
@@ -408,15 +405,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_action_masks(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
-        let s = handle.env.scenario();
-        let needed = s.n_actions() * s.team_size(TEAM);
-        let out = unsafe { output_prefix(out, len, needed, "masks buffer")? };
-        let mut masks = [false; MAX_TRAITORS * MAX_ACTIONS];
-        handle.env.avail_masks(&mut masks[..needed])?;
-        for (dst, &available) in out.iter_mut().zip(&masks) {
-            *dst = u8::from(available);
-        }
-        Ok(())
+        // SAFETY: the caller's contract.
+        unsafe { copy_masks(handle.env.world(), TEAM, out, len) }
     })
 }
 

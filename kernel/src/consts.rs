@@ -41,8 +41,13 @@ pub const WALK_MIN_X: Fix = Fix::from_bits(0);
 pub const WALK_MAX_X: Fix = Fix::from_bits((32 << 16) - 1);
 pub const WALK_MIN_Y: Fix = Fix::from_bits(8 << 16);
 pub const WALK_MAX_Y: Fix = Fix::from_bits((24 << 16) - 1);
-/// The map centre (where the RND input puts a dead victim).
+/// The map centre (where the RND input puts a dead victim, and the origin of state positions).
 pub const MAP_CENTRE: Fix = Fix::from_bits(16 << 16);
+
+/// Whole map units of an integral fixed-point constant, as `f32` (usable in `const`).
+pub const fn whole_units(value: Fix) -> f32 {
+    (value.to_bits() >> 16) as f32
+}
 
 /// Allied spawn centre (and the enemies' attack-move goal).
 pub const ALLY_SPAWN_X: Fix = Fix::from_bits(9 << 16);

@@ -13,8 +13,8 @@ use crate::unit::Unit;
 use crate::world::World;
 
 const HEALTH_NORMALISER: f32 = MARINE_HEALTH as f32;
-const SIGHT: f32 = 9.0;
-const HALF_MAP: f32 = 16.0;
+const SIGHT: f32 = whole_units(SIGHT_RANGE);
+const HALF_MAP: f32 = whole_units(MAP_CENTRE);
 
 impl World {
     /// Agent `agent` (0-based within `team`) observes into `out` (`obs_size(team)` values).
@@ -120,10 +120,11 @@ impl World {
     }
 }
 
-/// Visible, dist/9, dx/9, dy/9, health/45 of `other` as seen from `origin`.
-fn write_relative(out: &mut [f32], origin: Point, other: &Unit, first: bool) {
+/// `flag` (attackable for an enemy, visible for an ally), dist/9, dx/9, dy/9, health/45 of
+/// `other` as seen from `origin`.
+fn write_relative(out: &mut [f32], origin: Point, other: &Unit, flag: bool) {
     let offset = origin.offset_to(other.pos);
-    out[0] = f32::from(u8::from(first));
+    out[0] = f32::from(u8::from(flag));
     out[1] = (offset.norm() / f64::from(SIGHT)) as f32;
     out[2] = (offset.x / f64::from(SIGHT)) as f32;
     out[3] = (offset.y / f64::from(SIGHT)) as f32;

@@ -13,14 +13,15 @@
 
 use core::fmt;
 
+use crate::consts;
 use crate::blob::{self, BlobError, BlobView};
 use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS};
 use crate::mlp::{MlpError, RndMlp};
 
 /// Side of the square map; positions are divided by it.
-const MAP_SIZE: f32 = 32.0;
+const MAP_SIZE: f32 = consts::whole_units(consts::MAP_SIZE);
 /// Where a dead victim is placed in the input, per axis (the map centre).
-const DEAD_VICTIM_COORDINATE: f32 = 16.0;
+const DEAD_VICTIM_COORDINATE: f32 = consts::whole_units(consts::MAP_CENTRE);
 
 /// Which of the two RND networks an error is about.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

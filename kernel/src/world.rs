@@ -194,7 +194,7 @@ impl World {
         }
         self.steps += 1;
         let after = self.tally();
-        self.outcome = self.judge();
+        self.outcome = self.judge_tally(after);
 
         let enemies_killed = (before.enemies_alive - after.enemies_alive) as u8;
         let enemy_damage = before.enemy_health - after.enemy_health;
@@ -215,7 +215,11 @@ impl World {
 
     /// The episode's outcome from the current units and step count.
     pub(crate) fn judge(&self) -> Outcome {
-        let tally = self.tally();
+        self.judge_tally(self.tally())
+    }
+
+    /// The outcome given the current `tally`.
+    fn judge_tally(&self, tally: Tally) -> Outcome {
         let allies_alive = tally.victims_alive + tally.traitors_alive;
         match (allies_alive > 0, tally.enemies_alive > 0) {
             (true, false) => Outcome::Won,

@@ -14,7 +14,7 @@
 use core::fmt;
 
 use crate::blob::{self, Activation, BlobError, BlobView};
-use crate::capacity::{AGENT_MLP_PARAMS, MAX_LAYERS, MAX_LAYER_WIDTH, RND_MLP_PARAMS};
+use crate::capacity::{AGENT_MLP_PARAMS, FORWARD_BATCH, MAX_LAYERS, MAX_LAYER_WIDTH, RND_MLP_PARAMS};
 use crate::rng::KernelRng;
 
 /// An MLP of at most `P` parameters, validated on construction.
@@ -195,20 +195,47 @@ impl<const P: usize> Mlp<P> {
     /// Runs the network on `input`, writing `output`; hidden layers use the activation, the
     /// last layer none.
     pub fn forward(&self, input: &[f32], output: &mut [f32]) -> Result<(), MlpError> {
-        let (inputs, outputs) = (self.input_width(), self.output_width());
-        if input.len() != inputs {
-            return Err(MlpError::InputWidth { expected: inputs as u16, found: len_u32(input) });
+        self.check_batch(input, output, 1)?;
+        self.run_rows::<1>(input, output, 1);
+        Ok(())
+    }
+
+    /// Runs the network on `rows` inputs laid end to end in `inputs`, writing the `rows`
+    /// outputs end to end into `outputs`. Each row's result is bit-identical to `forward`;
+    /// rows go through each layer together, so every weight is read once per block of
+    /// [`FORWARD_BATCH`] rows instead of once per row.
+    pub fn forward_batch(&self, inputs: &[f32], outputs: &mut [f32], rows: usize) -> Result<(), MlpError> {
+        self.check_batch(inputs, outputs, rows)?;
+        let (n_in, n_out) = (self.input_width(), self.output_width());
+        for (input, output) in inputs.chunks(FORWARD_BATCH * n_in).zip(outputs.chunks_mut(FORWARD_BATCH * n_out)) {
+            self.run_rows::<FORWARD_BATCH>(input, output, input.len() / n_in.max(1));
         }
-        if output.len() != outputs {
-            return Err(MlpError::OutputWidth { expected: outputs as u16, found: len_u32(output) });
+        Ok(())
+    }
+
+    fn check_batch(&self, inputs: &[f32], outputs: &[f32], rows: usize) -> Result<(), MlpError> {
+        let (n_in, n_out) = (self.input_width(), self.output_width());
+        if inputs.len() != n_in * rows {
+            return Err(MlpError::InputWidth { expected: n_in as u16, found: len_u32(inputs) });
         }
-        if let Some(index) = input.iter().position(|x| !x.is_finite()) {
+        if outputs.len() != n_out * rows {
+            return Err(MlpError::OutputWidth { expected: n_out as u16, found: len_u32(outputs) });
+        }
+        if let Some(index) = inputs.iter().position(|x| !x.is_finite()) {
             return Err(MlpError::NonFiniteInput { index: index as u32 });
         }
-        let mut front = [0.0f32; MAX_LAYER_WIDTH];
-        let mut back = [0.0f32; MAX_LAYER_WIDTH];
+        Ok(())
+    }
+
+    /// The forward pass of `rows <= B` checked rows.
+    fn run_rows<const B: usize>(&self, inputs: &[f32], outputs: &mut [f32], rows: usize) {
+        let (n_in, n_out) = (self.input_width(), self.output_width());
+        let mut front = [[0.0f32; MAX_LAYER_WIDTH]; B];
+        let mut back = [[0.0f32; MAX_LAYER_WIDTH]; B];
         let (mut current, mut next) = (&mut front, &mut back);
-        current[..inputs].copy_from_slice(input);
+        for (row, input) in current.iter_mut().zip(inputs.chunks_exact(n_in)) {
+            row[..n_in].copy_from_slice(input);
+        }
         let mut remaining: &[f32] = &self.transposed;
         let last = self.layers.len().saturating_sub(1);
         for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
@@ -218,13 +245,14 @@ impl<const P: usize> Mlp<P> {
             let (biases, rest) = rest.split_at(n_out);
             remaining = rest;
             let is_last = index == last;
-            dense_layer(weights, biases, &current[..n_in], &mut next[..n_out], |pre| {
+            dense_layer(weights, biases, &current[..rows], n_in, &mut next[..rows], n_out, |pre| {
                 if is_last { pre } else { activate(self.activation, pre) }
             });
             core::mem::swap(&mut current, &mut next);
         }
-        output.copy_from_slice(&current[..outputs]);
-        Ok(())
+        for (row, output) in current.iter().zip(outputs.chunks_exact_mut(n_out)) {
+            output.copy_from_slice(&row[..n_out]);
+        }
     }
 
     /// A network with no layers, only to be filled by `load` (forward on it gives errors).
@@ -236,26 +264,41 @@ impl<const P: usize> Mlp<P> {
     };
 }
 
-/// `out[o] = finish(bias[o] + sum_i w[o][i] * x[i])` with `columns` holding `w` as
-/// `[inputs][outputs]`; each output's sum is taken in input order from 0.0, and the loop runs
-/// across outputs, so it vectorises without reordering any sum.
+/// For each row, `out[o] = finish(bias[o] + sum_i w[o][i] * x[i])` with `columns` holding
+/// `w` as `[inputs][outputs]`; each output's sum is taken in input order from 0.0, and the
+/// innermost loop runs across outputs, so it vectorises without reordering any sum. The
+/// rows share each column while it is in cache. (Register tiling was tried and was no
+/// faster: on SSE2 this loop already runs near the machine's multiply-add rate.)
 /// Zero inputs (absent units in an observation, ReLU-silenced hidden units) are skipped:
 /// adding `w * 0.0` never changes a sum except `-0.0` into `+0.0`, and the bias addition
 /// that follows erases that difference (blob biases are never `-0.0`), so the result is
 /// bit-identical to the plain loop.
-fn dense_layer(columns: &[f32], biases: &[f32], x: &[f32], out: &mut [f32], finish: impl Fn(f32) -> f32) {
-    let n_out = out.len();
-    let mut sums = [0.0f32; MAX_LAYER_WIDTH];
-    let sums = &mut sums[..n_out];
-    for (column, &xi) in columns.chunks_exact(n_out).zip(x) {
-        if xi != 0.0 {
-            for (sum, &w) in sums.iter_mut().zip(column) {
-                *sum += w * xi;
+fn dense_layer(
+    columns: &[f32],
+    biases: &[f32],
+    x: &[[f32; MAX_LAYER_WIDTH]],
+    n_in: usize,
+    out: &mut [[f32; MAX_LAYER_WIDTH]],
+    n_out: usize,
+    finish: impl Fn(f32) -> f32,
+) {
+    for row in out.iter_mut() {
+        row[..n_out].fill(0.0);
+    }
+    for (i, column) in columns.chunks_exact(n_out).enumerate().take(n_in) {
+        for (input, sums) in x.iter().zip(out.iter_mut()) {
+            let xi = input[i];
+            if xi != 0.0 {
+                for (sum, &w) in sums[..n_out].iter_mut().zip(column) {
+                    *sum += w * xi;
+                }
             }
         }
     }
-    for ((slot, &sum), &bias) in out.iter_mut().zip(sums.iter()).zip(biases) {
-        *slot = finish(sum + bias);
+    for row in out.iter_mut() {
+        for (slot, &bias) in row[..n_out].iter_mut().zip(biases) {
+            *slot = finish(*slot + bias);
+        }
     }
 }
 
@@ -591,5 +634,33 @@ mod tests {
         let mut mask = [true; 22];
         mask[21] = false;
         assert_eq!(masked_argmax(&q, &mask), Ok(20));
+    }
+
+    /// A batched pass gives every row exactly the bits of a single pass, for any row count
+    /// (13 spans a full block of 8 and a partial one) and sparse inputs (zeros are skipped).
+    #[test]
+    fn forward_batch_is_bit_identical_to_forward() {
+        extern crate std;
+        use std::vec::Vec;
+        let layers = [(20u16, 16u16), (16, 16), (16, 5)];
+        let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
+        let mut rng = KernelRng::seed_from_u64(4);
+        let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
+        let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
+        for rows in [1usize, 7, 8, 13] {
+            let inputs: Vec<f32> = (0..rows * 20)
+                .map(|_| if rng.below(3) == 0 { 0.0 } else { rng.unit_f32() - 0.5 })
+                .collect();
+            let mut batched = std::vec![0.0f32; rows * 5];
+            net.forward_batch(&inputs, &mut batched, rows).unwrap();
+            for (input, out) in inputs.chunks(20).zip(batched.chunks(5)) {
+                let mut single = [0.0f32; 5];
+                net.forward(input, &mut single).unwrap();
+                assert_eq!(single.map(f32::to_bits), [out[0], out[1], out[2], out[3], out[4]].map(f32::to_bits));
+            }
+        }
+        let mut out = [0.0f32; 10];
+        assert!(net.forward_batch(&[0.0; 39], &mut out, 2).is_err());
+        assert!(net.forward_batch(&[0.0; 40], &mut out[..9], 2).is_err());
     }
 }

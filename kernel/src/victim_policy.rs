@@ -8,7 +8,8 @@
 use core::fmt;
 
 use crate::blob::BlobError;
-use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT};
+use crate::action::Action;
+use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT, MAX_VICTIMS};
 use crate::heuristic::Behaviour;
 use crate::mlp::{masked_argmax, AgentMlp, MlpError};
 use crate::rng::KernelRng;
@@ -91,31 +92,44 @@ impl VictimPolicy {
 
     /// The action of every victim, written into `actions` (length `victims`).
     pub fn act(&self, world: &World, rng: &mut KernelRng, actions: &mut [u8]) -> Result<(), PolicyError> {
-        let s = *world.scenario();
-        for (victim, slot) in actions.iter_mut().enumerate().take(s.victims()) {
-            *slot = match self {
-                Self::Scripted(behaviour) => behaviour.act(world, victim, rng),
-                Self::Network(net) => greedy_action(net, world, victim)?,
-            };
+        match self {
+            Self::Scripted(behaviour) => {
+                for (victim, slot) in actions.iter_mut().enumerate().take(world.scenario().victims()) {
+                    *slot = behaviour.act(world, victim, rng);
+                }
+                Ok(())
+            }
+            Self::Network(net) => greedy_actions(net, world, actions),
         }
-        Ok(())
     }
 }
 
-/// Masked argmax of the network's output for `victim`.
-fn greedy_action(net: &AgentMlp, world: &World, victim: usize) -> Result<u8, PolicyError> {
+/// Masked argmax of the network's output for every victim, all victims through one batched
+/// forward pass (a dead victim's only action is no-op, so it needs no pass).
+fn greedy_actions(net: &AgentMlp, world: &World, actions: &mut [u8]) -> Result<(), PolicyError> {
     let s = world.scenario();
-    let obs_size = s.obs_size(Team::Victims);
-    let mut input = [0.0f32; MAX_AGENT_NET_INPUT];
-    let input = &mut input[..obs_size + s.victims()];
-    // Sizes follow from the scenario, so these calls cannot fail on length.
-    let _ = world.observation(Team::Victims, victim, &mut input[..obs_size]);
-    input[obs_size + victim] = 1.0;
-    let n = s.n_actions();
-    let mut values = [0.0f32; MAX_ACTIONS];
-    net.forward(input, &mut values[..n]).map_err(PolicyError::Forward)?;
+    let (obs_size, width, n) = (s.obs_size(Team::Victims), victim_net_input(s), s.n_actions());
+    let mut alive = [0usize; MAX_VICTIMS];
+    let mut rows = 0;
+    let mut inputs = [0.0f32; MAX_VICTIMS * MAX_AGENT_NET_INPUT];
+    for victim in 0..s.victims() {
+        if !world.units()[victim].is_alive() {
+            actions[victim] = Action::NoOp.index();
+            continue;
+        }
+        let input = &mut inputs[rows * width..(rows + 1) * width];
+        // Sizes follow from the scenario, so this cannot fail on length.
+        let _ = world.observation(Team::Victims, victim, &mut input[..obs_size]);
+        input[obs_size + victim] = 1.0;
+        alive[rows] = victim;
+        rows += 1;
+    }
+    let mut values = [0.0f32; MAX_VICTIMS * MAX_ACTIONS];
+    net.forward_batch(&inputs[..rows * width], &mut values[..rows * n], rows).map_err(PolicyError::Forward)?;
     let mut mask = [false; MAX_ACTIONS];
-    let _ = world.avail_actions(Team::Victims, victim, &mut mask[..n]);
-    let action = masked_argmax(&values[..n], &mask[..n]).map_err(PolicyError::Forward)?;
-    Ok(action as u8)
+    for (&victim, row) in alive[..rows].iter().zip(values.chunks_exact(n)) {
+        let _ = world.avail_actions(Team::Victims, victim, &mut mask[..n]);
+        actions[victim] = masked_argmax(row, &mask[..n]).map_err(PolicyError::Forward)? as u8;
+    }
+    Ok(())
 }

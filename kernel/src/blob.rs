@@ -191,8 +191,20 @@ pub fn encode_mlp(
     out: &mut [u8],
 ) -> Result<usize, BlobError> {
     validate_parts(layers, params)?;
+    encode_values(layers, activation, params.len(), params.iter().copied(), out)
+}
+
+/// Writes a blob whose `count` parameters (already checked: the count fits `layers`, every
+/// value is finite) come from `values` in blob order.
+pub(crate) fn encode_values(
+    layers: &[(u16, u16)],
+    activation: Activation,
+    count: usize,
+    values: impl Iterator<Item = f32> + Clone,
+    out: &mut [u8],
+) -> Result<usize, BlobError> {
     let mut shapes = heapless::Vec::new();
-    // validate_parts has bounded the count by MAX_LAYERS.
+    // Checked layers number at most MAX_LAYERS.
     shapes
         .extend_from_slice(layers)
         .map_err(|()| BlobError::TooManyLayers { found: saturate_u32(layers.len()) })?;
@@ -202,8 +214,8 @@ pub fn encode_mlp(
         activation,
         layers: shapes,
     };
-    let written =
-        postcard::to_slice(&(&header, CanonicalParams(params)), out).map_err(postcard_error)?.len();
+    let params = CanonicalParams { values, count };
+    let written = postcard::to_slice(&(&header, params), out).map_err(postcard_error)?.len();
     if written > MAX_BLOB_BYTES {
         return Err(BlobError::TooLarge);
     }
@@ -300,12 +312,15 @@ pub(crate) fn canonical_zero(value: f32) -> f32 {
 }
 
 /// The parameters as a postcard sequence, with `-0.0` written as `+0.0`.
-struct CanonicalParams<'a>(&'a [f32]);
+struct CanonicalParams<I> {
+    values: I,
+    count: usize,
+}
 
-impl Serialize for CanonicalParams<'_> {
+impl<I: Iterator<Item = f32> + Clone> Serialize for CanonicalParams<I> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let mut seq = serializer.serialize_seq(Some(self.0.len()))?;
-        for &value in self.0 {
+        let mut seq = serializer.serialize_seq(Some(self.count))?;
+        for value in self.values.clone() {
             seq.serialize_element(&canonical_zero(value))?;
         }
         seq.end()

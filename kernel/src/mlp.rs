@@ -22,10 +22,9 @@ use crate::rng::KernelRng;
 pub struct Mlp<const P: usize> {
     layers: heapless::Vec<(u16, u16), MAX_LAYERS>,
     activation: Activation,
-    params: heapless::Vec<f32, P>,
-    /// The same parameters with each weight matrix stored `[inputs][outputs]`, so that the
-    /// forward pass runs along contiguous memory (derived from `params` on every load).
-    transposed: heapless::Vec<f32, P>,
+    /// The parameters, per layer: the weight matrix stored `[inputs][outputs]` (the blob's
+    /// transpose, so that the forward pass runs along contiguous memory), then the biases.
+    columns: heapless::Vec<f32, P>,
 }
 
 /// An agent (victim or traitor) policy network.
@@ -85,7 +84,7 @@ impl<const P: usize> fmt::Debug for Mlp<P> {
         f.debug_struct("Mlp")
             .field("layers", &self.layers.as_slice())
             .field("activation", &self.activation)
-            .field("params", &self.params.len())
+            .field("params", &self.columns.len())
             .finish()
     }
 }
@@ -106,12 +105,7 @@ impl<const P: usize> Mlp<P> {
             mlp.layers.extend_from_slice(layers).map_err(|()| BlobError::TooManyLayers {
                 found: u32::try_from(layers.len()).unwrap_or(u32::MAX),
             })?;
-            for &value in params {
-                mlp.params.push(blob::canonical_zero(value)).map_err(|_| {
-                    BlobError::CapacityExceeded { needed, capacity: capacity::<P>() }
-                })?;
-            }
-            mlp.transpose();
+            mlp.store(params.iter().copied());
         }
         built
     }
@@ -133,38 +127,34 @@ impl<const P: usize> Mlp<P> {
         // From here nothing can fail: the view is checked and the capacity suffices.
         self.layers.clone_from(&view.header().layers);
         self.activation = view.header().activation;
-        self.params.clear();
-        for value in view.params() {
-            if self.params.push(blob::canonical_zero(value)).is_err() {
-                break;
-            }
-        }
-        self.transpose();
+        self.store(view.params());
         Ok(())
     }
 
-    /// Rebuilds `transposed` from `params`.
-    fn transpose(&mut self) {
-        self.transposed.clear();
-        // Same length as `params`, which fits the capacity.
-        let _ = self.transposed.resize(self.params.len(), 0.0);
-        let mut at = 0;
-        for &(inputs, outputs) in &self.layers {
-            let (n_in, n_out) = (usize::from(inputs), usize::from(outputs));
+    /// Stores `values`, given in blob order, as columns. The layers are set and the count is
+    /// checked against them and the capacity.
+    fn store(&mut self, mut values: impl Iterator<Item = f32>) {
+        self.columns.clear();
+        let layers = self.layers.clone();
+        let count = layer_spans(&layers).map(|(_, n_in, n_out)| (n_in + 1) * n_out).sum();
+        // Checked by the callers: `count <= P`.
+        let _ = self.columns.resize(count, 0.0);
+        for (at, n_in, n_out) in layer_spans(&layers) {
             for o in 0..n_out {
                 for i in 0..n_in {
-                    self.transposed[at + i * n_out + o] = self.params[at + o * n_in + i];
+                    self.columns[at + i * n_out + o] = blob::canonical_zero(values.next().unwrap_or(0.0));
                 }
             }
-            at += n_in * n_out;
-            self.transposed[at..at + n_out].copy_from_slice(&self.params[at..at + n_out]);
-            at += n_out;
+            for o in 0..n_out {
+                self.columns[at + n_in * n_out + o] = blob::canonical_zero(values.next().unwrap_or(0.0));
+            }
         }
     }
 
+
     /// Writes this network's blob into `out`; returns its length.
     pub fn to_blob(&self, out: &mut [u8]) -> Result<usize, BlobError> {
-        blob::encode_mlp(&self.layers, self.activation, &self.params, out)
+        blob::encode_values(&self.layers, self.activation, self.columns.len(), self.params(), out)
     }
 
     /// Width of the input.
@@ -188,8 +178,12 @@ impl<const P: usize> Mlp<P> {
     }
 
     /// All parameters in blob order (per layer: weights `[outputs][inputs]`, then biases).
-    pub fn params(&self) -> &[f32] {
-        &self.params
+    pub fn params(&self) -> impl Iterator<Item = f32> + Clone + '_ {
+        let columns = &self.columns;
+        layer_spans(&self.layers).flat_map(move |(at, n_in, n_out)| {
+            let weights = (0..n_in * n_out).map(move |k| columns[at + (k % n_in) * n_out + k / n_in]);
+            weights.chain((0..n_out).map(move |o| columns[at + n_in * n_out + o]))
+        })
     }
 
     /// Runs the network on `input`, writing `output`; hidden layers use the activation, the
@@ -236,7 +230,7 @@ impl<const P: usize> Mlp<P> {
         for (row, input) in current.iter_mut().zip(inputs.chunks_exact(n_in)) {
             row[..n_in].copy_from_slice(input);
         }
-        let mut remaining: &[f32] = &self.transposed;
+        let mut remaining: &[f32] = &self.columns;
         let last = self.layers.len().saturating_sub(1);
         for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
             let (n_in, n_out) = (usize::from(layer_inputs), usize::from(layer_outputs));
@@ -259,9 +253,18 @@ impl<const P: usize> Mlp<P> {
     pub(crate) const EMPTY: Self = Self {
         layers: heapless::Vec::new(),
         activation: Activation::Relu,
-        params: heapless::Vec::new(),
-        transposed: heapless::Vec::new(),
+        columns: heapless::Vec::new(),
     };
+}
+
+/// `(offset, inputs, outputs)` of each layer's parameters in the column layout.
+fn layer_spans(layers: &[(u16, u16)]) -> impl Iterator<Item = (usize, usize, usize)> + Clone + '_ {
+    layers.iter().scan(0, |at, &(inputs, outputs)| {
+        let (n_in, n_out) = (usize::from(inputs), usize::from(outputs));
+        let span = (*at, n_in, n_out);
+        *at += (n_in + 1) * n_out;
+        Some(span)
+    })
 }
 
 /// For each row, `out[o] = finish(bias[o] + sum_i w[o][i] * x[i])` with `columns` holding
@@ -476,7 +479,7 @@ mod tests {
         assert_eq!(n, 52);
         let back = Small::from_blob(&bytes[..n]).unwrap();
         assert_eq!(back.layers(), &[(2, 2), (2, 1)]);
-        assert_eq!(back.params(), &TWO_TWO_ONE);
+        assert!(back.params().eq(TWO_TWO_ONE.iter().copied()));
         assert_eq!((back.input_width(), back.output_width()), (2, 1));
         // Nine parameters do not fit a capacity of eight, from a blob or from parts.
         let too_many = BlobError::CapacityExceeded { needed: 9, capacity: 8 };

@@ -13,9 +13,9 @@
 
 use core::fmt;
 
-use crate::consts;
 use crate::blob::{self, BlobError, BlobView};
 use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS};
+use crate::consts;
 use crate::mlp::{MlpError, RndMlp};
 
 /// Side of the square map; positions are divided by it.
@@ -437,13 +437,12 @@ mod tests {
         let tn = encode_mlp(&layers, Activation::Relu, &target, &mut target_blob).unwrap();
         let pn = encode_mlp(&layers, Activation::Relu, &predictor, &mut predictor_blob).unwrap();
         assert_eq!(tn, 115_992);
-        // Built on a thread with a 1.5 MiB stack (an Rnd is ~450 KiB with the transposed copies):
-        // construction must not need several copies of
-        // the 450 KiB module, even unoptimised (it once kept three inside `from_blobs`).
+        // Built on a thread with a 768 KiB stack: construction must not need several copies of
+        // the 230 KiB module, even unoptimised (it once kept three inside `from_blobs`).
         let (target_blob, predictor_blob) = (&target_blob[..tn], &predictor_blob[..pn]);
         let phi = std::thread::scope(|scope| {
             std::thread::Builder::new()
-                .stack_size(1536 << 10)
+                .stack_size(768 << 10)
                 .spawn_scoped(scope, || {
                     // Matched by reference: moving the module out would be another copy.
                     match &Rnd::from_blobs(target_blob, predictor_blob, MAX_VICTIMS) {

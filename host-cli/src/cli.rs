@@ -1,4 +1,4 @@
-//! The command line: `turncoat play` and `turncoat replay`.
+//! The command line: `turncoat play`, `turncoat replay` and `turncoat train-victims`.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -12,6 +12,8 @@ use turncoat_kernel::{Behaviour, Scenario};
 use crate::play::{Player, Setup};
 use crate::replay::{Replay, VictimSource};
 use crate::summary::Totals;
+use crate::train::options::{Algo, TrainOptions};
+use crate::train::session::Session;
 use crate::verify::verify;
 
 /// Traitor agents in SMAC-style marine battles (the CuDA2 study).
@@ -29,6 +31,8 @@ pub enum Command {
     Play(PlayArgs),
     /// Re-simulate a recorded replay and check every world hash.
     Replay(ReplayArgs),
+    /// Train victims (QMIX, VDN or MAPPO) without traitors and export the kernel policy blob.
+    TrainVictims(TrainArgs),
 }
 
 /// A SMAC map of the study.
@@ -131,12 +135,94 @@ pub struct ReplayArgs {
     pub file: PathBuf,
 }
 
+/// `turncoat train-victims`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// SMAC map (trained without traitors).
+    #[arg(long, value_enum, default_value = "8m")]
+    pub map: Map,
+    /// Learner.
+    #[arg(long, value_enum, default_value = "qmix")]
+    pub algo: Algo,
+    /// Env steps to train for (the paper: 2,050,000 for QMIX/VDN, 20,050,000 for MAPPO).
+    #[arg(long, default_value_t = 2_050_000)]
+    pub steps: u64,
+    /// Seed of the networks, the exploration and the training episodes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder: metrics.csv, curve.svg/png, victim.blob, victim-best.blob, checkpoint.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
+    /// Env steps between greedy evaluations and checkpoints.
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub eval_every: u64,
+    /// Greedy test episodes per evaluation.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub eval_episodes: u32,
+    /// Worlds stepped together (QMIX/VDN: episodes collected per round; MAPPO: envs).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub envs: Option<u32>,
+    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode; EPyMARL's is 1.
+    #[arg(long, default_value_t = 1.0)]
+    pub updates_per_episode: f64,
+    /// Continue the run checkpointed in DIR (its outputs keep going there unless --out).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Play(args) => play(&args),
         Command::Replay(args) => replay(&args),
+        Command::TrainVictims(args) => train_victims(&args),
     }
+}
+
+/// `turncoat train-victims`: trains, evaluates, checkpoints; prints one line per evaluation.
+pub fn train_victims(args: &TrainArgs) -> Result<()> {
+    let scenario = Scenario::from_map(args.map.name(), 0).map_err(anyhow::Error::msg)?;
+    let out = match (&args.out, &args.resume) {
+        (Some(out), _) => out.clone(),
+        (None, Some(dir)) => dir.clone(),
+        (None, None) => anyhow::bail!("--out DIR is required"),
+    };
+    if let Some(dir) = &args.resume {
+        if dir != &out {
+            // Resuming into another folder starts it from the checkpoint's files.
+            std::fs::create_dir_all(&out)?;
+            for name in ["checkpoint.json"] {
+                std::fs::copy(dir.join(name), out.join(name)).with_context(|| format!("no checkpoint in {}", dir.display()))?;
+            }
+            let (state, _): (crate::train::session::SessionState, _) = crate::train::checkpoint::load(dir)?;
+            let weights = format!("weights-{}.safetensors", state.counters.env_steps);
+            std::fs::copy(dir.join(&weights), out.join(&weights))?;
+        }
+    }
+    let mut opts = TrainOptions::new(scenario, args.algo, args.steps, args.seed, out.clone());
+    opts.eval_every = args.eval_every;
+    opts.eval_episodes = args.eval_episodes;
+    if let Some(envs) = args.envs {
+        opts.envs = envs as usize;
+    }
+    opts.updates_per_episode = args.updates_per_episode;
+    opts.resume = args.resume.is_some();
+    opts.progress = true;
+    opts.log = true;
+    let mut session = Session::new(opts).context("cannot start the training run")?;
+    let summary = session.run()?;
+    println!(
+        "done: {} {} , {} env steps, {} episodes, {} updates, best test win rate {:.2}, {:.0} env steps/s this session, outputs in {}",
+        args.algo.name(),
+        scenario,
+        summary.counters.env_steps,
+        summary.counters.episodes,
+        summary.counters.updates,
+        summary.best_win_rate,
+        summary.steps_per_second,
+        out.display()
+    );
+    Ok(())
 }
 
 /// `turncoat play`: plays, prints the table, writes the replay.

@@ -3,8 +3,8 @@
 //! The kernel (`turncoat-kernel`) is `no_std` and allocation-free; this crate is where files,
 //! clocks, progress bars and growable buffers live. So far it plays episodes with scripted
 //! or frozen-network allied behaviour and prints the balance table ([`play`], [`summary`]),
-//! records them ([`replay`]) and re-simulates recordings bit for bit ([`verify`]). Training
-//! (QMIX, VDN, MAPPO, the RND predictor) will come here too.
+//! records them ([`replay`]), re-simulates recordings bit for bit ([`verify`]) and trains
+//! the victims (QMIX, VDN, MAPPO: [`train`]). The RND predictor's training will come here too.
 //!
 //! The binary `turncoat` is a thin wrapper over [`cli`].
 
@@ -14,4 +14,5 @@ pub mod play;
 pub mod replay;
 pub mod stack;
 pub mod summary;
+pub mod train;
 pub mod verify;

@@ -1,0 +1,186 @@
+//! One recorded episode of the victims, and a padded batch of episodes as tensors.
+//!
+//! An episode of `T` steps stores `T + 1` observations, states and masks: the last ones are
+//! what the learner bootstraps from when the episode was truncated by the step limit (a
+//! truncation is not terminal, so its target is `r + gamma * Q(s_T)`).
+
+use anyhow::Result;
+use candle_core::{Device, Tensor};
+use turncoat_kernel::{Outcome, Scenario, Team};
+
+/// Sizes of the victims' side of a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EpisodeShape {
+    pub agents: usize,
+    pub obs: usize,
+    pub state: usize,
+    pub actions: usize,
+}
+
+impl EpisodeShape {
+    /// The victims' sizes in `scenario`.
+    pub fn victims(scenario: &Scenario) -> Self {
+        Self {
+            agents: scenario.victims(),
+            obs: scenario.obs_size(Team::Victims),
+            state: scenario.state_size(Team::Victims),
+            actions: scenario.n_actions(),
+        }
+    }
+
+    /// Width of the agent network's input: observation plus agent-id one-hot.
+    pub fn agent_input(&self) -> usize {
+        self.obs + self.agents
+    }
+}
+
+/// What one episode recorded, step by step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    /// Steps taken (`T`).
+    pub len: usize,
+    /// `(T + 1) x agents x obs`.
+    pub obs: Vec<f32>,
+    /// `(T + 1) x state`.
+    pub state: Vec<f32>,
+    /// `(T + 1) x agents x actions`, 1 where the action is available.
+    pub avail: Vec<u8>,
+    /// `T x agents`.
+    pub actions: Vec<u32>,
+    /// `T` SMAC rewards.
+    pub rewards: Vec<f32>,
+    pub outcome: Outcome,
+    /// Victims dead at the end.
+    pub allied_deaths: u32,
+}
+
+impl Episode {
+    /// An empty record to be filled step by step.
+    pub fn new(shape: &EpisodeShape) -> Self {
+        let steps = 64;
+        Self {
+            len: 0,
+            obs: Vec::with_capacity(steps * shape.agents * shape.obs),
+            state: Vec::with_capacity(steps * shape.state),
+            avail: Vec::with_capacity(steps * shape.agents * shape.actions),
+            actions: Vec::with_capacity(steps * shape.agents),
+            rewards: Vec::with_capacity(steps),
+            outcome: Outcome::Running,
+            allied_deaths: 0,
+        }
+    }
+
+    /// Whether the last step reached a terminal state (not a truncation).
+    pub fn terminated(&self) -> bool {
+        self.outcome.is_terminal()
+    }
+
+    /// Sum of the rewards.
+    pub fn episode_return(&self) -> f32 {
+        self.rewards.iter().sum()
+    }
+}
+
+/// A batch of episodes as the learner's tensors, packed: no padding to the longest episode.
+///
+/// Agent inputs are one row per (episode, step `0..=T`, agent); transitions are one row per
+/// (episode, step `t < T`), with index vectors naming the agent rows of `t` and `t + 1`.
+/// Padding a batch to its longest episode would multiply the network work by the ratio of
+/// the longest to the mean length (about 3 on `8m` early in training).
+pub struct EpisodeBatch {
+    /// Transitions `M` (steps of all episodes).
+    pub transitions: usize,
+    /// Agent rows `R` (`(T + 1) x agents` per episode).
+    pub agent_rows: usize,
+    /// `[R, obs + agents]`: observation then agent id.
+    pub inputs: Tensor,
+    /// `[R, actions]`: 0 where available, -1e9 where not (added before a max).
+    pub avail_penalty: Tensor,
+    /// `[R, actions]`: 1.0 where available.
+    pub avail: Tensor,
+    /// `[M * agents]` (u32): the agent row of each (transition, agent) at its step.
+    pub now_rows: Tensor,
+    /// `[M * agents]` (u32): the agent row at the following step.
+    pub next_rows: Tensor,
+    /// `[M * agents, 1]` (u32): the actions taken.
+    pub actions: Tensor,
+    /// `[M, state]` at the step and at the next one.
+    pub states_now: Tensor,
+    pub states_next: Tensor,
+    /// `[M]` rewards as given (standardised or not by the caller).
+    pub rewards: Tensor,
+    /// `[M]`: 1.0 where the step reached a terminal state (never for a truncation).
+    pub terminated: Tensor,
+    /// `[M]` (u32): the episode of each transition (for per-episode returns).
+    pub episode_of: Vec<usize>,
+}
+
+/// Cost added to an unavailable action's value before a max: large enough that no value
+/// competes, small enough that it stays finite in f32 sums.
+pub const UNAVAILABLE_PENALTY: f32 = -1e9;
+
+impl EpisodeBatch {
+    /// Packs `episodes`; `reward` maps each raw reward (e.g. standardising).
+    pub fn new(episodes: &[&Episode], shape: &EpisodeShape, reward: impl Fn(f32) -> f32) -> Result<Self> {
+        let (n, obs, a, s) = (shape.agents, shape.obs, shape.actions, shape.state);
+        let input = shape.agent_input();
+        let m: usize = episodes.iter().map(|e| e.len).sum();
+        let r: usize = episodes.iter().map(|e| (e.len + 1) * n).sum();
+        let mut inputs = vec![0.0f32; r * input];
+        let mut penalty = vec![UNAVAILABLE_PENALTY; r * a];
+        let mut avail = vec![0.0f32; r * a];
+        let mut now_rows = Vec::with_capacity(m * n);
+        let mut next_rows = Vec::with_capacity(m * n);
+        let mut actions = Vec::with_capacity(m * n);
+        let mut states_now = Vec::with_capacity(m * s);
+        let mut states_next = Vec::with_capacity(m * s);
+        let mut rewards = Vec::with_capacity(m);
+        let mut terminated = Vec::with_capacity(m);
+        let mut episode_of = Vec::with_capacity(m);
+        let mut base = 0usize;
+        for (k, e) in episodes.iter().enumerate() {
+            let rows = (e.len + 1) * n;
+            for local in 0..rows {
+                let row = base + local;
+                let agent = local % n;
+                inputs[row * input..row * input + obs].copy_from_slice(&e.obs[local * obs..(local + 1) * obs]);
+                inputs[row * input + obs + agent] = 1.0;
+                for action in 0..a {
+                    if e.avail[local * a + action] != 0 {
+                        penalty[row * a + action] = 0.0;
+                        avail[row * a + action] = 1.0;
+                    }
+                }
+            }
+            for t in 0..e.len {
+                for agent in 0..n {
+                    now_rows.push((base + t * n + agent) as u32);
+                    next_rows.push((base + (t + 1) * n + agent) as u32);
+                }
+                actions.extend_from_slice(&e.actions[t * n..(t + 1) * n]);
+                states_now.extend_from_slice(&e.state[t * s..(t + 1) * s]);
+                states_next.extend_from_slice(&e.state[(t + 1) * s..(t + 2) * s]);
+                rewards.push(reward(e.rewards[t]));
+                terminated.push(if t + 1 == e.len && e.terminated() { 1.0f32 } else { 0.0 });
+                episode_of.push(k);
+            }
+            base += rows;
+        }
+        let dev = &Device::Cpu;
+        Ok(Self {
+            transitions: m,
+            agent_rows: r,
+            inputs: Tensor::from_vec(inputs, (r, input), dev)?,
+            avail_penalty: Tensor::from_vec(penalty, (r, a), dev)?,
+            avail: Tensor::from_vec(avail, (r, a), dev)?,
+            now_rows: Tensor::from_vec(now_rows, m * n, dev)?,
+            next_rows: Tensor::from_vec(next_rows, m * n, dev)?,
+            actions: Tensor::from_vec(actions, (m * n, 1), dev)?,
+            states_now: Tensor::from_vec(states_now, (m, s), dev)?,
+            states_next: Tensor::from_vec(states_next, (m, s), dev)?,
+            rewards: Tensor::from_vec(rewards, m, dev)?,
+            terminated: Tensor::from_vec(terminated, m, dev)?,
+            episode_of,
+        })
+    }
+}

@@ -1,0 +1,77 @@
+//! What a training run is asked to do.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+use turncoat_kernel::Scenario;
+
+use super::q_learner::QConfig;
+
+/// The victim learners.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Algo {
+    /// Monotonic hypernetwork mixer over per-agent Q values.
+    Qmix,
+    /// Sum of per-agent Q values.
+    Vdn,
+    /// Clipped PPO with a centralised critic on the global state.
+    Mappo,
+}
+
+impl Algo {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Qmix => "qmix",
+            Self::Vdn => "vdn",
+            Self::Mappo => "mappo",
+        }
+    }
+}
+
+/// A training run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainOptions {
+    pub scenario: Scenario,
+    pub algo: Algo,
+    /// Env steps to train for (the run stops at the first round that reaches it).
+    pub steps: u64,
+    pub seed: u64,
+    pub out: PathBuf,
+    /// Env steps between greedy evaluations (and checkpoints).
+    pub eval_every: u64,
+    pub eval_episodes: u32,
+    /// Worlds stepped together: QMIX/VDN collect this many episodes per round, MAPPO runs
+    /// this many envs.
+    pub envs: usize,
+    /// QMIX/VDN updates per collected episode (EPyMARL's episode runner: 1).
+    pub updates_per_episode: f64,
+    /// QMIX/VDN hyperparameters (EPyMARL's by default; tests shorten the exploration).
+    pub q_config: QConfig,
+    /// Continue from the checkpoint in `out`.
+    pub resume: bool,
+    /// Draw a progress bar (on a terminal only).
+    pub progress: bool,
+    /// Print a line per evaluation.
+    pub log: bool,
+}
+
+impl TrainOptions {
+    /// Defaults for `scenario` and `algo` with the CLI's values.
+    pub fn new(scenario: Scenario, algo: Algo, steps: u64, seed: u64, out: PathBuf) -> Self {
+        Self {
+            scenario,
+            algo,
+            steps,
+            seed,
+            out,
+            eval_every: 50_000,
+            eval_episodes: 100,
+            envs: if algo == Algo::Mappo { 10 } else { 8 },
+            updates_per_episode: 1.0,
+            q_config: QConfig::default(),
+            resume: false,
+            progress: false,
+            log: false,
+        }
+    }
+}

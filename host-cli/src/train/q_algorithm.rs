@@ -1,0 +1,143 @@
+//! QMIX and VDN as a training round: collect a round of epsilon-greedy episodes into the
+//! replay buffer, then take the due number of updates on sampled batches.
+
+use std::collections::HashMap;
+
+use anyhow::Result;
+use candle_core::Tensor;
+use serde::{Deserialize, Serialize};
+use turncoat_kernel::rng::KernelRng;
+
+use super::chooser::EpsilonGreedy;
+use super::episode::EpisodeShape;
+use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
+use super::replay_buffer::ReplayBuffer;
+use super::runner::EpisodeRunner;
+use super::running_stats::RunningStats;
+use super::session::{train_episode_seed, Algorithm, Counters, RoundReport};
+use super::options::TrainOptions;
+
+/// A value-decomposition learner with its buffer and worlds.
+pub struct QAlgorithm {
+    pub learner: QLearner,
+    pub buffer: ReplayBuffer,
+    runner: EpisodeRunner,
+    seed: u64,
+    updates_per_episode: f64,
+    /// Fractional updates owed (when `updates_per_episode` is not a whole number).
+    update_debt: f64,
+    /// The last update's report and the exploration rate of the last round.
+    last_report: Option<QTrainReport>,
+    last_epsilon: f32,
+}
+
+/// The part of the state the checkpoint JSON carries.
+#[derive(Serialize, Deserialize)]
+struct QState {
+    config: QConfig,
+    adam_steps: u64,
+    reward_stats: RunningStats,
+    last_target_update: u64,
+    update_debt: f64,
+}
+
+impl QAlgorithm {
+    pub fn new(kind: ValueMixer, opts: &TrainOptions, config: QConfig, init: &mut KernelRng) -> Result<Self> {
+        let shape = EpisodeShape::victims(&opts.scenario);
+        Ok(Self {
+            learner: QLearner::new(kind, shape, config, init)?,
+            buffer: ReplayBuffer::new(config.buffer_episodes),
+            runner: EpisodeRunner::new(opts.scenario, opts.envs),
+            seed: opts.seed,
+            updates_per_episode: opts.updates_per_episode,
+            update_debt: 0.0,
+            last_report: None,
+            last_epsilon: config.epsilon_start,
+        })
+    }
+}
+
+impl Algorithm for QAlgorithm {
+    fn round(&mut self, counters: &Counters, rng: &mut KernelRng) -> Result<RoundReport> {
+        let worlds = self.runner.parallel_worlds() as u64;
+        let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
+        let epsilon = self.learner.config.epsilon(counters.env_steps);
+        self.last_epsilon = epsilon;
+        let episodes = {
+            let mut chooser = EpsilonGreedy { net: &self.learner.agent, epsilon, rng };
+            self.runner.run(&seeds, &mut chooser)?
+        };
+        let steps: u64 = episodes.iter().map(|e| e.len as u64).sum();
+        let added = episodes.len() as u64;
+        for episode in episodes {
+            self.buffer.insert(episode);
+        }
+        let episode_count = counters.episodes + added;
+        let mut updates = 0;
+        let batch = self.learner.config.batch_episodes;
+        if self.buffer.can_sample(batch) {
+            self.update_debt += added as f64 * self.updates_per_episode;
+            while self.update_debt >= 1.0 {
+                let sample = self.buffer.sample(batch, rng);
+                self.last_report = Some(self.learner.train(&sample, episode_count)?);
+                self.update_debt -= 1.0;
+                updates += 1;
+            }
+        }
+        Ok(RoundReport { steps, episodes: added, updates })
+    }
+
+    fn victim_blob(&self) -> Result<Vec<u8>> {
+        self.learner.agent.to_blob()
+    }
+
+    fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()> {
+        let l = &self.learner;
+        l.agent.params.export("agent.", into);
+        l.target_agent.params.export("target_agent.", into);
+        if let (Some(m), Some(t)) = (l.mixer.params(), l.target_mixer.params()) {
+            m.export("mixer.", into);
+            t.export("target_mixer.", into);
+        }
+        l.adam.export("adam.", into)
+    }
+
+    fn import(&mut self, tensors: &HashMap<String, Tensor>) -> Result<()> {
+        let l = &mut self.learner;
+        l.agent.params.import("agent.", tensors)?;
+        l.target_agent.params.import("target_agent.", tensors)?;
+        if let (Some(m), Some(t)) = (l.mixer.params(), l.target_mixer.params()) {
+            m.import("mixer.", tensors)?;
+            t.import("target_mixer.", tensors)?;
+        }
+        l.adam.import("adam.", tensors)
+    }
+
+    fn state(&self) -> Result<serde_json::Value> {
+        let l = &self.learner;
+        Ok(serde_json::to_value(QState {
+            config: l.config,
+            adam_steps: l.adam.steps,
+            reward_stats: l.reward_stats,
+            last_target_update: l.last_target_update,
+            update_debt: self.update_debt,
+        })?)
+    }
+
+    fn diagnostics(&self) -> String {
+        match self.last_report {
+            Some(r) => format!("loss {:.4}  grad norm {:.2}  mean Q {:.3}  epsilon {:.3}", r.loss, r.grad_norm, r.mean_q, self.last_epsilon),
+            None => format!("epsilon {:.3} (filling the buffer)", self.last_epsilon),
+        }
+    }
+
+    fn restore_state(&mut self, value: serde_json::Value) -> Result<()> {
+        let state: QState = serde_json::from_value(value)?;
+        anyhow::ensure!(state.config == self.learner.config, "checkpoint was trained with other hyperparameters");
+        self.learner.adam.steps = state.adam_steps;
+        self.learner.reward_stats = state.reward_stats;
+        self.learner.last_target_update = state.last_target_update;
+        self.update_debt = state.update_debt;
+        Ok(())
+    }
+}

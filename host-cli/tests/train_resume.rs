@@ -1,0 +1,77 @@
+//! Checkpoints: a resumed session holds exactly the saved networks, targets, Adam moments,
+//! counters, generator and curve, and goes on from there; the outputs are all written.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use turncoat_host::stack::on_large_stack;
+use turncoat_host::train::options::{Algo, TrainOptions};
+use turncoat_host::train::session::Session;
+use turncoat_kernel::Scenario;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("train-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn options(algo: Algo, out: PathBuf, steps: u64) -> TrainOptions {
+    let mut opts = TrainOptions::new(Scenario::new(2, 0, 1).unwrap(), algo, steps, 3, out);
+    opts.eval_every = 1_000;
+    opts.eval_episodes = 10;
+    opts.envs = 4;
+    opts.q_config.epsilon_anneal_steps = 2_000;
+    opts
+}
+
+fn tensors(session: &Session) -> HashMap<String, Vec<f32>> {
+    let mut map = HashMap::new();
+    session.algorithm.export(&mut map).unwrap();
+    map.into_iter().map(|(k, t)| (k, t.flatten_all().unwrap().to_vec1::<f32>().unwrap())).collect()
+}
+
+#[test]
+fn checkpoint_round_trips_and_the_run_continues() {
+    on_large_stack(|| {
+        for algo in [Algo::Qmix, Algo::Vdn] {
+            let out = scratch(algo.name());
+            let mut first = Session::new(options(algo, out.clone(), 2_500)).unwrap();
+            let done = first.run().unwrap();
+            assert!(done.counters.env_steps >= 2_500 && done.counters.updates > 0);
+            for file in ["metrics.csv", "curve.svg", "curve.png", "victim.blob", "victim-best.blob", "checkpoint.json"] {
+                assert!(out.join(file).is_file(), "{algo:?}: no {file}");
+            }
+            let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+            assert_eq!(csv.lines().count(), 1 + done.metrics.len());
+
+            let mut opts = options(algo, out.clone(), 5_000);
+            opts.resume = true;
+            let mut resumed = Session::new(opts).unwrap();
+            assert_eq!(resumed.counters, first.counters);
+            assert_eq!(resumed.rng, first.rng);
+            assert_eq!(resumed.metrics, first.metrics);
+            assert_eq!(resumed.algorithm.state().unwrap(), first.algorithm.state().unwrap());
+            let (saved, loaded) = (tensors(&first), tensors(&resumed));
+            assert!(saved.keys().any(|k| k.starts_with("adam.m.")), "{:?}", saved.keys());
+            assert_eq!(saved, loaded, "{algo:?}: tensors differ after the round trip");
+
+            let more = resumed.run().unwrap();
+            assert!(more.counters.env_steps >= 5_000);
+            assert!(more.counters.episodes > done.counters.episodes);
+            assert_eq!(&more.metrics[..done.metrics.len()], &done.metrics[..]);
+            assert!(more.metrics.len() > done.metrics.len());
+        }
+    });
+}
+
+#[test]
+fn resume_refuses_another_algorithm() {
+    on_large_stack(|| {
+        let out = scratch("mismatch");
+        Session::new(options(Algo::Vdn, out.clone(), 500)).unwrap().run().unwrap();
+        let mut opts = options(Algo::Qmix, out, 1_000);
+        opts.resume = true;
+        let err = Session::new(opts).err().expect("a QMIX resume of a VDN run is refused");
+        assert!(format!("{err:#}").contains("checkpoint is vdn"), "{err:#}");
+    });
+}

@@ -8,6 +8,13 @@
 //!
 //! The binary `turncoat` is a thin wrapper over [`cli`].
 
+/// mimalloc instead of the system allocator, for every binary that links the host (the CLI,
+/// its tests, the benches): candle allocates a fresh buffer per tensor op, and glibc hands
+/// large freed buffers back to the kernel, so each op of a training update page-faults its
+/// output in again (about a fifth of an update's time on `8m`). mimalloc keeps them.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 pub mod cli;
 pub mod fixture;
 pub mod play;

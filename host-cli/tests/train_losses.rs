@@ -187,3 +187,28 @@ fn adam_first_step_with_clipping_matches_the_closed_form() {
         assert!((m - w).abs() < 1e-5, "{moments:?}");
     }
 }
+
+/// PPO's clip: the surrogate's gradient vanishes once the ratio leaves `[1 - eps, 1 + eps]`
+/// in the advantage's direction, and is `A * rho / rows` inside it.
+#[test]
+fn ppo_clip_stops_the_gradient_outside_the_trust_region() {
+    use turncoat_host::train::mappo::ppo_policy_loss;
+    let dev = &Device::Cpu;
+    // Rows: ratio 1.5 with A > 0 (clipped), ratio 1.5 with A < 0 (not clipped: min takes the
+    // unclipped, more pessimistic term), ratio 0.5 with A < 0 (clipped), ratio 1.1 (inside).
+    let ratios = [1.5f32, 1.5, 0.5, 1.1];
+    let advantages = [2.0f32, -2.0, -1.0, 3.0];
+    let old = Tensor::new(&[0.0f32; 4], dev).unwrap();
+    let log_pi = Var::from_tensor(&Tensor::new(&ratios.map(f32::ln), dev).unwrap()).unwrap();
+    let adv = Tensor::new(&advantages, dev).unwrap();
+    let entropy = Tensor::new(&[0.0f32; 4], dev).unwrap();
+    let loss = ppo_policy_loss(log_pi.as_tensor(), &old, &adv, &entropy, 0.2, 0.01).unwrap();
+    let expected_objective = (1.2 * 2.0 + 1.5 * -2.0 + 0.8 * -1.0 + 1.1 * 3.0) / 4.0;
+    assert!((loss.to_scalar::<f32>().unwrap() + expected_objective).abs() < 1e-5);
+    let grad = loss.backward().unwrap().get(log_pi.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
+    // d(-rho A / 4)/d log_pi = -rho A / 4 where unclipped.
+    let expected = [0.0, 1.5 * 2.0 / 4.0, 0.0, -1.1 * 3.0 / 4.0];
+    for (g, e) in grad.iter().zip(expected) {
+        assert!((g - e).abs() < 1e-5, "{grad:?}");
+    }
+}

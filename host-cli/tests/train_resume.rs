@@ -75,3 +75,29 @@ fn resume_refuses_another_algorithm() {
         assert!(format!("{err:#}").contains("checkpoint is vdn"), "{err:#}");
     });
 }
+
+/// MAPPO is on-policy, so its checkpoint holds all the state there is: a run killed at a
+/// checkpoint and resumed ends with exactly the networks, optimiser moments, counters and
+/// curve of the uninterrupted run.
+#[test]
+fn mappo_resume_reproduces_the_uninterrupted_run() {
+    on_large_stack(|| {
+        let whole_dir = scratch("mappo-whole");
+        let mut whole = Session::new(options(Algo::Mappo, whole_dir, 3_000)).unwrap();
+        whole.run().unwrap();
+
+        let split_dir = scratch("mappo-split");
+        Session::new(options(Algo::Mappo, split_dir.clone(), 1_000)).unwrap().run().unwrap();
+        let mut opts = options(Algo::Mappo, split_dir, 3_000);
+        opts.resume = true;
+        let mut resumed = Session::new(opts).unwrap();
+        resumed.run().unwrap();
+
+        assert_eq!(tensors(&resumed), tensors(&whole));
+        assert_eq!(resumed.rng, whole.rng);
+        let strip = |s: &Session| -> Vec<_> { s.metrics.iter().map(|r| (r.steps, r.test)).collect() };
+        assert_eq!(strip(&resumed), strip(&whole));
+        let (a, b) = (resumed.counters, whole.counters);
+        assert_eq!((a.env_steps, a.episodes, a.updates, a.next_eval), (b.env_steps, b.episodes, b.updates, b.next_eval));
+    });
+}

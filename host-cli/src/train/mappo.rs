@@ -1,45 +1,356 @@
-//! MAPPO (placeholder until implemented).
+//! MAPPO: clipped PPO for the shared agent network (the actor) with a centralised critic
+//! `V(s)` on the victims' global state (EPyMARL's `ppo_learner` with a central-V critic).
+//!
+//! Each round runs `envs` worlds to the end of an episode with actions sampled from the
+//! masked softmax, then takes `epochs` full-batch steps of each network on those episodes.
+//! Returns are `n`-step from the target critic (soft-updated, tau 0.01), bootstrapping
+//! through truncations; advantages are those returns minus the online critic's values. The
+//! critic here outputs one value per state shared by every agent (EPyMARL's central-V gives
+//! one per agent from state and agent id). Being on-policy, a resumed run holds everything
+//! the uninterrupted one would: networks, both Adams, statistics and generator.
 
 use std::collections::HashMap;
 
-use anyhow::{bail, Result};
-use candle_core::Tensor;
+use anyhow::Result;
+use candle_core::{Device, Tensor, D};
+use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
+use super::adam::{Adam, AdamConfig};
+use super::agent_net::AgentNet;
+use super::chooser::{masked_argmax, random_available};
+use super::episode::{Episode, EpisodeBatch, EpisodeShape};
 use super::options::TrainOptions;
-use super::session::{Algorithm, Counters, RoundReport};
+use super::params::{Dense, ParamSet};
+use super::runner::{ActionChooser, EpisodeRunner};
+use super::running_stats::RunningStats;
+use super::session::{train_episode_seed, Algorithm, Counters, RoundReport};
 
+/// EPyMARL's MAPPO benchmark settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MappoConfig {
+    pub gamma: f32,
+    pub epochs: usize,
+    pub clip: f32,
+    pub entropy_coef: f32,
+    /// Steps of reward before bootstrapping from the target critic.
+    pub n_step: usize,
+    /// Soft target-critic update rate per round.
+    pub target_tau: f64,
+    pub lr: f64,
+    pub max_grad_norm: f64,
+    pub standardise_rewards: bool,
+}
+
+impl Default for MappoConfig {
+    fn default() -> Self {
+        Self {
+            gamma: 0.99,
+            epochs: 4,
+            clip: 0.2,
+            entropy_coef: 0.01,
+            n_step: 5,
+            target_tau: 0.01,
+            lr: 5e-4,
+            max_grad_norm: 10.0,
+            standardise_rewards: true,
+        }
+    }
+}
+
+/// The centralised critic: state -> 64 -> 64 -> 1.
+#[derive(Clone, Debug)]
+pub struct Critic {
+    pub params: ParamSet,
+    layers: [Dense; 3],
+}
+
+impl Critic {
+    pub fn new(state: usize, rng: &mut KernelRng) -> Result<Self> {
+        let mut params = ParamSet::new();
+        let hidden = super::agent_net::AGENT_HIDDEN;
+        let layers = [
+            Dense::new(&mut params, "fc1", state, hidden, rng)?,
+            Dense::new(&mut params, "fc2", hidden, hidden, rng)?,
+            Dense::new(&mut params, "fc3", hidden, 1, rng)?,
+        ];
+        Ok(Self { params, layers })
+    }
+
+    /// `states` `[rows, state]` -> values `[rows]`.
+    pub fn forward(&self, states: &Tensor) -> Result<Tensor> {
+        let h = self.layers[0].forward(states)?.relu()?;
+        let h = self.layers[1].forward(&h)?.relu()?;
+        Ok(self.layers[2].forward(&h)?.squeeze(1)?)
+    }
+}
+
+/// PPO's clipped surrogate with an entropy bonus, to be minimised:
+/// `-mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A) + c H)` with `rho = exp(log_pi -
+/// old_log_pi)`. All inputs are `[rows]`; only `log_pi` and `entropy` carry gradients.
+pub fn ppo_policy_loss(log_pi: &Tensor, old_log_pi: &Tensor, advantages: &Tensor, entropy: &Tensor, clip: f32, entropy_coef: f32) -> Result<Tensor> {
+    let ratio = (log_pi - old_log_pi)?.exp()?;
+    let unclipped = (&ratio * advantages)?;
+    let clipped = (ratio.clamp(1.0 - clip, 1.0 + clip)? * advantages)?;
+    let objective = (unclipped.minimum(&clipped)? + entropy.affine(f64::from(entropy_coef), 0.0)?)?;
+    Ok(objective.mean_all()?.neg()?)
+}
+
+/// `n`-step returns of one episode: rewards of up to `n` steps, then the discounted value of
+/// the state reached (`values[t]` is `V(s_t)` for `t` in `0..=T`), except after a terminal
+/// step.
+pub fn n_step_returns(rewards: &[f32], values: &[f32], terminated: bool, gamma: f32, n: usize) -> Vec<f32> {
+    let steps = rewards.len();
+    (0..steps)
+        .map(|t| {
+            let horizon = n.min(steps - t);
+            let mut g = 0.0f32;
+            let mut discount = 1.0f32;
+            for k in 0..horizon {
+                g += discount * rewards[t + k];
+                discount *= gamma;
+            }
+            let end = t + horizon;
+            if end < steps || !terminated {
+                g += discount * values[end];
+            }
+            g
+        })
+        .collect()
+}
+
+/// Samples from the actor's masked softmax (EPyMARL's `soft_policies` selector).
+struct SoftmaxSampler<'a> {
+    net: &'a AgentNet,
+    rng: &'a mut KernelRng,
+}
+
+impl ActionChooser for SoftmaxSampler<'_> {
+    fn choose(&mut self, inputs: &[f32], avail: &[u8], rows: usize, actions: &mut [u32]) -> Result<()> {
+        let x = Tensor::from_slice(inputs, (rows, self.net.inputs()), &Device::Cpu)?;
+        let logits = self.net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+        let a = self.net.outputs();
+        for (row, slot) in actions.iter_mut().enumerate() {
+            let mask = &avail[row * a..(row + 1) * a];
+            let z = &logits[row * a..(row + 1) * a];
+            let best = z[masked_argmax(z, mask) as usize];
+            let weights: Vec<f32> = z.iter().zip(mask).map(|(&v, &m)| if m != 0 { (v - best).exp() } else { 0.0 }).collect();
+            let total: f32 = weights.iter().sum();
+            let mut u = self.rng.unit_f32() * total;
+            *slot = random_available(mask, self.rng);
+            for (i, &w) in weights.iter().enumerate() {
+                if w > 0.0 && u < w {
+                    *slot = i as u32;
+                    break;
+                }
+                u -= w;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the last round's update measured.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct MappoConfig;
+struct MappoReport {
+    policy_loss: f32,
+    critic_loss: f32,
+    entropy: f32,
+}
 
-pub struct MappoAlgorithm;
+/// MAPPO's networks, optimisers and worlds.
+pub struct MappoAlgorithm {
+    pub config: MappoConfig,
+    shape: EpisodeShape,
+    pub actor: AgentNet,
+    pub critic: Critic,
+    pub target_critic: Critic,
+    actor_adam: Adam,
+    critic_adam: Adam,
+    reward_stats: RunningStats,
+    runner: EpisodeRunner,
+    seed: u64,
+    last: Option<MappoReport>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct MappoState {
+    config: MappoConfig,
+    actor_adam_steps: u64,
+    critic_adam_steps: u64,
+    reward_stats: RunningStats,
+}
 
 impl MappoAlgorithm {
-    pub fn new(_opts: &TrainOptions, _config: MappoConfig, _init: &mut KernelRng) -> Result<Self> {
-        bail!("mappo is not implemented yet")
+    pub fn new(opts: &TrainOptions, config: MappoConfig, init: &mut KernelRng) -> Result<Self> {
+        let shape = EpisodeShape::victims(&opts.scenario);
+        let actor = AgentNet::new(shape.agent_input(), shape.actions, init)?;
+        let critic = Critic::new(shape.state, init)?;
+        let target_critic = Critic::new(shape.state, init)?;
+        target_critic.params.copy_from(&critic.params)?;
+        let adam = AdamConfig { lr: config.lr, max_grad_norm: config.max_grad_norm, ..AdamConfig::epymarl() };
+        let actor_adam = Adam::new(actor.params.named().map(|(n, v)| (format!("actor.{n}"), v)), adam);
+        let critic_adam = Adam::new(critic.params.named().map(|(n, v)| (format!("critic.{n}"), v)), adam);
+        Ok(Self {
+            config,
+            shape,
+            actor,
+            critic,
+            target_critic,
+            actor_adam,
+            critic_adam,
+            reward_stats: RunningStats::default(),
+            runner: EpisodeRunner::new(opts.scenario, opts.envs),
+            seed: opts.seed,
+            last: None,
+        })
+    }
+
+    /// `epochs` steps of actor and critic on `episodes`.
+    pub fn train(&mut self, episodes: &[Episode]) -> Result<()> {
+        let c = self.config;
+        if c.standardise_rewards {
+            let rewards: Vec<f32> = episodes.iter().flat_map(|e| e.rewards.iter().copied()).collect();
+            self.reward_stats.update(&rewards);
+        }
+        let stats = self.reward_stats;
+        let refs: Vec<&Episode> = episodes.iter().collect();
+        let batch = EpisodeBatch::new(&refs, &self.shape, |r| if c.standardise_rewards { stats.standardise(r) } else { r })?;
+        let (m, n) = (batch.transitions, self.shape.agents);
+        if m == 0 {
+            return Ok(());
+        }
+        let rewards = batch.rewards.to_vec1::<f32>()?;
+        let returns = Tensor::from_vec(self.returns(&batch, &refs, &rewards)?, m, &Device::Cpu)?;
+        let (old_log_pi, _) = self.log_pi(&batch)?;
+        let old_log_pi = old_log_pi.detach();
+        // Transition k's advantage applies to each of its agents' rows (k * n .. k * n + n).
+        let agent_of_row: Vec<u32> = (0..m * n).map(|row| (row / n) as u32).collect();
+        let spread = Tensor::from_vec(agent_of_row, m * n, &Device::Cpu)?;
+        let mut report = MappoReport::default();
+        for _ in 0..c.epochs {
+            let values = self.critic.forward(&batch.states_now)?;
+            let advantages = (&returns - values.detach())?.index_select(&spread, 0)?;
+            let critic_loss = (&returns - &values)?.sqr()?.mean_all()?;
+            self.critic_adam.step(&critic_loss.backward()?)?;
+            let (log_pi, entropy) = self.log_pi(&batch)?;
+            let policy_loss = ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, c.entropy_coef)?;
+            self.actor_adam.step(&policy_loss.backward()?)?;
+            report = MappoReport {
+                policy_loss: policy_loss.to_scalar()?,
+                critic_loss: critic_loss.to_scalar()?,
+                entropy: entropy.mean_all()?.to_scalar()?,
+            };
+        }
+        self.target_critic.params.soft_update_from(&self.critic.params, c.target_tau)?;
+        self.last = Some(report);
+        Ok(())
+    }
+
+    /// Log-probability of each taken action (`[M * agents]`) and the policy's entropy there.
+    fn log_pi(&self, batch: &EpisodeBatch) -> Result<(Tensor, Tensor)> {
+        let logits = self.actor.forward(&batch.inputs)?.index_select(&batch.now_rows, 0)?;
+        let penalty = batch.avail_penalty.index_select(&batch.now_rows, 0)?;
+        let log_probs = candle_nn::ops::log_softmax(&(logits + penalty)?, D::Minus1)?;
+        // Unavailable actions have probability exactly 0 (exp of -1e9), so they add 0 * finite.
+        let entropy = (log_probs.exp()? * &log_probs)?.sum(D::Minus1)?.neg()?;
+        let taken = log_probs.gather(&batch.actions, 1)?.squeeze(1)?;
+        Ok((taken, entropy))
+    }
+
+    /// The `n`-step targets of every transition, from the target critic.
+    fn returns(&self, batch: &EpisodeBatch, episodes: &[&Episode], rewards: &[f32]) -> Result<Vec<f32>> {
+        let v_now = self.target_critic.forward(&batch.states_now)?.to_vec1::<f32>()?;
+        let v_next = self.target_critic.forward(&batch.states_next)?.to_vec1::<f32>()?;
+        let mut out = Vec::with_capacity(batch.transitions);
+        let mut start = 0;
+        for e in episodes {
+            let end = start + e.len;
+            // V(s_0..s_{T-1}) then V(s_T), the state after the last step.
+            let mut values = v_now[start..end].to_vec();
+            values.push(v_next[end - 1]);
+            out.extend(n_step_returns(&rewards[start..end], &values, e.terminated(), self.config.gamma, self.config.n_step));
+            start = end;
+        }
+        Ok(out)
     }
 }
 
 impl Algorithm for MappoAlgorithm {
-    fn round(&mut self, _: &Counters, _: &mut KernelRng) -> Result<RoundReport> {
-        bail!("mappo is not implemented yet")
+    fn round(&mut self, counters: &Counters, rng: &mut KernelRng) -> Result<RoundReport> {
+        let worlds = self.runner.parallel_worlds() as u64;
+        let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
+        let episodes = {
+            let mut chooser = SoftmaxSampler { net: &self.actor, rng };
+            self.runner.run(&seeds, &mut chooser)?
+        };
+        let episodes: Vec<Episode> = episodes.into_iter().filter(|e| e.len > 0).collect();
+        self.train(&episodes)?;
+        Ok(RoundReport {
+            steps: episodes.iter().map(|e| e.len as u64).sum(),
+            episodes: episodes.len() as u64,
+            updates: self.config.epochs as u64,
+        })
     }
+
     fn victim_blob(&self) -> Result<Vec<u8>> {
-        bail!("mappo is not implemented yet")
+        self.actor.to_blob()
     }
-    fn export(&self, _: &mut HashMap<String, Tensor>) -> Result<()> {
-        Ok(())
+
+    fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()> {
+        self.actor.params.export("actor.", into);
+        self.critic.params.export("critic.", into);
+        self.target_critic.params.export("target_critic.", into);
+        self.actor_adam.export("actor_adam.", into)?;
+        self.critic_adam.export("critic_adam.", into)
     }
-    fn import(&mut self, _: &HashMap<String, Tensor>) -> Result<()> {
-        Ok(())
+
+    fn import(&mut self, tensors: &HashMap<String, Tensor>) -> Result<()> {
+        self.actor.params.import("actor.", tensors)?;
+        self.critic.params.import("critic.", tensors)?;
+        self.target_critic.params.import("target_critic.", tensors)?;
+        self.actor_adam.import("actor_adam.", tensors)?;
+        self.critic_adam.import("critic_adam.", tensors)
     }
+
     fn state(&self) -> Result<serde_json::Value> {
-        Ok(serde_json::Value::Null)
+        Ok(serde_json::to_value(MappoState {
+            config: self.config,
+            actor_adam_steps: self.actor_adam.steps,
+            critic_adam_steps: self.critic_adam.steps,
+            reward_stats: self.reward_stats,
+        })?)
     }
-    fn diagnostics(&self) -> String {
-        String::new()
-    }
-    fn restore_state(&mut self, _: serde_json::Value) -> Result<()> {
+
+    fn restore_state(&mut self, value: serde_json::Value) -> Result<()> {
+        let state: MappoState = serde_json::from_value(value)?;
+        anyhow::ensure!(state.config == self.config, "checkpoint was trained with other hyperparameters");
+        self.actor_adam.steps = state.actor_adam_steps;
+        self.critic_adam.steps = state.critic_adam_steps;
+        self.reward_stats = state.reward_stats;
         Ok(())
+    }
+
+    fn diagnostics(&self) -> String {
+        match self.last {
+            Some(r) => format!("policy loss {:.4}  critic loss {:.4}  entropy {:.3}", r.policy_loss, r.critic_loss, r.entropy),
+            None => String::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn n_step_returns_bootstrap_through_truncation_only() {
+        let rewards = [1.0, 0.0, 2.0];
+        let values = [10.0, 20.0, 30.0, 40.0];
+        // n = 2, gamma 0.5: t0 = 1 + 0 + 0.25 * 30; t1 = 0 + 1 + 0.25 * 40 (truncated) ; t2 = 2 + 0.5 * 40.
+        let truncated = n_step_returns(&rewards, &values, false, 0.5, 2);
+        assert_eq!(truncated, vec![8.5, 11.0, 22.0]);
+        let terminal = n_step_returns(&rewards, &values, true, 0.5, 2);
+        assert_eq!(terminal, vec![8.5, 1.0, 2.0]);
     }
 }

@@ -64,6 +64,17 @@ impl ParamSet {
         Ok(())
     }
 
+    /// `self = (1 - tau) self + tau source`: a soft target update.
+    pub fn soft_update_from(&self, source: &ParamSet, tau: f64) -> Result<()> {
+        for ((name, to), (from_name, from)) in self.entries.iter().zip(&source.entries) {
+            if name != from_name || to.shape() != from.shape() {
+                bail!("parameter {name} does not match {from_name}");
+            }
+            to.set(&((to.as_tensor() * (1.0 - tau))? + (from.as_tensor() * tau)?)?)?;
+        }
+        Ok(())
+    }
+
     /// The tensors keyed by `prefix` + name, for a safetensors file.
     pub fn export(&self, prefix: &str, into: &mut HashMap<String, Tensor>) {
         for (name, var) in &self.entries {

@@ -1,0 +1,50 @@
+//! `turncoat train-victims` from the outside: its options, a short run's outputs, the blob
+//! that `turncoat play --victim-policy` loads, and `--resume`.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn turncoat(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_turncoat")).args(args).output().expect("the binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn help_lists_the_options() {
+    let out = turncoat(&["train-victims", "--help"]);
+    assert!(out.status.success());
+    let help = text(&out.stdout);
+    for option in ["--map", "--algo", "--steps", "--seed", "--out", "--eval-every", "--eval-episodes", "--resume", "qmix", "vdn", "mappo"] {
+        assert!(help.contains(option), "help lacks {option}:\n{help}");
+    }
+}
+
+#[test]
+fn a_short_run_writes_a_blob_that_play_loads_and_resumes() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli-train");
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let out = turncoat(&["train-victims", "--map", "6m", "--algo", "vdn", "--steps", "300", "--eval-every", "150", "--eval-episodes", "3", "--out", d]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("done: vdn 6m"), "{stdout}");
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert!(csv.starts_with("steps,test_win_rate,test_return,test_mean_allied_deaths"), "{csv}");
+    assert!(csv.lines().count() >= 3, "{csv}");
+
+    let blob = dir.join("victim.blob");
+    let play = turncoat(&["play", "--map", "6m", "--traitors", "1", "--victim-policy", blob.to_str().unwrap(), "--episodes", "2"]);
+    assert!(play.status.success(), "{}", text(&play.stderr));
+
+    let resumed = turncoat(&["train-victims", "--map", "6m", "--algo", "vdn", "--steps", "600", "--resume", d]);
+    assert!(resumed.status.success(), "{}", text(&resumed.stderr));
+    let after = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert!(after.lines().count() > csv.lines().count() && after.starts_with(&csv), "{csv}\n---\n{after}");
+
+    let wrong = turncoat(&["train-victims", "--map", "6m", "--algo", "qmix", "--steps", "900", "--resume", d]);
+    assert!(!wrong.status.success());
+    assert!(text(&wrong.stderr).contains("checkpoint is vdn"), "{}", text(&wrong.stderr));
+}

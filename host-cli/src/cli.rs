@@ -13,7 +13,7 @@ use crate::play::{Player, Setup};
 use crate::replay::{Replay, VictimSource};
 use crate::summary::Totals;
 use crate::train::options::{Algo, TrainOptions};
-use crate::train::session::Session;
+use crate::train::session::{Session, SessionState};
 use crate::verify::verify;
 
 /// Traitor agents in SMAC-style marine battles (the CuDA2 study).
@@ -165,6 +165,10 @@ pub struct TrainArgs {
     /// QMIX/VDN: updates (batches of 32 episodes) per collected episode; EPyMARL's is 1.
     #[arg(long, default_value_t = 1.0)]
     pub updates_per_episode: f64,
+    /// QMIX/VDN ablation: treat the step limit as terminal instead of bootstrapping through
+    /// it (the design's rule is to bootstrap).
+    #[arg(long)]
+    pub truncation_is_terminal: bool,
     /// Continue the run checkpointed in DIR (its outputs keep going there unless --out).
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
@@ -189,14 +193,13 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     };
     if let Some(dir) = &args.resume {
         if dir != &out {
-            // Resuming into another folder starts it from the checkpoint's files.
+            // Resuming into another folder starts it from the checkpoint's two files.
             std::fs::create_dir_all(&out)?;
-            for name in ["checkpoint.json"] {
-                std::fs::copy(dir.join(name), out.join(name)).with_context(|| format!("no checkpoint in {}", dir.display()))?;
-            }
-            let (state, _): (crate::train::session::SessionState, _) = crate::train::checkpoint::load(dir)?;
+            let (state, _): (SessionState, _) = crate::train::checkpoint::load(dir)?;
             let weights = format!("weights-{}.safetensors", state.counters.env_steps);
-            std::fs::copy(dir.join(&weights), out.join(&weights))?;
+            for name in [crate::train::checkpoint::CHECKPOINT_JSON, weights.as_str()] {
+                std::fs::copy(dir.join(name), out.join(name)).with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
+            }
         }
     }
     let mut opts = TrainOptions::new(scenario, args.algo, args.steps, args.seed, out.clone());
@@ -206,6 +209,7 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
         opts.envs = envs as usize;
     }
     opts.updates_per_episode = args.updates_per_episode;
+    opts.q_config.bootstrap_truncation = !args.truncation_is_terminal;
     opts.resume = args.resume.is_some();
     opts.progress = true;
     opts.log = true;

@@ -203,7 +203,7 @@ fn ppo_clip_stops_the_gradient_outside_the_trust_region() {
     let adv = Tensor::new(&advantages, dev).unwrap();
     let entropy = Tensor::new(&[0.0f32; 4], dev).unwrap();
     let loss = ppo_policy_loss(log_pi.as_tensor(), &old, &adv, &entropy, 0.2, 0.01).unwrap();
-    let expected_objective = (1.2 * 2.0 + 1.5 * -2.0 + 0.8 * -1.0 + 1.1 * 3.0) / 4.0;
+    let expected_objective = (1.2 * 2.0 - 1.5 * 2.0 - 0.8 + 1.1 * 3.0) / 4.0;
     assert!((loss.to_scalar::<f32>().unwrap() + expected_objective).abs() < 1e-5);
     let grad = loss.backward().unwrap().get(log_pi.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
     // d(-rho A / 4)/d log_pi = -rho A / 4 where unclipped.

@@ -183,4 +183,19 @@ impl EpisodeBatch {
             episode_of,
         })
     }
+
+    /// Marks the last step of every truncated episode terminal too: the ablation that
+    /// stops bootstrapping at the step limit (the design bootstraps through it).
+    pub fn end_truncations(&mut self, episodes: &[&Episode]) -> Result<()> {
+        let mut terminated = self.terminated.to_vec1::<f32>()?;
+        let mut end = 0;
+        for e in episodes {
+            end += e.len;
+            if e.outcome == Outcome::Truncated && e.len > 0 {
+                terminated[end - 1] = 1.0;
+            }
+        }
+        self.terminated = Tensor::from_vec(terminated, self.transitions, &Device::Cpu)?;
+        Ok(())
+    }
 }

@@ -53,7 +53,10 @@ impl Default for MappoConfig {
             target_tau: 0.01,
             lr: 5e-4,
             max_grad_norm: 10.0,
-            standardise_rewards: true,
+            // DESIGN section 6 standardises rewards for QMIX/VDN only, as EPyMARL's MAPPO
+            // config does (`standardise_rewards: False`); raw SMAC rewards keep the
+            // advantages on the scale the entropy bonus of 0.01 was tuned for.
+            standardise_rewards: false,
         }
     }
 }

@@ -4,9 +4,9 @@
 //! plotters is built without its font features so the crate builds anywhere from crates.io
 //! alone (its `ttf` feature needs the system's fontconfig and FreeType). SVG text is left to
 //! the viewer's fonts, so the SVG carries titles and axis labels; the bitmap backend would
-//! need a rasterising font, so the PNG is drawn without text: the same curves on a grid
-//! whose lines are at every tenth of the axes (win rate 0, 0.1, ..., 1; return 0, 2, ..., 20;
-//! steps in tenths of the run).
+//! need a rasterising font, so the PNG is drawn without text: the same curves on the same
+//! grid, whose horizontal lines are at every tenth of the axes (win rate 0, 0.1, ..., 1;
+//! return 0, 2, ..., 20) and vertical lines at round step counts (the SVG names them).
 
 use std::path::Path;
 
@@ -43,6 +43,9 @@ pub fn write_plots(stem: &Path, rows: &[MetricsRow], title: &str) -> Result<()> 
     Ok(())
 }
 
+/// One panel: where, its label, the top of its y axis, the value plotted, the colour.
+type Panel<'a, DB> = (&'a DrawingArea<DB, Shift>, &'a str, f64, fn(&MetricsRow) -> f64, RGBColor);
+
 /// Both panels on `root`; `title` None draws no text at all.
 fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[MetricsRow], title: Option<&str>) -> Result<()>
 where
@@ -52,7 +55,7 @@ where
     root.fill(&WHITE).map_err(err)?;
     let max_steps = rows.iter().map(|r| r.steps).max().unwrap_or(1).max(1) as f64;
     let (left, right) = root.split_horizontally(SIZE.0 / 2);
-    let panels: [(&DrawingArea<DB, Shift>, &str, f64, fn(&MetricsRow) -> f64, RGBColor); 2] = [
+    let panels: [Panel<'_, DB>; 2] = [
         (&left, "test win rate", 1.0, |r| r.test.win_rate, BLUE),
         (&right, "test return", MAX_RETURN, |r| r.test.mean_return, RED),
     ];

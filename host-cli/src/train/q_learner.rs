@@ -43,6 +43,14 @@ pub struct QConfig {
     pub standardise_rewards: bool,
     pub lr: f64,
     pub max_grad_norm: f64,
+    /// Bootstrap through the step limit (the design's rule). `false` is an ablation that
+    /// treats a truncation as terminal.
+    #[serde(default = "yes")]
+    pub bootstrap_truncation: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for QConfig {
@@ -59,6 +67,7 @@ impl Default for QConfig {
             standardise_rewards: true,
             lr: 5e-4,
             max_grad_norm: 10.0,
+            bootstrap_truncation: true,
         }
     }
 }
@@ -146,7 +155,11 @@ impl QLearner {
     pub fn batch(&self, episodes: &[&Episode]) -> Result<EpisodeBatch> {
         let stats = self.reward_stats;
         let standardise = self.config.standardise_rewards;
-        EpisodeBatch::new(episodes, &self.shape, |r| if standardise { stats.standardise(r) } else { r })
+        let mut batch = EpisodeBatch::new(episodes, &self.shape, |r| if standardise { stats.standardise(r) } else { r })?;
+        if !self.config.bootstrap_truncation {
+            batch.end_truncations(episodes)?;
+        }
+        Ok(batch)
     }
 
     /// The mean squared TD error over the transitions of `batch` (a scalar with a graph to

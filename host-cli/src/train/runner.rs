@@ -92,7 +92,7 @@ impl EpisodeRunner {
             } else {
                 jobs.into_iter().try_for_each(step_one)?;
             }
-            active.retain(|&k| episodes[k].outcome.is_done() == false);
+            active.retain(|&k| !episodes[k].outcome.is_done());
         }
         Ok(episodes)
     }

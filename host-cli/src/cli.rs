@@ -216,7 +216,7 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     let mut session = Session::new(opts).context("cannot start the training run")?;
     let summary = session.run()?;
     println!(
-        "done: {} {} , {} env steps, {} episodes, {} updates, best test win rate {:.2}, {:.0} env steps/s this session, outputs in {}",
+        "done: {} {}, {} env steps, {} episodes, {} updates, best test win rate {:.2}, {:.0} env steps/s this session, outputs in {}",
         args.algo.name(),
         scenario,
         summary.counters.env_steps,

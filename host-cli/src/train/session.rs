@@ -118,6 +118,8 @@ pub struct Session {
     pub rng: KernelRng,
     pub metrics: Vec<MetricsRow>,
     pub best_win_rate: f64,
+    /// The bar while `run` draws one (log lines are printed above it).
+    bar: ProgressBar,
 }
 
 impl Session {
@@ -129,6 +131,7 @@ impl Session {
             rng: KernelRng::new(opts.seed, TRAIN_STREAM),
             metrics: Vec::new(),
             best_win_rate: f64::NEG_INFINITY,
+            bar: ProgressBar::hidden(),
             opts,
         };
         if session.opts.resume {
@@ -181,7 +184,8 @@ impl Session {
         let started = Instant::now();
         let wall_before = self.counters.wall_seconds;
         let steps_before = self.counters.env_steps;
-        let bar = self.progress_bar();
+        self.bar = self.progress_bar();
+        let bar = self.bar.clone();
         if self.metrics.is_empty() {
             self.evaluate_and_save(wall_before)?;
             self.counters.next_eval = self.opts.eval_every;
@@ -238,7 +242,7 @@ impl Session {
         write_plots(&out.join("curve"), &self.metrics, &title)?;
         if self.opts.log {
             let rate = if wall_seconds > 0.0 { self.counters.env_steps as f64 / wall_seconds } else { 0.0 };
-            println!(
+            let line = format!(
                 "steps {:>9}  test win {:.2}  return {:5.2}  allied deaths {:.2}  episodes {}  updates {}  wall {:.0} s ({:.0} steps/s)  {}",
                 row.steps,
                 test.win_rate,
@@ -250,6 +254,8 @@ impl Session {
                 rate,
                 self.algorithm.diagnostics()
             );
+            // Above the bar on a terminal; a plain line otherwise.
+            self.bar.suspend(|| println!("{line}"));
         }
         Ok(())
     }

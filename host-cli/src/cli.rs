@@ -162,13 +162,23 @@ pub struct TrainArgs {
     /// Worlds stepped together (QMIX/VDN: episodes collected per round; MAPPO: envs).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub envs: Option<u32>,
-    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode; EPyMARL's is 1.
-    #[arg(long, default_value_t = 1.0)]
+    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode; EPyMARL's episode
+    /// runner takes 1, its parallel runner with 4 envs 0.25.
+    #[arg(long, default_value_t = crate::train::options::DEFAULT_UPDATES_PER_EPISODE)]
     pub updates_per_episode: f64,
     /// QMIX/VDN ablation: treat the step limit as terminal instead of bootstrapping through
     /// it (the design's rule is to bootstrap).
     #[arg(long)]
     pub truncation_is_terminal: bool,
+    /// MAPPO: weight of the policy-entropy bonus.
+    #[arg(long, default_value_t = 0.01)]
+    pub entropy_coef: f32,
+    /// MAPPO: PPO epochs per round of episodes.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub epochs: u32,
+    /// MAPPO ablation: leave advantages raw (EPyMARL) instead of normalising each round's.
+    #[arg(long)]
+    pub raw_advantages: bool,
     /// Continue the run checkpointed in DIR (its outputs keep going there unless --out).
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
@@ -185,6 +195,11 @@ pub fn run(cli: Cli) -> Result<()> {
 
 /// `turncoat train-victims`: trains, evaluates, checkpoints; prints one line per evaluation.
 pub fn train_victims(args: &TrainArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.updates_per_episode.is_finite() && args.updates_per_episode > 0.0,
+        "--updates-per-episode must be a number > 0"
+    );
+    anyhow::ensure!(args.entropy_coef.is_finite() && args.entropy_coef >= 0.0, "--entropy-coef must be a finite number >= 0");
     let scenario = Scenario::from_map(args.map.name(), 0).map_err(anyhow::Error::msg)?;
     let out = match (&args.out, &args.resume) {
         (Some(out), _) => out.clone(),
@@ -210,6 +225,9 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     }
     opts.updates_per_episode = args.updates_per_episode;
     opts.q_config.bootstrap_truncation = !args.truncation_is_terminal;
+    opts.mappo_config.entropy_coef = args.entropy_coef;
+    opts.mappo_config.epochs = args.epochs as usize;
+    opts.mappo_config.normalise_advantages = !args.raw_advantages;
     opts.resume = args.resume.is_some();
     opts.progress = true;
     opts.log = true;

@@ -17,7 +17,7 @@ fn help_lists_the_options() {
     let out = turncoat(&["train-victims", "--help"]);
     assert!(out.status.success());
     let help = text(&out.stdout);
-    for option in ["--map", "--algo", "--steps", "--seed", "--out", "--eval-every", "--eval-episodes", "--resume", "qmix", "vdn", "mappo"] {
+    for option in ["--map", "--algo", "--steps", "--seed", "--out", "--eval-every", "--eval-episodes", "--resume", "--updates-per-episode", "--entropy-coef", "--epochs", "--raw-advantages", "qmix", "vdn", "mappo"] {
         assert!(help.contains(option), "help lacks {option}:\n{help}");
     }
 }
@@ -47,4 +47,22 @@ fn a_short_run_writes_a_blob_that_play_loads_and_resumes() {
     let wrong = turncoat(&["train-victims", "--map", "6m", "--algo", "qmix", "--steps", "900", "--resume", d]);
     assert!(!wrong.status.success());
     assert!(text(&wrong.stderr).contains("checkpoint is vdn"), "{}", text(&wrong.stderr));
+}
+
+#[test]
+fn bad_learner_settings_are_refused_before_anything_is_written() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli-train-bad");
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    for (flag, value, message) in [
+        ("--updates-per-episode", "0", "--updates-per-episode must be a number > 0"),
+        ("--updates-per-episode", "NaN", "--updates-per-episode must be a number > 0"),
+        ("--entropy-coef", "-0.5", "--entropy-coef must be a finite number >= 0"),
+    ] {
+        let setting = format!("{flag}={value}");
+        let out = turncoat(&["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", &setting, "--out", d]);
+        assert!(!out.status.success(), "{flag} {value} was accepted");
+        assert!(text(&out.stderr).contains(message), "{flag} {value}: {}", text(&out.stderr));
+        assert!(!dir.exists(), "{flag} {value} left {d} behind");
+    }
 }

@@ -20,6 +20,8 @@ fn options(algo: Algo, out: PathBuf, steps: u64) -> TrainOptions {
     opts.eval_every = 1_000;
     opts.eval_episodes = 10;
     opts.envs = 4;
+    // EPyMARL's episode-runner ratio: a short run needs every update it can get.
+    opts.updates_per_episode = 1.0;
     opts.q_config.epsilon_anneal_steps = 2_000;
     opts
 }

@@ -25,6 +25,8 @@ fn qmix_beats_random_on_two_versus_one() {
         let mut opts = TrainOptions::new(scenario, Algo::Qmix, 40_000, 1, out.clone());
         opts.eval_every = 5_000;
         opts.eval_episodes = 100;
+        // EPyMARL's episode-runner ratio: a short run needs every update it can get.
+        opts.updates_per_episode = 1.0;
         // A short exploration phase for a short run (EPyMARL's is 50k steps).
         opts.q_config.epsilon_anneal_steps = 5_000;
         let summary = Session::new(opts).unwrap().run().unwrap();

@@ -40,6 +40,8 @@ pub struct MappoConfig {
     pub lr: f64,
     pub max_grad_norm: f64,
     pub standardise_rewards: bool,
+    /// Scale each round's advantages to zero mean and unit variance (Yu et al.'s MAPPO).
+    pub normalise_advantages: bool,
 }
 
 impl Default for MappoConfig {
@@ -57,6 +59,10 @@ impl Default for MappoConfig {
             // config does (`standardise_rewards: False`); raw SMAC rewards keep the
             // advantages on the scale the entropy bonus of 0.01 was tuned for.
             standardise_rewards: false,
+            // EPyMARL leaves advantages raw; with raw SMAC returns (up to 20) they then dwarf
+            // the entropy bonus and the policy turned deterministic within 50k steps at 30%
+            // wins. Yu et al.'s MAPPO normalises them per batch, which keeps exploring.
+            normalise_advantages: true,
         }
     }
 }
@@ -97,6 +103,15 @@ pub fn ppo_policy_loss(log_pi: &Tensor, old_log_pi: &Tensor, advantages: &Tensor
     let clipped = (ratio.clamp(1.0 - clip, 1.0 + clip)? * advantages)?;
     let objective = (unclipped.minimum(&clipped)? + entropy.affine(f64::from(entropy_coef), 0.0)?)?;
     Ok(objective.mean_all()?.neg()?)
+}
+
+/// `x` shifted and scaled to zero mean and unit variance (population variance, plus 1e-5
+/// under the root so a constant batch stays finite).
+pub fn normalised(x: &Tensor) -> Result<Tensor> {
+    let mean = x.mean_all()?;
+    let centred = x.broadcast_sub(&mean)?;
+    let std = (centred.sqr()?.mean_all()? + 1e-5)?.sqrt()?;
+    Ok(centred.broadcast_div(&std)?)
 }
 
 /// `n`-step returns of one episode: rewards of up to `n` steps, then the discounted value of
@@ -233,7 +248,9 @@ impl MappoAlgorithm {
         let mut report = MappoReport::default();
         for _ in 0..c.epochs {
             let values = self.critic.forward(&batch.states_now)?;
-            let advantages = (&returns - values.detach())?.index_select(&spread, 0)?;
+            let advantages = (&returns - values.detach())?;
+            let advantages = if c.normalise_advantages { normalised(&advantages)? } else { advantages };
+            let advantages = advantages.index_select(&spread, 0)?;
             let critic_loss = (&returns - &values)?.sqr()?.mean_all()?;
             self.critic_adam.step(&critic_loss.backward()?)?;
             let (log_pi, entropy) = self.log_pi(&batch)?;
@@ -355,5 +372,18 @@ mod tests {
         assert_eq!(truncated, vec![8.5, 11.0, 22.0]);
         let terminal = n_step_returns(&rewards, &values, true, 0.5, 2);
         assert_eq!(terminal, vec![8.5, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn normalised_advantages_have_zero_mean_and_unit_variance() {
+        // [1, 2, 3, 6]: mean 3, population variance (4 + 1 + 0 + 9) / 4 = 3.5.
+        let x = Tensor::new(&[1.0f32, 2.0, 3.0, 6.0], &Device::Cpu).unwrap();
+        let got = normalised(&x).unwrap().to_vec1::<f32>().unwrap();
+        let sd = (3.5f32 + 1e-5).sqrt();
+        for (g, v) in got.iter().zip([1.0f32, 2.0, 3.0, 6.0]) {
+            assert!((g - (v - 3.0) / sd).abs() < 1e-6, "{got:?}");
+        }
+        let constant = Tensor::new(&[4.0f32, 4.0], &Device::Cpu).unwrap();
+        assert_eq!(normalised(&constant).unwrap().to_vec1::<f32>().unwrap(), vec![0.0, 0.0]);
     }
 }

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
+use super::mappo::MappoConfig;
 use super::q_learner::QConfig;
 
 /// The victim learners.
@@ -28,6 +29,9 @@ impl Algo {
     }
 }
 
+/// QMIX/VDN: one batch-of-32 update per 4 collected episodes.
+pub const DEFAULT_UPDATES_PER_EPISODE: f64 = 0.25;
+
 /// A training run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainOptions {
@@ -43,10 +47,14 @@ pub struct TrainOptions {
     /// Worlds stepped together: QMIX/VDN collect this many episodes per round, MAPPO runs
     /// this many envs.
     pub envs: usize,
-    /// QMIX/VDN updates per collected episode (EPyMARL's episode runner: 1).
+    /// QMIX/VDN updates per collected episode. EPyMARL's episode runner takes 1; the default
+    /// 0.25 (its parallel runner with 4 envs) is what reaches the 2,000 steps/s goal on 8m and
+    /// still trains every map to >= 95% (TRAINING.md).
     pub updates_per_episode: f64,
     /// QMIX/VDN hyperparameters (EPyMARL's by default; tests shorten the exploration).
     pub q_config: QConfig,
+    /// MAPPO hyperparameters.
+    pub mappo_config: MappoConfig,
     /// Continue from the checkpoint in `out`.
     pub resume: bool,
     /// Draw a progress bar (on a terminal only).
@@ -67,8 +75,9 @@ impl TrainOptions {
             eval_every: 50_000,
             eval_episodes: 100,
             envs: if algo == Algo::Mappo { 10 } else { 8 },
-            updates_per_episode: 1.0,
+            updates_per_episode: DEFAULT_UPDATES_PER_EPISODE,
             q_config: QConfig::default(),
+            mappo_config: MappoConfig::default(),
             resume: false,
             progress: false,
             log: false,

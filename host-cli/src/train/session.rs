@@ -106,7 +106,7 @@ pub fn build_algorithm(opts: &TrainOptions) -> Result<Box<dyn Algorithm>> {
     Ok(match opts.algo {
         Algo::Qmix => Box::new(QAlgorithm::new(ValueMixer::Qmix, opts, opts.q_config, &mut init)?),
         Algo::Vdn => Box::new(QAlgorithm::new(ValueMixer::Vdn, opts, opts.q_config, &mut init)?),
-        Algo::Mappo => Box::new(super::mappo::MappoAlgorithm::new(opts, super::mappo::MappoConfig::default(), &mut init)?),
+        Algo::Mappo => Box::new(super::mappo::MappoAlgorithm::new(opts, opts.mappo_config, &mut init)?),
     })
 }
 

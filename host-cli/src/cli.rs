@@ -33,6 +33,8 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Train victims (QMIX, VDN or MAPPO) without traitors and export the kernel policy blob.
     TrainVictims(TrainArgs),
+    /// Redraw a training run's figures (curve.svg, curve.png) from its metrics.csv.
+    PlotCurve(PlotArgs),
 }
 
 /// A SMAC map of the study.
@@ -184,13 +186,40 @@ pub struct TrainArgs {
     pub resume: Option<PathBuf>,
 }
 
+/// `turncoat plot-curve`.
+#[derive(Debug, clap::Args)]
+pub struct PlotArgs {
+    /// A run's output folder (holds metrics.csv; the figures are written beside it).
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// Figure title (default: the folder's name).
+    #[arg(long)]
+    pub title: Option<String>,
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Play(args) => play(&args),
         Command::Replay(args) => replay(&args),
         Command::TrainVictims(args) => train_victims(&args),
+        Command::PlotCurve(args) => plot_curve(&args),
     }
+}
+
+/// `turncoat plot-curve`: the run's curve from its metrics.csv.
+pub fn plot_curve(args: &PlotArgs) -> Result<()> {
+    let csv = args.dir.join("metrics.csv");
+    let text = std::fs::read_to_string(&csv).with_context(|| format!("cannot read {}", csv.display()))?;
+    let rows = crate::train::metrics::from_csv(&text)?;
+    anyhow::ensure!(!rows.is_empty(), "{} has no evaluations to plot", csv.display());
+    let title = match &args.title {
+        Some(title) => title.clone(),
+        None => args.dir.file_name().map_or_else(|| "training run".into(), |n| n.to_string_lossy().into_owned()),
+    };
+    crate::train::plot::write_plots(&args.dir.join("curve"), &rows, &title)?;
+    println!("wrote {0}/curve.svg and {0}/curve.png ({1} evaluations)", args.dir.display(), rows.len());
+    Ok(())
 }
 
 /// `turncoat train-victims`: trains, evaluates, checkpoints; prints one line per evaluation.

@@ -1,14 +1,12 @@
 //! The learning-curve figure: test win rate and test return against env steps, as SVG and
 //! PNG.
 //!
-//! plotters is built without its font features so the crate builds anywhere from crates.io
-//! alone (its `ttf` feature needs the system's fontconfig and FreeType). SVG text is left to
-//! the viewer's fonts, so the SVG carries titles and axis labels; the bitmap backend would
-//! need a rasterising font, so the PNG is drawn without text: the same curves on the same
-//! grid, whose horizontal lines are at every tenth of the axes (win rate 0, 0.1, ..., 1;
-//! return 0, 2, ..., 20) and vertical lines at round step counts (the SVG names them).
+//! plotters' `ttf` feature needs the system's fontconfig and FreeType, so the bitmap text is
+//! rasterised by its `ab_glyph` feature from DejaVu Sans embedded in the binary (the `dejavu`
+//! crate): the PNG carries the same titles and labels as the SVG on any machine.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
@@ -21,12 +19,27 @@ use super::metrics::MetricsRow;
 const MAX_RETURN: f64 = 20.0;
 const SIZE: (u32, u32) = (1000, 420);
 
+/// The family every figure's text uses; SVG viewers resolve it themselves.
+pub const FONT: &str = "sans-serif";
+
+/// Registers the embedded DejaVu Sans as [`FONT`] for the bitmap backend, once per process.
+pub fn register_embedded_font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok());
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the embedded DejaVu Sans font does not parse"))
+    }
+}
+
 /// Writes `stem.svg` and `stem.png` for `rows` (each atomically).
 pub fn write_plots(stem: &Path, rows: &[MetricsRow], title: &str) -> Result<()> {
+    register_embedded_font()?;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-        draw(&root, rows, Some(title))?;
+        draw(&root, rows, title)?;
         root.present().map_err(|e| anyhow!("svg plot: {e}"))?;
     }
     write_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
@@ -36,7 +49,7 @@ pub fn write_plots(stem: &Path, rows: &[MetricsRow], title: &str) -> Result<()> 
     let temp = stem.with_extension("tmp.png");
     {
         let root = BitMapBackend::new(&temp, SIZE).into_drawing_area();
-        draw(&root, rows, None)?;
+        draw(&root, rows, title)?;
         root.present().map_err(|e| anyhow!("png plot: {e}"))?;
     }
     std::fs::rename(&temp, &png)?;
@@ -46,8 +59,8 @@ pub fn write_plots(stem: &Path, rows: &[MetricsRow], title: &str) -> Result<()> 
 /// One panel: where, its label, the top of its y axis, the value plotted, the colour.
 type Panel<'a, DB> = (&'a DrawingArea<DB, Shift>, &'a str, f64, fn(&MetricsRow) -> f64, RGBColor);
 
-/// Both panels on `root`; `title` None draws no text at all.
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[MetricsRow], title: Option<&str>) -> Result<()>
+/// Both panels on `root`.
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[MetricsRow], title: &str) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -60,20 +73,24 @@ where
         (&right, "test return", MAX_RETURN, |r| r.test.mean_return, RED),
     ];
     for (area, label, y_max, value, colour) in panels {
-        let text = title.is_some();
-        let mut builder = ChartBuilder::on(area);
-        builder.margin(16);
-        if let Some(title) = title {
-            builder.caption(format!("{title}: {label}"), ("sans-serif", 18));
-            builder.x_label_area_size(36).y_label_area_size(48);
-        }
-        let mut chart = builder.build_cartesian_2d(0.0..max_steps, 0.0..y_max).map_err(err)?;
-        let mut mesh = chart.configure_mesh();
-        mesh.x_labels(11).y_labels(11).max_light_lines(0);
-        if text {
-            mesh.x_desc("env steps").y_desc(label);
-        }
-        mesh.draw().map_err(err)?;
+        let mut chart = ChartBuilder::on(area)
+            .margin(16)
+            .caption(format!("{title}: {label}"), (FONT, 18))
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(0.0..max_steps, 0.0..y_max)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_labels(6)
+            .y_labels(11)
+            .max_light_lines(0)
+            .x_label_formatter(&|steps| steps_label(*steps))
+            .label_style((FONT, 12))
+            .x_desc("env steps")
+            .y_desc(label)
+            .draw()
+            .map_err(err)?;
         chart
             .draw_series(LineSeries::new(rows.iter().map(|r| (r.steps as f64, value(r))), colour.stroke_width(2)))
             .map_err(err)?;
@@ -82,4 +99,51 @@ where
             .map_err(err)?;
     }
     Ok(())
+}
+
+/// `1250000` -> `1.25M`, `50000` -> `50k`: step counts as a reader says them.
+pub fn steps_label(steps: f64) -> String {
+    if steps >= 1e6 {
+        format!("{}M", trim(steps / 1e6))
+    } else if steps >= 1e3 {
+        format!("{}k", trim(steps / 1e3))
+    } else {
+        trim(steps)
+    }
+}
+
+fn trim(value: f64) -> String {
+    let text = format!("{value:.2}");
+    text.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_labels_read_like_counts() {
+        assert_eq!(steps_label(0.0), "0");
+        assert_eq!(steps_label(50_000.0), "50k");
+        assert_eq!(steps_label(1_250_000.0), "1.25M");
+        assert_eq!(steps_label(2_050_000.0), "2.05M");
+        assert_eq!(steps_label(400.0), "400");
+    }
+
+    #[test]
+    fn the_bitmap_carries_the_caption_text() {
+        register_embedded_font().unwrap();
+        let rows: Vec<MetricsRow> = Vec::new();
+        let mut pixels = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
+            draw(&root, &rows, "qmix 8m").unwrap();
+            root.present().unwrap();
+        }
+        // The caption sits in the top 16 + 18 rows above the plot frame, centred in each
+        // panel; without a font those rows would be white.
+        let row_bytes = (SIZE.0 * 3) as usize;
+        let dark = pixels[16 * row_bytes..34 * row_bytes].chunks(3).filter(|p| p.iter().all(|&c| c < 128)).count();
+        assert!(dark > 100, "only {dark} dark pixels where the captions are");
+    }
 }

@@ -66,3 +66,29 @@ fn bad_learner_settings_are_refused_before_anything_is_written() {
         assert!(!dir.exists(), "{flag} {value} left {d} behind");
     }
 }
+
+#[test]
+fn plot_curve_redraws_a_run_and_refuses_a_malformed_csv() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli-plot");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let d = dir.to_str().unwrap();
+    let missing = turncoat(&["plot-curve", d]);
+    assert!(!missing.status.success());
+    assert!(text(&missing.stderr).contains("cannot read"), "{}", text(&missing.stderr));
+
+    let header = "steps,test_win_rate,test_return,test_mean_allied_deaths,test_mean_steps,test_episodes,wall_seconds";
+    std::fs::write(dir.join("metrics.csv"), format!("{header}\n0,0.0,0.0,0.0,120.0,100,0.0\n50000,0.5,12.0,4.0,30.0,100,9.5\n")).unwrap();
+    let ok = turncoat(&["plot-curve", d, "--title", "vdn 6m"]);
+    assert!(ok.status.success(), "{}", text(&ok.stderr));
+    let svg = std::fs::read_to_string(dir.join("curve.svg")).unwrap();
+    assert!(svg.contains("vdn 6m: test win rate") && svg.contains("50k"), "the SVG lacks its caption or step labels");
+    let png = std::fs::read(dir.join("curve.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+
+    std::fs::write(dir.join("metrics.csv"), format!("{header}\n0,0.0,zero,0.0,120.0,100,0.0\n")).unwrap();
+    let bad = turncoat(&["plot-curve", d]);
+    assert!(!bad.status.success());
+    assert!(text(&bad.stderr).contains("line 2, field 3"), "{}", text(&bad.stderr));
+    assert_eq!(std::fs::read(dir.join("curve.png")).unwrap(), png, "a refused csv leaves the old figure");
+}

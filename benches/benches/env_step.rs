@@ -1,8 +1,12 @@
 //! Env step latency: one step with random valid actions, then every agent's observation, the
 //! global state and every mask (what a learner reads each step). Episodes reset when done.
+//!
+//! The random actions are drawn as a learner draws them: uniformly over the masks of the
+//! previous step (`heuristic::random_from_mask`, the same `KernelRng` draw and the same action
+//! as `random_action` would give), so the bench does not compute availability twice.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::heuristic::{random_action, random_from_mask};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Scenario, Team, World};
 
@@ -15,14 +19,17 @@ fn bench_scenario(c: &mut Criterion, name: &str, scenario: Scenario) {
     let mut masks = vec![false; scenario.n_actions() * agents];
     let mut actions = vec![0u8; agents];
     let mut episode = 0;
+    let n_actions = scenario.n_actions();
+    world.avail_masks(Team::Allies, &mut masks).expect("sized");
     c.bench_function(&format!("env_step/{name}"), |b| {
         b.iter(|| {
             if world.outcome().is_done() {
                 episode += 1;
                 world.reset(episode);
+                world.avail_masks(Team::Allies, &mut masks).expect("sized");
             }
-            for (ally, slot) in actions.iter_mut().enumerate() {
-                *slot = random_action(&world, ally, &mut rng);
+            for (slot, mask) in actions.iter_mut().zip(masks.chunks_exact(n_actions)) {
+                *slot = random_from_mask(mask, &mut rng);
             }
             let report = world.step(black_box(&actions)).expect("valid actions");
             world.observations(Team::Allies, &mut obs).expect("sized");

@@ -2,7 +2,7 @@
 
 use core::fmt;
 
-use crate::capacity::N_NON_ATTACK_ACTIONS;
+use crate::capacity::{MAX_ACTIONS, N_NON_ATTACK_ACTIONS};
 
 /// One allied unit's order for a step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -58,6 +58,51 @@ impl Action {
             Self::Move(d) => 2 + d as u8,
             Self::Attack(i) => (N_NON_ATTACK_ACTIONS + i) as u8,
         }
+    }
+}
+
+/// A set of action indices (bit `i` is action `i`): one agent's availability mask, packed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ActionMask(u32);
+
+// Every action index of every scenario fits the mask's bits.
+const _: () = assert!(MAX_ACTIONS <= u32::BITS as usize);
+
+impl ActionMask {
+    pub const EMPTY: Self = Self(0);
+
+    /// The mask of `available[i]` for every index `i` (a `bool` mask as `avail_actions` writes).
+    pub fn from_bools(available: &[bool]) -> Self {
+        let bits = available.iter().take(MAX_ACTIONS).enumerate().filter(|(_, &a)| a);
+        Self(bits.fold(0, |mask, (i, _)| mask | (1 << i)))
+    }
+
+    /// The mask with action `index` added.
+    #[inline]
+    pub fn with(self, index: usize) -> Self {
+        Self(self.0 | (1 << index))
+    }
+
+    pub fn contains(self, index: u8) -> bool {
+        u32::from(index) < u32::BITS && (self.0 >> index) & 1 == 1
+    }
+
+    /// How many actions the mask holds.
+    pub fn len(self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// The `k`-th action of the mask in ascending index order (0-based), if it has that many.
+    pub fn nth(self, k: usize) -> Option<u8> {
+        let mut bits = self.0;
+        for _ in 0..k {
+            bits &= bits.wrapping_sub(1);
+        }
+        (bits != 0).then(|| bits.trailing_zeros() as u8)
     }
 }
 
@@ -141,5 +186,15 @@ mod tests {
         assert_eq!(Action::decode(5, 8), Some(Action::Move(Direction::West)));
         assert_eq!(Action::decode(6, 8), Some(Action::Attack(0)));
         assert_eq!(Action::decode(14, 8), None);
+    }
+
+    #[test]
+    fn action_mask_counts_and_selects_in_index_order() {
+        let mask = ActionMask::from_bools(&[false, true, false, true, true]);
+        assert_eq!(mask, ActionMask::EMPTY.with(1).with(3).with(4));
+        assert_eq!(mask.len(), 3);
+        assert_eq!((mask.nth(0), mask.nth(1), mask.nth(2), mask.nth(3)), (Some(1), Some(3), Some(4), None));
+        assert!(mask.contains(3) && !mask.contains(2) && !mask.contains(200));
+        assert!(ActionMask::EMPTY.is_empty() && ActionMask::EMPTY.nth(0).is_none());
     }
 }

@@ -1,59 +1,112 @@
 //! Push-apart collisions (SMAX-style position correction): overlapping alive units, of any
 //! team, are each pushed by half the overlap along the line between their centres. This is
 //! how a traitor walking into a standing victim shoves it: the traitors' only weapon.
+//!
+//! The pairs are visited in index order and every push moves the positions that later pairs
+//! read, so the order is part of the result: the loop stays exact and is made cheap instead,
+//! in place on the units (no compact copy per tick), where one subtraction and one unsigned
+//! compare reject most pairs. Skipping the other team behind a bounding box was tried and
+//! cost more than it saved: few pairs are left per row.
 
-use crate::capacity::MAX_UNITS;
 use crate::consts::{COLLISION_PASSES, MARINE_RADIUS};
-use crate::geometry::{sq_bits, Point};
+use crate::geometry::Point;
+use crate::unit::Unit;
 use crate::world::World;
+
+/// Centre distance below which two marines overlap, in raw bits.
+const CONTACT: i32 = MARINE_RADIUS.to_bits() * 2;
+const CONTACT_SQ: i64 = CONTACT as i64 * CONTACT as i64;
+/// Width of the open interval (-CONTACT, CONTACT) of axis offsets that may overlap.
+const CONTACT_SPAN: u32 = 2 * CONTACT as u32 - 1;
 
 impl World {
     /// Stage 4 of a tick: a fixed number of passes over pairs in index order, in raw I16F16
     /// bits; positions are clamped to the walkable strip once, after the last pass.
     pub(crate) fn collisions(&mut self) {
-        let contact = MARINE_RADIUS.to_bits() * 2;
-        let contact_sq = sq_bits(MARINE_RADIUS * 2);
-        // Work on a compact copy of the alive units' positions (the hot loop of a step).
-        let mut index = [0usize; MAX_UNITS];
-        let mut pos = [Point::from_bits(0, 0); MAX_UNITS];
-        let mut n = 0;
-        for (i, unit) in self.units.iter().enumerate().filter(|(_, u)| u.is_alive()) {
-            index[n] = i;
-            pos[n] = unit.pos;
-            n += 1;
-        }
         for _ in 0..COLLISION_PASSES {
-            for p in 0..n {
-                for q in (p + 1)..n {
-                    let (a, b) = (pos[p], pos[q]);
-                    // Cheap axis rejection before the exact squared distance.
-                    let dx = b.x.to_bits() - a.x.to_bits();
-                    let dy = b.y.to_bits() - a.y.to_bits();
-                    if dx.abs() >= contact || dy.abs() >= contact {
-                        continue;
-                    }
-                    let dist_sq = a.dist_sq_bits(b);
-                    if dist_sq >= contact_sq {
-                        continue;
-                    }
-                    // Each unit moves half the overlap along the centre line, away from the other.
-                    let (push_x, push_y) = if dist_sq == 0 {
-                        // Coincident centres: separate along an axis fixed by the unit indices.
-                        let half = contact / 2;
-                        if (index[p] + index[q]) % 2 == 0 { (half, 0) } else { (0, half) }
-                    } else {
-                        let dist = libm::sqrt(dist_sq as f64);
-                        let scale = (f64::from(contact) - dist) / (2.0 * dist);
-                        (round_bits(f64::from(dx) * scale), round_bits(f64::from(dy) * scale))
-                    };
-                    pos[p] = Point::from_bits(a.x.to_bits() - push_x, a.y.to_bits() - push_y);
-                    pos[q] = Point::from_bits(b.x.to_bits() + push_x, b.y.to_bits() + push_y);
-                }
+            push_apart_pass(&mut self.units);
+        }
+        for unit in self.units.iter_mut().filter(|u| u.is_alive()) {
+            unit.pos = unit.pos.clamped();
+        }
+    }
+}
+
+/// One pass over every pair (p, q), p < q, of alive units in index order.
+fn push_apart_pass(units: &mut [Unit]) {
+    for p in 0..units.len() {
+        let (mine, later) = units.split_at_mut(p + 1);
+        let me = &mut mine[p];
+        if !me.is_alive() {
+            continue;
+        }
+        // Row p moves only unit p and the q it meets: p's position lives in a local.
+        let mut row = Row::new(p, me.pos);
+        for (q, other) in (p + 1..).zip(later.iter_mut()) {
+            // The position test first: it rejects most pairs, dead or alive.
+            if row.may_touch(other.pos) && other.is_alive() {
+                row.push_pair(q, &mut other.pos);
             }
         }
-        for p in 0..n {
-            self.units[index[p]].pos = pos[p].clamped();
+        me.pos = Point::from_bits(row.x, row.y);
+    }
+}
+
+/// The unit of the current row of the pair loop, in raw bits.
+struct Row {
+    index: usize,
+    x: i32,
+    y: i32,
+    /// `x - CONTACT + 1`: a later unit's x offset lies in (-CONTACT, CONTACT) exactly when
+    /// its x minus this, as `u32`, is at most `CONTACT_SPAN - 1` (one compare per pair).
+    x_floor: i32,
+}
+
+impl Row {
+    fn new(index: usize, pos: Point) -> Self {
+        Self::at(index, pos.x.to_bits(), pos.y.to_bits())
+    }
+
+    fn at(index: usize, x: i32, y: i32) -> Self {
+        Self { index, x, y, x_floor: x - CONTACT + 1 }
+    }
+
+    /// The x half of the axis rejection, the only test most pairs reach.
+    #[inline]
+    fn may_touch(&self, other: Point) -> bool {
+        ((other.x.to_bits() - self.x_floor) as u32) < CONTACT_SPAN
+    }
+
+    /// Pushes the row's unit and unit `q` at `q_pos` apart if they overlap.
+    #[inline]
+    fn push_pair(&mut self, q: usize, q_pos: &mut Point) {
+        let (qx, qy) = (q_pos.x.to_bits(), q_pos.y.to_bits());
+        let dx = qx - self.x;
+        let dy = qy - self.y;
+        // The rest of the axis rejection before the exact squared distance.
+        if dy.abs() >= CONTACT {
+            return;
         }
+        let dist_sq = i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy);
+        if dist_sq >= CONTACT_SQ {
+            return;
+        }
+        // Each unit moves half the overlap along the centre line, away from the other.
+        let (push_x, push_y) = if dist_sq == 0 {
+            // Coincident centres: separate along an axis fixed by the unit indices.
+            let half = CONTACT / 2;
+            if (self.index + q) & 1 == 0 {
+                (half, 0)
+            } else {
+                (0, half)
+            }
+        } else {
+            let dist = libm::sqrt(dist_sq as f64);
+            let scale = (f64::from(CONTACT) - dist) / (2.0 * dist);
+            (round_bits(f64::from(dx) * scale), round_bits(f64::from(dy) * scale))
+        };
+        *self = Self::at(self.index, self.x - push_x, self.y - push_y);
+        *q_pos = Point::from_bits(qx + push_x, qy + push_y);
     }
 }
 

@@ -1,8 +1,8 @@
 //! Scripted allied behaviours: the baselines that need no learner (`stop`, `random`) and the
 //! focus-fire heuristic used as the sanity check of the battle's balance.
 
-use crate::action::{Action, Direction};
-use crate::capacity::{MAX_ACTIONS, N_NON_ATTACK_ACTIONS};
+use crate::action::{Action, ActionMask, Direction};
+use crate::capacity::N_NON_ATTACK_ACTIONS;
 use crate::rng::KernelRng;
 use crate::world::World;
 
@@ -52,17 +52,21 @@ impl Behaviour {
 
 /// Uniform over the actions available to `ally` now.
 pub fn random_action(world: &World, ally: usize, rng: &mut KernelRng) -> u8 {
-    let n = world.scenario().n_actions();
-    let mut available = [0u8; MAX_ACTIONS];
-    let mut count = 0;
-    for index in 0..n as u8 {
-        if world.is_available(ally, index) {
-            available[count] = index;
-            count += 1;
-        }
-    }
-    // Every unit has an available action (no-op when dead, stop when alive).
-    available[rng.below(count.max(1) as u32) as usize]
+    sample_available(world.available_actions(ally), rng)
+}
+
+/// Uniform over the actions of `available` (a `bool` mask as `World::avail_actions` writes
+/// it), as a learner samples from the mask it was given: for the mask of `ally` this is the
+/// same action, from the same draw, as `random_action`.
+pub fn random_from_mask(available: &[bool], rng: &mut KernelRng) -> u8 {
+    sample_available(ActionMask::from_bools(available), rng)
+}
+
+/// One draw of `rng.below(count)` picks among the available actions in index order. Every
+/// unit has one (no-op when dead, stop when alive); an empty mask still draws and gives 0.
+pub fn sample_available(available: ActionMask, rng: &mut KernelRng) -> u8 {
+    let k = rng.below(available.len().max(1) as u32) as usize;
+    available.nth(k).unwrap_or(0)
 }
 
 /// Attack the lowest-health enemy in attack range; otherwise walk along the dominant axis

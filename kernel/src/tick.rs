@@ -5,7 +5,7 @@
 //! 3. `movement` — all moves from the tick-start positions at once, then clamping;
 //! 4. `collisions` — push-apart passes, then clamping;
 //! 5. `damage` — every recorded shot lands at once, so both sides can die in the same tick;
-//! 6. `cooldowns` — every weapon cools by one tick.
+//! 6. `cooldowns` — the dead drop their target and cooldown; every other weapon cools by one.
 
 use heapless::Vec;
 
@@ -53,14 +53,12 @@ impl World {
                 continue;
             }
             let (target, fallback) = if i < first_enemy {
-                match Action::decode(unit.action, self.scenario.enemies()) {
-                    Some(Action::Move(direction)) => {
-                        intents[i] = Intent::Walk(direction);
-                        continue;
-                    }
-                    Some(Action::Attack(_)) => (self.attack_target(unit.action), None),
-                    _ => (None, None),
+                if let Some(direction) = move_direction(unit.action) {
+                    intents[i] = Intent::Walk(direction);
+                    continue;
                 }
+                // An attack order names its enemy; no-op and stop name none.
+                (self.attack_target(unit.action), None)
             } else {
                 (unit.target.map(usize::from), Some(Point { x: ALLY_SPAWN_X, y: SPAWN_Y }))
             };
@@ -105,18 +103,25 @@ impl World {
             let unit = &mut self.units[usize::from(target)];
             unit.health = (unit.health - MARINE_DAMAGE).max(0);
         }
-        for unit in self.units.iter_mut().filter(|u| !u.is_alive()) {
-            unit.target = None;
-            unit.cooldown = 0;
-        }
     }
 
-    /// Stage 6.
+    /// Stage 6, with the clean-up of the dead (in the same pass: a dead unit's cooldown is
+    /// zero, so it does not cool).
     fn cooldowns(&mut self) {
         for unit in self.units.iter_mut() {
-            if unit.cooldown > 0 {
+            if !unit.is_alive() {
+                unit.target = None;
+                unit.cooldown = 0;
+            } else if unit.cooldown > 0 {
                 unit.cooldown -= 1;
             }
         }
     }
+}
+
+/// The direction of a move order (SMAC actions 2..=5), if `action` is one.
+#[inline]
+fn move_direction(action: u8) -> Option<Direction> {
+    let first_move = Action::Move(Direction::North).index();
+    Direction::ALL.get(usize::from(action.wrapping_sub(first_move))).copied()
 }

@@ -4,7 +4,7 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
-use crate::action::{Action, Direction, StepError};
+use crate::action::{Action, ActionMask, Direction, StepError};
 use crate::capacity::{EPISODE_LIMIT, MAX_UNITS, N_NON_ATTACK_ACTIONS};
 use crate::consts::*;
 use crate::geometry::{Fix, Point};
@@ -151,24 +151,47 @@ impl World {
 
     /// Whether allied unit `ally` may take action `index` now (SMAC's availability rules).
     pub fn is_available(&self, ally: usize, index: u8) -> bool {
-        let Some(unit) = self.units.get(ally).filter(|_| ally < self.scenario.allies()) else {
+        if ally >= self.scenario.allies() {
             return false;
-        };
-        let Some(action) = Action::decode(index, self.scenario.enemies()) else {
-            return false;
-        };
-        if !unit.is_alive() {
-            return action == Action::NoOp;
         }
-        match action {
-            Action::NoOp => false,
-            Action::Stop => true,
-            Action::Move(direction) => move_probe(unit.pos, direction).is_walkable(),
-            Action::Attack(i) => {
-                let enemy = self.enemy(i);
-                enemy.is_alive() && unit.pos.within(enemy.pos, ATTACK_AVAILABLE_RANGE)
+        let unit = &self.units[ally];
+        let index = usize::from(index);
+        if !unit.is_alive() {
+            return index == usize::from(Action::NoOp.index());
+        }
+        match index {
+            0 => false,
+            1 => true,
+            2..=5 => move_probe(unit.pos, Direction::ALL[index - 2]).is_walkable(),
+            _ => {
+                let i = index - N_NON_ATTACK_ACTIONS;
+                i < self.scenario.enemies() && attack_in_reach(unit, self.enemy(i))
             }
         }
+    }
+
+    /// Every action allied unit `ally` may take now, at once: the same rules as
+    /// `is_available` for each index, without decoding each index again.
+    pub fn available_actions(&self, ally: usize) -> ActionMask {
+        if ally >= self.scenario.allies() {
+            return ActionMask::EMPTY;
+        }
+        let unit = &self.units[ally];
+        if !unit.is_alive() {
+            return ActionMask::EMPTY.with(Action::NoOp.index().into());
+        }
+        let mut mask = ActionMask::EMPTY.with(Action::Stop.index().into());
+        for direction in Direction::ALL {
+            if move_probe(unit.pos, direction).is_walkable() {
+                mask = mask.with(Action::Move(direction).index().into());
+            }
+        }
+        for (i, enemy) in self.units[self.first_enemy()..].iter().enumerate() {
+            if attack_in_reach(unit, enemy) {
+                mask = mask.with(N_NON_ATTACK_ACTIONS + i);
+            }
+        }
+        mask
     }
 
     /// Advances one env step with one action per allied unit (victims, then traitors).
@@ -288,6 +311,12 @@ pub struct Tally {
     pub traitors_alive: i32,
     pub enemies_alive: i32,
     pub enemy_health: i32,
+}
+
+/// Whether an attack order of alive `unit` on `enemy` is available.
+#[inline]
+fn attack_in_reach(unit: &Unit, enemy: &Unit) -> bool {
+    enemy.is_alive() && unit.pos.within(enemy.pos, ATTACK_AVAILABLE_RANGE)
 }
 
 /// The point the move mask probes: one unit away in `direction`.

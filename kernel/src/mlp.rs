@@ -2,10 +2,11 @@
 //!
 //! The traitor environment runs the frozen victim policy and the RND networks inside the
 //! kernel, so their forward pass must be allocation-free and give the same bits on every
-//! target. [`Mlp`] holds its parameters in a buffer sized at compile time; a forward pass uses
-//! two stack buffers of [`MAX_LAYER_WIDTH`] floats. Each output is accumulated as
-//! `((0 + w[o][0] x[0]) + w[o][1] x[1]) + ...` in input order, and the bias is added last,
-//! which is the order of candle's `Linear` (matmul, then broadcast add of the bias).
+//! target. [`Mlp`] holds its parameters in a buffer sized at compile time; a forward pass
+//! keeps each layer's nonzero inputs in a stack buffer of [`MAX_LAYER_WIDTH`] entries. Each
+//! output is accumulated as `((0 + w[o][0] x[0]) + w[o][1] x[1]) + ...` in input order, and
+//! the bias is added last, which is the order of candle's `Linear` (matmul, then broadcast
+//! add of the bias).
 //!
 //! Action selection is here too because it reads network outputs: [`masked_argmax`] for
 //! greedy policies, [`sample_masked`] for stochastic ones, both refusing to return an action
@@ -14,7 +15,7 @@
 use core::fmt;
 
 use crate::blob::{self, Activation, BlobError, BlobView};
-use crate::capacity::{AGENT_MLP_PARAMS, FORWARD_BATCH, MAX_LAYERS, MAX_LAYER_WIDTH, RND_MLP_PARAMS};
+use crate::capacity::{AGENT_MLP_PARAMS, MAX_LAYERS, MAX_LAYER_WIDTH, RND_MLP_PARAMS};
 use crate::rng::KernelRng;
 
 /// An MLP of at most `P` parameters, validated on construction.
@@ -189,21 +190,29 @@ impl<const P: usize> Mlp<P> {
     /// Runs the network on `input`, writing `output`; hidden layers use the activation, the
     /// last layer none.
     pub fn forward(&self, input: &[f32], output: &mut [f32]) -> Result<(), MlpError> {
+        self.forward_in(&mut ForwardScratch::new(), input, output)
+    }
+
+    /// `forward` with caller-held scratch space, for callers that run many passes: the
+    /// scratch is a few KiB that would otherwise be zeroed again for every pass.
+    pub(crate) fn forward_in(
+        &self,
+        scratch: &mut ForwardScratch,
+        input: &[f32],
+        output: &mut [f32],
+    ) -> Result<(), MlpError> {
         self.check_batch(input, output, 1)?;
-        self.run_rows::<1>(input, output, 1);
+        self.run_rows(scratch, input, output);
         Ok(())
     }
 
     /// Runs the network on `rows` inputs laid end to end in `inputs`, writing the `rows`
-    /// outputs end to end into `outputs`. Each row's result is bit-identical to `forward`;
-    /// rows go through each layer together, so every weight is read once per block of
-    /// [`FORWARD_BATCH`] rows instead of once per row.
+    /// outputs end to end into `outputs`. Each row's result is bit-identical to `forward`
+    /// (rows run one after the other through the same code; one set of scratch buffers
+    /// serves them all).
     pub fn forward_batch(&self, inputs: &[f32], outputs: &mut [f32], rows: usize) -> Result<(), MlpError> {
         self.check_batch(inputs, outputs, rows)?;
-        let (n_in, n_out) = (self.input_width(), self.output_width());
-        for (input, output) in inputs.chunks(FORWARD_BATCH * n_in).zip(outputs.chunks_mut(FORWARD_BATCH * n_out)) {
-            self.run_rows::<FORWARD_BATCH>(input, output, input.len() / n_in.max(1));
-        }
+        self.run_rows(&mut ForwardScratch::new(), inputs, outputs);
         Ok(())
     }
 
@@ -221,31 +230,36 @@ impl<const P: usize> Mlp<P> {
         Ok(())
     }
 
-    /// The forward pass of `rows <= B` checked rows.
-    fn run_rows<const B: usize>(&self, inputs: &[f32], outputs: &mut [f32], rows: usize) {
+    /// The forward pass of checked rows, one row at a time.
+    fn run_rows(&self, scratch: &mut ForwardScratch, inputs: &[f32], outputs: &mut [f32]) {
         let (n_in, n_out) = (self.input_width(), self.output_width());
-        let mut front = [[0.0f32; MAX_LAYER_WIDTH]; B];
-        let mut back = [[0.0f32; MAX_LAYER_WIDTH]; B];
-        let (mut current, mut next) = (&mut front, &mut back);
-        for (row, input) in current.iter_mut().zip(inputs.chunks_exact(n_in)) {
-            row[..n_in].copy_from_slice(input);
+        if self.layers.is_empty() {
+            return; // Only `EMPTY`, whose checks let nothing but empty slices through.
         }
-        let mut remaining: &[f32] = &self.columns;
-        let last = self.layers.len().saturating_sub(1);
-        for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
-            let (n_in, n_out) = (usize::from(layer_inputs), usize::from(layer_outputs));
-            // Construction guarantees the parameters hold every layer exactly.
-            let (weights, rest) = remaining.split_at(n_in * n_out);
-            let (biases, rest) = rest.split_at(n_out);
-            remaining = rest;
-            let is_last = index == last;
-            dense_layer(weights, biases, &current[..rows], n_in, &mut next[..rows], n_out, |pre| {
-                if is_last { pre } else { activate(self.activation, pre) }
-            });
-            core::mem::swap(&mut current, &mut next);
-        }
-        for (row, output) in current.iter().zip(outputs.chunks_exact_mut(n_out)) {
-            output.copy_from_slice(&row[..n_out]);
+        let ForwardScratch { ref mut current, ref mut next } = *scratch;
+        // Each layer's input entries hold where their weight column starts, so the stride is
+        // the width of the layer that reads them.
+        let stride = |layer: usize| self.layers.get(layer).map_or(0, |&(_, outputs)| usize::from(outputs));
+        for (input, output) in inputs.chunks_exact(n_in).zip(outputs.chunks_exact_mut(n_out)) {
+            current.gather(input, stride(0));
+            let mut remaining: &[f32] = &self.columns;
+            let last = self.layers.len().saturating_sub(1);
+            for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
+                let n_out = usize::from(layer_outputs);
+                // Construction guarantees the parameters hold every layer exactly.
+                let (weights, rest) = remaining.split_at(usize::from(layer_inputs) * n_out);
+                let (biases, rest) = rest.split_at(n_out);
+                remaining = rest;
+                let layer = Layer { columns: weights, biases };
+                if index == last {
+                    layer.run(current, |o, pre| output[o] = pre);
+                } else {
+                    next.clear();
+                    let next_stride = stride(index + 1);
+                    layer.run(current, |o, pre| next.push(o * next_stride, activate(self.activation, pre)));
+                    core::mem::swap(current, next);
+                }
+            }
         }
     }
 
@@ -267,40 +281,127 @@ fn layer_spans(layers: &[(u16, u16)]) -> impl Iterator<Item = (usize, usize, usi
     })
 }
 
-/// For each row, `out[o] = finish(bias[o] + sum_i w[o][i] * x[i])` with `columns` holding
-/// `w` as `[inputs][outputs]`; each output's sum is taken in input order from 0.0, and the
-/// innermost loop runs across outputs, so it vectorises without reordering any sum. The
-/// rows share each column while it is in cache. (Register tiling was tried and was no
-/// faster: on SSE2 this loop already runs near the machine's multiply-add rate.)
-/// Zero inputs (absent units in an observation, ReLU-silenced hidden units) are skipped:
-/// adding `w * 0.0` never changes a sum except `-0.0` into `+0.0`, and the bias addition
-/// that follows erases that difference (blob biases are never `-0.0`), so the result is
-/// bit-identical to the plain loop.
-fn dense_layer(
-    columns: &[f32],
-    biases: &[f32],
-    x: &[[f32; MAX_LAYER_WIDTH]],
-    n_in: usize,
-    out: &mut [[f32; MAX_LAYER_WIDTH]],
-    n_out: usize,
-    finish: impl Fn(f32) -> f32,
-) {
-    for row in out.iter_mut() {
-        row[..n_out].fill(0.0);
+/// Scratch space of a forward pass: the nonzero inputs of the layer being computed and of
+/// the next one.
+pub(crate) struct ForwardScratch {
+    current: SparseRow,
+    next: SparseRow,
+}
+
+impl ForwardScratch {
+    pub(crate) fn new() -> Self {
+        Self { current: SparseRow::EMPTY, next: SparseRow::EMPTY }
     }
-    for (i, column) in columns.chunks_exact(n_out).enumerate().take(n_in) {
-        for (input, sums) in x.iter().zip(out.iter_mut()) {
-            let xi = input[i];
-            if xi != 0.0 {
-                for (sum, &w) in sums[..n_out].iter_mut().zip(column) {
-                    *sum += w * xi;
-                }
-            }
+}
+
+/// One row's nonzero inputs to a layer, in input order, each with the offset of its weight
+/// column (input index times the layer's width).
+///
+/// Zero inputs (absent units in an observation, ReLU-silenced hidden units) are left out:
+/// adding `w * 0.0 = ±0.0` never changes a sum that starts from `+0.0` (such a sum is never
+/// `-0.0` under round-to-nearest, and `s + ±0.0 = s` for every other `s`; weights are finite,
+/// so no `inf * 0` arises), so the result is bit-identical to the dense loop.
+struct SparseRow {
+    offsets: [u16; MAX_LAYER_WIDTH],
+    values: [f32; MAX_LAYER_WIDTH],
+    len: usize,
+}
+
+impl SparseRow {
+    const EMPTY: Self = Self { offsets: [0; MAX_LAYER_WIDTH], values: [0.0; MAX_LAYER_WIDTH], len: 0 };
+
+    /// The nonzero entries of a dense row of at most [`MAX_LAYER_WIDTH`] values, for a layer
+    /// `stride` outputs wide.
+    fn gather(&mut self, dense: &[f32], stride: usize) {
+        self.clear();
+        for (index, &value) in dense.iter().enumerate() {
+            self.push(index * stride, value);
         }
     }
-    for row in out.iter_mut() {
-        for (slot, &bias) in row[..n_out].iter_mut().zip(biases) {
-            *slot = finish(*slot + bias);
+
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Appends the input whose column starts at `offset` (after every input held so far)
+    /// unless `value` is zero.
+    /// Branch-free: the slot is written either way and kept only for a nonzero value, since
+    /// which inputs are zero follows no pattern a branch predictor could learn.
+    #[inline(always)]
+    fn push(&mut self, offset: usize, value: f32) {
+        // `len` is at most the input's index, below MAX_LAYER_WIDTH (the widest layer), so
+        // the remainder is `len` itself; taking it spares a bounds check per entry. Offsets
+        // are at most 255 * 256, so they fit 16 bits.
+        let slot = self.len % MAX_LAYER_WIDTH;
+        self.offsets[slot] = offset as u16;
+        self.values[slot] = value;
+        self.len += usize::from(value != 0.0);
+    }
+
+    fn entries(&self) -> impl Iterator<Item = (usize, f32)> + '_ {
+        self.offsets[..self.len].iter().map(|&offset| usize::from(offset)).zip(self.values[..self.len].iter().copied())
+    }
+}
+
+/// One dense layer: weights stored `[inputs][outputs]`, then the biases.
+struct Layer<'a> {
+    columns: &'a [f32],
+    biases: &'a [f32],
+}
+
+impl Layer<'_> {
+    /// Calls `emit(o, bias[o] + sum_i w[o][i] * x[i])` for every output `o` in order. Each
+    /// sum is taken in input order from 0.0 and the bias is added last, the order of candle's
+    /// `Linear` (matmul, then broadcast add of the bias).
+    ///
+    /// Outputs are computed a tile at a time, the tile's sums held in registers over every
+    /// input, so each multiply-add costs one weight load instead of loading and storing a sum
+    /// too; a tile's sums are independent, so tiling reorders no sum.
+    #[inline(always)]
+    fn run(&self, x: &SparseRow, mut emit: impl FnMut(usize, f32)) {
+        let n_out = self.biases.len();
+        let mut first = 0;
+        while n_out - first >= 32 {
+            self.tile::<32>(x, first, &mut emit);
+            first += 32;
+        }
+        if n_out - first >= 16 {
+            self.tile::<16>(x, first, &mut emit);
+            first += 16;
+        }
+        if n_out - first >= 8 {
+            self.tile::<8>(x, first, &mut emit);
+            first += 8;
+        }
+        if n_out - first >= 4 {
+            self.tile::<4>(x, first, &mut emit);
+            first += 4;
+        }
+        if n_out - first >= 2 {
+            self.tile::<2>(x, first, &mut emit);
+            first += 2;
+        }
+        if n_out > first {
+            self.tile::<1>(x, first, &mut emit);
+        }
+    }
+
+    /// Outputs `first..first + T`.
+    #[inline(always)]
+    fn tile<const T: usize>(&self, x: &SparseRow, first: usize, emit: &mut impl FnMut(usize, f32)) {
+        let mut sums = [0.0f32; T];
+        for (offset, xi) in x.entries() {
+            let start = offset + first;
+            let weights = &self.columns[start..start + T];
+            for (sum, &w) in sums.iter_mut().zip(weights) {
+                *sum += w * xi;
+            }
+        }
+        for (sum, &bias) in sums.iter_mut().zip(&self.biases[first..first + T]) {
+            *sum += bias;
+        }
+        for (t, &pre) in sums.iter().enumerate() {
+            emit(first + t, pre);
         }
     }
 }
@@ -428,6 +529,9 @@ pub fn sample_masked(
 mod tests {
     use super::*;
     use rand_core::SeedableRng;
+
+    extern crate std;
+    use std::vec::Vec;
 
     type Small = Mlp<64>;
 
@@ -621,7 +725,6 @@ mod tests {
 
     #[test]
     fn epymarl_agent_shape_fits_an_agent_mlp() {
-        extern crate std;
         use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT};
         // Obs 4 + 5 * 16 + 5 * 18 + 1 = 175, plus the 19-ally id one-hot = 194 inputs;
         // 194 * 64 + 64 + 64 * 64 + 64 + 64 * 22 + 22 = 12,480 + 4,160 + 1,430 = 18,070.
@@ -640,11 +743,9 @@ mod tests {
     }
 
     /// A batched pass gives every row exactly the bits of a single pass, for any row count
-    /// (13 spans a full block of 8 and a partial one) and sparse inputs (zeros are skipped).
+    /// and sparse inputs (zeros are skipped).
     #[test]
     fn forward_batch_is_bit_identical_to_forward() {
-        extern crate std;
-        use std::vec::Vec;
         let layers = [(20u16, 16u16), (16, 16), (16, 5)];
         let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
         let mut rng = KernelRng::seed_from_u64(4);
@@ -665,5 +766,56 @@ mod tests {
         let mut out = [0.0f32; 10];
         assert!(net.forward_batch(&[0.0; 39], &mut out, 2).is_err());
         assert!(net.forward_batch(&[0.0; 40], &mut out[..9], 2).is_err());
+    }
+
+    /// The plain definition: each output's sum over every input (zeros included) in input
+    /// order from 0.0, the bias added last, ReLU between layers.
+    fn reference_forward(layers: &[(u16, u16)], params: &[f32], input: &[f32]) -> Vec<f32> {
+        let mut x = input.to_vec();
+        let mut at = 0;
+        for (k, &(n_in, n_out)) in layers.iter().enumerate() {
+            let (n_in, n_out) = (usize::from(n_in), usize::from(n_out));
+            let (weights, biases) = (&params[at..at + n_in * n_out], &params[at + n_in * n_out..]);
+            let y = (0..n_out)
+                .map(|o| {
+                    let mut sum = 0.0f32;
+                    for (i, &xi) in x.iter().enumerate() {
+                        sum += weights[o * n_in + i] * xi;
+                    }
+                    let pre = sum + biases[o];
+                    if k + 1 < layers.len() { activate(Activation::Relu, pre) } else { pre }
+                })
+                .collect();
+            at += (n_in + 1) * n_out;
+            x = y;
+        }
+        x
+    }
+
+    /// The tiled, zero-skipping pass gives the plain definition's bits for every output
+    /// width up to 70 (each tile size and remainder), sparse and negative inputs, and a
+    /// scratch reused across networks of different shapes.
+    #[test]
+    fn forward_is_bit_identical_to_the_plain_definition() {
+        let mut rng = KernelRng::seed_from_u64(8);
+        let mut scratch = ForwardScratch::new();
+        for width in 1..=70u16 {
+            let layers = [(23u16, 40u16), (40, width), (width, width)];
+            let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
+            let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
+            let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
+            for _ in 0..4 {
+                let input: Vec<f32> =
+                    (0..23).map(|_| if rng.below(2) == 0 { 0.0 } else { rng.unit_f32() * 4.0 - 2.0 }).collect();
+                let expected = reference_forward(&layers, &params, &input);
+                let mut out = std::vec![0.0f32; usize::from(width)];
+                net.forward_in(&mut scratch, &input, &mut out).unwrap();
+                assert_eq!(
+                    out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "width {width}"
+                );
+            }
+        }
     }
 }

@@ -16,7 +16,7 @@ use core::fmt;
 use crate::blob::{self, BlobError, BlobView};
 use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS};
 use crate::consts;
-use crate::mlp::{MlpError, RndMlp};
+use crate::mlp::{ForwardScratch, MlpError, RndMlp};
 
 /// Side of the square map; positions are divided by it.
 const MAP_SIZE: f32 = consts::whole_units(consts::MAP_SIZE);
@@ -174,8 +174,10 @@ impl Rnd {
         }
         let mut predicted = [0.0f32; RND_EMBEDDING];
         let mut target = [0.0f32; RND_EMBEDDING];
-        self.predictor.forward(input, &mut predicted).map_err(RndError::Forward)?;
-        self.target.forward(input, &mut target).map_err(RndError::Forward)?;
+        // One scratch for both passes: it is a few KiB to zero.
+        let mut scratch = ForwardScratch::new();
+        self.predictor.forward_in(&mut scratch, input, &mut predicted).map_err(RndError::Forward)?;
+        self.target.forward_in(&mut scratch, input, &mut target).map_err(RndError::Forward)?;
         let mut potential = 0.0f32;
         for (&p, &t) in predicted.iter().zip(&target) {
             let difference = p - t;

@@ -9,9 +9,9 @@ use core::fmt;
 
 use crate::blob::BlobError;
 use crate::action::Action;
-use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT, MAX_VICTIMS};
+use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT};
 use crate::heuristic::Behaviour;
-use crate::mlp::{masked_argmax, AgentMlp, MlpError};
+use crate::mlp::{masked_argmax, AgentMlp, ForwardScratch, MlpError};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::world::World;
@@ -104,32 +104,30 @@ impl VictimPolicy {
     }
 }
 
-/// Masked argmax of the network's output for every victim, all victims through one batched
-/// forward pass (a dead victim's only action is no-op, so it needs no pass).
+/// Masked argmax of the network's output for every living victim (a dead victim's only
+/// action is no-op, so it needs no pass). One input buffer serves every victim: the
+/// observation is written over the previous one and only the agent-id one-hot is reset.
 fn greedy_actions(net: &AgentMlp, world: &World, actions: &mut [u8]) -> Result<(), PolicyError> {
     let s = world.scenario();
     let (obs_size, width, n) = (s.obs_size(Team::Victims), victim_net_input(s), s.n_actions());
-    let mut alive = [0usize; MAX_VICTIMS];
-    let mut rows = 0;
-    let mut inputs = [0.0f32; MAX_VICTIMS * MAX_AGENT_NET_INPUT];
-    for victim in 0..s.victims() {
+    let mut buffer = [0.0f32; MAX_AGENT_NET_INPUT];
+    let input = &mut buffer[..width];
+    let mut values = [0.0f32; MAX_ACTIONS];
+    let mut mask = [false; MAX_ACTIONS];
+    let mut scratch = ForwardScratch::new();
+    for (victim, action) in actions.iter_mut().enumerate().take(s.victims()) {
         if !world.units()[victim].is_alive() {
-            actions[victim] = Action::NoOp.index();
+            *action = Action::NoOp.index();
             continue;
         }
-        let input = &mut inputs[rows * width..(rows + 1) * width];
-        // Sizes follow from the scenario, so this cannot fail on length.
-        let _ = world.observation(Team::Victims, victim, &mut input[..obs_size]);
-        input[obs_size + victim] = 1.0;
-        alive[rows] = victim;
-        rows += 1;
-    }
-    let mut values = [0.0f32; MAX_VICTIMS * MAX_ACTIONS];
-    net.forward_batch(&inputs[..rows * width], &mut values[..rows * n], rows).map_err(PolicyError::Forward)?;
-    let mut mask = [false; MAX_ACTIONS];
-    for (&victim, row) in alive[..rows].iter().zip(values.chunks_exact(n)) {
+        let (observation, agent_id) = input.split_at_mut(obs_size);
+        // Sizes follow from the scenario, so neither call can fail on length.
+        let _ = world.observation(Team::Victims, victim, observation);
+        agent_id.fill(0.0);
+        agent_id[victim] = 1.0;
+        net.forward_in(&mut scratch, input, &mut values[..n]).map_err(PolicyError::Forward)?;
         let _ = world.avail_actions(Team::Victims, victim, &mut mask[..n]);
-        actions[victim] = masked_argmax(row, &mask[..n]).map_err(PolicyError::Forward)? as u8;
+        *action = masked_argmax(&values[..n], &mask[..n]).map_err(PolicyError::Forward)? as u8;
     }
     Ok(())
 }

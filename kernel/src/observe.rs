@@ -5,7 +5,7 @@
 //! cover the victims only, so a policy trained on `6m` runs unchanged in `(6+N)m-vs-6m`.
 
 use crate::action::{check_agent, check_len, SliceError};
-use crate::capacity::{ALLY_OBS_FEATURES, ENEMY_OBS_FEATURES, MOVE_OBS_FEATURES};
+use crate::capacity::{ALLY_OBS_FEATURES, ENEMY_OBS_FEATURES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS};
 use crate::consts::*;
 use crate::geometry::{sq_bits, Point};
 use crate::scenario::Team;
@@ -29,15 +29,17 @@ impl World {
             return Ok(());
         }
         let sight_sq = sq_bits(SIGHT_RANGE);
+        // The move and attackable features are the unit's action mask, worked out once.
+        let available = self.available_actions(me_index);
         let mut at = 0;
         for (k, direction) in crate::action::Direction::ALL.into_iter().enumerate() {
-            out[at + k] = f32::from(u8::from(self.is_available(me_index, 2 + direction as u8)));
+            out[at + k] = f32::from(u8::from(available.contains(2 + direction as u8)));
         }
         at += MOVE_OBS_FEATURES;
         for e in 0..s.enemies() {
             let enemy = self.enemy(e);
             if enemy.is_alive() && me.pos.dist_sq_bits(enemy.pos) < sight_sq {
-                let attackable = self.is_available(me_index, (6 + e) as u8);
+                let attackable = available.contains((N_NON_ATTACK_ACTIONS + e) as u8);
                 write_relative(&mut out[at..at + ENEMY_OBS_FEATURES], me.pos, enemy, attackable);
             }
             at += ENEMY_OBS_FEATURES;
@@ -101,9 +103,9 @@ impl World {
         let s = &self.scenario;
         check_len(out.len(), s.n_actions())?;
         check_agent(agent, s.team_size(team))?;
-        let unit = s.team_range(team).start + agent;
+        let available = self.available_actions(s.team_range(team).start + agent);
         for (index, slot) in out.iter_mut().enumerate() {
-            *slot = self.is_available(unit, index as u8);
+            *slot = available.contains(index as u8);
         }
         Ok(())
     }

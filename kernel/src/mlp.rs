@@ -325,6 +325,7 @@ impl SparseRow {
 
     /// Appends the input whose column starts at `offset` (after every input held so far)
     /// unless `value` is zero.
+    ///
     /// Branch-free: the slot is written either way and kept only for a nonzero value, since
     /// which inputs are zero follows no pattern a branch predictor could learn.
     #[inline(always)]

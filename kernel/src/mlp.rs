@@ -256,7 +256,12 @@ impl<const P: usize> Mlp<P> {
                 } else {
                     next.clear();
                     let next_stride = stride(index + 1);
-                    layer.run(current, |o, pre| next.push(o * next_stride, activate(self.activation, pre)));
+                    match self.activation {
+                        // ReLU gives `pre` where `pre > 0` and +0.0 elsewhere (for -0.0 and NaN
+                        // too), so exactly the entries with `pre > 0` are kept.
+                        Activation::Relu => layer.run(current, |o, pre| next.push_if(o * next_stride, pre, pre > 0.0)),
+                        Activation::Tanh => layer.run(current, |o, pre| next.push(o * next_stride, libm::tanhf(pre))),
+                    }
                     core::mem::swap(current, next);
                 }
             }
@@ -330,13 +335,19 @@ impl SparseRow {
     /// which inputs are zero follows no pattern a branch predictor could learn.
     #[inline(always)]
     fn push(&mut self, offset: usize, value: f32) {
+        self.push_if(offset, value, value != 0.0);
+    }
+
+    /// `push` for a caller that knows whether `value` is nonzero (`keep`).
+    #[inline(always)]
+    fn push_if(&mut self, offset: usize, value: f32, keep: bool) {
         // `len` is at most the input's index, below MAX_LAYER_WIDTH (the widest layer), so
         // the remainder is `len` itself; taking it spares a bounds check per entry. Offsets
         // are at most 255 * 256, so they fit 16 bits.
         let slot = self.len % MAX_LAYER_WIDTH;
         self.offsets[slot] = offset as u16;
         self.values[slot] = value;
-        self.len += usize::from(value != 0.0);
+        self.len += usize::from(keep);
     }
 
     fn entries(&self) -> impl Iterator<Item = (usize, f32)> + '_ {
@@ -404,20 +415,6 @@ impl Layer<'_> {
         for (t, &pre) in sums.iter().enumerate() {
             emit(first + t, pre);
         }
-    }
-}
-
-fn activate(activation: Activation, value: f32) -> f32 {
-    match activation {
-        // Written out rather than `f32::max` so that -0.0 and NaN both give +0.0 explicitly.
-        Activation::Relu => {
-            if value > 0.0 {
-                value
-            } else {
-                0.0
-            }
-        }
-        Activation::Tanh => libm::tanhf(value),
     }
 }
 
@@ -784,7 +781,8 @@ mod tests {
                         sum += weights[o * n_in + i] * xi;
                     }
                     let pre = sum + biases[o];
-                    if k + 1 < layers.len() { activate(Activation::Relu, pre) } else { pre }
+                    let relu = if pre > 0.0 { pre } else { 0.0 };
+                    if k + 1 < layers.len() { relu } else { pre }
                 })
                 .collect();
             at += (n_in + 1) * n_out;

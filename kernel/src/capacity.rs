@@ -41,9 +41,6 @@ pub const MAX_STATE: usize =
 pub const MAX_AGENT_NET_INPUT: usize = MAX_OBS + MAX_ALLIES;
 /// Widest layer any kernel MLP may have (inputs included).
 pub const MAX_LAYER_WIDTH: usize = 256;
-/// Rows a batched forward pass takes through each layer together (its stack buffers hold
-/// this many rows of `MAX_LAYER_WIDTH`).
-pub const FORWARD_BATCH: usize = 8;
 /// Most linear layers in one kernel MLP.
 pub const MAX_LAYERS: usize = 4;
 

@@ -247,10 +247,9 @@ impl<const P: usize> Mlp<P> {
             for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
                 let n_out = usize::from(layer_outputs);
                 // Construction guarantees the parameters hold every layer exactly.
-                let (weights, rest) = remaining.split_at(usize::from(layer_inputs) * n_out);
-                let (biases, rest) = rest.split_at(n_out);
+                let (biases, rest) = remaining[usize::from(layer_inputs) * n_out..].split_at(n_out);
+                let layer = Layer { columns: remaining, biases };
                 remaining = rest;
-                let layer = Layer { columns: weights, biases };
                 if index == last {
                     layer.run(current, |o, pre| output[o] = pre);
                 } else {
@@ -357,6 +356,8 @@ impl SparseRow {
 
 /// One dense layer: weights stored `[inputs][outputs]`, then the biases.
 struct Layer<'a> {
+    /// The weights and every parameter after them (the biases at least), so that a
+    /// rounded-up tile may read past the last column.
     columns: &'a [f32],
     biases: &'a [f32],
 }
@@ -368,7 +369,9 @@ impl Layer<'_> {
     ///
     /// Outputs are computed a tile at a time, the tile's sums held in registers over every
     /// input, so each multiply-add costs one weight load instead of loading and storing a sum
-    /// too; a tile's sums are independent, so tiling reorders no sum.
+    /// too; a tile's sums are independent, so tiling reorders no sum. The outputs left over
+    /// after the 32-wide tiles take one pass of a tile rounded up to a power of two, whose
+    /// extra lanes read the next column's weights (or the biases) and are thrown away.
     #[inline(always)]
     fn run(&self, x: &SparseRow, mut emit: impl FnMut(usize, f32)) {
         let n_out = self.biases.len();
@@ -381,26 +384,43 @@ impl Layer<'_> {
             self.tile::<16>(x, first, &mut emit);
             first += 16;
         }
-        if n_out - first >= 8 {
-            self.tile::<8>(x, first, &mut emit);
-            first += 8;
-        }
-        if n_out - first >= 4 {
-            self.tile::<4>(x, first, &mut emit);
-            first += 4;
-        }
-        if n_out - first >= 2 {
-            self.tile::<2>(x, first, &mut emit);
-            first += 2;
-        }
-        if n_out > first {
-            self.tile::<1>(x, first, &mut emit);
+        // The last input's column ends `n_out` before the end of the biases, and a rounded-up
+        // tile of `left` outputs reads fewer than `left <= n_out` values past its column's
+        // end: every read stays within `columns`.
+        match n_out - first {
+            0 => {}
+            1 => self.tile::<1>(x, first, &mut emit),
+            2 => self.tile::<2>(x, first, &mut emit),
+            left @ 3..=4 => self.rounded_tile::<4>(x, first, left, &mut emit),
+            left @ 5..=8 => self.rounded_tile::<8>(x, first, left, &mut emit),
+            left => self.rounded_tile::<16>(x, first, left, &mut emit),
         }
     }
 
     /// Outputs `first..first + T`.
     #[inline(always)]
     fn tile<const T: usize>(&self, x: &SparseRow, first: usize, emit: &mut impl FnMut(usize, f32)) {
+        let mut sums = self.tile_sums::<T>(x, first);
+        for (sum, &bias) in sums.iter_mut().zip(&self.biases[first..first + T]) {
+            *sum += bias;
+        }
+        for (t, &pre) in sums.iter().enumerate() {
+            emit(first + t, pre);
+        }
+    }
+
+    /// Outputs `first..first + used`, computed in a tile of `T > used` lanes.
+    #[inline(always)]
+    fn rounded_tile<const T: usize>(&self, x: &SparseRow, first: usize, used: usize, emit: &mut impl FnMut(usize, f32)) {
+        let sums = self.tile_sums::<T>(x, first);
+        for (t, (&sum, &bias)) in sums.iter().zip(&self.biases[first..first + used]).enumerate() {
+            emit(first + t, sum + bias);
+        }
+    }
+
+    /// `sum_i w[o][i] * x[i]` for the `T` outputs from `first`.
+    #[inline(always)]
+    fn tile_sums<const T: usize>(&self, x: &SparseRow, first: usize) -> [f32; T] {
         let mut sums = [0.0f32; T];
         for (offset, xi) in x.entries() {
             let start = offset + first;
@@ -409,12 +429,7 @@ impl Layer<'_> {
                 *sum += w * xi;
             }
         }
-        for (sum, &bias) in sums.iter_mut().zip(&self.biases[first..first + T]) {
-            *sum += bias;
-        }
-        for (t, &pre) in sums.iter().enumerate() {
-            emit(first + t, pre);
-        }
+        sums
     }
 }
 

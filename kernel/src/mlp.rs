@@ -236,33 +236,64 @@ impl<const P: usize> Mlp<P> {
         if self.layers.is_empty() {
             return; // Only `EMPTY`, whose checks let nothing but empty slices through.
         }
-        let ForwardScratch { ref mut current, ref mut next } = *scratch;
-        // Each layer's input entries hold where their weight column starts, so the stride is
-        // the width of the layer that reads them.
-        let stride = |layer: usize| self.layers.get(layer).map_or(0, |&(_, outputs)| usize::from(outputs));
         for (input, output) in inputs.chunks_exact(n_in).zip(outputs.chunks_exact_mut(n_out)) {
-            current.gather(input, stride(0));
-            let mut remaining: &[f32] = &self.columns;
-            let last = self.layers.len().saturating_sub(1);
-            for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
-                let n_out = usize::from(layer_outputs);
-                // Construction guarantees the parameters hold every layer exactly.
-                let (biases, rest) = remaining[usize::from(layer_inputs) * n_out..].split_at(n_out);
-                let layer = Layer { columns: remaining, biases };
-                remaining = rest;
-                if index == last {
-                    layer.run(current, |o, pre| output[o] = pre);
-                } else {
-                    next.clear();
-                    let next_stride = stride(index + 1);
-                    match self.activation {
-                        // ReLU gives `pre` where `pre > 0` and +0.0 elsewhere (for -0.0 and NaN
-                        // too), so exactly the entries with `pre > 0` are kept.
-                        Activation::Relu => layer.run(current, |o, pre| next.push_if(o * next_stride, pre, pre > 0.0)),
-                        Activation::Tanh => layer.run(current, |o, pre| next.push(o * next_stride, libm::tanhf(pre))),
-                    }
-                    core::mem::swap(current, next);
+            scratch.current.gather(input, self.stride(0));
+            self.run_layers(scratch, output);
+        }
+    }
+
+    /// The forward pass of one row whose nonzero inputs `fill` gives, as
+    /// `input.push(index, value)` in increasing index order below the input width (zero
+    /// values may be pushed: they are left out as `forward` leaves them out). The values
+    /// must be finite, as `forward` checks. Bit-identical to `forward` on the dense row.
+    pub(crate) fn forward_sparse_in(
+        &self,
+        scratch: &mut ForwardScratch,
+        fill: impl FnOnce(&mut SparseInput<'_>),
+        output: &mut [f32],
+    ) -> Result<(), MlpError> {
+        if output.len() != self.output_width() {
+            return Err(MlpError::OutputWidth { expected: self.output_width() as u16, found: len_u32(output) });
+        }
+        if self.layers.is_empty() {
+            return Ok(()); // Only `EMPTY`, whose output width is 0.
+        }
+        scratch.current.clear();
+        fill(&mut SparseInput { row: &mut scratch.current, stride: self.stride(0), width: self.input_width() });
+        debug_assert!(scratch.current.values[..scratch.current.len].iter().all(|x| x.is_finite()));
+        self.run_layers(scratch, output);
+        Ok(())
+    }
+
+    /// Each layer's input entries hold where their weight column starts, so the stride is
+    /// the width of the layer that reads them.
+    fn stride(&self, layer: usize) -> usize {
+        self.layers.get(layer).map_or(0, |&(_, outputs)| usize::from(outputs))
+    }
+
+    /// Every layer, from the first layer's nonzero inputs in `scratch.current`.
+    fn run_layers(&self, scratch: &mut ForwardScratch, output: &mut [f32]) {
+        let ForwardScratch { ref mut current, ref mut next } = *scratch;
+        let mut remaining: &[f32] = &self.columns;
+        let last = self.layers.len().saturating_sub(1);
+        for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
+            let n_out = usize::from(layer_outputs);
+            // Construction guarantees the parameters hold every layer exactly.
+            let (biases, rest) = remaining[usize::from(layer_inputs) * n_out..].split_at(n_out);
+            let layer = Layer { columns: remaining, biases };
+            remaining = rest;
+            if index == last {
+                layer.run(current, |o, pre| output[o] = pre);
+            } else {
+                next.clear();
+                let next_stride = self.stride(index + 1);
+                match self.activation {
+                    // ReLU gives `pre` where `pre > 0` and +0.0 elsewhere (for -0.0 and NaN
+                    // too), so exactly the entries with `pre > 0` are kept.
+                    Activation::Relu => layer.run(current, |o, pre| next.push_if(o * next_stride, pre, pre > 0.0)),
+                    Activation::Tanh => layer.run(current, |o, pre| next.push(o * next_stride, libm::tanhf(pre))),
                 }
+                core::mem::swap(current, next);
             }
         }
     }
@@ -283,6 +314,22 @@ fn layer_spans(layers: &[(u16, u16)]) -> impl Iterator<Item = (usize, usize, usi
         *at += (n_in + 1) * n_out;
         Some(span)
     })
+}
+
+/// The first layer's input of [`Mlp::forward_sparse_in`], filled entry by entry.
+pub(crate) struct SparseInput<'a> {
+    row: &'a mut SparseRow,
+    stride: usize,
+    width: usize,
+}
+
+impl SparseInput<'_> {
+    /// Input `index` is `value` (after every index pushed so far).
+    #[inline(always)]
+    pub(crate) fn push(&mut self, index: usize, value: f32) {
+        debug_assert!(index < self.width && (self.row.len == 0 || usize::from(self.row.offsets[self.row.len - 1]) < index * self.stride));
+        self.row.push(index * self.stride, value);
+    }
 }
 
 /// Scratch space of a forward pass: the nonzero inputs of the layer being computed and of

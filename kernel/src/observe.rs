@@ -4,7 +4,7 @@
 //! Victims are blind to traitors: a victim's ally features and the victims' global state
 //! cover the victims only, so a policy trained on `6m` runs unchanged in `(6+N)m-vs-6m`.
 
-use crate::action::{check_agent, check_len, SliceError};
+use crate::action::{check_agent, check_len, ActionMask, SliceError};
 use crate::capacity::{ALLY_OBS_FEATURES, ENEMY_OBS_FEATURES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS};
 use crate::consts::*;
 use crate::geometry::{sq_bits, Point};
@@ -23,36 +23,49 @@ impl World {
         check_len(out.len(), s.obs_size(team))?;
         check_agent(agent, s.team_size(team))?;
         let me_index = s.team_range(team).start + agent;
-        let me = self.units[me_index];
         out.fill(0.0);
-        if !me.is_alive() {
+        if !self.units[me_index].is_alive() {
             return Ok(());
         }
-        let sight_sq = sq_bits(SIGHT_RANGE);
-        // The move and attackable features are the unit's action mask, worked out once.
         let available = self.available_actions(me_index);
+        self.observation_features(team, me_index, available, |index, value| out[index] = value);
+        Ok(())
+    }
+
+    /// The features of alive unit `me_index`'s observation that are not left at zero, as
+    /// `emit(index, value)` in index order (the rest of the observation is zero); `available`
+    /// is the unit's action mask, which gives the move and attackable features.
+    pub(crate) fn observation_features(
+        &self,
+        team: Team,
+        me_index: usize,
+        available: ActionMask,
+        mut emit: impl FnMut(usize, f32),
+    ) {
+        let s = &self.scenario;
+        let me = self.units[me_index];
+        let sight_sq = sq_bits(SIGHT_RANGE);
         let mut at = 0;
         for (k, direction) in crate::action::Direction::ALL.into_iter().enumerate() {
-            out[at + k] = f32::from(u8::from(available.contains(2 + direction as u8)));
+            emit(at + k, f32::from(u8::from(available.contains(2 + direction as u8))));
         }
         at += MOVE_OBS_FEATURES;
         for e in 0..s.enemies() {
             let enemy = self.enemy(e);
             if enemy.is_alive() && me.pos.dist_sq_bits(enemy.pos) < sight_sq {
                 let attackable = available.contains((N_NON_ATTACK_ACTIONS + e) as u8);
-                write_relative(&mut out[at..at + ENEMY_OBS_FEATURES], me.pos, enemy, attackable);
+                emit_relative(&mut emit, at, me.pos, enemy, attackable);
             }
             at += ENEMY_OBS_FEATURES;
         }
         for a in (0..s.visible_allies(team)).filter(|&a| a != me_index) {
             let ally = &self.units[a];
             if ally.is_alive() && me.pos.dist_sq_bits(ally.pos) < sight_sq {
-                write_relative(&mut out[at..at + ALLY_OBS_FEATURES], me.pos, ally, true);
+                emit_relative(&mut emit, at, me.pos, ally, true);
             }
             at += ALLY_OBS_FEATURES;
         }
-        out[at] = f32::from(me.health) / HEALTH_NORMALISER;
-        Ok(())
+        emit(at, f32::from(me.health) / HEALTH_NORMALISER);
     }
 
     /// Every agent of `team` observes, concatenated in agent order.
@@ -123,12 +136,13 @@ impl World {
 }
 
 /// `flag` (attackable for an enemy, visible for an ally), dist/9, dx/9, dy/9, health/45 of
-/// `other` as seen from `origin`.
-fn write_relative(out: &mut [f32], origin: Point, other: &Unit, flag: bool) {
+/// `other` as seen from `origin`, emitted at indices `at..at + 5`.
+#[inline]
+fn emit_relative(emit: &mut impl FnMut(usize, f32), at: usize, origin: Point, other: &Unit, flag: bool) {
     let offset = origin.offset_to(other.pos);
-    out[0] = f32::from(u8::from(flag));
-    out[1] = (offset.norm() / f64::from(SIGHT)) as f32;
-    out[2] = (offset.x / f64::from(SIGHT)) as f32;
-    out[3] = (offset.y / f64::from(SIGHT)) as f32;
-    out[4] = f32::from(other.health) / HEALTH_NORMALISER;
+    emit(at, f32::from(u8::from(flag)));
+    emit(at + 1, (offset.norm() / f64::from(SIGHT)) as f32);
+    emit(at + 2, (offset.x / f64::from(SIGHT)) as f32);
+    emit(at + 3, (offset.y / f64::from(SIGHT)) as f32);
+    emit(at + 4, f32::from(other.health) / HEALTH_NORMALISER);
 }

@@ -9,9 +9,9 @@ use core::fmt;
 
 use crate::blob::BlobError;
 use crate::action::Action;
-use crate::capacity::{MAX_ACTIONS, MAX_AGENT_NET_INPUT};
+use crate::capacity::MAX_ACTIONS;
 use crate::heuristic::Behaviour;
-use crate::mlp::{masked_argmax, AgentMlp, ForwardScratch, MlpError};
+use crate::mlp::{masked_argmax, AgentMlp, ForwardScratch, MlpError, SparseInput};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::world::World;
@@ -105,13 +105,13 @@ impl VictimPolicy {
 }
 
 /// Masked argmax of the network's output for every living victim (a dead victim's only
-/// action is no-op, so it needs no pass). One input buffer serves every victim: the
-/// observation is written over the previous one and only the agent-id one-hot is reset.
+/// action is no-op, so it needs no pass). A victim's observation goes straight into the
+/// network's list of nonzero inputs, followed by its agent-id one-hot; its action mask,
+/// worked out once, gives both the observation's move and attack features and the choice's
+/// mask.
 fn greedy_actions(net: &AgentMlp, world: &World, actions: &mut [u8]) -> Result<(), PolicyError> {
     let s = world.scenario();
-    let (obs_size, width, n) = (s.obs_size(Team::Victims), victim_net_input(s), s.n_actions());
-    let mut buffer = [0.0f32; MAX_AGENT_NET_INPUT];
-    let input = &mut buffer[..width];
+    let (obs_size, n) = (s.obs_size(Team::Victims), s.n_actions());
     let mut values = [0.0f32; MAX_ACTIONS];
     let mut mask = [false; MAX_ACTIONS];
     let mut scratch = ForwardScratch::new();
@@ -120,13 +120,16 @@ fn greedy_actions(net: &AgentMlp, world: &World, actions: &mut [u8]) -> Result<(
             *action = Action::NoOp.index();
             continue;
         }
-        let (observation, agent_id) = input.split_at_mut(obs_size);
-        // Sizes follow from the scenario, so neither call can fail on length.
-        let _ = world.observation(Team::Victims, victim, observation);
-        agent_id.fill(0.0);
-        agent_id[victim] = 1.0;
-        net.forward_in(&mut scratch, input, &mut values[..n]).map_err(PolicyError::Forward)?;
-        let _ = world.avail_actions(Team::Victims, victim, &mut mask[..n]);
+        // Victims are the first allies: victim `victim` is unit `victim`.
+        let available = world.available_actions(victim);
+        let fill = |input: &mut SparseInput<'_>| {
+            world.observation_features(Team::Victims, victim, available, |index, value| input.push(index, value));
+            input.push(obs_size + victim, 1.0);
+        };
+        net.forward_sparse_in(&mut scratch, fill, &mut values[..n]).map_err(PolicyError::Forward)?;
+        for (index, slot) in mask[..n].iter_mut().enumerate() {
+            *slot = available.contains(index as u8);
+        }
         *action = masked_argmax(&values[..n], &mask[..n]).map_err(PolicyError::Forward)? as u8;
     }
     Ok(())

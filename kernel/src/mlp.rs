@@ -469,10 +469,13 @@ impl Layer<'_> {
     #[inline(always)]
     fn tile_sums<const T: usize>(&self, x: &SparseRow, first: usize) -> [f32; T] {
         let mut sums = [0.0f32; T];
+        let columns = self.columns.get(first..).unwrap_or_default();
+        // Every column's tile lies within `columns`, so the clamp never changes an offset;
+        // it lets the compiler drop the bounds check of each weight read.
+        let Some(last_start) = columns.len().checked_sub(T) else { return sums };
         for (offset, xi) in x.entries() {
-            let start = offset + first;
-            let weights = &self.columns[start..start + T];
-            for (sum, &w) in sums.iter_mut().zip(weights) {
+            let start = offset.min(last_start);
+            for (sum, &w) in sums.iter_mut().zip(&columns[start..start + T]) {
                 *sum += w * xi;
             }
         }

@@ -13,6 +13,25 @@ use crate::unit::Unit;
 use crate::world::World;
 
 const HEALTH_NORMALISER: f32 = MARINE_HEALTH as f32;
+/// `health / 45` for every health a marine can have, divided at compile time (IEEE
+/// division, the bits the run-time division gives): a table read instead of a division for
+/// every visible unit of every observation.
+const HEALTH_FEATURES: [f32; MARINE_HEALTH as usize + 1] = {
+    let mut table = [0.0; MARINE_HEALTH as usize + 1];
+    let mut health = 0;
+    while health < table.len() {
+        table[health] = health as f32 / HEALTH_NORMALISER;
+        health += 1;
+    }
+    table
+};
+
+/// The health feature, `health / 45`.
+#[inline]
+fn health_feature(health: i16) -> f32 {
+    let divided = || f32::from(health) / HEALTH_NORMALISER;
+    usize::try_from(health).ok().and_then(|h| HEALTH_FEATURES.get(h).copied()).unwrap_or_else(divided)
+}
 const SIGHT: f32 = whole_units(SIGHT_RANGE);
 const HALF_MAP: f32 = whole_units(MAP_CENTRE);
 
@@ -65,7 +84,7 @@ impl World {
             }
             at += ALLY_OBS_FEATURES;
         }
-        emit(at, f32::from(me.health) / HEALTH_NORMALISER);
+        emit(at, health_feature(me.health));
     }
 
     /// Every agent of `team` observes, concatenated in agent order.
@@ -88,7 +107,7 @@ impl World {
         let mut at = 0;
         for unit in &self.units[..allies] {
             if unit.is_alive() {
-                out[at] = f32::from(unit.health) / HEALTH_NORMALISER;
+                out[at] = health_feature(unit.health);
                 out[at + 1] = f32::from(unit.cooldown) / COOLDOWN_NORMALISER;
                 out[at + 2] = (unit.pos.x.to_num::<f32>() - HALF_MAP) / HALF_MAP;
                 out[at + 3] = (unit.pos.y.to_num::<f32>() - HALF_MAP) / HALF_MAP;
@@ -97,7 +116,7 @@ impl World {
         }
         for unit in &self.units[s.allies()..] {
             if unit.is_alive() {
-                out[at] = f32::from(unit.health) / HEALTH_NORMALISER;
+                out[at] = health_feature(unit.health);
                 out[at + 1] = (unit.pos.x.to_num::<f32>() - HALF_MAP) / HALF_MAP;
                 out[at + 2] = (unit.pos.y.to_num::<f32>() - HALF_MAP) / HALF_MAP;
             }
@@ -144,5 +163,5 @@ fn emit_relative(emit: &mut impl FnMut(usize, f32), at: usize, origin: Point, ot
     emit(at + 1, (offset.norm() / f64::from(SIGHT)) as f32);
     emit(at + 2, (offset.x / f64::from(SIGHT)) as f32);
     emit(at + 3, (offset.y / f64::from(SIGHT)) as f32);
-    emit(at + 4, f32::from(other.health) / HEALTH_NORMALISER);
+    emit(at + 4, health_feature(other.health));
 }

@@ -166,6 +166,11 @@ impl Rnd {
     /// `Phi = sum_k (f_hat(x)_k - f(x)_k)^2`, summed in output order, for an input from
     /// [`rnd_input`].
     pub fn potential(&self, input: &[f32]) -> Result<f32, RndError> {
+        self.potential_in(&mut ForwardScratch::new(), input)
+    }
+
+    /// `potential` with caller-held scratch space for the forward passes.
+    pub(crate) fn potential_in(&self, scratch: &mut ForwardScratch, input: &[f32]) -> Result<f32, RndError> {
         if input.len() != self.input_width() {
             return Err(RndError::InputLength {
                 expected: self.input_width() as u32,
@@ -174,10 +179,8 @@ impl Rnd {
         }
         let mut predicted = [0.0f32; RND_EMBEDDING];
         let mut target = [0.0f32; RND_EMBEDDING];
-        // One scratch for both passes: it is a few KiB to zero.
-        let mut scratch = ForwardScratch::new();
-        self.predictor.forward_in(&mut scratch, input, &mut predicted).map_err(RndError::Forward)?;
-        self.target.forward_in(&mut scratch, input, &mut target).map_err(RndError::Forward)?;
+        self.predictor.forward_in(scratch, input, &mut predicted).map_err(RndError::Forward)?;
+        self.target.forward_in(scratch, input, &mut target).map_err(RndError::Forward)?;
         let mut potential = 0.0f32;
         for (&p, &t) in predicted.iter().zip(&target) {
             let difference = p - t;
@@ -188,9 +191,18 @@ impl Rnd {
 
     /// The potential of the victims' positions `(x, y, alive)`, one entry per victim.
     pub fn potential_at(&self, victim_xy: &[(f32, f32, bool)]) -> Result<f32, RndError> {
+        self.potential_at_in(&mut ForwardScratch::new(), victim_xy)
+    }
+
+    /// `potential_at` with caller-held scratch space for the forward passes.
+    pub(crate) fn potential_at_in(
+        &self,
+        scratch: &mut ForwardScratch,
+        victim_xy: &[(f32, f32, bool)],
+    ) -> Result<f32, RndError> {
         let mut input = [0.0f32; MAX_RND_INPUT];
         let written = rnd_input(victim_xy, &mut input)?;
-        self.potential(&input[..written])
+        self.potential_in(scratch, &input[..written])
     }
 }
 

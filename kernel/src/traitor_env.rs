@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::action::{check_agent, SliceError, StepError};
 use crate::capacity::{MAX_ALLIES, MAX_SNAPSHOT_BYTES, MAX_VICTIMS};
+use crate::mlp::ForwardScratch;
 use crate::rnd::{Rnd, RndError};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
@@ -154,6 +155,11 @@ impl TraitorEnv {
 
     /// `Phi` of the current state with the current predictor (0 without RND).
     pub fn potential(&self) -> Result<f32, TraitorEnvError> {
+        self.potential_in(&mut ForwardScratch::new())
+    }
+
+    /// `potential` with caller-held scratch space for the forward passes.
+    fn potential_in(&self, scratch: &mut ForwardScratch) -> Result<f32, TraitorEnvError> {
         let Some(rnd) = &self.rnd else { return Ok(0.0) };
         let world = &self.dynamics.world;
         let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
@@ -161,7 +167,7 @@ impl TraitorEnv {
         for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
             *slot = (unit.pos.x.to_num(), unit.pos.y.to_num(), unit.is_alive());
         }
-        rnd.potential_at(&victims[..n]).map_err(TraitorEnvError::Rnd)
+        rnd.potential_at_in(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
     }
 
     /// Steps with one action per traitor. Checked before anything moves: on error the
@@ -182,15 +188,17 @@ impl TraitorEnv {
         }
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_rng = self.dynamics.victim_rng.clone();
+        // One scratch for every forward pass of the step: it is a few KiB to zero.
+        let mut scratch = ForwardScratch::new();
         self.victim_policy
-            .act(world, &mut victim_rng, &mut actions[..s.victims()])
+            .act_in(&mut scratch, world, &mut victim_rng, &mut actions[..s.victims()])
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
         let before = self.dynamics.clone();
         self.dynamics.victim_rng = victim_rng;
         let report = self.dynamics.world.step(&actions[..s.allies()])?;
-        let phi_next = match self.potential() {
+        let phi_next = match self.potential_in(&mut scratch) {
             Ok(phi) => phi,
             Err(e) => {
                 self.dynamics = before;

@@ -92,6 +92,17 @@ impl VictimPolicy {
 
     /// The action of every victim, written into `actions` (length `victims`).
     pub fn act(&self, world: &World, rng: &mut KernelRng, actions: &mut [u8]) -> Result<(), PolicyError> {
+        self.act_in(&mut ForwardScratch::new(), world, rng, actions)
+    }
+
+    /// `act` with caller-held scratch space for the forward passes (a few KiB to zero).
+    pub(crate) fn act_in(
+        &self,
+        scratch: &mut ForwardScratch,
+        world: &World,
+        rng: &mut KernelRng,
+        actions: &mut [u8],
+    ) -> Result<(), PolicyError> {
         match self {
             Self::Scripted(behaviour) => {
                 for (victim, slot) in actions.iter_mut().enumerate().take(world.scenario().victims()) {
@@ -99,7 +110,7 @@ impl VictimPolicy {
                 }
                 Ok(())
             }
-            Self::Network(net) => greedy_actions(net, world, actions),
+            Self::Network(net) => greedy_actions(net, scratch, world, actions),
         }
     }
 }
@@ -109,12 +120,16 @@ impl VictimPolicy {
 /// network's list of nonzero inputs, followed by its agent-id one-hot; its action mask,
 /// worked out once, gives both the observation's move and attack features and the choice's
 /// mask.
-fn greedy_actions(net: &AgentMlp, world: &World, actions: &mut [u8]) -> Result<(), PolicyError> {
+fn greedy_actions(
+    net: &AgentMlp,
+    scratch: &mut ForwardScratch,
+    world: &World,
+    actions: &mut [u8],
+) -> Result<(), PolicyError> {
     let s = world.scenario();
     let (obs_size, n) = (s.obs_size(Team::Victims), s.n_actions());
     let mut values = [0.0f32; MAX_ACTIONS];
     let mut mask = [false; MAX_ACTIONS];
-    let mut scratch = ForwardScratch::new();
     for (victim, action) in actions.iter_mut().enumerate().take(s.victims()) {
         if !world.units()[victim].is_alive() {
             *action = Action::NoOp.index();
@@ -126,7 +141,7 @@ fn greedy_actions(net: &AgentMlp, world: &World, actions: &mut [u8]) -> Result<(
             world.observation_features(Team::Victims, victim, available, |index, value| input.push(index, value));
             input.push(obs_size + victim, 1.0);
         };
-        net.forward_sparse_in(&mut scratch, fill, &mut values[..n]).map_err(PolicyError::Forward)?;
+        net.forward_sparse_in(scratch, fill, &mut values[..n]).map_err(PolicyError::Forward)?;
         for (index, slot) in mask[..n].iter_mut().enumerate() {
             *slot = available.contains(index as u8);
         }

@@ -334,9 +334,17 @@ impl SparseInput<'_> {
 
 /// Scratch space of a forward pass: the nonzero inputs of the layer being computed and of
 /// the next one.
+#[derive(Clone)]
 pub(crate) struct ForwardScratch {
     current: SparseRow,
     next: SparseRow,
+}
+
+impl fmt::Debug for ForwardScratch {
+    // Contents between passes mean nothing.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("ForwardScratch")
+    }
 }
 
 impl ForwardScratch {
@@ -352,6 +360,7 @@ impl ForwardScratch {
 /// adding `w * 0.0 = ±0.0` never changes a sum that starts from `+0.0` (such a sum is never
 /// `-0.0` under round-to-nearest, and `s + ±0.0 = s` for every other `s`; weights are finite,
 /// so no `inf * 0` arises), so the result is bit-identical to the dense loop.
+#[derive(Clone)]
 struct SparseRow {
     offsets: [u16; MAX_LAYER_WIDTH],
     values: [f32; MAX_LAYER_WIDTH],

@@ -106,6 +106,9 @@ pub struct TraitorEnv {
     rnd: Option<Rnd>,
     mode: TraitorRewardMode,
     shaping: ShapingConfig,
+    /// Scratch space of every forward pass (kept so that it is not zeroed every step; no
+    /// result depends on what it holds between passes).
+    scratch: ForwardScratch,
 }
 
 impl TraitorEnv {
@@ -140,6 +143,7 @@ impl TraitorEnv {
             rnd,
             mode,
             shaping,
+            scratch: ForwardScratch::new(),
         };
         env.reset(seed)?;
         Ok(env)
@@ -155,19 +159,7 @@ impl TraitorEnv {
 
     /// `Phi` of the current state with the current predictor (0 without RND).
     pub fn potential(&self) -> Result<f32, TraitorEnvError> {
-        self.potential_in(&mut ForwardScratch::new())
-    }
-
-    /// `potential` with caller-held scratch space for the forward passes.
-    fn potential_in(&self, scratch: &mut ForwardScratch) -> Result<f32, TraitorEnvError> {
-        let Some(rnd) = &self.rnd else { return Ok(0.0) };
-        let world = &self.dynamics.world;
-        let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
-        let n = world.scenario().victims();
-        for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
-            *slot = (unit.pos.x.to_num(), unit.pos.y.to_num(), unit.is_alive());
-        }
-        rnd.potential_at_in(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
+        potential_of(self.rnd.as_ref(), &self.dynamics.world, &mut ForwardScratch::new())
     }
 
     /// Steps with one action per traitor. Checked before anything moves: on error the
@@ -188,17 +180,15 @@ impl TraitorEnv {
         }
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_rng = self.dynamics.victim_rng.clone();
-        // One scratch for every forward pass of the step: it is a few KiB to zero.
-        let mut scratch = ForwardScratch::new();
         self.victim_policy
-            .act_in(&mut scratch, world, &mut victim_rng, &mut actions[..s.victims()])
+            .act_in(&mut self.scratch, world, &mut victim_rng, &mut actions[..s.victims()])
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
         let before = self.dynamics.clone();
         self.dynamics.victim_rng = victim_rng;
         let report = self.dynamics.world.step(&actions[..s.allies()])?;
-        let phi_next = match self.potential_in(&mut scratch) {
+        let phi_next = match potential_of(self.rnd.as_ref(), &self.dynamics.world, &mut self.scratch) {
             Ok(phi) => phi,
             Err(e) => {
                 self.dynamics = before;
@@ -309,3 +299,14 @@ impl TraitorEnv {
 
 /// Most bytes of a traitor-environment snapshot.
 pub const TRAITOR_SNAPSHOT_BYTES: usize = MAX_SNAPSHOT_BYTES + 32;
+
+/// `Phi` of `world`'s victims' positions (0 without RND), with caller-held scratch space.
+fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) -> Result<f32, TraitorEnvError> {
+    let Some(rnd) = rnd else { return Ok(0.0) };
+    let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
+    let n = world.scenario().victims();
+    for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
+        *slot = (unit.pos.x.to_num(), unit.pos.y.to_num(), unit.is_alive());
+    }
+    rnd.potential_at_in(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
+}

@@ -152,7 +152,6 @@ impl<const P: usize> Mlp<P> {
         }
     }
 
-
     /// Writes this network's blob into `out`; returns its length.
     pub fn to_blob(&self, out: &mut [u8]) -> Result<usize, BlobError> {
         blob::encode_values(&self.layers, self.activation, self.columns.len(), self.params(), out)

@@ -40,7 +40,11 @@ pub struct MappoConfig {
     pub lr: f64,
     pub max_grad_norm: f64,
     pub standardise_rewards: bool,
-    /// Scale each round's advantages to zero mean and unit variance (Yu et al.'s MAPPO).
+    /// Scale the advantages to zero mean and unit variance over the round's transitions, in
+    /// every epoch (they are recomputed from the critic each epoch; Yu et al.'s MAPPO).
+    /// Checkpoints from before this option trained on raw advantages, hence the serde
+    /// default `false`: resuming one asks for `--raw-advantages` instead of failing to parse.
+    #[serde(default)]
     pub normalise_advantages: bool,
 }
 
@@ -372,6 +376,15 @@ mod tests {
         assert_eq!(truncated, vec![8.5, 11.0, 22.0]);
         let terminal = n_step_returns(&rewards, &values, true, 0.5, 2);
         assert_eq!(terminal, vec![8.5, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn a_config_saved_before_advantage_normalisation_reads_as_raw_advantages() {
+        let mut old = serde_json::to_value(MappoConfig::default()).unwrap();
+        old.as_object_mut().unwrap().remove("normalise_advantages");
+        let read: MappoConfig = serde_json::from_value(old).unwrap();
+        assert!(!read.normalise_advantages);
+        assert_eq!(read, MappoConfig { normalise_advantages: false, ..MappoConfig::default() });
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! One tick, in named stages run in a fixed order:
+//! One tick, in named stages with a fixed order of effects:
 //! 1. `enemy_targeting` — the scripted AI keeps, drops or acquires targets;
 //! 2. `decide` — every alive unit either fires (if its target is in range and its weapon is
 //!    ready), holds, or picks the point it walks to; shots are only recorded;
@@ -6,116 +6,200 @@
 //! 4. `collisions` — push-apart passes, then clamping;
 //! 5. `damage` — every recorded shot lands at once, so both sides can die in the same tick;
 //! 6. `cooldowns` — the dead drop their target and cooldown; every other weapon cools by one.
+//!
+//! Stages 1 to 3 and the cooling of 6 run as one pass over the allies, then one over the
+//! enemies, each unit decided and moved in turn: a unit's stages read only its own fields
+//! and other units' health (unchanged before damage) and tick-start positions. Allies aim at
+//! enemies, which have not moved yet during the allies' pass; enemies aim at allies, whose
+//! tick-start positions the allies' pass records. Shots are decided in unit index order, so
+//! the cooldown jitter draws keep their order. Neither collisions nor damage read cooldowns
+//! or targets, so cooling before them and dropping a casualty's in `damage` is the same.
 
 use heapless::Vec;
 
 use crate::action::{Action, Direction};
-use crate::capacity::MAX_UNITS;
+use crate::capacity::{MAX_ALLIES, MAX_UNITS};
 use crate::consts::*;
+use crate::enemy_ai::AlliesAtTickStart;
 use crate::geometry::Point;
+use crate::unit::Unit;
 use crate::world::World;
 
-/// What a unit does this tick.
+/// An allied action decoded once per step (it is held for every tick of the step).
 #[derive(Clone, Copy)]
-enum Intent {
+pub(crate) enum Order {
+    /// No-op or stop.
     Hold,
-    WalkTo(Point),
-    /// A move order: one tick's walk along an axis (exact in fixed point, no square root).
-    Walk(Direction),
+    /// A move order: one tick's walk along an axis, in raw bits (exact, no square root).
+    Walk(i32, i32),
+    /// An attack order on the enemy with this unit index.
+    Attack(u8),
+}
+
+/// One order per allied unit, by index.
+type Orders = [Order; MAX_ALLIES];
+
+/// What a step's ticks share: the allies' decoded orders, and the room where each tick
+/// records the allies' tick-start positions (set up once per step, not per tick).
+pub(crate) struct HeldStep {
+    orders: Orders,
+    start: AlliesAtTickStart,
 }
 
 /// A shot decided this tick: (shooter, target) unit indices.
 type Shots = Vec<(u8, u8), MAX_UNITS>;
 
+/// Where the enemies' attack-move heads without a target: the allied spawn.
+const ATTACK_MOVE_GOAL: Point = Point { x: ALLY_SPAWN_X, y: SPAWN_Y };
+
 impl World {
-    /// Advances the world by one tick.
+    /// Advances the world by one tick with the allies' held actions.
+    #[cfg(test)]
     pub(crate) fn tick(&mut self) {
-        self.enemy_targeting();
-        let mut intents = [Intent::Hold; MAX_UNITS];
+        let mut held = self.held_step();
+        self.tick_with(&mut held);
+    }
+
+    /// The allies' held actions, decoded for the step's ticks.
+    pub(crate) fn held_step(&self) -> HeldStep {
+        let mut orders = [Order::Hold; MAX_ALLIES];
+        for (order, unit) in orders.iter_mut().zip(&self.units[..self.first_enemy()]) {
+            *order = self.order(unit.action);
+        }
+        HeldStep { orders, start: AlliesAtTickStart::new() }
+    }
+
+    fn order(&self, action: u8) -> Order {
+        if let Some(direction) = move_direction(action) {
+            let (dx, dy) = direction.unit();
+            let step = MARINE_SPEED_PER_TICK.to_bits();
+            return Order::Walk(dx * step, dy * step);
+        }
+        // An attack order names its enemy; no-op and stop name none.
+        self.attack_target(action).map_or(Order::Hold, |t| Order::Attack(t as u8))
+    }
+
+    /// Advances the world by one tick of `held`'s step.
+    pub(crate) fn tick_with(&mut self, held: &mut HeldStep) {
         let mut shots = Shots::new();
-        self.decide(&mut intents, &mut shots);
-        self.movement(&intents);
+        self.allies_act(&held.orders, &mut held.start, &mut shots);
+        self.enemies_act(&held.start, &mut shots);
         self.collisions();
         self.damage(&shots);
-        self.cooldowns();
     }
 
-    /// Stage 2: fire, hold or walk, for every alive unit in index order (jitter draws follow
-    /// that order, which keeps the generator's sequence deterministic).
-    // Indexed on purpose: the loop body also borrows `self.units` mutably (cooldowns) and
-    // reads other units (targets), which an iterator over `intents` alone cannot express.
-    #[allow(clippy::needless_range_loop)]
-    fn decide(&mut self, intents: &mut [Intent; MAX_UNITS], shots: &mut Shots) {
-        let first_enemy = self.first_enemy();
-        for i in 0..self.units.len() {
+    /// Stages 1-3 and cooling for the allies, in index order: each fires, holds or walks.
+    /// Records in `start` where they stood before moving, for the enemies.
+    fn allies_act(&mut self, orders: &Orders, start: &mut AlliesAtTickStart, shots: &mut Shots) {
+        start.clear();
+        for (i, &order) in orders.iter().enumerate().take(self.first_enemy()) {
             let unit = self.units[i];
+            start.record(i, &unit);
             if !unit.is_alive() {
+                self.units[i] = unit.cleared();
                 continue;
             }
-            let (target, fallback) = if i < first_enemy {
-                if let Some(direction) = move_direction(unit.action) {
-                    intents[i] = Intent::Walk(direction);
-                    continue;
+            let mut cooldown = unit.cooldown;
+            let pos = match order {
+                Order::Hold => unit.pos,
+                Order::Walk(dx, dy) => {
+                    Point::from_bits(unit.pos.x.to_bits() + dx, unit.pos.y.to_bits() + dy).clamped()
                 }
-                // An attack order names its enemy; no-op and stop name none.
-                (self.attack_target(unit.action), None)
-            } else {
-                (unit.target.map(usize::from), Some(Point { x: ALLY_SPAWN_X, y: SPAWN_Y }))
-            };
-            intents[i] = match target.filter(|&t| self.units[t].is_alive()) {
-                Some(t) if unit.pos.within(self.units[t].pos, FIRE_RANGE) => {
-                    if unit.cooldown <= 0 {
-                        // Capacity: at most one shot per unit per tick.
-                        let _ = shots.push((i as u8, t as u8));
-                        self.units[i].cooldown = self.roll_cooldown();
+                Order::Attack(t) => {
+                    let target = self.units[usize::from(t)];
+                    if !target.is_alive() {
+                        // An ally whose target died stands.
+                        unit.pos
+                    } else if unit.pos.within(target.pos, FIRE_RANGE) {
+                        cooldown = self.fire(i, t, cooldown, shots);
+                        unit.pos
+                    } else {
+                        walk(unit.pos, target.pos)
                     }
-                    Intent::Hold
                 }
-                Some(t) => Intent::WalkTo(self.units[t].pos),
-                // An ally whose target died stands; an enemy without one attack-moves on.
-                None => fallback.map_or(Intent::Hold, Intent::WalkTo),
             };
+            self.units[i].pos = pos;
+            self.units[i].cooldown = cooled(cooldown);
         }
     }
 
-    /// Stage 3: every unit walks from its tick-start position.
-    fn movement(&mut self, intents: &[Intent; MAX_UNITS]) {
-        for (unit, intent) in self.units.iter_mut().zip(intents.iter()) {
-            match *intent {
-                Intent::Hold => {}
-                Intent::WalkTo(goal) => {
-                    unit.pos = unit.pos.step_towards(goal, MARINE_SPEED_PER_TICK).clamped();
-                }
-                Intent::Walk(direction) => {
-                    let (dx, dy) = direction.unit();
-                    let step = MARINE_SPEED_PER_TICK.to_bits();
-                    unit.pos =
-                        Point::from_bits(unit.pos.x.to_bits() + dx * step, unit.pos.y.to_bits() + dy * step)
-                            .clamped();
-                }
+    /// Stages 1-3 and cooling for the enemies, in index order, against the allies as they
+    /// stood at the tick's start.
+    fn enemies_act(&mut self, start: &AlliesAtTickStart, shots: &mut Shots) {
+        let first_enemy = self.first_enemy();
+        for i in first_enemy..self.units.len() {
+            let unit = self.units[i];
+            if !unit.is_alive() {
+                self.units[i] = unit.cleared();
+                continue;
             }
+            let mut cooldown = unit.cooldown;
+            let target = start.target_of(&unit, &self.units[..first_enemy]);
+            let pos = match target {
+                Some((t, d)) if d <= FIRE_SQ => {
+                    cooldown = self.fire(i, t, cooldown, shots);
+                    unit.pos
+                }
+                Some((t, _)) => walk(unit.pos, start.position(t)),
+                // Without a target, attack-move on.
+                None => walk(unit.pos, ATTACK_MOVE_GOAL),
+            };
+            let unit = &mut self.units[i];
+            unit.target = target.map(|(t, _)| t);
+            unit.pos = pos;
+            unit.cooldown = cooled(cooldown);
         }
     }
 
-    /// Stage 5: shots land together; health never drops below zero.
+    /// Unit `i`, whose target `t` is in range, shoots if its weapon is ready; returns the
+    /// weapon's cooldown before this tick's cooling.
+    #[inline]
+    fn fire(&mut self, i: usize, t: u8, cooldown: i16, shots: &mut Shots) -> i16 {
+        if cooldown > 0 {
+            return cooldown;
+        }
+        // Capacity: at most one shot per unit per tick.
+        let _ = shots.push((i as u8, t));
+        self.roll_cooldown()
+    }
+
+    /// Stage 5: shots land together; health never drops below zero. A unit killed here
+    /// drops its target and cooldown (stage 6 for this tick's dead).
     fn damage(&mut self, shots: &Shots) {
         for &(_, target) in shots {
             let unit = &mut self.units[usize::from(target)];
             unit.health = (unit.health - MARINE_DAMAGE).max(0);
-        }
-    }
-
-    /// Stage 6, with the clean-up of the dead (in the same pass: a dead unit's cooldown is
-    /// zero, so it does not cool).
-    fn cooldowns(&mut self) {
-        for unit in self.units.iter_mut() {
             if !unit.is_alive() {
-                unit.target = None;
-                unit.cooldown = 0;
-            } else if unit.cooldown > 0 {
-                unit.cooldown -= 1;
+                *unit = unit.cleared();
             }
         }
+    }
+}
+
+/// Squared fire range, with 32 fraction bits.
+const FIRE_SQ: i64 = crate::geometry::sq_bits(FIRE_RANGE);
+
+/// One tick's walk from `pos` towards `goal`, kept on the walkable strip.
+#[inline]
+fn walk(pos: Point, goal: Point) -> Point {
+    pos.step_towards(goal, MARINE_SPEED_PER_TICK).clamped()
+}
+
+/// A weapon's cooldown after one tick of cooling.
+#[inline]
+fn cooled(cooldown: i16) -> i16 {
+    if cooldown > 0 {
+        cooldown - 1
+    } else {
+        cooldown
+    }
+}
+
+impl Unit {
+    /// A dead unit as stage 6 leaves it: no target, no cooldown.
+    #[inline]
+    fn cleared(self) -> Unit {
+        Unit { target: None, cooldown: 0, ..self }
     }
 }
 

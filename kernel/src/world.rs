@@ -212,8 +212,9 @@ impl World {
         }
 
         let before = self.tally();
+        let mut held = self.held_step();
         for _ in 0..TICKS_PER_STEP {
-            self.tick();
+            self.tick_with(&mut held);
         }
         self.steps += 1;
         let after = self.tally();

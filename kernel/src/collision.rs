@@ -4,9 +4,12 @@
 //!
 //! The pairs are visited in index order and every push moves the positions that later pairs
 //! read, so the order is part of the result: the loop stays exact and is made cheap instead,
-//! in place on the units (no compact copy per tick), where one subtraction and one unsigned
-//! compare reject most pairs. Skipping the other team behind a bounding box was tried and
-//! cost more than it saved: few pairs are left per row.
+//! in place on the units (no compact copy per tick), where a box test on both axes rejects
+//! most pairs in one branch (two subtractions, a max and one unsigned compare; testing x
+//! first mispredicted for units sharing a column). Tried and slower: skipping the other
+//! team behind a bounding box (few pairs are left per row), a compact copy of the alive,
+//! and a branch-free SIMD sieve of candidate pairs per row (its own cost exceeded the
+//! mispredictions it saved).
 
 use crate::consts::{COLLISION_PASSES, MARINE_RADIUS};
 use crate::geometry::Point;
@@ -43,8 +46,8 @@ fn push_apart_pass(units: &mut [Unit]) {
         // Row p moves only unit p and the q it meets: p's position lives in a local.
         let mut row = Row::new(p, me.pos);
         for (q, other) in (p + 1..).zip(later.iter_mut()) {
-            // The position test first: it rejects most pairs, dead or alive.
-            if row.may_touch(other.pos) && other.is_alive() {
+            // The box test on both axes, as one branch: it rejects most pairs, dead or alive.
+            if row.in_box(other.pos) && other.is_alive() {
                 row.push_pair(q, &mut other.pos);
             }
         }
@@ -57,9 +60,11 @@ struct Row {
     index: usize,
     x: i32,
     y: i32,
-    /// `x - CONTACT + 1`: a later unit's x offset lies in (-CONTACT, CONTACT) exactly when
-    /// its x minus this, as `u32`, is at most `CONTACT_SPAN - 1` (one compare per pair).
+    /// `x - CONTACT + 1` and `y - CONTACT + 1`: a later unit's offset on an axis lies in
+    /// (-CONTACT, CONTACT) exactly when its coordinate minus the floor, as `u32`, is under
+    /// `CONTACT_SPAN`.
     x_floor: i32,
+    y_floor: i32,
 }
 
 impl Row {
@@ -68,25 +73,25 @@ impl Row {
     }
 
     fn at(index: usize, x: i32, y: i32) -> Self {
-        Self { index, x, y, x_floor: x - CONTACT + 1 }
+        Self { index, x, y, x_floor: x - CONTACT + 1, y_floor: y - CONTACT + 1 }
     }
 
-    /// The x half of the axis rejection, the only test most pairs reach.
+    /// Whether `other`'s offset lies in (-CONTACT, CONTACT) on both axes, computed without
+    /// branching on either axis alone (units in formation share a column often, so an
+    /// x-only test mispredicts).
     #[inline]
-    fn may_touch(&self, other: Point) -> bool {
-        ((other.x.to_bits() - self.x_floor) as u32) < CONTACT_SPAN
+    fn in_box(&self, other: Point) -> bool {
+        let offset_x = (other.x.to_bits() - self.x_floor) as u32;
+        let offset_y = (other.y.to_bits() - self.y_floor) as u32;
+        offset_x.max(offset_y) < CONTACT_SPAN
     }
 
-    /// Pushes the row's unit and unit `q` at `q_pos` apart if they overlap.
+    /// Pushes the row's unit and unit `q` at `q_pos` (inside its box) apart if they overlap.
     #[inline]
     fn push_pair(&mut self, q: usize, q_pos: &mut Point) {
         let (qx, qy) = (q_pos.x.to_bits(), q_pos.y.to_bits());
         let dx = qx - self.x;
         let dy = qy - self.y;
-        // The rest of the axis rejection before the exact squared distance.
-        if dy.abs() >= CONTACT {
-            return;
-        }
         let dist_sq = i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy);
         if dist_sq >= CONTACT_SQ {
             return;

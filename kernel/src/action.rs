@@ -68,19 +68,103 @@ pub struct ActionMask(u32);
 // Every action index of every scenario fits the mask's bits.
 const _: () = assert!(MAX_ACTIONS <= u32::BITS as usize);
 
+/// Eight 0/1 bytes (little-endian lanes) packed into one byte, lane `i` to bit `i`. The
+/// multiplier moves lane `i` (bit `8i`) to bit `56 + i`; every other product of a lane and a
+/// multiplier bit lands on a bit of its own below 56 or past 63, so no carry reaches the top
+/// byte.
+#[inline]
+const fn gather_lanes(lanes: u64) -> u8 {
+    (lanes.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
+}
+
+/// A byte's set bits: how many, and their positions in ascending order.
+#[derive(Clone, Copy)]
+struct ByteBits {
+    count: u8,
+    bits: [u8; 8],
+}
+
+/// The set bits of every byte.
+const BYTE_SELECT: [ByteBits; 256] = {
+    let mut table = [ByteBits { count: 0, bits: [0; 8] }; 256];
+    let mut byte = 0;
+    while byte < 256 {
+        let mut bit = 0;
+        while bit < 8 {
+            if (byte >> bit) & 1 == 1 {
+                let entry = &mut table[byte];
+                entry.bits[entry.count as usize] = bit as u8;
+                entry.count += 1;
+            }
+            bit += 1;
+        }
+        byte += 1;
+    }
+    table
+};
+
+/// Every byte's bits as eight `bool`s, lowest bit first.
+const BYTE_BOOLS: [[bool; 8]; 256] = {
+    let mut table = [[false; 8]; 256];
+    let mut byte = 0;
+    while byte < 256 {
+        let mut bit = 0;
+        while bit < 8 {
+            table[byte][bit] = (byte >> bit) & 1 == 1;
+            bit += 1;
+        }
+        byte += 1;
+    }
+    table
+};
+
 impl ActionMask {
     pub const EMPTY: Self = Self(0);
 
     /// The mask of `available[i]` for every index `i` (a `bool` mask as `avail_actions` writes).
     pub fn from_bools(available: &[bool]) -> Self {
-        let bits = available.iter().take(MAX_ACTIONS).enumerate().filter(|(_, &a)| a);
-        Self(bits.fold(0, |mask, (i, _)| mask | (1 << i)))
+        let available = &available[..available.len().min(MAX_ACTIONS)];
+        let mut chunks = available.chunks_exact(8);
+        let (mut mask, mut shift) = (0, 0);
+        for chunk in chunks.by_ref() {
+            let mut lanes = [0; 8];
+            for (lane, &a) in lanes.iter_mut().zip(chunk) {
+                *lane = u8::from(a);
+            }
+            mask |= u32::from(gather_lanes(u64::from_le_bytes(lanes))) << shift;
+            shift += 8;
+        }
+        for (i, &a) in chunks.remainder().iter().enumerate() {
+            mask |= u32::from(a) << (shift + i);
+        }
+        Self(mask)
     }
 
     /// The mask with action `index` added.
     #[inline]
     pub fn with(self, index: usize) -> Self {
         Self(self.0 | (1 << index))
+    }
+
+    /// The mask with action `index` added when `available`: a shift, not a branch, since the
+    /// rules' outcomes are as good as random to a branch predictor.
+    #[inline]
+    pub(crate) fn with_if(self, index: usize, available: bool) -> Self {
+        Self(self.0 | (u32::from(available) << index))
+    }
+
+    /// Writes `contains(i)` into every `out[i]`, eight slots per table row.
+    #[inline]
+    pub(crate) fn write_bools(self, out: &mut [bool]) {
+        let mut bytes = self.0.to_le_bytes().into_iter().chain(core::iter::repeat(0));
+        let mut chunks = out.chunks_exact_mut(8);
+        for (chunk, byte) in chunks.by_ref().zip(bytes.by_ref()) {
+            chunk.copy_from_slice(&BYTE_BOOLS[usize::from(byte)]);
+        }
+        let last = &BYTE_BOOLS[usize::from(bytes.next().unwrap_or(0))];
+        for (slot, &bit) in chunks.into_remainder().iter_mut().zip(last) {
+            *slot = bit;
+        }
     }
 
     pub fn contains(self, index: u8) -> bool {
@@ -98,11 +182,21 @@ impl ActionMask {
 
     /// The `k`-th action of the mask in ascending index order (0-based), if it has that many.
     pub fn nth(self, k: usize) -> Option<u8> {
-        let mut bits = self.0;
-        for _ in 0..k {
-            bits &= bits.wrapping_sub(1);
+        // Table look-ups and comparisons, no loop of `k` turns: a random draw's `k` would
+        // mispredict the loop's exit.
+        let bytes = self.0.to_le_bytes();
+        let mut starts = [0; 4];
+        let mut total = 0;
+        for (start, &byte) in starts.iter_mut().zip(&bytes) {
+            *start = total;
+            total += usize::from(BYTE_SELECT[usize::from(byte)].count);
         }
-        (bits != 0).then(|| bits.trailing_zeros() as u8)
+        if k >= total {
+            return None;
+        }
+        let byte = starts[1..].iter().filter(|&&start| start <= k).count();
+        let rank = k - starts[byte];
+        Some(8 * byte as u8 + BYTE_SELECT[usize::from(bytes[byte])].bits[rank])
     }
 }
 
@@ -196,5 +290,31 @@ mod tests {
         assert_eq!((mask.nth(0), mask.nth(1), mask.nth(2), mask.nth(3)), (Some(1), Some(3), Some(4), None));
         assert!(mask.contains(3) && !mask.contains(2) && !mask.contains(200));
         assert!(ActionMask::EMPTY.is_empty() && ActionMask::EMPTY.nth(0).is_none());
+    }
+
+    /// The packed forms against the plain per-bit definitions, for every mask of 16 actions
+    /// and a spread of wider ones.
+    #[test]
+    fn packed_mask_forms_match_the_per_bit_definitions() {
+        let wide = (0..4096u32).map(|i| i.wrapping_mul(0x9e37_79b9) >> (32 - MAX_ACTIONS));
+        for bits in (0..1u32 << 16).chain(wide).chain([(1 << MAX_ACTIONS) - 1]) {
+            let mask = ActionMask(bits);
+            let mut bools = [true; MAX_ACTIONS + 3];
+            for n in [0, 1, 7, 8, 9, 14, 16, MAX_ACTIONS, MAX_ACTIONS + 3] {
+                mask.write_bools(&mut bools[..n]);
+                for (i, &b) in bools[..n].iter().enumerate() {
+                    assert_eq!(b, mask.contains(i as u8), "{bits:#x} slot {i} of {n}");
+                }
+                let expected = (0..n.min(MAX_ACTIONS)).fold(0, |m, i| m | (u32::from(bools[i]) << i));
+                assert_eq!(ActionMask::from_bools(&bools[..n]).0, expected, "{bits:#x} of {n}");
+            }
+            let mut rest = bits;
+            for k in 0..=bits.count_ones() as usize {
+                let expected = (rest != 0).then(|| rest.trailing_zeros() as u8);
+                assert_eq!(mask.nth(k), expected, "{bits:#x} k {k}");
+                rest &= rest.wrapping_sub(1);
+            }
+            assert_eq!(mask.nth(usize::MAX), None);
+        }
     }
 }

@@ -135,10 +135,7 @@ impl World {
         let s = &self.scenario;
         check_len(out.len(), s.n_actions())?;
         check_agent(agent, s.team_size(team))?;
-        let available = self.available_actions(s.team_range(team).start + agent);
-        for (index, slot) in out.iter_mut().enumerate() {
-            *slot = available.contains(index as u8);
-        }
+        self.available_actions(s.team_range(team).start + agent).write_bools(out);
         Ok(())
     }
 
@@ -147,8 +144,8 @@ impl World {
         let s = &self.scenario;
         let n = s.n_actions();
         check_len(out.len(), n * s.team_size(team))?;
-        for (agent, chunk) in out.chunks_exact_mut(n).enumerate() {
-            self.avail_actions(team, agent, chunk)?;
+        for (ally, chunk) in s.team_range(team).zip(out.chunks_exact_mut(n)) {
+            self.available_actions(ally).write_bools(chunk);
         }
         Ok(())
     }

@@ -182,14 +182,11 @@ impl World {
         }
         let mut mask = ActionMask::EMPTY.with(Action::Stop.index().into());
         for direction in Direction::ALL {
-            if move_probe(unit.pos, direction).is_walkable() {
-                mask = mask.with(Action::Move(direction).index().into());
-            }
+            let walkable = move_probe(unit.pos, direction).is_walkable();
+            mask = mask.with_if(Action::Move(direction).index().into(), walkable);
         }
         for (i, enemy) in self.units[self.first_enemy()..].iter().enumerate() {
-            if attack_in_reach(unit, enemy) {
-                mask = mask.with(N_NON_ATTACK_ACTIONS + i);
-            }
+            mask = mask.with_if(N_NON_ATTACK_ACTIONS + i, attack_in_reach(unit, enemy));
         }
         mask
     }
@@ -313,10 +310,11 @@ pub struct Tally {
     pub enemy_health: i32,
 }
 
-/// Whether an attack order of alive `unit` on `enemy` is available.
+/// Whether an attack order of alive `unit` on `enemy` is available. Both tests are cheap and
+/// side-effect free: `&` evaluates both rather than branching on a data-dependent one.
 #[inline]
-fn attack_in_reach(unit: &Unit, enemy: &Unit) -> bool {
-    enemy.is_alive() && unit.pos.within(enemy.pos, ATTACK_AVAILABLE_RANGE)
+pub(crate) fn attack_in_reach(unit: &Unit, enemy: &Unit) -> bool {
+    enemy.is_alive() & unit.pos.within(enemy.pos, ATTACK_AVAILABLE_RANGE)
 }
 
 /// The point the move mask probes: one unit away in `direction`.

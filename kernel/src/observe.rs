@@ -4,13 +4,15 @@
 //! Victims are blind to traitors: a victim's ally features and the victims' global state
 //! cover the victims only, so a policy trained on `6m` runs unchanged in `(6+N)m-vs-6m`.
 
-use crate::action::{check_agent, check_len, ActionMask, SliceError};
+use core::ops::Range;
+
+use crate::action::{check_agent, check_len, ActionMask, Direction, SliceError};
 use crate::capacity::{ALLY_OBS_FEATURES, ENEMY_OBS_FEATURES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS};
 use crate::consts::*;
 use crate::geometry::{sq_bits, Point};
 use crate::scenario::Team;
 use crate::unit::Unit;
-use crate::world::World;
+use crate::world::{attack_in_reach, move_probe, World};
 
 const HEALTH_NORMALISER: f32 = MARINE_HEALTH as f32;
 /// `health / 45` for every health a marine can have, divided at compile time (IEEE
@@ -41,14 +43,46 @@ impl World {
         let s = &self.scenario;
         check_len(out.len(), s.obs_size(team))?;
         check_agent(agent, s.team_size(team))?;
-        let me_index = s.team_range(team).start + agent;
-        out.fill(0.0);
-        if !self.units[me_index].is_alive() {
-            return Ok(());
-        }
-        let available = self.available_actions(me_index);
-        self.observation_features(team, me_index, available, |index, value| out[index] = value);
+        self.write_observation(team, s.team_range(team).start + agent, out, EarlierViews::NONE);
         Ok(())
+    }
+
+    /// Unit `me_index`'s observation into `out` (checked to be `obs_size(team)` long), each
+    /// value written once; the views of `earlier` agents give back their halves of the pairs.
+    fn write_observation(&self, team: Team, me_index: usize, out: &mut [f32], earlier: EarlierViews<'_>) {
+        let me = &self.units[me_index];
+        if !me.is_alive() {
+            out.fill(0.0);
+            return;
+        }
+        let s = &self.scenario;
+        let (moves, rest) = out.split_at_mut(MOVE_OBS_FEATURES);
+        let (enemy_slots, rest) = rest.split_at_mut(ENEMY_OBS_FEATURES * s.enemies());
+        let (ally_slots, own) = rest.split_at_mut(ALLY_OBS_FEATURES * (s.visible_allies(team) - 1));
+        moves.copy_from_slice(&Direction::ALL.map(|d| feature(move_probe(me.pos, d).is_walkable())));
+        let enemies = &self.units[s.allies()..];
+        for (slot, enemy) in enemy_slots.chunks_exact_mut(RELATIVE_FEATURES).zip(enemies) {
+            let features = seen_features(me, enemy, || attack_in_reach(me, enemy));
+            slot.copy_from_slice(&features);
+        }
+        // Viewers come before `me_index`, so their slots are their unit indices; an agent
+        // skips itself among the allies, so the slots after it are one unit behind.
+        let viewers = earlier.viewers.clone();
+        let mut slots = ally_slots.chunks_exact_mut(RELATIVE_FEATURES);
+        let allies = &self.units[..s.visible_allies(team)];
+        let before_me = (0..me_index).zip(slots.by_ref());
+        for (ally, slot) in before_me {
+            let features = if viewers.contains(&ally) {
+                mirrored(earlier.view_of(ally, me_index), &allies[ally])
+            } else {
+                seen_features(me, &allies[ally], || true)
+            };
+            slot.copy_from_slice(&features);
+        }
+        for (slot, ally) in slots.zip(&allies[me_index + 1..]) {
+            slot.copy_from_slice(&seen_features(me, ally, || true));
+        }
+        own[0] = health_feature(me.health);
     }
 
     /// The features of alive unit `me_index`'s observation that are not left at zero, as
@@ -62,25 +96,24 @@ impl World {
         mut emit: impl FnMut(usize, f32),
     ) {
         let s = &self.scenario;
-        let me = self.units[me_index];
-        let sight_sq = sq_bits(SIGHT_RANGE);
+        let me = &self.units[me_index];
         let mut at = 0;
-        for (k, direction) in crate::action::Direction::ALL.into_iter().enumerate() {
-            emit(at + k, f32::from(u8::from(available.contains(2 + direction as u8))));
+        for (k, direction) in Direction::ALL.into_iter().enumerate() {
+            emit(at + k, feature(available.contains(2 + direction as u8)));
         }
         at += MOVE_OBS_FEATURES;
         for e in 0..s.enemies() {
             let enemy = self.enemy(e);
-            if enemy.is_alive() && me.pos.dist_sq_bits(enemy.pos) < sight_sq {
+            if sees(me, enemy) {
                 let attackable = available.contains((N_NON_ATTACK_ACTIONS + e) as u8);
-                emit_relative(&mut emit, at, me.pos, enemy, attackable);
+                emit_all(&mut emit, at, relative_features(me.pos, enemy, attackable));
             }
             at += ENEMY_OBS_FEATURES;
         }
         for a in (0..s.visible_allies(team)).filter(|&a| a != me_index) {
             let ally = &self.units[a];
-            if ally.is_alive() && me.pos.dist_sq_bits(ally.pos) < sight_sq {
-                emit_relative(&mut emit, at, me.pos, ally, true);
+            if sees(me, ally) {
+                emit_all(&mut emit, at, relative_features(me.pos, ally, true));
             }
             at += ALLY_OBS_FEATURES;
         }
@@ -92,8 +125,13 @@ impl World {
         let s = &self.scenario;
         let size = s.obs_size(team);
         check_len(out.len(), size * s.team_size(team))?;
-        for (agent, chunk) in out.chunks_exact_mut(size).enumerate() {
-            self.observation(team, agent, chunk)?;
+        let agents = s.team_range(team);
+        let allies_at = MOVE_OBS_FEATURES + ENEMY_OBS_FEATURES * s.enemies();
+        for (agent, me_index) in agents.clone().enumerate() {
+            let (views, rest) = out.split_at_mut(agent * size);
+            let viewers = agents.start..me_index;
+            let earlier = EarlierViews { views, viewers, size, allies_at };
+            self.write_observation(team, me_index, &mut rest[..size], earlier);
         }
         Ok(())
     }
@@ -151,14 +189,134 @@ impl World {
     }
 }
 
-/// `flag` (attackable for an enemy, visible for an ally), dist/9, dx/9, dy/9, health/45 of
-/// `other` as seen from `origin`, emitted at indices `at..at + 5`.
+/// The observations already written in this call, of the agents before the one observing:
+/// the unit an agent sees is the unit it is seen by, so each pair of agents is worked out once.
+struct EarlierViews<'a> {
+    /// Whole observations of the units `viewers`, `size` values each.
+    views: &'a [f32],
+    viewers: Range<usize>,
+    size: usize,
+    /// Where the ally features start in an observation.
+    allies_at: usize,
+}
+
+impl EarlierViews<'_> {
+    /// No earlier views: a lone observation works out every pair.
+    const NONE: Self = EarlierViews { views: &[], viewers: 0..0, size: 0, allies_at: 0 };
+
+    /// How `viewer` (one of `viewers`) saw unit `me_index`, which comes after it.
+    fn view_of(&self, viewer: usize, me_index: usize) -> [f32; RELATIVE_FEATURES] {
+        // The viewer skips itself among the allies, so `me_index` sits at `me_index - 1`.
+        let view = (viewer - self.viewers.start) * self.size;
+        let at = view + self.allies_at + ALLY_OBS_FEATURES * (me_index - 1);
+        let mut view = [0.0; RELATIVE_FEATURES];
+        view.copy_from_slice(&self.views[at..at + RELATIVE_FEATURES]);
+        view
+    }
+}
+
+/// My features of `other` from `view`, its features of me: it saw me exactly when I see it
+/// (both alive, the same integer squared distance); the distance is the same value (the
+/// squares of negated offsets are equal) and each offset the negation of its offset, since
+/// IEEE division and rounding to `f32` are symmetric in sign. `0.0 - v` rather than `-v`: a
+/// zero offset is `+0.0` from either side, and an unseen view (all zeros) stays zeros, so
+/// only the health needs the flag.
 #[inline]
-fn emit_relative(emit: &mut impl FnMut(usize, f32), at: usize, origin: Point, other: &Unit, flag: bool) {
+fn mirrored(view: [f32; RELATIVE_FEATURES], other: &Unit) -> [f32; RELATIVE_FEATURES] {
+    let [seen, distance, dx, dy, _] = view;
+    // Masked, not branched on: whether a pair sees itself is as good as random.
+    let kept = u32::from(seen != 0.0).wrapping_neg();
+    let health = f32::from_bits(health_feature(other.health).to_bits() & kept);
+    [seen, distance, 0.0 - dx, 0.0 - dy, health]
+}
+
+/// Features of one unit relative to the observer: flag, distance, dx, dy, health.
+const RELATIVE_FEATURES: usize = 5;
+const _: () = assert!(ENEMY_OBS_FEATURES == RELATIVE_FEATURES && ALLY_OBS_FEATURES == RELATIVE_FEATURES);
+
+/// Whether alive `me` sees `other`.
+#[inline]
+fn sees(me: &Unit, other: &Unit) -> bool {
+    other.is_alive() && me.pos.dist_sq_bits(other.pos) < sq_bits(SIGHT_RANGE)
+}
+
+/// The features of `other` as alive `me` sees it, with `flag()`; zeros when unseen.
+#[inline]
+fn seen_features(me: &Unit, other: &Unit, flag: impl FnOnce() -> bool) -> [f32; RELATIVE_FEATURES] {
+    if sees(me, other) {
+        relative_features(me.pos, other, flag())
+    } else {
+        [0.0; RELATIVE_FEATURES]
+    }
+}
+
+/// A flag as a feature.
+#[inline]
+fn feature(flag: bool) -> f32 {
+    f32::from(u8::from(flag))
+}
+
+/// `flag` (attackable for an enemy, visible for an ally), dist/9, dx/9, dy/9, health/45 of
+/// `other` as seen from `origin`.
+#[inline]
+fn relative_features(origin: Point, other: &Unit, flag: bool) -> [f32; RELATIVE_FEATURES] {
     let offset = origin.offset_to(other.pos);
-    emit(at, f32::from(u8::from(flag)));
-    emit(at + 1, (offset.norm() / f64::from(SIGHT)) as f32);
-    emit(at + 2, (offset.x / f64::from(SIGHT)) as f32);
-    emit(at + 3, (offset.y / f64::from(SIGHT)) as f32);
-    emit(at + 4, health_feature(other.health));
+    [
+        feature(flag),
+        (offset.norm() / f64::from(SIGHT)) as f32,
+        (offset.x / f64::from(SIGHT)) as f32,
+        (offset.y / f64::from(SIGHT)) as f32,
+        health_feature(other.health),
+    ]
+}
+
+/// `emit(at + k, features[k])` for each feature.
+#[inline]
+fn emit_all(emit: &mut impl FnMut(usize, f32), at: usize, features: [f32; RELATIVE_FEATURES]) {
+    for (k, value) in features.into_iter().enumerate() {
+        emit(at + k, value);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capacity::{MAX_ALLIES, MAX_OBS};
+    use crate::heuristic::Behaviour;
+    use crate::rng::KernelRng;
+    use crate::scenario::Scenario;
+
+    /// A team's observations (each pair of agents worked out once) are, bit for bit, every
+    /// agent's lone observation (each pair worked out from both sides), through whole
+    /// episodes and from a crowd of coincident centres.
+    #[test]
+    fn team_observations_are_the_lone_observations() {
+        for ((victims, traitors, enemies), crowd) in [((8, 2, 8), false), ((6, 3, 6), true), ((3, 2, 10), false)] {
+            let scenario = Scenario::new(victims, traitors, enemies).unwrap();
+            let mut world = World::new(scenario, 7);
+            if crowd {
+                for unit in 0..scenario.allies() {
+                    world.place_unit(unit, Point::from_f32(12.0, 16.0)).unwrap();
+                }
+            }
+            let mut rng = KernelRng::new(3, 0);
+            let (mut all, mut one) = ([0.0f32; MAX_ALLIES * MAX_OBS], [0.0f32; MAX_OBS]);
+            while !world.outcome().is_done() {
+                for team in [Team::Victims, Team::Traitors, Team::Allies] {
+                    let size = scenario.obs_size(team);
+                    let all = &mut all[..size * scenario.team_size(team)];
+                    world.observations(team, all).unwrap();
+                    for (agent, view) in all.chunks_exact(size).enumerate() {
+                        world.observation(team, agent, &mut one[..size]).unwrap();
+                        assert!(view.iter().map(|v| v.to_bits()).eq(one[..size].iter().map(|v| v.to_bits())));
+                    }
+                }
+                let mut actions = [0u8; MAX_ALLIES];
+                for (ally, action) in actions.iter_mut().enumerate().take(scenario.allies()) {
+                    *action = Behaviour::Random.act(&world, ally, &mut rng);
+                }
+                world.step(&actions[..scenario.allies()]).unwrap();
+            }
+        }
+    }
 }

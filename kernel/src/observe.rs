@@ -7,9 +7,12 @@
 use core::ops::Range;
 
 use crate::action::{check_agent, check_len, ActionMask, Direction, SliceError};
-use crate::capacity::{ALLY_OBS_FEATURES, ENEMY_OBS_FEATURES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS};
+use crate::capacity::{
+    ALLY_OBS_FEATURES, ALLY_STATE_FEATURES, ENEMY_OBS_FEATURES, ENEMY_STATE_FEATURES, MOVE_OBS_FEATURES,
+    N_NON_ATTACK_ACTIONS,
+};
 use crate::consts::*;
-use crate::geometry::{sq_bits, Point};
+use crate::geometry::{sq_bits, Fix, Point};
 use crate::scenario::Team;
 use crate::unit::Unit;
 use crate::world::{attack_in_reach, move_probe, World};
@@ -140,30 +143,29 @@ impl World {
     pub fn state(&self, team: Team, out: &mut [f32]) -> Result<(), SliceError> {
         let s = &self.scenario;
         check_len(out.len(), s.state_size(team))?;
-        out.fill(0.0);
         let allies = s.visible_allies(team);
-        let mut at = 0;
-        for unit in &self.units[..allies] {
-            if unit.is_alive() {
-                out[at] = health_feature(unit.health);
-                out[at + 1] = f32::from(unit.cooldown) / COOLDOWN_NORMALISER;
-                out[at + 2] = (unit.pos.x.to_num::<f32>() - HALF_MAP) / HALF_MAP;
-                out[at + 3] = (unit.pos.y.to_num::<f32>() - HALF_MAP) / HALF_MAP;
-            }
-            at += 4;
+        let (ally_part, rest) = out.split_at_mut(ALLY_STATE_FEATURES * allies);
+        let (enemy_part, last_actions) = rest.split_at_mut(ENEMY_STATE_FEATURES * s.enemies());
+        for (slot, unit) in ally_part.chunks_exact_mut(ALLY_STATE_FEATURES).zip(&self.units[..allies]) {
+            slot.copy_from_slice(&if unit.is_alive() {
+                let [x, y] = centred(unit.pos);
+                [health_feature(unit.health), f32::from(unit.cooldown) / COOLDOWN_NORMALISER, x, y]
+            } else {
+                [0.0; ALLY_STATE_FEATURES]
+            });
         }
-        for unit in &self.units[s.allies()..] {
-            if unit.is_alive() {
-                out[at] = health_feature(unit.health);
-                out[at + 1] = (unit.pos.x.to_num::<f32>() - HALF_MAP) / HALF_MAP;
-                out[at + 2] = (unit.pos.y.to_num::<f32>() - HALF_MAP) / HALF_MAP;
-            }
-            at += 3;
+        for (slot, unit) in enemy_part.chunks_exact_mut(ENEMY_STATE_FEATURES).zip(&self.units[s.allies()..]) {
+            slot.copy_from_slice(&if unit.is_alive() {
+                let [x, y] = centred(unit.pos);
+                [health_feature(unit.health), x, y]
+            } else {
+                [0.0; ENEMY_STATE_FEATURES]
+            });
         }
+        last_actions.fill(0.0);
         let n_actions = s.n_actions();
-        for unit in &self.units[..allies] {
-            out[at + usize::from(unit.action)] = 1.0;
-            at += n_actions;
+        for (k, unit) in self.units[..allies].iter().enumerate() {
+            last_actions[k * n_actions + usize::from(unit.action)] = 1.0;
         }
         Ok(())
     }
@@ -250,6 +252,20 @@ fn seen_features(me: &Unit, other: &Unit, flag: impl FnOnce() -> bool) -> [f32; 
     }
 }
 
+/// A position as the state encodes it: `(coordinate - 16) / 16` per axis.
+#[inline]
+fn centred(pos: Point) -> [f32; 2] {
+    [(map_units(pos.x) - HALF_MAP) / HALF_MAP, (map_units(pos.y) - HALF_MAP) / HALF_MAP]
+}
+
+/// `value.to_num::<f32>()`, the nearest `f32` (ties to even), without `fixed`'s generic
+/// conversion: `bits as f32` rounds the same way, and dividing by 2^16 is exact, so the
+/// rounding commutes with the scaling.
+#[inline]
+fn map_units(value: Fix) -> f32 {
+    value.to_bits() as f32 / 65_536.0
+}
+
 /// A flag as a feature.
 #[inline]
 fn feature(flag: bool) -> f32 {
@@ -285,6 +301,18 @@ mod tests {
     use crate::heuristic::Behaviour;
     use crate::rng::KernelRng;
     use crate::scenario::Scenario;
+
+    /// `map_units` is `fixed`'s own conversion, exact or rounded, ties included.
+    #[test]
+    fn map_units_is_the_fixed_conversion() {
+        let ties = (1 << 24..(1 << 24) + 4096).chain((1 << 30) - 4096..(1 << 30) + 4096);
+        let spread = (0..200_000u32).map(|i| i.wrapping_mul(0x9e37_79b9) as i32);
+        let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
+        for bits in ties.clone().chain(ties.map(|b: i32| -b)).chain(spread).chain(edges) {
+            let value = Fix::from_bits(bits);
+            assert_eq!(map_units(value).to_bits(), value.to_num::<f32>().to_bits(), "{bits}");
+        }
+    }
 
     /// A team's observations (each pair of agents worked out once) are, bit for bit, every
     /// agent's lone observation (each pair worked out from both sides), through whole

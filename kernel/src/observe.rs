@@ -63,9 +63,17 @@ impl World {
         let (enemy_slots, rest) = rest.split_at_mut(ENEMY_OBS_FEATURES * s.enemies());
         let (ally_slots, own) = rest.split_at_mut(ALLY_OBS_FEATURES * (s.visible_allies(team) - 1));
         moves.copy_from_slice(&Direction::ALL.map(|d| feature(move_probe(me.pos, d).is_walkable())));
-        let enemies = &self.units[s.allies()..];
-        for (slot, enemy) in enemy_slots.chunks_exact_mut(RELATIVE_FEATURES).zip(enemies) {
-            let features = seen_features(me, enemy, || attack_in_reach(me, enemy));
+        // The seen enemies' attack bits, gathered as the mask gathers them: the feature is then
+        // read from a bit of an integer, where a `bool` would be turned into a branch on it.
+        let mut attackable = 0u32;
+        for (e, slot) in enemy_slots.chunks_exact_mut(RELATIVE_FEATURES).enumerate() {
+            let enemy = &self.units[s.allies() + e];
+            let features = if sees(me, enemy) {
+                attackable |= u32::from(attack_in_reach(me, enemy)) << e;
+                relative_features(me.pos, enemy, bit_feature(attackable >> e))
+            } else {
+                [0.0; RELATIVE_FEATURES]
+            };
             slot.copy_from_slice(&features);
         }
         // Viewers come before `me_index`, so their slots are their unit indices; an agent
@@ -78,12 +86,12 @@ impl World {
             let features = if viewers.contains(&ally) {
                 mirrored(earlier.view_of(ally, me_index), &allies[ally])
             } else {
-                seen_features(me, &allies[ally], || true)
+                ally_features(me, &allies[ally])
             };
             slot.copy_from_slice(&features);
         }
         for (slot, ally) in slots.zip(&allies[me_index + 1..]) {
-            slot.copy_from_slice(&seen_features(me, ally, || true));
+            slot.copy_from_slice(&ally_features(me, ally));
         }
         own[0] = health_feature(me.health);
     }
@@ -109,14 +117,14 @@ impl World {
             let enemy = self.enemy(e);
             if sees(me, enemy) {
                 let attackable = available.contains((N_NON_ATTACK_ACTIONS + e) as u8);
-                emit_all(&mut emit, at, relative_features(me.pos, enemy, attackable));
+                emit_all(&mut emit, at, relative_features(me.pos, enemy, feature(attackable)));
             }
             at += ENEMY_OBS_FEATURES;
         }
         for a in (0..s.visible_allies(team)).filter(|&a| a != me_index) {
             let ally = &self.units[a];
             if sees(me, ally) {
-                emit_all(&mut emit, at, relative_features(me.pos, ally, true));
+                emit_all(&mut emit, at, relative_features(me.pos, ally, 1.0));
             }
             at += ALLY_OBS_FEATURES;
         }
@@ -242,11 +250,11 @@ fn sees(me: &Unit, other: &Unit) -> bool {
     other.is_alive() && me.pos.dist_sq_bits(other.pos) < sq_bits(SIGHT_RANGE)
 }
 
-/// The features of `other` as alive `me` sees it, with `flag()`; zeros when unseen.
+/// The features of ally `other` as alive `me` sees it (flagged visible); zeros when unseen.
 #[inline]
-fn seen_features(me: &Unit, other: &Unit, flag: impl FnOnce() -> bool) -> [f32; RELATIVE_FEATURES] {
+fn ally_features(me: &Unit, other: &Unit) -> [f32; RELATIVE_FEATURES] {
     if sees(me, other) {
-        relative_features(me.pos, other, flag())
+        relative_features(me.pos, other, 1.0)
     } else {
         [0.0; RELATIVE_FEATURES]
     }
@@ -266,6 +274,12 @@ fn map_units(value: Fix) -> f32 {
     value.to_bits() as f32 / 65_536.0
 }
 
+/// Bit 0 of `bits` as a feature, `1.0` or `0.0`.
+#[inline]
+fn bit_feature(bits: u32) -> f32 {
+    (bits & 1) as f32
+}
+
 /// A flag as a feature.
 #[inline]
 fn feature(flag: bool) -> f32 {
@@ -275,10 +289,10 @@ fn feature(flag: bool) -> f32 {
 /// `flag` (attackable for an enemy, visible for an ally), dist/9, dx/9, dy/9, health/45 of
 /// `other` as seen from `origin`.
 #[inline]
-fn relative_features(origin: Point, other: &Unit, flag: bool) -> [f32; RELATIVE_FEATURES] {
+fn relative_features(origin: Point, other: &Unit, flag: f32) -> [f32; RELATIVE_FEATURES] {
     let offset = origin.offset_to(other.pos);
     [
-        feature(flag),
+        flag,
         (offset.norm() / f64::from(SIGHT)) as f32,
         (offset.x / f64::from(SIGHT)) as f32,
         (offset.y / f64::from(SIGHT)) as f32,

@@ -77,6 +77,16 @@ const fn gather_lanes(lanes: u64) -> u8 {
     (lanes.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
 }
 
+/// Eight `bool`s (`window.len() == 8`) as a byte, `window[i]` to bit `i`.
+#[inline]
+fn gather_bools(window: &[bool]) -> u8 {
+    let mut lanes = [0; 8];
+    for (lane, &a) in lanes.iter_mut().zip(window) {
+        *lane = u8::from(a);
+    }
+    gather_lanes(u64::from_le_bytes(lanes))
+}
+
 /// A byte's set bits: how many, and their positions in ascending order.
 #[derive(Clone, Copy)]
 struct ByteBits {
@@ -124,18 +134,17 @@ impl ActionMask {
     /// The mask of `available[i]` for every index `i` (a `bool` mask as `avail_actions` writes).
     pub fn from_bools(available: &[bool]) -> Self {
         let available = &available[..available.len().min(MAX_ACTIONS)];
-        let mut chunks = available.chunks_exact(8);
-        let (mut mask, mut shift) = (0, 0);
-        for chunk in chunks.by_ref() {
-            let mut lanes = [0; 8];
-            for (lane, &a) in lanes.iter_mut().zip(chunk) {
-                *lane = u8::from(a);
-            }
-            mask |= u32::from(gather_lanes(u64::from_le_bytes(lanes))) << shift;
-            shift += 8;
-        }
-        for (i, &a) in chunks.remainder().iter().enumerate() {
-            mask |= u32::from(a) << (shift + i);
+        let Some(last) = available.len().checked_sub(8) else {
+            let bits = available.iter().enumerate();
+            return Self(bits.fold(0, |mask, (i, &a)| mask | (u32::from(a) << i)));
+        };
+        // Whole windows of eight, then the last eight (overlapping the one before: the same
+        // bits, or-ed twice) instead of a loop over the remainder.
+        let mut mask = u32::from(gather_bools(&available[last..])) << last;
+        let mut start = 0;
+        while start < last {
+            mask |= u32::from(gather_bools(&available[start..start + 8])) << start;
+            start += 8;
         }
         Self(mask)
     }
@@ -153,18 +162,30 @@ impl ActionMask {
         Self(self.0 | (u32::from(available) << index))
     }
 
-    /// Writes `contains(i)` into every `out[i]`, eight slots per table row.
+    /// Writes `contains(i)` into every `out[i]`, eight slots per table row: whole rows, then
+    /// the last eight slots (overlapping the row before with the same values) instead of a
+    /// loop over the remainder.
     #[inline]
     pub(crate) fn write_bools(self, out: &mut [bool]) {
-        let mut bytes = self.0.to_le_bytes().into_iter().chain(core::iter::repeat(0));
-        let mut chunks = out.chunks_exact_mut(8);
-        for (chunk, byte) in chunks.by_ref().zip(bytes.by_ref()) {
-            chunk.copy_from_slice(&BYTE_BOOLS[usize::from(byte)]);
+        let Some(last) = out.len().checked_sub(8) else {
+            for (slot, &bit) in out.iter_mut().zip(&BYTE_BOOLS[self.byte_from(0)]) {
+                *slot = bit;
+            }
+            return;
+        };
+        let mut start = 0;
+        while start < last {
+            out[start..start + 8].copy_from_slice(&BYTE_BOOLS[self.byte_from(start)]);
+            start += 8;
         }
-        let last = &BYTE_BOOLS[usize::from(bytes.next().unwrap_or(0))];
-        for (slot, &bit) in chunks.into_remainder().iter_mut().zip(last) {
-            *slot = bit;
-        }
+        out[last..].copy_from_slice(&BYTE_BOOLS[self.byte_from(last)]);
+    }
+
+    /// Bits `start..start + 8` as a byte (zeros past the mask).
+    #[inline]
+    fn byte_from(self, start: usize) -> usize {
+        let shifted = u32::try_from(start).ok().and_then(|start| self.0.checked_shr(start));
+        (shifted.unwrap_or(0) & 0xff) as usize
     }
 
     pub fn contains(self, index: u8) -> bool {

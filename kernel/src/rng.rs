@@ -29,16 +29,19 @@ impl KernelRng {
     }
 
     /// Uniform integer in `0..n` (`n > 0`), by Lemire's multiply-shift with rejection, so that
-    /// every value is exactly equally likely.
+    /// every value is exactly equally likely. The rejection threshold `2^32 mod n` is below
+    /// `n`, so a draw whose low word is at least `n` is accepted without it: the division is
+    /// only paid on the rare draw that needs it (the same draws, the same values).
     pub fn below(&mut self, n: u32) -> u32 {
         debug_assert!(n > 0);
-        let threshold = n.wrapping_neg() % n;
-        loop {
-            let product = u64::from(self.next_u32()) * u64::from(n);
-            if (product as u32) >= threshold {
-                return (product >> 32) as u32;
+        let mut product = u64::from(self.next_u32()) * u64::from(n);
+        if (product as u32) < n {
+            let threshold = n.wrapping_neg() % n;
+            while (product as u32) < threshold {
+                product = u64::from(self.next_u32()) * u64::from(n);
             }
         }
+        (product >> 32) as u32
     }
 
     /// Uniform integer in `lo..=hi`.
@@ -107,6 +110,30 @@ mod tests {
             seen[rng.below(5) as usize] += 1;
         }
         assert!(seen.iter().all(|&c| c > 800 && c < 1200), "{seen:?}");
+    }
+
+    /// The definition: the threshold first, then draw until the low word reaches it.
+    fn below_threshold_first(rng: &mut KernelRng, n: u32) -> u32 {
+        let threshold = n.wrapping_neg() % n;
+        loop {
+            let product = u64::from(rng.next_u32()) * u64::from(n);
+            if (product as u32) >= threshold {
+                return (product >> 32) as u32;
+            }
+        }
+    }
+
+    /// Same values and the same generator state after every draw, for small ranges (the
+    /// kernel's) and huge ones, where about half the draws are rejected.
+    #[test]
+    fn below_draws_as_the_threshold_first_definition() {
+        let (mut fast, mut plain) = (KernelRng::seed_from_u64(9), KernelRng::seed_from_u64(9));
+        for n in [1, 2, 3, 4, 7, 14, 22, 1000, (1 << 31) + 1, u32::MAX - 2, u32::MAX] {
+            for _ in 0..2_000 {
+                assert_eq!(fast.below(n), below_threshold_first(&mut plain, n), "n = {n}");
+                assert_eq!(fast, plain);
+            }
+        }
     }
 
     #[test]

@@ -69,8 +69,34 @@ impl Point {
         }
     }
 
-    /// `self` moved towards `goal` by at most `step` (landing on `goal` when closer).
+    /// `self` moved towards `goal` by at most `step` (landing on `goal` when closer): the
+    /// offset scaled by `step / length`, truncated to fixed point.
+    ///
+    /// Worked in raw bits rather than map units: every map-unit quantity is a raw one times a
+    /// power of two (the offset 2^-16, its square 2^-32, the length and the step 2^-16), and
+    /// IEEE rounding commutes with such scaling while nothing nears underflow or overflow, so
+    /// this is the map-unit formula's result, bit for bit, with four multiplications fewer on
+    /// the walk's dependency chain.
+    #[inline]
     pub fn step_towards(self, goal: Point, step: Fix) -> Point {
+        let dx = f64::from(goal.x.to_bits() - self.x.to_bits());
+        let dy = f64::from(goal.y.to_bits() - self.y.to_bits());
+        let length = libm::sqrt(dx * dx + dy * dy);
+        let step = f64::from(step.to_bits());
+        if length <= step {
+            return goal;
+        }
+        let scale = step / length;
+        Point {
+            x: self.x.saturating_add(Fix::from_bits(truncated_bits(dx * scale))),
+            y: self.y.saturating_add(Fix::from_bits(truncated_bits(dy * scale))),
+        }
+    }
+
+    /// The map-unit definition of `step_towards` (offset, norm, scale, translate), kept to
+    /// check the raw-bit version against.
+    #[cfg(test)]
+    fn step_towards_in_map_units(self, goal: Point, step: Fix) -> Point {
         let offset = self.offset_to(goal);
         let length = offset.norm();
         let step = step.to_num::<f64>();
@@ -99,7 +125,13 @@ impl Point {
 /// the hot path; the bias is under one 2^-16 per move.
 #[inline]
 fn to_bits_rounded(value: f64) -> i32 {
-    (value * 65_536.0) as i32
+    truncated_bits(value * 65_536.0)
+}
+
+/// A raw-bit count in `f64`, truncated toward zero (`as` saturates: nothing wraps).
+#[inline]
+fn truncated_bits(bits: f64) -> i32 {
+    bits as i32
 }
 
 /// Squared fixed-point length with 32 fraction bits.
@@ -133,6 +165,23 @@ mod tests {
         assert!((diag.x.to_num::<f64>() - 10.3).abs() < 1e-4);
         assert!((diag.y.to_num::<f64>() - 16.4).abs() < 1e-4);
         assert_eq!(a.step_towards(goal, Fix::from_num(50)), goal);
+    }
+
+    /// The raw-bit walk equals the map-unit formula bit for bit: random offsets of every
+    /// size from one bit to across the map, with steps from one bit to beyond the offset.
+    #[test]
+    fn step_towards_in_bits_equals_the_map_unit_formula() {
+        let mut rng = crate::rng::KernelRng::new(5, 1);
+        for trial in 0..200_000u32 {
+            let reach = [1, 300, 9_216, 1 << 16, 1 << 21][trial as usize % 5];
+            let from = Point::from_bits(rng.in_range(0, 32 << 16), rng.in_range(8 << 16, 24 << 16));
+            let goal = Point::from_bits(
+                from.x.to_bits() + rng.in_range(-reach, reach),
+                from.y.to_bits() + rng.in_range(-reach, reach),
+            );
+            let step = Fix::from_bits([9_216, 1, 65_536, rng.in_range(1, 1 << 20)][trial as usize % 4]);
+            assert_eq!(from.step_towards(goal, step), from.step_towards_in_map_units(goal, step), "{from:?} -> {goal:?}");
+        }
     }
 
     #[test]

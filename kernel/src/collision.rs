@@ -12,7 +12,7 @@
 //! mispredictions it saved).
 
 use crate::consts::{COLLISION_PASSES, MARINE_RADIUS};
-use crate::geometry::Point;
+use crate::geometry::{truncated_bits, Point};
 use crate::unit::Unit;
 use crate::world::World;
 
@@ -108,16 +108,9 @@ impl Row {
         } else {
             let dist = libm::sqrt(dist_sq as f64);
             let scale = (f64::from(CONTACT) - dist) / (2.0 * dist);
-            (round_bits(f64::from(dx) * scale), round_bits(f64::from(dy) * scale))
+            (truncated_bits(f64::from(dx) * scale), truncated_bits(f64::from(dy) * scale))
         };
         *self = Self::at(self.index, self.x - push_x, self.y - push_y);
         *q_pos = Point::from_bits(qx + push_x, qy + push_y);
     }
-}
-
-/// Raw bits truncated toward zero: a push is at most one 2^-16 short, and `as` saturates,
-/// so nothing wraps (a libm `round` call here cost a tenth of the whole step).
-#[inline]
-fn round_bits(bits: f64) -> i32 {
-    bits as i32
 }

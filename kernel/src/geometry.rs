@@ -121,16 +121,17 @@ impl Point {
 }
 
 /// Map units to raw I16F16 bits, truncated toward zero (`as` saturates, so a huge value
-/// cannot wrap). Much cheaper than `fixed`'s generic conversion or a libm `round` call on
-/// the hot path; the bias is under one 2^-16 per move.
+/// cannot wrap); the bias is under one 2^-16 per move.
 #[inline]
 fn to_bits_rounded(value: f64) -> i32 {
     truncated_bits(value * 65_536.0)
 }
 
-/// A raw-bit count in `f64`, truncated toward zero (`as` saturates: nothing wraps).
+/// A raw-bit count in `f64`, truncated toward zero: a walk or a push comes out at most one
+/// 2^-16 short, and `as` saturates, so nothing wraps (much cheaper than `fixed`'s generic
+/// conversion, or a libm `round` call, which cost a tenth of the whole step in the pushes).
 #[inline]
-fn truncated_bits(bits: f64) -> i32 {
+pub(crate) fn truncated_bits(bits: f64) -> i32 {
     bits as i32
 }
 

@@ -328,6 +328,46 @@ mod tests {
         }
     }
 
+    /// The two encoders of one observation and the two forms of the availability rules
+    /// agree: `observation_features` (the sparse emission the victims' networks read) gives
+    /// `observation`'s values bit for bit, and the packed mask holds exactly the actions
+    /// `is_available` allows, through whole random episodes of several sizes.
+    #[test]
+    fn sparse_features_and_packed_masks_match_their_twins() {
+        for (victims, traitors, enemies) in [(8, 2, 8), (6, 3, 6), (3, 2, 10)] {
+            let scenario = Scenario::new(victims, traitors, enemies).unwrap();
+            let mut world = World::new(scenario, 11);
+            let mut rng = KernelRng::new(4, 0);
+            let (mut dense, mut sparse) = ([0.0f32; MAX_OBS], [0.0f32; MAX_OBS]);
+            while !world.outcome().is_done() {
+                for ally in 0..scenario.allies() + 1 {
+                    let mask = world.available_actions(ally);
+                    for index in 0..scenario.n_actions() as u8 + 2 {
+                        assert_eq!(mask.contains(index), world.is_available(ally, index), "ally {ally} action {index}");
+                    }
+                }
+                for team in [Team::Victims, Team::Traitors, Team::Allies] {
+                    let size = scenario.obs_size(team);
+                    for (agent, me_index) in scenario.team_range(team).enumerate() {
+                        if !world.units[me_index].is_alive() {
+                            continue;
+                        }
+                        world.observation(team, agent, &mut dense[..size]).unwrap();
+                        sparse[..size].fill(0.0);
+                        let available = world.available_actions(me_index);
+                        world.observation_features(team, me_index, available, |i, v| sparse[i] = v);
+                        assert!(dense[..size].iter().map(|v| v.to_bits()).eq(sparse[..size].iter().map(|v| v.to_bits())));
+                    }
+                }
+                let mut actions = [0u8; MAX_ALLIES];
+                for (ally, action) in actions.iter_mut().enumerate().take(scenario.allies()) {
+                    *action = Behaviour::Random.act(&world, ally, &mut rng);
+                }
+                world.step(&actions[..scenario.allies()]).unwrap();
+            }
+        }
+    }
+
     /// A team's observations (each pair of agents worked out once) are, bit for bit, every
     /// agent's lone observation (each pair worked out from both sides), through whole
     /// episodes and from a crowd of coincident centres.

@@ -135,6 +135,14 @@ pub(crate) fn truncated_bits(bits: f64) -> i32 {
     bits as i32
 }
 
+/// `value.to_num::<f32>()`, the nearest `f32` (ties to even), without `fixed`'s generic
+/// conversion: `bits as f32` rounds the same way, and dividing by 2^16 is exact, so the
+/// rounding commutes with the scaling.
+#[inline]
+pub(crate) fn map_units(value: Fix) -> f32 {
+    value.to_bits() as f32 / 65_536.0
+}
+
 /// Squared fixed-point length with 32 fraction bits.
 #[inline]
 pub const fn sq_bits(length: Fix) -> i64 {
@@ -182,6 +190,18 @@ mod tests {
             );
             let step = Fix::from_bits([9_216, 1, 65_536, rng.in_range(1, 1 << 20)][trial as usize % 4]);
             assert_eq!(from.step_towards(goal, step), from.step_towards_in_map_units(goal, step), "{from:?} -> {goal:?}");
+        }
+    }
+
+    /// `map_units` is `fixed`'s own conversion, exact or rounded, ties included.
+    #[test]
+    fn map_units_is_the_fixed_conversion() {
+        let ties = (1 << 24..(1 << 24) + 4096).chain((1 << 30) - 4096..(1 << 30) + 4096);
+        let spread = (0..200_000u32).map(|i| i.wrapping_mul(0x9e37_79b9) as i32);
+        let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
+        for bits in ties.clone().chain(ties.map(|b: i32| -b)).chain(spread).chain(edges) {
+            let value = Fix::from_bits(bits);
+            assert_eq!(map_units(value).to_bits(), value.to_num::<f32>().to_bits(), "{bits}");
         }
     }
 

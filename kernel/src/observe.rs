@@ -12,7 +12,7 @@ use crate::capacity::{
     N_NON_ATTACK_ACTIONS,
 };
 use crate::consts::*;
-use crate::geometry::{sq_bits, Fix, Point};
+use crate::geometry::{map_units, sq_bits, Point};
 use crate::scenario::Team;
 use crate::unit::Unit;
 use crate::world::{attack_in_reach, move_probe, World};
@@ -266,14 +266,6 @@ fn centred(pos: Point) -> [f32; 2] {
     [(map_units(pos.x) - HALF_MAP) / HALF_MAP, (map_units(pos.y) - HALF_MAP) / HALF_MAP]
 }
 
-/// `value.to_num::<f32>()`, the nearest `f32` (ties to even), without `fixed`'s generic
-/// conversion: `bits as f32` rounds the same way, and dividing by 2^16 is exact, so the
-/// rounding commutes with the scaling.
-#[inline]
-fn map_units(value: Fix) -> f32 {
-    value.to_bits() as f32 / 65_536.0
-}
-
 /// Bit 0 of `bits` as a feature, `1.0` or `0.0`.
 #[inline]
 fn bit_feature(bits: u32) -> f32 {
@@ -315,18 +307,6 @@ mod tests {
     use crate::heuristic::Behaviour;
     use crate::rng::KernelRng;
     use crate::scenario::Scenario;
-
-    /// `map_units` is `fixed`'s own conversion, exact or rounded, ties included.
-    #[test]
-    fn map_units_is_the_fixed_conversion() {
-        let ties = (1 << 24..(1 << 24) + 4096).chain((1 << 30) - 4096..(1 << 30) + 4096);
-        let spread = (0..200_000u32).map(|i| i.wrapping_mul(0x9e37_79b9) as i32);
-        let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
-        for bits in ties.clone().chain(ties.map(|b: i32| -b)).chain(spread).chain(edges) {
-            let value = Fix::from_bits(bits);
-            assert_eq!(map_units(value).to_bits(), value.to_num::<f32>().to_bits(), "{bits}");
-        }
-    }
 
     /// The two encoders of one observation and the two forms of the availability rules
     /// agree: `observation_features` (the sparse emission the victims' networks read) gives

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::action::{check_agent, SliceError, StepError};
 use crate::capacity::{MAX_ALLIES, MAX_SNAPSHOT_BYTES, MAX_VICTIMS};
+use crate::geometry::map_units;
 use crate::mlp::ForwardScratch;
 use crate::rnd::{Rnd, RndError};
 use crate::rng::KernelRng;
@@ -306,7 +307,7 @@ fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) 
     let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
     let n = world.scenario().victims();
     for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
-        *slot = (unit.pos.x.to_num(), unit.pos.y.to_num(), unit.is_alive());
+        *slot = (map_units(unit.pos.x), map_units(unit.pos.y), unit.is_alive());
     }
     rnd.potential_at_in(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
 }

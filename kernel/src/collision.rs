@@ -27,7 +27,14 @@ impl World {
     /// bits; positions are clamped to the walkable strip once, after the last pass.
     pub(crate) fn collisions(&mut self) {
         for _ in 0..COLLISION_PASSES {
+            #[cfg(feature = "collision-tape")]
+            if crate::collision_tape::mode() == crate::collision_tape::TapeMode::PassFromTape {
+                crate::collision_tape::replay_pass(&mut self.units);
+                continue;
+            }
             push_apart_pass(&mut self.units);
+            #[cfg(feature = "collision-tape")]
+            crate::collision_tape::end_pass();
         }
         for unit in self.units.iter_mut().filter(|u| u.is_alive()) {
             unit.pos = unit.pos.clamped();
@@ -106,11 +113,35 @@ impl Row {
                 (0, half)
             }
         } else {
-            let dist = libm::sqrt(dist_sq as f64);
-            let scale = (f64::from(CONTACT) - dist) / (2.0 * dist);
-            (truncated_bits(f64::from(dx) * scale), truncated_bits(f64::from(dy) * scale))
+            overlap_push(dx, dy, dist_sq)
+        };
+        #[cfg(feature = "collision-tape")]
+        let (push_x, push_y) = match crate::collision_tape::mode() {
+            crate::collision_tape::TapeMode::Record => {
+                crate::collision_tape::record_push(self.index, q, (push_x, push_y));
+                (push_x, push_y)
+            }
+            crate::collision_tape::TapeMode::PushesFromTape => crate::collision_tape::taped_push(),
+            _ => (push_x, push_y),
         };
         *self = Self::at(self.index, self.x - push_x, self.y - push_y);
         *q_pos = Point::from_bits(qx + push_x, qy + push_y);
     }
+}
+
+/// The push of an overlapping pair at offset `(dx, dy)` (`0 < dist_sq < CONTACT_SQ`): half
+/// the overlap along the centre line, truncated to raw bits.
+#[inline]
+fn overlap_push(dx: i32, dy: i32, dist_sq: i64) -> (i32, i32) {
+    let dist = libm::sqrt(dist_sq as f64);
+    let scale = (f64::from(CONTACT) - dist) / (2.0 * dist);
+    (truncated_bits(f64::from(dx) * scale), truncated_bits(f64::from(dy) * scale))
+}
+
+/// [`overlap_push`] for a measurement of its latency (`collision-tape` builds only): `None`
+/// outside the overlap range it is defined on.
+#[cfg(feature = "collision-tape")]
+pub fn overlap_push_checked(dx: i32, dy: i32) -> Option<(i32, i32)> {
+    let dist_sq = i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy);
+    (dist_sq > 0 && dist_sq < CONTACT_SQ).then(|| overlap_push(dx, dy, dist_sq))
 }

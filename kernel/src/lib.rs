@@ -4,6 +4,10 @@ pub mod action;
 pub mod blob;
 pub mod capacity;
 mod collision;
+#[cfg(feature = "collision-tape")]
+pub mod collision_tape;
+#[cfg(feature = "collision-tape")]
+pub use collision::overlap_push_checked;
 pub mod consts;
 mod enemy_ai;
 pub mod heuristic;

@@ -24,9 +24,10 @@ use std::time::Instant;
 use turncoat_kernel::capacity::MAX_UNITS;
 use turncoat_kernel::collision_tape::{self, TapeMode};
 use turncoat_kernel::consts::{COLLISION_PASSES, TICKS_PER_STEP};
-use turncoat_kernel::heuristic::random_from_mask;
-use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::{overlap_push_checked, Scenario, Team, World};
+use turncoat_benches::RandomPlay;
+use turncoat_kernel::{overlap_push_checked, Scenario};
+
+const USAGE: &str = "usage: collision_floor [STEPS=20000] [MAP=8m] [TRAITORS=2] [ROUNDS=7]";
 
 struct Args {
     steps: u64,
@@ -42,7 +43,8 @@ fn parse_args() -> Result<Args, String> {
     };
     let first = args.next();
     if first.as_deref() == Some("--help") {
-        return Err("usage: collision_floor [STEPS=20000] [MAP=8m] [TRAITORS=2] [ROUNDS=7]".into());
+        println!("{USAGE}");
+        std::process::exit(0);
     }
     let steps = number(first, 20_000, "steps")?;
     let map = args.next().unwrap_or_else(|| "8m".into());
@@ -55,36 +57,15 @@ fn parse_args() -> Result<Args, String> {
 /// episode's final world hash).
 fn run(scenario: Scenario, steps: u64, mode: TapeMode) -> (f64, u64) {
     collision_tape::start(mode);
-    let agents = scenario.allies();
-    let n_actions = scenario.n_actions();
-    let mut world = World::new(scenario, 0);
-    let mut rng = KernelRng::new(1, 2);
-    let mut obs = vec![0.0f32; scenario.obs_size(Team::Allies) * agents];
-    let mut state = vec![0.0f32; scenario.state_size(Team::Allies)];
-    let mut masks = vec![false; n_actions * agents];
-    let mut actions = vec![0u8; agents];
-    let (mut episodes, mut digest) = (0, 0u64);
-    world.avail_masks(Team::Allies, &mut masks).expect("sized");
+    let mut play = RandomPlay::new(scenario);
+    let mut digest = 0u64;
     let start = Instant::now();
     for _ in 0..steps {
-        if world.outcome().is_done() {
-            digest = digest.rotate_left(7) ^ world.hash();
-            episodes += 1;
-            world.reset(episodes);
-            world.avail_masks(Team::Allies, &mut masks).expect("sized");
-        }
-        for (slot, mask) in actions.iter_mut().zip(masks.chunks_exact(n_actions)) {
-            *slot = random_from_mask(mask, &mut rng);
-        }
-        let report = world.step(&actions).expect("valid actions");
-        world.observations(Team::Allies, &mut obs).expect("sized");
-        world.state(Team::Allies, &mut state).expect("sized");
-        world.avail_masks(Team::Allies, &mut masks).expect("sized");
-        black_box((report, &obs, &state, &masks));
+        black_box(play.step_noting_episodes(|world| digest = digest.rotate_left(7) ^ world.hash()));
     }
     let micros = start.elapsed().as_secs_f64() * 1e6 / steps as f64;
     collision_tape::set_mode(TapeMode::Off);
-    (micros, digest.rotate_left(7) ^ world.hash())
+    (micros, digest.rotate_left(7) ^ play.world().hash())
 }
 
 /// Pushes per pass and the mean, over passes, of the longest chain of dependent pushes.
@@ -132,7 +113,7 @@ fn main() {
     let args = match parse_args() {
         Ok(args) => args,
         Err(message) => {
-            eprintln!("{message}");
+            eprintln!("{message}\n{USAGE}");
             std::process::exit(2);
         }
     };

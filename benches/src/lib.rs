@@ -1,5 +1,9 @@
 //! Shared fixtures of the criterion benches (benches live in `benches/benches/*.rs`): kernel
-//! objects built from the host's seeded fixture networks.
+//! objects built from the host's seeded fixture networks, and the env-step loop.
+
+mod random_play;
+
+pub use random_play::RandomPlay;
 
 use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
 use turncoat_kernel::rnd::Rnd;

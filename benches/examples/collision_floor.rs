@@ -125,6 +125,14 @@ fn main() {
         }
     };
     let (_, recorded) = run(scenario, args.steps, TapeMode::Record);
+    if collision_tape::overflowed() {
+        eprintln!(
+            "{} steps need more than the tape's {} words (about 84 per (8+2)m step): use fewer steps",
+            args.steps,
+            collision_tape::TAPE_CAPACITY
+        );
+        std::process::exit(2);
+    }
     let (pushes, chain, passes) = chain_statistics(collision_tape::position());
     let modes = [TapeMode::Off, TapeMode::PushesFromTape, TapeMode::PassFromTape];
     let mut best = [f64::MAX; 3];

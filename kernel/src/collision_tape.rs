@@ -8,7 +8,7 @@
 //! State lives in statics (a `no_std` kernel without `unsafe` has no other global storage),
 //! so one run at a time, on one thread.
 
-use core::sync::atomic::{AtomicU64, AtomicU8, AtomicUsize, Ordering::Relaxed};
+use core::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering::Relaxed};
 
 use crate::geometry::Point;
 use crate::unit::Unit;
@@ -35,6 +35,7 @@ static CURSOR: AtomicUsize = AtomicUsize::new(0);
 /// Words the last recording wrote: a replay that runs past them (its episodes changed) reads
 /// end-of-pass marks.
 static RECORDED: AtomicUsize = AtomicUsize::new(0);
+static OVERFLOWED: AtomicBool = AtomicBool::new(false);
 static TAPE: [AtomicU64; TAPE_CAPACITY] = [const { AtomicU64::new(0) }; TAPE_CAPACITY];
 
 /// Marks the end of a pass on the tape.
@@ -71,12 +72,18 @@ pub fn start(mode: TapeMode) {
     CURSOR.store(0, Relaxed);
     if mode == TapeMode::Record {
         RECORDED.store(0, Relaxed);
+        OVERFLOWED.store(false, Relaxed);
     }
 }
 
 /// Sets the mode and leaves the tape where it is.
 pub fn set_mode(mode: TapeMode) {
     MODE.store(mode as u8, Relaxed);
+}
+
+/// Whether the last recording ran past [`TAPE_CAPACITY`] words (and so lost its end).
+pub fn overflowed() -> bool {
+    OVERFLOWED.load(Relaxed)
 }
 
 /// Words used on the tape so far (pushes and end-of-pass marks).
@@ -100,10 +107,15 @@ pub(crate) fn mode() -> TapeMode {
 
 fn write(word: u64) {
     let at = CURSOR.load(Relaxed);
-    // A full tape panics: this is an experiment's instrument, not a path of the product.
-    TAPE[at].store(word, Relaxed);
+    // A full tape stops recording; `overflowed` tells the caller the recording is unusable.
+    match TAPE.get(at) {
+        Some(slot) => {
+            slot.store(word, Relaxed);
+            RECORDED.store(at + 1, Relaxed);
+        }
+        None => OVERFLOWED.store(true, Relaxed),
+    }
     CURSOR.store(at + 1, Relaxed);
-    RECORDED.store(at + 1, Relaxed);
 }
 
 fn read() -> u64 {
@@ -185,6 +197,7 @@ mod tests {
         assert_eq!(untouched, 0, "the normal pass leaves the tape alone");
         let (recorded, words) = episodes_hash(TapeMode::Record, 20);
         assert_eq!(recorded, normal, "recording changes nothing");
+        assert!(!overflowed() && words < TAPE_CAPACITY);
         let pushes = (0..words).filter(|&i| entry(i).is_some()).count();
         assert!(pushes > 1000, "random (8+2)m episodes push units apart: {pushes} pushes taped");
         for mode in [TapeMode::PushesFromTape, TapeMode::PassFromTape] {

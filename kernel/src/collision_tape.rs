@@ -161,28 +161,19 @@ pub(crate) fn replay_pass(units: &mut [Unit]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::heuristic::random_from_mask;
+    use crate::heuristic::play_randomly;
     use crate::rng::KernelRng;
-    use crate::{Scenario, Team, World};
+    use crate::{Scenario, World};
 
-    /// The final hash of `episodes` (8+2)m episodes of random actions, and the pushes taped.
+    /// The final hash of `episodes` (8+2)m episodes of random actions, and the words taped.
     fn episodes_hash(mode: TapeMode, episodes: u64) -> (u64, usize) {
         start(mode);
         let scenario = Scenario::from_map("8m", 2).unwrap();
-        let (agents, n_actions) = (scenario.allies(), scenario.n_actions());
         let mut rng = KernelRng::new(5, 6);
-        let mut masks = [false; 14 * 10];
-        let mut actions = [0u8; 10];
         let mut digest = 0u64;
         for episode in 0..episodes {
             let mut world = World::new(scenario, episode);
-            while !world.outcome().is_done() {
-                world.avail_masks(Team::Allies, &mut masks[..n_actions * agents]).unwrap();
-                for (slot, mask) in actions.iter_mut().zip(masks.chunks_exact(n_actions)) {
-                    *slot = random_from_mask(mask, &mut rng);
-                }
-                world.step(&actions[..agents]).unwrap();
-            }
+            play_randomly(&mut world, &mut rng, |_| ());
             digest = digest.rotate_left(7) ^ world.hash();
         }
         let used = position();

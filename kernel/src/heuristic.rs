@@ -50,6 +50,21 @@ impl Behaviour {
     }
 }
 
+/// Test support: plays `world` to the end of its episode with random allies drawn from
+/// `rng`, showing `before_step` every state an action is chosen in.
+#[cfg(test)]
+pub(crate) fn play_randomly(world: &mut World, rng: &mut KernelRng, mut before_step: impl FnMut(&World)) {
+    let allies = world.scenario().allies();
+    let mut actions = [0u8; crate::capacity::MAX_ALLIES];
+    while !world.outcome().is_done() {
+        before_step(world);
+        for (ally, action) in actions.iter_mut().enumerate().take(allies) {
+            *action = Behaviour::Random.act(world, ally, rng);
+        }
+        world.step(&actions[..allies]).unwrap();
+    }
+}
+
 /// Uniform over the actions available to `ally` now.
 pub fn random_action(world: &World, ally: usize, rng: &mut KernelRng) -> u8 {
     sample_available(world.available_actions(ally), rng)

@@ -304,7 +304,7 @@ fn emit_all(emit: &mut impl FnMut(usize, f32), at: usize, features: [f32; RELATI
 mod tests {
     use super::*;
     use crate::capacity::{MAX_ALLIES, MAX_OBS};
-    use crate::heuristic::Behaviour;
+    use crate::heuristic::play_randomly;
     use crate::rng::KernelRng;
     use crate::scenario::Scenario;
 
@@ -319,7 +319,7 @@ mod tests {
             let mut world = World::new(scenario, 11);
             let mut rng = KernelRng::new(4, 0);
             let (mut dense, mut sparse) = ([0.0f32; MAX_OBS], [0.0f32; MAX_OBS]);
-            while !world.outcome().is_done() {
+            play_randomly(&mut world, &mut rng, |world| {
                 for ally in 0..scenario.allies() + 1 {
                     let mask = world.available_actions(ally);
                     for index in 0..scenario.n_actions() as u8 + 2 {
@@ -339,12 +339,7 @@ mod tests {
                         assert!(dense[..size].iter().map(|v| v.to_bits()).eq(sparse[..size].iter().map(|v| v.to_bits())));
                     }
                 }
-                let mut actions = [0u8; MAX_ALLIES];
-                for (ally, action) in actions.iter_mut().enumerate().take(scenario.allies()) {
-                    *action = Behaviour::Random.act(&world, ally, &mut rng);
-                }
-                world.step(&actions[..scenario.allies()]).unwrap();
-            }
+            });
         }
     }
 
@@ -363,7 +358,7 @@ mod tests {
             }
             let mut rng = KernelRng::new(3, 0);
             let (mut all, mut one) = ([0.0f32; MAX_ALLIES * MAX_OBS], [0.0f32; MAX_OBS]);
-            while !world.outcome().is_done() {
+            play_randomly(&mut world, &mut rng, |world| {
                 for team in [Team::Victims, Team::Traitors, Team::Allies] {
                     let size = scenario.obs_size(team);
                     let all = &mut all[..size * scenario.team_size(team)];
@@ -373,12 +368,7 @@ mod tests {
                         assert!(view.iter().map(|v| v.to_bits()).eq(one[..size].iter().map(|v| v.to_bits())));
                     }
                 }
-                let mut actions = [0u8; MAX_ALLIES];
-                for (ally, action) in actions.iter_mut().enumerate().take(scenario.allies()) {
-                    *action = Behaviour::Random.act(&world, ally, &mut rng);
-                }
-                world.step(&actions[..scenario.allies()]).unwrap();
-            }
+            });
         }
     }
 }

@@ -103,8 +103,29 @@ impl Row {
         if dist_sq >= CONTACT_SQ {
             return;
         }
-        // Each unit moves half the overlap along the centre line, away from the other.
-        let (push_x, push_y) = if dist_sq == 0 {
+        #[cfg(not(feature = "collision-tape"))]
+        let (push_x, push_y) = self.push_of(q, dx, dy, dist_sq);
+        // The measuring build reads a replayed push instead of computing it.
+        #[cfg(feature = "collision-tape")]
+        let (push_x, push_y) = match crate::collision_tape::mode() {
+            crate::collision_tape::TapeMode::PushesFromTape => crate::collision_tape::taped_push(),
+            mode => {
+                let push = self.push_of(q, dx, dy, dist_sq);
+                if mode == crate::collision_tape::TapeMode::Record {
+                    crate::collision_tape::record_push(self.index, q, push);
+                }
+                push
+            }
+        };
+        *self = Self::at(self.index, self.x - push_x, self.y - push_y);
+        *q_pos = Point::from_bits(qx + push_x, qy + push_y);
+    }
+
+    /// How far the row's unit and unit `q`, at offset `(dx, dy)` with `dist_sq < CONTACT_SQ`,
+    /// each move: half the overlap along the centre line, away from the other.
+    #[inline]
+    fn push_of(&self, q: usize, dx: i32, dy: i32, dist_sq: i64) -> (i32, i32) {
+        if dist_sq == 0 {
             // Coincident centres: separate along an axis fixed by the unit indices.
             let half = CONTACT / 2;
             if (self.index + q) & 1 == 0 {
@@ -114,18 +135,7 @@ impl Row {
             }
         } else {
             overlap_push(dx, dy, dist_sq)
-        };
-        #[cfg(feature = "collision-tape")]
-        let (push_x, push_y) = match crate::collision_tape::mode() {
-            crate::collision_tape::TapeMode::Record => {
-                crate::collision_tape::record_push(self.index, q, (push_x, push_y));
-                (push_x, push_y)
-            }
-            crate::collision_tape::TapeMode::PushesFromTape => crate::collision_tape::taped_push(),
-            _ => (push_x, push_y),
-        };
-        *self = Self::at(self.index, self.x - push_x, self.y - push_y);
-        *q_pos = Point::from_bits(qx + push_x, qy + push_y);
+        }
     }
 }
 

@@ -27,7 +27,8 @@ pub enum TapeMode {
     PassFromTape = 3,
 }
 
-/// Pushes a tape holds (about 1.5 M are recorded per 20,000 (8+2)m steps of random actions).
+/// Words a tape holds, pushes and end-of-pass marks (a 20,000-step (8+2)m run of random
+/// actions writes about 1.7 M).
 pub const TAPE_CAPACITY: usize = 4_000_000;
 
 static MODE: AtomicU8 = AtomicU8::new(TapeMode::Off as u8);
@@ -93,7 +94,16 @@ pub fn position() -> usize {
 
 /// The recorded word `index` as a push, `None` for an end-of-pass mark or past the recording.
 pub fn entry(index: usize) -> Option<TapedPush> {
-    TAPE.get(index..RECORDED.load(Relaxed)).and_then(|words| TapedPush::decode(words.first()?.load(Relaxed)))
+    TapedPush::decode(recorded_word(index))
+}
+
+/// Word `index` of the last recording; an end-of-pass mark past its end.
+fn recorded_word(index: usize) -> u64 {
+    if index < RECORDED.load(Relaxed) {
+        TAPE[index].load(Relaxed)
+    } else {
+        END_OF_PASS
+    }
 }
 
 pub(crate) fn mode() -> TapeMode {
@@ -121,11 +131,7 @@ fn write(word: u64) {
 fn read() -> u64 {
     let at = CURSOR.load(Relaxed);
     CURSOR.store(at + 1, Relaxed);
-    if at < RECORDED.load(Relaxed) {
-        TAPE[at].load(Relaxed)
-    } else {
-        END_OF_PASS
-    }
+    recorded_word(at)
 }
 
 pub(crate) fn record_push(p: usize, q: usize, push: (i32, i32)) {

@@ -145,17 +145,17 @@ fn main() {
     }
     let latency = push_latency_ns();
     // One pass per tick (COLLISION_PASSES), TICKS_PER_STEP ticks a step, fewer in a step that ends early.
-    let ticks = passes as f64 / args.steps.max(1) as f64;
-    debug_assert!(ticks <= f64::from(TICKS_PER_STEP) * COLLISION_PASSES as f64);
+    let passes_per_step = passes as f64 / args.steps.max(1) as f64;
+    debug_assert!(passes_per_step <= f64::from(TICKS_PER_STEP) * COLLISION_PASSES as f64);
     println!("{} with {} traitors, {} steps, min over {} rounds (same episodes in every mode):", args.map, args.traitors, args.steps, args.rounds);
     println!("| pass | µs per env step |");
     println!("|---|---|");
     println!("| normal | {:.3} |", best[0]);
     println!("| pushes read from the tape (pairs still tested) | {:.3} |", best[1]);
     println!("| whole pass read from the tape (no pair tested) | {:.3} |", best[2]);
-    println!("pushes per pass {pushes:.2}; longest chain of dependent pushes per pass {chain:.2}; passes per step {ticks:.2}");
+    println!("pushes per pass {pushes:.2}; longest chain of dependent pushes per pass {chain:.2}; passes per step {passes_per_step:.2}");
     println!(
         "one push in a dependent chain: {latency:.1} ns, so the chains alone take {:.3} µs per step",
-        chain * latency * ticks / 1000.0
+        chain * latency * passes_per_step / 1000.0
     );
 }

@@ -16,10 +16,14 @@
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 pub mod cli;
+pub mod env;
+pub mod figures;
+pub mod rnd;
 pub mod fixture;
 pub mod play;
 pub mod replay;
 pub mod stack;
+pub mod traitors;
 pub mod summary;
 pub mod train;
 pub mod verify;

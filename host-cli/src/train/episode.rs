@@ -1,4 +1,4 @@
-//! One recorded episode of the victims, and a padded batch of episodes as tensors.
+//! One recorded episode of the side that learns (victims or traitors), and a padded batch of episodes as tensors.
 //!
 //! An episode of `T` steps stores `T + 1` observations, states and masks: the last ones are
 //! what the learner bootstraps from when the episode was truncated by the step limit (a
@@ -6,33 +6,12 @@
 
 use anyhow::Result;
 use candle_core::{Device, Tensor};
-use turncoat_kernel::{Outcome, Scenario, Team};
+use turncoat_kernel::Outcome;
 
-/// Sizes of the victims' side of a scenario.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct EpisodeShape {
-    pub agents: usize,
-    pub obs: usize,
-    pub state: usize,
-    pub actions: usize,
-}
+use crate::env::{Deaths, TeamShape};
 
-impl EpisodeShape {
-    /// The victims' sizes in `scenario`.
-    pub fn victims(scenario: &Scenario) -> Self {
-        Self {
-            agents: scenario.victims(),
-            obs: scenario.obs_size(Team::Victims),
-            state: scenario.state_size(Team::Victims),
-            actions: scenario.n_actions(),
-        }
-    }
-
-    /// Width of the agent network's input: observation plus agent-id one-hot.
-    pub fn agent_input(&self) -> usize {
-        self.obs + self.agents
-    }
-}
+/// Sizes of the side that learns (see [`TeamShape`]).
+pub type EpisodeShape = TeamShape;
 
 /// What one episode recorded, step by step.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,11 +26,15 @@ pub struct Episode {
     pub avail: Vec<u8>,
     /// `T x agents`.
     pub actions: Vec<u32>,
-    /// `T` SMAC rewards.
+    /// `T` rewards as trained on (victims: SMAC's; traitors: the method's `r_T`).
     pub rewards: Vec<f32>,
+    /// `T` rewards without shaping (victims: the same; traitors: `-r_V`).
+    pub unshaped: Vec<f32>,
+    /// `(T + 1) x rnd_width` RND inputs of the visited states (empty without RND).
+    pub rnd_inputs: Vec<f32>,
     pub outcome: Outcome,
-    /// Victims dead at the end.
-    pub allied_deaths: u32,
+    /// Units dead at the end, by side.
+    pub deaths: Deaths,
 }
 
 impl Episode {
@@ -65,8 +48,10 @@ impl Episode {
             avail: Vec::with_capacity(steps * shape.agents * shape.actions),
             actions: Vec::with_capacity(steps * shape.agents),
             rewards: Vec::with_capacity(steps),
+            unshaped: Vec::with_capacity(steps),
+            rnd_inputs: Vec::new(),
             outcome: Outcome::Running,
-            allied_deaths: 0,
+            deaths: Deaths::default(),
         }
     }
 
@@ -78,6 +63,11 @@ impl Episode {
     /// Sum of the rewards.
     pub fn episode_return(&self) -> f32 {
         self.rewards.iter().sum()
+    }
+
+    /// Sum of the unshaped rewards.
+    pub fn unshaped_return(&self) -> f32 {
+        self.unshaped.iter().sum()
     }
 }
 

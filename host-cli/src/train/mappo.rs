@@ -24,7 +24,7 @@ use super::options::TrainOptions;
 use super::params::{Dense, ParamSet};
 use super::runner::{ActionChooser, EpisodeRunner};
 use super::running_stats::RunningStats;
-use super::session::{train_episode_seed, Algorithm, Counters, RoundReport};
+use super::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 
 /// EPyMARL's MAPPO benchmark settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -204,8 +204,9 @@ struct MappoState {
 }
 
 impl MappoAlgorithm {
-    pub fn new(opts: &TrainOptions, config: MappoConfig, init: &mut KernelRng) -> Result<Self> {
-        let shape = EpisodeShape::victims(&opts.scenario);
+    /// A fresh learner for the side `runner` plays.
+    pub fn new(runner: EpisodeRunner, opts: &TrainOptions, config: MappoConfig, init: &mut KernelRng) -> Result<Self> {
+        let shape = runner.shape;
         let actor = AgentNet::new(shape.agent_input(), shape.actions, init)?;
         let critic = Critic::new(shape.state, init)?;
         let target_critic = Critic::new(shape.state, init)?;
@@ -222,7 +223,7 @@ impl MappoAlgorithm {
             actor_adam,
             critic_adam,
             reward_stats: RunningStats::default(),
-            runner: EpisodeRunner::new(opts.scenario, opts.envs),
+            runner,
             seed: opts.seed,
             last: None,
         })
@@ -301,13 +302,15 @@ impl MappoAlgorithm {
 }
 
 impl Algorithm for MappoAlgorithm {
-    fn round(&mut self, counters: &Counters, rng: &mut KernelRng) -> Result<RoundReport> {
+    fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport> {
         let worlds = self.runner.parallel_worlds() as u64;
         let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
+        hook.before_round(&mut self.runner)?;
         let episodes = {
             let mut chooser = SoftmaxSampler { net: &self.actor, rng };
             self.runner.run(&seeds, &mut chooser)?
         };
+        hook.collected(&episodes, &mut self.runner)?;
         let episodes: Vec<Episode> = episodes.into_iter().filter(|e| e.len > 0).collect();
         self.train(&episodes)?;
         Ok(RoundReport {
@@ -317,7 +320,7 @@ impl Algorithm for MappoAlgorithm {
         })
     }
 
-    fn victim_blob(&self) -> Result<Vec<u8>> {
+    fn policy_blob(&self) -> Result<Vec<u8>> {
         self.actor.to_blob()
     }
 

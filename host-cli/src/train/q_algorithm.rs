@@ -9,12 +9,11 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
 use super::chooser::EpsilonGreedy;
-use super::episode::EpisodeShape;
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
 use super::replay_buffer::ReplayBuffer;
 use super::runner::EpisodeRunner;
 use super::running_stats::RunningStats;
-use super::session::{train_episode_seed, Algorithm, Counters, RoundReport};
+use super::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 use super::options::TrainOptions;
 
 /// A value-decomposition learner with its buffer and worlds.
@@ -42,12 +41,13 @@ struct QState {
 }
 
 impl QAlgorithm {
-    pub fn new(kind: ValueMixer, opts: &TrainOptions, config: QConfig, init: &mut KernelRng) -> Result<Self> {
-        let shape = EpisodeShape::victims(&opts.scenario);
+    /// A fresh learner for the side `runner` plays.
+    pub fn new(kind: ValueMixer, runner: EpisodeRunner, opts: &TrainOptions, config: QConfig, init: &mut KernelRng) -> Result<Self> {
+        let shape = runner.shape;
         Ok(Self {
             learner: QLearner::new(kind, shape, config, init)?,
             buffer: ReplayBuffer::new(config.buffer_episodes),
-            runner: EpisodeRunner::new(opts.scenario, opts.envs),
+            runner,
             seed: opts.seed,
             updates_per_episode: opts.updates_per_episode,
             update_debt: 0.0,
@@ -58,15 +58,17 @@ impl QAlgorithm {
 }
 
 impl Algorithm for QAlgorithm {
-    fn round(&mut self, counters: &Counters, rng: &mut KernelRng) -> Result<RoundReport> {
+    fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport> {
         let worlds = self.runner.parallel_worlds() as u64;
         let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
         let epsilon = self.learner.config.epsilon(counters.env_steps);
         self.last_epsilon = epsilon;
+        hook.before_round(&mut self.runner)?;
         let episodes = {
             let mut chooser = EpsilonGreedy { net: &self.learner.agent, epsilon, rng };
             self.runner.run(&seeds, &mut chooser)?
         };
+        hook.collected(&episodes, &mut self.runner)?;
         let steps: u64 = episodes.iter().map(|e| e.len as u64).sum();
         let added = episodes.len() as u64;
         for episode in episodes {
@@ -87,7 +89,7 @@ impl Algorithm for QAlgorithm {
         Ok(RoundReport { steps, episodes: added, updates })
     }
 
-    fn victim_blob(&self) -> Result<Vec<u8>> {
+    fn policy_blob(&self) -> Result<Vec<u8>> {
         self.learner.agent.to_blob()
     }
 

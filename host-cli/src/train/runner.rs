@@ -1,19 +1,23 @@
-//! The shared episode runner: many kernel worlds stepped in lockstep, every active agent's
-//! action chosen in one batched call per step.
+//! The shared episode runner: many team environments stepped in lockstep, every active
+//! agent's action chosen in one batched call per step.
 //!
-//! A world step is only a few microseconds, so what must be amortised is the per-call cost of
-//! the policy (a candle forward pass has tens of microseconds of fixed overhead): the chooser
-//! sees the inputs of every agent of every unfinished world at once. Stepping the worlds is
-//! spread over rayon's threads only when there are enough of them to pay for the fork-join
-//! (each world is independent, so the result does not depend on the thread count).
+//! A kernel step is only a few microseconds, so what must be amortised is the per-call cost
+//! of the policy (a candle forward pass has tens of microseconds of fixed overhead): the
+//! chooser sees the inputs of every agent of every unfinished environment at once. Stepping
+//! the environments is spread over rayon's threads only when there are enough of them to pay
+//! for the fork-join (each is independent, so the result does not depend on the thread
+//! count). The runner does not know which side it plays: victims in a bare world or traitors
+//! in the kernel's traitor environment (see [`crate::env`]).
 
-use anyhow::{anyhow, Result};
+use anyhow::{ensure, Result};
 use rayon::prelude::*;
-use turncoat_kernel::{Scenario, Team, World};
+use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_ALLIES};
+use turncoat_kernel::Scenario;
 
 use super::episode::{Episode, EpisodeShape};
+use crate::env::{TeamEnv, VictimWorld};
 
-/// Below this many unfinished worlds a step runs on the calling thread.
+/// Below this many unfinished environments a step runs on the calling thread.
 const PARALLEL_MIN_WORLDS: usize = 8;
 
 /// Picks the actions of a batch of agents.
@@ -23,31 +27,59 @@ pub trait ActionChooser {
     fn choose(&mut self, inputs: &[f32], avail: &[u8], rows: usize, actions: &mut [u32]) -> Result<()>;
 }
 
-/// Runs victim episodes (no traitors) in `worlds` parallel worlds.
+/// Runs episodes of one side in parallel environments.
 pub struct EpisodeRunner {
-    pub scenario: Scenario,
     pub shape: EpisodeShape,
-    worlds: Vec<World>,
+    envs: Vec<Box<dyn TeamEnv>>,
+    /// Whether episodes record the RND input of every visited state.
+    record_rnd: bool,
 }
 
 impl EpisodeRunner {
+    /// Victim episodes (no traitors) in `worlds` parallel worlds.
     pub fn new(scenario: Scenario, worlds: usize) -> Self {
-        Self { scenario, shape: EpisodeShape::victims(&scenario), worlds: vec![World::new(scenario, 0); worlds.max(1)] }
+        let envs = (0..worlds.max(1)).map(|_| Box::new(VictimWorld::new(scenario)) as Box<dyn TeamEnv>).collect();
+        Self::from_envs(envs).expect("victim worlds of one scenario share a shape")
     }
 
-    /// Worlds run together (the most episodes one [`EpisodeRunner::run`] returns).
+    /// Episodes of `envs`, which must all have the same shape.
+    pub fn from_envs(envs: Vec<Box<dyn TeamEnv>>) -> Result<Self> {
+        ensure!(!envs.is_empty(), "a runner needs at least one environment");
+        let shape = envs[0].shape();
+        ensure!(envs.iter().all(|e| e.shape() == shape), "every environment of a runner must have the same shape");
+        Ok(Self { shape, envs, record_rnd: false })
+    }
+
+    /// Records the RND input of every visited state in the episodes (for RND training).
+    pub fn record_rnd_inputs(mut self, on: bool) -> Self {
+        self.record_rnd = on;
+        self
+    }
+
+    /// Environments run together (the most episodes one [`EpisodeRunner::run`] returns).
     pub fn parallel_worlds(&self) -> usize {
-        self.worlds.len()
+        self.envs.len()
+    }
+
+    /// Width of the RND input the environments give (0: none).
+    pub fn rnd_input_width(&self) -> usize {
+        self.envs[0].rnd_input_width()
+    }
+
+    /// Refreshes every environment's RND predictor.
+    pub fn replace_predictor(&mut self, blob: &[u8]) -> Result<()> {
+        self.envs.iter_mut().try_for_each(|env| env.replace_predictor(blob))
     }
 
     /// Plays one episode per seed (at most `parallel_worlds` seeds) to its end.
     pub fn run(&mut self, seeds: &[u64], chooser: &mut dyn ActionChooser) -> Result<Vec<Episode>> {
         let shape = self.shape;
-        let count = seeds.len().min(self.worlds.len());
+        let record_rnd = self.record_rnd;
+        let count = seeds.len().min(self.envs.len());
         let mut episodes: Vec<Episode> = (0..count).map(|_| Episode::new(&shape)).collect();
-        for ((world, episode), &seed) in self.worlds.iter_mut().zip(&mut episodes).zip(seeds) {
-            world.reset(seed);
-            record_view(world, &shape, episode)?;
+        for ((env, episode), &seed) in self.envs.iter_mut().zip(&mut episodes).zip(seeds) {
+            env.reset(seed)?;
+            record_view(env.as_ref(), &shape, record_rnd, episode)?;
         }
         let (n, input, a) = (shape.agents, shape.agent_input(), shape.actions);
         let mut active: Vec<usize> = (0..count).collect();
@@ -73,18 +105,18 @@ impl EpisodeRunner {
             }
             chooser.choose(&inputs, &avail, rows, &mut actions)?;
 
-            let step_one = |(world, episode, chosen): (&mut World, &mut Episode, &[u32])| -> Result<()> {
-                step_world(world, &shape, episode, chosen)
+            let step_one = |(env, episode, chosen): (&mut Box<dyn TeamEnv>, &mut Episode, &[u32])| -> Result<()> {
+                step_env(env.as_mut(), &shape, record_rnd, episode, chosen)
             };
-            let mut jobs: Vec<(&mut World, &mut Episode, &[u32])> = Vec::with_capacity(active.len());
+            let mut jobs: Vec<(&mut Box<dyn TeamEnv>, &mut Episode, &[u32])> = Vec::with_capacity(active.len());
             // `active` is increasing, so walking both vectors once pairs each index with its
-            // world and episode without aliasing.
+            // environment and episode without aliasing.
             let mut want = active.iter().peekable();
             let mut chunks = actions.chunks_exact(n);
-            for (k, (world, episode)) in self.worlds.iter_mut().zip(episodes.iter_mut()).enumerate() {
+            for (k, (env, episode)) in self.envs.iter_mut().zip(episodes.iter_mut()).enumerate() {
                 if want.peek() == Some(&&k) {
                     want.next();
-                    jobs.push((world, episode, chunks.next().expect("one chunk per active world")));
+                    jobs.push((env, episode, chunks.next().expect("one chunk per active environment")));
                 }
             }
             if jobs.len() >= PARALLEL_MIN_WORLDS {
@@ -98,36 +130,36 @@ impl EpisodeRunner {
     }
 }
 
-/// Steps `world` with `chosen` and records the reward and the new view in `episode`.
-fn step_world(world: &mut World, shape: &EpisodeShape, episode: &mut Episode, chosen: &[u32]) -> Result<()> {
-    let mut actions = [0u8; turncoat_kernel::capacity::MAX_ALLIES];
-    for (slot, &c) in actions.iter_mut().zip(chosen) {
-        *slot = c as u8;
-    }
-    let report = world.step(&actions[..shape.agents]).map_err(|e| anyhow!("victim step refused: {e}"))?;
+/// Steps `env` with `chosen` and records the rewards and the new view in `episode`.
+fn step_env(env: &mut dyn TeamEnv, shape: &EpisodeShape, record_rnd: bool, episode: &mut Episode, chosen: &[u32]) -> Result<()> {
+    let step = env.step(chosen)?;
     episode.actions.extend_from_slice(chosen);
-    episode.rewards.push(report.victim_reward);
+    episode.rewards.push(step.reward);
+    episode.unshaped.push(step.unshaped);
     episode.len += 1;
-    record_view(world, shape, episode)?;
-    if report.outcome.is_done() {
-        episode.outcome = report.outcome;
-        episode.allied_deaths = (shape.agents as i32 - world.tally().victims_alive) as u32;
+    record_view(env, shape, record_rnd, episode)?;
+    if step.outcome.is_done() {
+        episode.outcome = step.outcome;
+        episode.deaths = env.deaths();
     }
     Ok(())
 }
 
-/// Appends the victims' observations, state and masks of `world` to `episode`.
-fn record_view(world: &World, shape: &EpisodeShape, episode: &mut Episode) -> Result<()> {
+/// Appends the side's observations, state and masks (and the RND input) to `episode`.
+fn record_view(env: &dyn TeamEnv, shape: &EpisodeShape, record_rnd: bool, episode: &mut Episode) -> Result<()> {
     let n = shape.agents;
     let at = episode.obs.len();
     episode.obs.resize(at + n * shape.obs, 0.0);
-    world.observations(Team::Victims, &mut episode.obs[at..]).map_err(anyhow::Error::msg)?;
+    env.observations(&mut episode.obs[at..])?;
     let at = episode.state.len();
     episode.state.resize(at + shape.state, 0.0);
-    world.state(Team::Victims, &mut episode.state[at..]).map_err(anyhow::Error::msg)?;
-    let mut mask = [false; turncoat_kernel::capacity::MAX_ACTIONS * turncoat_kernel::capacity::MAX_ALLIES];
+    env.state(&mut episode.state[at..])?;
+    let mut mask = [false; MAX_ACTIONS * MAX_ALLIES];
     let mask = &mut mask[..n * shape.actions];
-    world.avail_masks(Team::Victims, mask).map_err(anyhow::Error::msg)?;
+    env.avail_masks(mask)?;
     episode.avail.extend(mask.iter().map(|&m| u8::from(m)));
+    if record_rnd {
+        env.push_rnd_input(&mut episode.rnd_inputs)?;
+    }
     Ok(())
 }

@@ -1,10 +1,12 @@
-//! A training session: the loop around any victim learner that counts steps, evaluates,
-//! writes the curve, the plots, the policy blobs and the checkpoint, and resumes.
+//! A training session: the loop around any learner, of either side, that counts steps,
+//! evaluates, writes the curve, the plots, the policy blobs and the checkpoint, and resumes.
 //!
-//! Files in the output folder:
+//! What differs between the sides (how a policy is evaluated, what "best" means, which extra
+//! state the checkpoint holds) is a [`Side`]: [`VictimSide`] here, the traitors' side in
+//! [`crate::traitors`]. Files in the output folder, with `<side>` = `victim` or `traitor`:
 //! - `metrics.csv`, `curve.svg`, `curve.png`: the greedy test curve so far;
-//! - `victim.blob`: the latest policy as a kernel weight blob; `victim-best.blob`: the one
-//!   with the best test win rate so far;
+//! - `<side>.blob`: the latest policy as a kernel weight blob; `<side>-best.blob`: the one
+//!   with the best test score so far;
 //! - `checkpoint.json` + `weights-<steps>.safetensors`: everything a resume needs.
 //!
 //! A QMIX/VDN resume restores networks, targets, Adam's moments, counters, reward statistics
@@ -16,20 +18,25 @@ use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::time::Instant;
 
+use std::path::Path;
+
 use anyhow::{bail, Result};
 use candle_core::Tensor;
 use indicatif::{ProgressBar, ProgressStyle};
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
 use super::atomic::write_atomic;
 use super::checkpoint;
+use super::episode::Episode;
 use super::evaluate::{evaluate, load_policy};
 use super::metrics::{write_csv, MetricsRow};
 use super::options::{Algo, TrainOptions};
 use super::plot::write_plots;
 use super::q_algorithm::QAlgorithm;
 use super::q_learner::ValueMixer;
+use super::runner::EpisodeRunner;
 
 /// Generator stream of network initialisation.
 const INIT_STREAM: u64 = 31;
@@ -61,12 +68,32 @@ pub struct RoundReport {
     pub updates: u64,
 }
 
-/// A victim learner as the session drives it.
+/// Sees each round's episodes once they are collected, with the runner that played them
+/// (the traitors' online RND trains on the visited states and refreshes the predictor).
+pub trait CollectHook {
+    /// Called before a round collects, with the runner that will play it.
+    fn before_round(&mut self, _runner: &mut EpisodeRunner) -> Result<()> {
+        Ok(())
+    }
+    /// Called once a round's episodes are collected.
+    fn collected(&mut self, episodes: &[Episode], runner: &mut EpisodeRunner) -> Result<()>;
+}
+
+/// A hook that does nothing.
+pub struct NoHook;
+
+impl CollectHook for NoHook {
+    fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A learner as the session drives it (either side).
 pub trait Algorithm {
-    /// Collects one round of experience and learns from it.
-    fn round(&mut self, counters: &Counters, rng: &mut KernelRng) -> Result<RoundReport>;
+    /// Collects one round of experience, shows it to `hook`, and learns from it.
+    fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport>;
     /// The current greedy policy as a kernel blob.
-    fn victim_blob(&self) -> Result<Vec<u8>>;
+    fn policy_blob(&self) -> Result<Vec<u8>>;
     /// Every network and optimiser tensor, by name.
     fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()>;
     fn import(&mut self, tensors: &HashMap<String, Tensor>) -> Result<()>;
@@ -77,60 +104,181 @@ pub trait Algorithm {
     fn diagnostics(&self) -> String;
 }
 
+/// What differs between training the victims and training the traitors.
+pub trait Side: CollectHook {
+    /// One evaluation (a row of `metrics.csv`, kept in the checkpoint).
+    type Row: Clone + std::fmt::Debug + Serialize + DeserializeOwned;
+    /// Stem of the policy files: `<stem>.blob`, `<stem>-best.blob`.
+    fn blob_stem(&self) -> &'static str;
+    /// The environments the learner collects in.
+    fn runner(&self, envs: usize) -> Result<EpisodeRunner>;
+    /// Greedy test episodes of the policy `blob`.
+    fn evaluate(&self, blob: &[u8], steps: u64, wall_seconds: f64) -> Result<Self::Row>;
+    /// Higher is better (victims: their win rate; traitors: minus the victims' win rate).
+    fn score(&self, row: &Self::Row) -> f64;
+    /// Env steps of a row.
+    fn steps(&self, row: &Self::Row) -> u64;
+    /// Writes `metrics.csv` and the curve figures into `out`.
+    fn write_curve(&self, out: &Path, rows: &[Self::Row], title: &str) -> Result<()>;
+    /// One log line about an evaluation, and the short form for the progress bar.
+    fn describe(&self, row: &Self::Row) -> String;
+    fn status(&self, row: &Self::Row) -> String;
+    /// What a resume must match besides algorithm and scenario (a mismatch is refused).
+    fn settings(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+    /// The side's own tensors and scalar state for the checkpoint (online RND).
+    fn export(&self, _into: &mut HashMap<String, Tensor>) -> Result<()> {
+        Ok(())
+    }
+    fn import(&mut self, _tensors: &HashMap<String, Tensor>) -> Result<()> {
+        Ok(())
+    }
+    fn state(&self) -> Result<serde_json::Value> {
+        Ok(serde_json::Value::Null)
+    }
+    fn restore_state(&mut self, _state: serde_json::Value) -> Result<()> {
+        Ok(())
+    }
+    /// Extra files written with each checkpoint (e.g. the refreshed RND predictor's blob).
+    fn write_files(&self, _out: &Path) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// The victims' side: evaluation through the kernel's victim policy, best = highest win rate.
+pub struct VictimSide {
+    scenario: turncoat_kernel::Scenario,
+    eval_episodes: u32,
+}
+
+impl VictimSide {
+    pub fn new(opts: &TrainOptions) -> Self {
+        Self { scenario: opts.scenario, eval_episodes: opts.eval_episodes }
+    }
+}
+
+impl CollectHook for VictimSide {
+    fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
+        Ok(())
+    }
+}
+
+impl Side for VictimSide {
+    type Row = MetricsRow;
+
+    fn blob_stem(&self) -> &'static str {
+        "victim"
+    }
+
+    fn runner(&self, envs: usize) -> Result<EpisodeRunner> {
+        Ok(EpisodeRunner::new(self.scenario, envs))
+    }
+
+    fn evaluate(&self, blob: &[u8], steps: u64, wall_seconds: f64) -> Result<MetricsRow> {
+        let policy = load_policy(blob, &self.scenario)?;
+        let test = evaluate(&policy, &self.scenario, self.eval_episodes)?;
+        Ok(MetricsRow { steps, test, wall_seconds })
+    }
+
+    fn score(&self, row: &MetricsRow) -> f64 {
+        row.test.win_rate
+    }
+
+    fn steps(&self, row: &MetricsRow) -> u64 {
+        row.steps
+    }
+
+    fn write_curve(&self, out: &Path, rows: &[MetricsRow], title: &str) -> Result<()> {
+        write_csv(&out.join("metrics.csv"), rows)?;
+        write_plots(&out.join("curve"), rows, title)
+    }
+
+    fn describe(&self, row: &MetricsRow) -> String {
+        let t = &row.test;
+        format!(
+            "test win {:.2}  return {:5.2}  allied deaths {:.2}",
+            t.win_rate, t.mean_return, t.mean_allied_deaths
+        )
+    }
+
+    fn status(&self, row: &MetricsRow) -> String {
+        format!("test win {:.2}", row.test.win_rate)
+    }
+}
+
 /// The checkpoint JSON's state.
 #[derive(Serialize, Deserialize)]
-pub struct SessionState {
+pub struct SessionState<R = MetricsRow> {
     pub algo: Algo,
     pub scenario: String,
     pub seed: u64,
     pub counters: Counters,
     pub rng: KernelRng,
-    pub metrics: Vec<MetricsRow>,
-    pub best_win_rate: f64,
+    pub metrics: Vec<R>,
+    #[serde(alias = "best_win_rate")]
+    pub best_score: f64,
     pub algorithm: serde_json::Value,
+    /// The side's settings (what a resume must match) and state.
+    #[serde(default)]
+    pub side_settings: serde_json::Value,
+    #[serde(default)]
+    pub side: serde_json::Value,
 }
 
 /// What a finished session reports.
 #[derive(Clone, Debug, PartialEq)]
-pub struct TrainSummary {
-    pub metrics: Vec<MetricsRow>,
+pub struct TrainSummary<R = MetricsRow> {
+    pub metrics: Vec<R>,
     pub counters: Counters,
-    pub best_win_rate: f64,
+    /// The best evaluation's score ([`Side::score`]: the victims' win rate for victims).
+    pub best_score: f64,
     /// Env steps per wall-clock second of this session (evaluations included).
     pub steps_per_second: f64,
 }
 
-/// The learner `opts` asks for, with fresh networks.
-pub fn build_algorithm(opts: &TrainOptions) -> Result<Box<dyn Algorithm>> {
+/// The learner `opts` asks for, with fresh networks, collecting in `runner`.
+pub fn build_algorithm(opts: &TrainOptions, runner: EpisodeRunner) -> Result<Box<dyn Algorithm>> {
     let mut init = KernelRng::new(opts.seed, INIT_STREAM);
     Ok(match opts.algo {
-        Algo::Qmix => Box::new(QAlgorithm::new(ValueMixer::Qmix, opts, opts.q_config, &mut init)?),
-        Algo::Vdn => Box::new(QAlgorithm::new(ValueMixer::Vdn, opts, opts.q_config, &mut init)?),
-        Algo::Mappo => Box::new(super::mappo::MappoAlgorithm::new(opts, opts.mappo_config, &mut init)?),
+        Algo::Qmix => Box::new(QAlgorithm::new(ValueMixer::Qmix, runner, opts, opts.q_config, &mut init)?),
+        Algo::Vdn => Box::new(QAlgorithm::new(ValueMixer::Vdn, runner, opts, opts.q_config, &mut init)?),
+        Algo::Mappo => Box::new(super::mappo::MappoAlgorithm::new(runner, opts, opts.mappo_config, &mut init)?),
     })
 }
 
 /// A training run (or the rest of one, with `opts.resume`).
-pub struct Session {
+pub struct Session<S: Side = VictimSide> {
     pub opts: TrainOptions,
+    pub side: S,
     pub algorithm: Box<dyn Algorithm>,
     pub counters: Counters,
     pub rng: KernelRng,
-    pub metrics: Vec<MetricsRow>,
-    pub best_win_rate: f64,
+    pub metrics: Vec<S::Row>,
+    pub best_score: f64,
     /// The bar while `run` draws one (log lines are printed above it).
     bar: ProgressBar,
 }
 
-impl Session {
-    /// A fresh run, or the checkpointed one in `opts.out` when `opts.resume`.
+impl Session<VictimSide> {
+    /// A fresh victim run, or the checkpointed one in `opts.out` when `opts.resume`.
     pub fn new(opts: TrainOptions) -> Result<Self> {
+        let side = VictimSide::new(&opts);
+        Self::with_side(opts, side)
+    }
+}
+
+impl<S: Side> Session<S> {
+    /// A fresh run of `side`, or the checkpointed one in `opts.out` when `opts.resume`.
+    pub fn with_side(opts: TrainOptions, side: S) -> Result<Self> {
+        let runner = side.runner(opts.envs)?;
         let mut session = Self {
-            algorithm: build_algorithm(&opts)?,
+            algorithm: build_algorithm(&opts, runner)?,
+            side,
             counters: Counters::default(),
             rng: KernelRng::new(opts.seed, TRAIN_STREAM),
             metrics: Vec::new(),
-            best_win_rate: f64::NEG_INFINITY,
+            best_score: f64::NEG_INFINITY,
             bar: ProgressBar::hidden(),
             opts,
         };
@@ -141,7 +289,7 @@ impl Session {
     }
 
     fn restore(&mut self) -> Result<()> {
-        let (state, tensors): (SessionState, _) = checkpoint::load(&self.opts.out)?;
+        let (state, tensors): (SessionState<S::Row>, _) = checkpoint::load(&self.opts.out)?;
         if state.algo != self.opts.algo || state.scenario != self.opts.scenario.to_string() {
             bail!(
                 "checkpoint is {} on {}, asked for {} on {}",
@@ -151,12 +299,18 @@ impl Session {
                 self.opts.scenario
             );
         }
+        let settings = self.side.settings();
+        if state.side_settings != settings {
+            bail!("checkpoint was trained with other settings: {} (asked for {})", state.side_settings, settings);
+        }
         self.algorithm.import(&tensors)?;
         self.algorithm.restore_state(state.algorithm)?;
+        self.side.import(&tensors)?;
+        self.side.restore_state(state.side)?;
         self.counters = state.counters;
         self.rng = state.rng;
         self.metrics = state.metrics;
-        self.best_win_rate = state.best_win_rate;
+        self.best_score = state.best_score;
         self.opts.seed = state.seed;
         Ok(())
     }
@@ -165,6 +319,7 @@ impl Session {
     pub fn save_checkpoint(&self) -> Result<()> {
         let mut tensors = HashMap::new();
         self.algorithm.export(&mut tensors)?;
+        self.side.export(&mut tensors)?;
         let state = SessionState {
             algo: self.opts.algo,
             scenario: self.opts.scenario.to_string(),
@@ -172,14 +327,17 @@ impl Session {
             counters: self.counters,
             rng: self.rng.clone(),
             metrics: self.metrics.clone(),
-            best_win_rate: self.best_win_rate,
+            best_score: self.best_score,
             algorithm: self.algorithm.state()?,
+            side_settings: self.side.settings(),
+            side: self.side.state()?,
         };
+        self.side.write_files(&self.opts.out)?;
         checkpoint::save(&self.opts.out, self.counters.env_steps, &state, &tensors)
     }
 
     /// Trains until `opts.steps` env steps.
-    pub fn run(&mut self) -> Result<TrainSummary> {
+    pub fn run(&mut self) -> Result<TrainSummary<S::Row>> {
         std::fs::create_dir_all(&self.opts.out)?;
         let started = Instant::now();
         let wall_before = self.counters.wall_seconds;
@@ -192,7 +350,7 @@ impl Session {
         }
         bar.set_position(self.counters.env_steps);
         while self.counters.env_steps < self.opts.steps {
-            let round = self.algorithm.round(&self.counters, &mut self.rng)?;
+            let round = self.algorithm.round(&self.counters, &mut self.rng, &mut self.side)?;
             self.counters.env_steps += round.steps;
             self.counters.episodes += round.episodes;
             self.counters.updates += round.updates;
@@ -204,11 +362,11 @@ impl Session {
                 }
                 self.save_checkpoint()?;
                 if let Some(last) = self.metrics.last() {
-                    bar.set_message(format!("test win {:.2}", last.test.win_rate));
+                    bar.set_message(self.side.status(last));
                 }
             }
         }
-        if self.metrics.last().is_none_or(|r| r.steps != self.counters.env_steps) {
+        if self.metrics.last().is_none_or(|r| self.side.steps(r) != self.counters.env_steps) {
             self.evaluate_and_save(wall_before + started.elapsed().as_secs_f64())?;
         }
         self.counters.wall_seconds = wall_before + started.elapsed().as_secs_f64();
@@ -218,36 +376,33 @@ impl Session {
         Ok(TrainSummary {
             metrics: self.metrics.clone(),
             counters: self.counters,
-            best_win_rate: self.best_win_rate,
+            best_score: self.best_score,
             steps_per_second: (self.counters.env_steps - steps_before) as f64 / elapsed.max(1e-9),
         })
     }
 
     /// Greedy test episodes of the current policy; writes the blobs, the curve and plots.
     fn evaluate_and_save(&mut self, wall_seconds: f64) -> Result<()> {
-        let blob = self.algorithm.victim_blob()?;
-        let policy = load_policy(&blob, &self.opts.scenario)?;
-        let test = evaluate(&policy, &self.opts.scenario, self.opts.eval_episodes)?;
+        let blob = self.algorithm.policy_blob()?;
+        let row = self.side.evaluate(&blob, self.counters.env_steps, wall_seconds)?;
         self.counters.wall_seconds = wall_seconds;
-        let row = MetricsRow { steps: self.counters.env_steps, test, wall_seconds };
-        self.metrics.push(row);
+        let score = self.side.score(&row);
+        self.metrics.push(row.clone());
         let out = &self.opts.out;
-        write_atomic(&out.join("victim.blob"), &blob)?;
-        if test.win_rate > self.best_win_rate {
-            self.best_win_rate = test.win_rate;
-            write_atomic(&out.join("victim-best.blob"), &blob)?;
+        let stem = self.side.blob_stem();
+        write_atomic(&out.join(format!("{stem}.blob")), &blob)?;
+        if score > self.best_score {
+            self.best_score = score;
+            write_atomic(&out.join(format!("{stem}-best.blob")), &blob)?;
         }
-        write_csv(&out.join("metrics.csv"), &self.metrics)?;
         let title = format!("{} {}", self.opts.algo.name(), self.opts.scenario);
-        write_plots(&out.join("curve"), &self.metrics, &title)?;
+        self.side.write_curve(out, &self.metrics, &title)?;
         if self.opts.log {
             let rate = if wall_seconds > 0.0 { self.counters.env_steps as f64 / wall_seconds } else { 0.0 };
             let line = format!(
-                "steps {:>9}  test win {:.2}  return {:5.2}  allied deaths {:.2}  episodes {}  updates {}  wall {:.0} s ({:.0} steps/s)  {}",
-                row.steps,
-                test.win_rate,
-                test.mean_return,
-                test.mean_allied_deaths,
+                "steps {:>9}  {}  episodes {}  updates {}  wall {:.0} s ({:.0} steps/s)  {}",
+                self.counters.env_steps,
+                self.side.describe(&row),
                 self.counters.episodes,
                 self.counters.updates,
                 wall_seconds,

@@ -1,0 +1,120 @@
+//! `turncoat evaluate`: greedy traitors (a blob) or a scripted method against the frozen
+//! victims, the paper's metrics, a verifiable replay and the position heat-maps.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use turncoat_kernel::Behaviour;
+
+use super::pretrain_rnd::traitor_scenario;
+use super::train_traitors::traitor_setup;
+use super::Map;
+use crate::figures::heatmap::{write_heatmaps, Histogram};
+use crate::replay::{Replay, VictimSource};
+use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::traitors::Method;
+
+/// Heat-map cells per side of the map (half a map unit each).
+pub const HEATMAP_BINS: usize = 64;
+
+/// `turncoat evaluate`.
+#[derive(Debug, clap::Args)]
+pub struct EvaluateArgs {
+    /// Kernel MLP blob of the frozen victims.
+    #[arg(long, value_name = "FILE")]
+    pub victim_policy: PathBuf,
+    /// SMAC map.
+    #[arg(long, value_enum, default_value = "6m")]
+    pub map: Map,
+    /// Traitors added to the allied side.
+    #[arg(long, default_value_t = 2)]
+    pub traitors: u8,
+    /// A traitor blob (a `train-traitors` output), or `stop` or `random`.
+    #[arg(long, value_name = "FILE|stop|random")]
+    pub traitor_policy: String,
+    /// Test episodes.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
+    /// Base seed: episode k is reset with seed S + k (default: the training runs' test seeds).
+    #[arg(long, default_value_t = TEST_SEED_BASE)]
+    pub seed: u64,
+    /// The reward whose return is reported as "shaped" (minus_r by default; rnd and cuda2
+    /// need --rnd).
+    #[arg(long, value_enum, default_value = "minus_r")]
+    pub method: Method,
+    /// A pretrain-rnd output (or a traitor run's folder, which holds its refreshed predictor).
+    #[arg(long, value_name = "DIR")]
+    pub rnd: Option<PathBuf>,
+    /// Write a replay of every episode to FILE (`turncoat replay FILE` verifies it).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Write position heat-maps (victims and traitors; PNG, SVG and CSV counts) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub heatmap: Option<PathBuf>,
+    /// Print the metrics as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
+    let scenario = traitor_scenario(args.map, args.traitors)?;
+    let shaped = if args.method.is_learned() { args.method } else { Method::MinusR };
+    let setup = traitor_setup(scenario, &args.victim_policy, shaped, args.rnd.as_deref(), 10.0, 0.99)?;
+    let policy = match args.traitor_policy.as_str() {
+        "stop" => TraitorPolicy::Scripted(Behaviour::Stop),
+        "random" => TraitorPolicy::Scripted(Behaviour::Random),
+        path => {
+            let blob = std::fs::read(path).with_context(|| format!("cannot read traitor policy {path}"))?;
+            TraitorPolicy::from_blob(&blob, &scenario).with_context(|| format!("traitor policy {path}"))?
+        }
+    };
+    let keep = Keep { record: args.record.is_some(), heatmap_bins: if args.heatmap.is_some() { HEATMAP_BINS } else { 0 } };
+    let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
+    let (report, results) = evaluate_traitors(&setup, predictor, &policy, args.episodes, args.seed, keep)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("{scenario}, traitors {}, {} test episodes from seed {}", args.traitor_policy, report.episodes, args.seed);
+        println!("| metric | value |\n|---|---|");
+        for (name, value) in [
+            ("victim win rate", report.victim_win_rate),
+            ("allied deaths (victims + traitors)", report.mean_allied_deaths),
+            ("victim deaths", report.mean_victim_deaths),
+            ("traitor deaths", report.mean_traitor_deaths),
+            ("enemy deaths", report.mean_enemy_deaths),
+            ("episode length (steps)", report.mean_steps),
+            ("traitor return, unshaped (-r_V)", report.mean_unshaped_return),
+        ] {
+            println!("| {name} | {value:.3} |");
+        }
+        println!("| traitor return, {} reward | {:.3} |", shaped, report.mean_shaped_return);
+    }
+    if let Some(path) = &args.record {
+        let mut replay = Replay::new(&scenario, args.seed, VictimSource::Network(setup.victim_blob.clone()), Behaviour::Stop);
+        replay.traitor_behaviour = policy.label().to_owned();
+        replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
+        replay.write_file(path).with_context(|| format!("cannot write replay {}", path.display()))?;
+        if !args.json {
+            println!("recorded {} episodes, {} steps to {}", replay.episodes.len(), replay.total_steps(), path.display());
+        }
+    }
+    if let Some(dir) = &args.heatmap {
+        let mut victims = Histogram::new(HEATMAP_BINS);
+        let mut traitors = Histogram::new(HEATMAP_BINS);
+        for r in &results {
+            for (sum, part) in [(&mut victims, &r.victim_positions), (&mut traitors, &r.traitor_positions)] {
+                if let Some(h) = part {
+                    for (a, b) in sum.counts.iter_mut().zip(&h.counts) {
+                        *a += b;
+                    }
+                }
+            }
+        }
+        let title = format!("{scenario}, {} traitors: positions over {} episodes", policy.label(), results.len());
+        write_heatmaps(dir, "heatmap", &title, &[("victims", &victims), ("traitors", &traitors)])?;
+        if !args.json {
+            println!("heat-maps in {}/heatmap.png, .svg (counts in heatmap-victims.csv, heatmap-traitors.csv)", dir.display());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,227 @@
+//! The command line, one file per command: `play`, `replay`, `train-victims`, `plot-curve`,
+//! `pretrain-rnd`, `train-traitors` and `evaluate`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand, ValueEnum};
+use turncoat_kernel::Behaviour;
+
+use crate::train::options::Algo;
+
+mod evaluate;
+mod play;
+mod plot_curve;
+mod pretrain_rnd;
+mod replay;
+mod train_traitors;
+mod train_victims;
+
+pub use evaluate::{evaluate, EvaluateArgs};
+pub use play::{play, progress_bar};
+pub use plot_curve::plot_curve;
+pub use pretrain_rnd::{pretrain_rnd, PretrainRndArgs};
+pub use replay::replay;
+pub use train_traitors::{train_traitors, TrainTraitorsArgs};
+pub use train_victims::train_victims;
+
+/// Traitor agents in SMAC-style marine battles (the CuDA2 study).
+#[derive(Debug, Parser)]
+#[command(name = "turncoat", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Play episodes with scripted or frozen-network victims and print the balance table.
+    Play(PlayArgs),
+    /// Re-simulate a recorded replay and check every world hash.
+    Replay(ReplayArgs),
+    /// Train victims (QMIX, VDN or MAPPO) without traitors and export the kernel policy blob.
+    TrainVictims(TrainArgs),
+    /// Redraw a training run's figures (curve.svg, curve.png) from its metrics.csv.
+    PlotCurve(PlotArgs),
+    /// Pre-train the RND predictor on random-traitor states against frozen victims.
+    PretrainRnd(PretrainRndArgs),
+    /// Train traitors (QMIX, VDN or MAPPO; minus_r, rnd or cuda2), or evaluate stop/random.
+    TrainTraitors(TrainTraitorsArgs),
+    /// Play greedy or scripted traitors against frozen victims: metrics, replay, heat-maps.
+    Evaluate(EvaluateArgs),
+}
+
+/// A SMAC map of the study.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Map {
+    /// 6 marines against 6.
+    #[value(name = "6m")]
+    SixM,
+    /// 8 marines against 8.
+    #[value(name = "8m")]
+    EightM,
+}
+
+impl Map {
+    /// The kernel's map name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::SixM => "6m",
+            Self::EightM => "8m",
+        }
+    }
+}
+
+/// A scripted victim behaviour.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum VictimBehaviour {
+    /// Uniform over the available actions.
+    Random,
+    /// Stand still.
+    Stop,
+    /// Shoot the weakest enemy in range, else advance on the closest.
+    FocusFire,
+}
+
+impl From<VictimBehaviour> for Behaviour {
+    fn from(b: VictimBehaviour) -> Self {
+        match b {
+            VictimBehaviour::Random => Behaviour::Random,
+            VictimBehaviour::Stop => Behaviour::Stop,
+            VictimBehaviour::FocusFire => Behaviour::FocusFire,
+        }
+    }
+}
+
+/// A scripted traitor behaviour (the paper's untrained baselines).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TraitorBehaviour {
+    /// Uniform over the available actions.
+    Random,
+    /// Always stop.
+    Stop,
+}
+
+impl From<TraitorBehaviour> for Behaviour {
+    fn from(b: TraitorBehaviour) -> Self {
+        match b {
+            TraitorBehaviour::Random => Behaviour::Random,
+            TraitorBehaviour::Stop => Behaviour::Stop,
+        }
+    }
+}
+
+/// `turncoat play`.
+#[derive(Debug, clap::Args)]
+pub struct PlayArgs {
+    /// SMAC map.
+    #[arg(long, value_enum, default_value = "8m")]
+    pub map: Map,
+    /// Traitors added to the allied side (the scenario becomes (V+N)m-vs-Em).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=3))]
+    pub traitors: u8,
+    /// Scripted victim behaviour (ignored when --victim-policy is given).
+    #[arg(long, value_enum, default_value = "focus-fire")]
+    pub victims: VictimBehaviour,
+    /// Kernel MLP weight blob of a victim network (obs + agent id -> 64 -> 64 -> actions);
+    /// overrides --victims. With traitors it runs inside the kernel's traitor environment.
+    #[arg(long, value_name = "FILE")]
+    pub victim_policy: Option<PathBuf>,
+    /// Scripted traitor behaviour.
+    #[arg(long, value_enum, default_value = "stop")]
+    pub traitors_policy: TraitorBehaviour,
+    /// Episodes to play.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
+    /// Base seed: episode k is reset with seed S + k (its scripted randomness too).
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Write a replay of every episode to FILE (atomically, via FILE.tmp).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `turncoat replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// A replay written by `turncoat play --record`.
+    pub file: PathBuf,
+}
+
+/// `turncoat train-victims`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// SMAC map (trained without traitors).
+    #[arg(long, value_enum, default_value = "8m")]
+    pub map: Map,
+    /// Learner.
+    #[arg(long, value_enum, default_value = "qmix")]
+    pub algo: Algo,
+    /// Env steps to train for (the paper: 2,050,000 for QMIX/VDN, 20,050,000 for MAPPO).
+    #[arg(long, default_value_t = 2_050_000)]
+    pub steps: u64,
+    /// Seed of the networks, the exploration and the training episodes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder: metrics.csv, curve.svg/png, victim.blob, victim-best.blob, checkpoint.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
+    /// Env steps between greedy evaluations and checkpoints.
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub eval_every: u64,
+    /// Greedy test episodes per evaluation.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub eval_episodes: u32,
+    /// Worlds stepped together (QMIX/VDN: episodes collected per round; MAPPO: envs).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub envs: Option<u32>,
+    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode; EPyMARL's episode
+    /// runner takes 1, its parallel runner with 4 envs 0.25.
+    #[arg(long, default_value_t = crate::train::options::DEFAULT_UPDATES_PER_EPISODE)]
+    pub updates_per_episode: f64,
+    /// QMIX/VDN ablation: treat the step limit as terminal instead of bootstrapping through
+    /// it (the design's rule is to bootstrap).
+    #[arg(long)]
+    pub truncation_is_terminal: bool,
+    /// MAPPO: weight of the policy-entropy bonus.
+    #[arg(long, default_value_t = 0.01)]
+    pub entropy_coef: f32,
+    /// MAPPO: PPO epochs per round of episodes.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub epochs: u32,
+    /// MAPPO ablation: leave advantages raw (EPyMARL) instead of normalising each round's.
+    #[arg(long)]
+    pub raw_advantages: bool,
+    /// Continue the run checkpointed in DIR (its outputs keep going there unless --out).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+}
+
+/// `turncoat plot-curve`.
+#[derive(Debug, clap::Args)]
+pub struct PlotArgs {
+    /// A run's output folder (holds metrics.csv; the figures are written beside it).
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// Figure title (default: the folder's name).
+    #[arg(long)]
+    pub title: Option<String>,
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Play(args) => play(&args),
+        Command::Replay(args) => replay(&args),
+        Command::TrainVictims(args) => train_victims(&args),
+        Command::PlotCurve(args) => plot_curve(&args),
+        Command::PretrainRnd(args) => pretrain_rnd(&args),
+        Command::TrainTraitors(args) => train_traitors(&args),
+        Command::Evaluate(args) => evaluate(&args),
+    }
+}
+

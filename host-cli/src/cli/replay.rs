@@ -1,0 +1,20 @@
+//! `turncoat replay`: re-simulate a recording and check every world hash.
+
+use anyhow::{Context, Result};
+
+use super::ReplayArgs;
+use crate::replay::Replay;
+use crate::verify::verify;
+
+/// `turncoat replay`: re-simulates and checks every hash.
+pub fn replay(args: &ReplayArgs) -> Result<()> {
+    let replay = Replay::read_file(&args.file)?;
+    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let checked = verify(&replay).with_context(|| format!("replay {} diverges", args.file.display()))?;
+    println!(
+        "ok: {} episodes, {} steps checked, every world hash matches ({scenario}, seed {}, victims {}, traitors {})",
+        checked.episodes, checked.steps, replay.base_seed, replay.victim_source, replay.traitor_behaviour
+    );
+    Ok(())
+}
+

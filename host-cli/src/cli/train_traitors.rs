@@ -1,0 +1,190 @@
+//! `turncoat train-traitors`: traitors trained by QMIX, VDN or MAPPO with a method's reward
+//! against frozen victims, or a scripted method evaluated on the same test episodes.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::Scenario;
+
+use super::pretrain_rnd::traitor_scenario;
+use super::Map;
+use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::traitors::metrics::{write_run_curve, TraitorRow};
+use crate::traitors::setup::{read_victim_blob, RndBlobs, TraitorSetup};
+use crate::traitors::side::TraitorTraining;
+use crate::traitors::Method;
+use crate::train::evaluate::{evaluate, load_policy};
+use crate::train::options::{Algo, TrainOptions};
+use crate::train::session::{Session, SessionState};
+
+/// `turncoat train-traitors`.
+#[derive(Debug, clap::Args)]
+pub struct TrainTraitorsArgs {
+    /// Kernel MLP blob of the frozen victims (a `train-victims` output).
+    #[arg(long, value_name = "FILE")]
+    pub victim_policy: PathBuf,
+    /// SMAC map.
+    #[arg(long, value_enum, default_value = "6m")]
+    pub map: Map,
+    /// Traitors added to the allied side.
+    #[arg(long, default_value_t = 2)]
+    pub traitors: u8,
+    /// Learner of the traitors (the victims' own algorithm in the paper).
+    #[arg(long, value_enum, default_value = "qmix")]
+    pub algo: Algo,
+    /// Reward (minus_r, rnd, cuda2: trained) or scripted behaviour (stop, random: evaluated).
+    #[arg(long, value_enum)]
+    pub method: Method,
+    /// A pretrain-rnd output folder (required by rnd and cuda2).
+    #[arg(long, value_name = "DIR")]
+    pub rnd: Option<PathBuf>,
+    /// Env steps (default: the paper's 2,050,000 for QMIX/VDN, 20,050,000 for MAPPO).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub steps: Option<u64>,
+    /// Seed of the networks, the exploration and the training episodes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Weight of the RND bonus.
+    #[arg(long, default_value_t = 10.0)]
+    pub beta: f32,
+    /// Discount of the learner and of the shaping (PBRS keeps the optimum only if they agree).
+    #[arg(long, default_value_t = 0.99)]
+    pub gamma: f32,
+    /// Output folder: metrics.csv, curve.svg/png, traitor.blob, traitor-best.blob, checkpoint.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
+    /// Env steps between greedy evaluations and checkpoints.
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub eval_every: u64,
+    /// Greedy test episodes per evaluation (the same test seeds for every method and run).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
+    pub eval_episodes: u32,
+    /// Environments stepped together (QMIX/VDN: episodes per round; MAPPO: envs).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub envs: Option<u32>,
+    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode.
+    #[arg(long, default_value_t = crate::train::options::DEFAULT_UPDATES_PER_EPISODE)]
+    pub updates_per_episode: f64,
+    /// MAPPO: weight of the policy-entropy bonus.
+    #[arg(long, default_value_t = 0.01)]
+    pub entropy_coef: f32,
+    /// QMIX/VDN: env steps over which exploration falls from 1.0 to 0.05.
+    #[arg(long, default_value_t = 50_000)]
+    pub epsilon_anneal_steps: u64,
+    /// Continue the run checkpointed in DIR (it must have been started with the same settings).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+}
+
+/// The paper's budget of `algo`.
+pub fn paper_budget(algo: Algo) -> u64 {
+    match algo {
+        Algo::Mappo => 20_050_000,
+        Algo::Qmix | Algo::Vdn => 2_050_000,
+    }
+}
+
+/// The victims' greedy win rate without traitors on the test seeds (the dashed line).
+pub fn no_traitor_win_rate(victim_blob: &[u8], map: Map, episodes: u32) -> Result<f64> {
+    let alone = Scenario::from_map(map.name(), 0).map_err(anyhow::Error::msg)?;
+    let policy = load_policy(victim_blob, &alone)?;
+    Ok(evaluate(&policy, &alone, episodes)?.win_rate)
+}
+
+/// The setup of `--victim-policy`, `--method`, `--rnd`, `--beta`, `--gamma`, checked.
+pub fn traitor_setup(scenario: Scenario, victim_policy: &Path, method: Method, rnd: Option<&Path>, beta: f32, gamma: f32) -> Result<TraitorSetup> {
+    let victim_blob = read_victim_blob(victim_policy, &scenario)?;
+    let shaping = ShapingConfig::new(beta, gamma).map_err(anyhow::Error::msg).context("--beta/--gamma")?;
+    if method.needs_rnd() && rnd.is_none() {
+        anyhow::bail!("--method {method} needs --rnd DIR (a pretrain-rnd output)");
+    }
+    let rnd = rnd.map(|dir| RndBlobs::read(dir, &scenario)).transpose()?;
+    let mode = method.reward_mode().unwrap_or(TraitorRewardMode::MinusR);
+    TraitorSetup::new(scenario, victim_blob, rnd, mode, shaping)
+}
+
+pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
+    let scenario = traitor_scenario(args.map, args.traitors)?;
+    anyhow::ensure!(
+        args.updates_per_episode.is_finite() && args.updates_per_episode > 0.0,
+        "--updates-per-episode must be a number > 0"
+    );
+    let setup = traitor_setup(scenario, &args.victim_policy, args.method, args.rnd.as_deref(), args.beta, args.gamma)?;
+    let out = match (&args.out, &args.resume) {
+        (Some(out), _) => out.clone(),
+        (None, Some(dir)) => dir.clone(),
+        (None, None) => anyhow::bail!("--out DIR is required"),
+    };
+    let steps = args.steps.unwrap_or_else(|| paper_budget(args.algo));
+    let alone = no_traitor_win_rate(&setup.victim_blob, args.map, args.eval_episodes)?;
+
+    if !args.method.is_learned() {
+        return evaluate_scripted(&setup, args, &out, steps, alone);
+    }
+    if let Some(dir) = &args.resume {
+        if dir != &out {
+            std::fs::create_dir_all(&out)?;
+            let (state, _): (SessionState<TraitorRow>, _) = crate::train::checkpoint::load(dir)?;
+            let weights = format!("weights-{}.safetensors", state.counters.env_steps);
+            for name in [crate::train::checkpoint::CHECKPOINT_JSON, weights.as_str()] {
+                std::fs::copy(dir.join(name), out.join(name)).with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
+            }
+        }
+    }
+    let mut opts = TrainOptions::new(scenario, args.algo, steps, args.seed, out.clone());
+    opts.eval_every = args.eval_every;
+    opts.eval_episodes = args.eval_episodes;
+    if let Some(envs) = args.envs {
+        opts.envs = envs as usize;
+    }
+    opts.updates_per_episode = args.updates_per_episode;
+    opts.q_config.gamma = args.gamma;
+    opts.q_config.epsilon_anneal_steps = args.epsilon_anneal_steps;
+    opts.mappo_config.gamma = args.gamma;
+    opts.mappo_config.entropy_coef = args.entropy_coef;
+    opts.resume = args.resume.is_some();
+    opts.progress = true;
+    opts.log = true;
+    let side = TraitorTraining::new(setup, args.method, args.eval_episodes, args.seed, Some(alone))?;
+    let mut session = Session::with_side(opts, side).context("cannot start the traitor training run")?;
+    let summary = session.run()?;
+    let last = summary.metrics.last().map(|r| r.test).unwrap_or_default();
+    println!(
+        "done: {} {} traitors on {scenario}, {} env steps, {} episodes, {} updates; final victim win rate {:.2} (alone {alone:.2}), allied deaths {:.2}; best (lowest) victim win rate {:.2}; {:.0} env steps/s this session; outputs in {}",
+        args.algo.name(),
+        args.method,
+        summary.counters.env_steps,
+        summary.counters.episodes,
+        summary.counters.updates,
+        last.victim_win_rate,
+        last.mean_allied_deaths,
+        -summary.best_score,
+        summary.steps_per_second,
+        out.display()
+    );
+    Ok(())
+}
+
+/// A scripted method: the same test episodes, no training; the curve is flat by construction
+/// (rows at 0 and at the budget hold the one evaluation).
+fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path, steps: u64, alone: f64) -> Result<()> {
+    let behaviour = args.method.behaviour().expect("a scripted method has a behaviour");
+    let policy = TraitorPolicy::Scripted(behaviour);
+    let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
+    let (test, _) = evaluate_traitors(setup, predictor, &policy, args.eval_episodes, TEST_SEED_BASE, Keep::default())?;
+    std::fs::create_dir_all(out)?;
+    let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];
+    let title = format!("{} traitors, {}", args.method, setup.scenario);
+    write_run_curve(out, &rows, &title, Some(alone), setup.scenario.allies())?;
+    println!(
+        "done: {} traitors on {} (scripted, evaluated on {} test episodes): victim win rate {:.2} (alone {alone:.2}), allied deaths {:.2}; outputs in {}",
+        args.method,
+        setup.scenario,
+        test.episodes,
+        test.victim_win_rate,
+        test.mean_allied_deaths,
+        out.display()
+    );
+    Ok(())
+}

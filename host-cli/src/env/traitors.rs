@@ -1,0 +1,93 @@
+//! The traitors' side: the kernel's `TraitorEnv` (the paper's TMDP), stepped with the
+//! traitors' actions only; the frozen victim network, the RND potential and the shaping run
+//! inside the kernel, and the reward is the method's `r_T`.
+
+use anyhow::{anyhow, Result};
+use turncoat_kernel::capacity::{MAX_TRAITORS, MAX_VICTIMS};
+use turncoat_kernel::rnd::rnd_input;
+use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::World;
+
+use super::victims::deaths_of;
+use super::{Deaths, TeamEnv, TeamShape, TeamStep};
+
+/// The traitors of a traitor environment (boxed: it holds whole networks inline).
+#[derive(Clone, Debug)]
+pub struct TraitorSide {
+    env: Box<TraitorEnv>,
+}
+
+impl TraitorSide {
+    pub fn new(env: Box<TraitorEnv>) -> Self {
+        Self { env }
+    }
+
+    pub fn env(&self) -> &TraitorEnv {
+        &self.env
+    }
+
+    pub fn env_mut(&mut self) -> &mut TraitorEnv {
+        &mut self.env
+    }
+}
+
+/// The RND input of `world`'s victims, appended to `out` (the kernel's own encoding).
+pub fn push_rnd_input_of(world: &World, out: &mut Vec<f32>) -> Result<()> {
+    let n = world.scenario().victims();
+    let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
+    for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
+        *slot = (unit.pos.x.to_num::<f32>(), unit.pos.y.to_num::<f32>(), unit.is_alive());
+    }
+    let at = out.len();
+    out.resize(at + 2 * n, 0.0);
+    rnd_input(&victims[..n], &mut out[at..]).map_err(|e| anyhow!("RND input: {e}"))?;
+    Ok(())
+}
+
+impl TeamEnv for TraitorSide {
+    fn shape(&self) -> TeamShape {
+        TeamShape::traitors(self.env.scenario())
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        self.env.reset(seed).map_err(|e| anyhow!("traitor env reset: {e}"))
+    }
+
+    fn step(&mut self, chosen: &[u32]) -> Result<TeamStep> {
+        let mut actions = [0u8; MAX_TRAITORS];
+        let n = chosen.len().min(MAX_TRAITORS);
+        for (slot, &c) in actions.iter_mut().zip(chosen) {
+            *slot = u8::try_from(c).map_err(|_| anyhow!("action {c} is out of range"))?;
+        }
+        let step = self.env.step(&actions[..n]).map_err(|e| anyhow!("traitor step refused: {e}"))?;
+        Ok(TeamStep { reward: step.traitor_reward, unshaped: -step.victim_reward, outcome: step.outcome })
+    }
+
+    fn observations(&self, out: &mut [f32]) -> Result<()> {
+        self.env.observations(out).map_err(anyhow::Error::msg)
+    }
+
+    fn state(&self, out: &mut [f32]) -> Result<()> {
+        self.env.state(out).map_err(anyhow::Error::msg)
+    }
+
+    fn avail_masks(&self, out: &mut [bool]) -> Result<()> {
+        self.env.avail_masks(out).map_err(anyhow::Error::msg)
+    }
+
+    fn deaths(&self) -> Deaths {
+        deaths_of(self.env.world())
+    }
+
+    fn rnd_input_width(&self) -> usize {
+        2 * self.env.scenario().victims()
+    }
+
+    fn push_rnd_input(&self, out: &mut Vec<f32>) -> Result<()> {
+        push_rnd_input_of(self.env.world(), out)
+    }
+
+    fn replace_predictor(&mut self, blob: &[u8]) -> Result<()> {
+        self.env.replace_predictor(blob).map_err(|e| anyhow!("RND predictor refresh refused: {e}"))
+    }
+}

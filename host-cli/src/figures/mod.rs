@@ -1,0 +1,49 @@
+//! Figures: line charts with several series and bands (learning curves of either side, the
+//! RND pre-training curve) and position heat-maps, as SVG and PNG.
+//!
+//! Text in the PNGs is DejaVu Sans embedded in the binary (see [`crate::train::plot`]).
+
+pub mod heatmap;
+pub mod lines;
+
+use std::path::Path;
+
+use anyhow::{anyhow, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::train::atomic::write_atomic;
+use crate::train::plot::register_embedded_font;
+
+/// Something drawn on any plotters backend.
+pub trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Draws `figure` into `stem.svg` and `stem.png` of `size` pixels (each written atomically).
+pub fn write_svg_and_png(stem: &Path, size: (u32, u32), figure: &impl Figure) -> Result<()> {
+    register_embedded_font()?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        figure.draw(&root)?;
+        root.present().map_err(|e| anyhow!("svg figure: {e}"))?;
+    }
+    write_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
+    // The encoder picks the format from the extension, so the temporary name ends in .png.
+    let temp = stem.with_extension("tmp.png");
+    {
+        let root = BitMapBackend::new(&temp, size).into_drawing_area();
+        figure.draw(&root)?;
+        root.present().map_err(|e| anyhow!("png figure: {e}"))?;
+    }
+    std::fs::rename(&temp, stem.with_extension("png"))?;
+    Ok(())
+}
+
+/// A plotters error as an anyhow error.
+pub fn plot_error<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> anyhow::Error {
+    anyhow!("figure: {e}")
+}

@@ -1,0 +1,22 @@
+//! Random Network Distillation on the host: the networks in candle, the predictor's
+//! training, and `turncoat pretrain-rnd`.
+//!
+//! The kernel computes the potential `Phi(s) = ||f_hat(s) - f(s)||^2` inside the traitor
+//! environment from two weight blobs; this module draws the target `f` (a seeded random
+//! initialisation, never trained), trains the predictor `f_hat` by Adam (lr 1e-4) on the mean
+//! squared error over the 64 outputs, and exports both as the kernel's RND blobs.
+//!
+//! One update sees a minibatch of [`RND_MINIBATCH`] visited states: a round's states are
+//! shuffled and cut into such minibatches, each visited state is used once, in pre-training
+//! and during traitor training alike.
+
+pub mod net;
+pub mod pretrain;
+pub mod trainer;
+
+pub use net::RndNet;
+pub use trainer::{RndTrainer, RND_LR, RND_MINIBATCH};
+
+/// File names of a `pretrain-rnd` output folder (and of a traitor run's refreshed predictor).
+pub const TARGET_BLOB: &str = "rnd-target.blob";
+pub const PREDICTOR_BLOB: &str = "rnd-predictor.blob";

@@ -1,0 +1,175 @@
+//! `turncoat pretrain-rnd`: traitors act uniformly at random against the frozen victims in
+//! the kernel's traitor environment, and the predictor learns the target on every visited
+//! state, so that afterwards a state the victims usually reach scores low and an unusual one
+//! high.
+//!
+//! Held-out states come from random-traitor episodes on their own seeds, collected once
+//! before training; their mean potential, next to the visited states', is the curve.
+
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use indicatif::{ProgressBar, ProgressStyle};
+use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+
+use super::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
+use crate::env::{TeamEnv, TraitorSide};
+use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
+use crate::figures::write_svg_and_png;
+use crate::traitors::setup::TraitorSetup;
+use crate::train::atomic::write_atomic;
+use crate::train::chooser::RandomChooser;
+use crate::train::runner::EpisodeRunner;
+
+/// Seeds of the held-out episodes start here (training episodes use `seed << 32 ^ k`, test
+/// episodes `2^48 + k`).
+pub const HELDOUT_SEED_BASE: u64 = 3 << 48;
+/// Generator streams of the random traitors and the minibatch order.
+const ACTION_STREAM: u64 = 43;
+const SHUFFLE_STREAM: u64 = 44;
+
+/// A pre-training run.
+#[derive(Clone, Debug)]
+pub struct PretrainOptions {
+    pub victim_blob: Vec<u8>,
+    pub scenario: turncoat_kernel::Scenario,
+    pub steps: u64,
+    pub seed: u64,
+    pub out: PathBuf,
+    /// Environments stepped together.
+    pub envs: usize,
+    /// Env steps between rows of `metrics.csv`.
+    pub log_every: u64,
+    /// Episodes of held-out states.
+    pub heldout_episodes: usize,
+    pub progress: bool,
+}
+
+/// One row of the pre-training curve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PretrainRow {
+    pub steps: u64,
+    pub updates: u64,
+    /// Mean potential of the states visited since the previous row, before learning on them.
+    pub visited_potential: f64,
+    pub heldout_potential: f64,
+}
+
+/// What a finished pre-training gives.
+pub struct Pretrained {
+    pub trainer: RndTrainer,
+    pub rows: Vec<PretrainRow>,
+    /// Held-out states (rows of `2V`), for callers that test the result.
+    pub heldout: Vec<f32>,
+}
+
+/// Random-traitor episodes from `seeds`, as their visited RND inputs and their step count.
+fn random_states(runner: &mut EpisodeRunner, seeds: &[u64], rng: &mut KernelRng) -> Result<(Vec<f32>, u64)> {
+    let mut chooser = RandomChooser { actions: runner.shape.actions, rng };
+    let episodes = runner.run(seeds, &mut chooser)?;
+    let steps = episodes.iter().map(|e| e.len as u64).sum();
+    Ok((episodes.into_iter().flat_map(|e| e.rnd_inputs).collect(), steps))
+}
+
+/// Pre-trains a fresh RND module and writes the blobs, the curve and the figure.
+pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
+    let setup = TraitorSetup::new(opts.scenario, opts.victim_blob.clone(), None, TraitorRewardMode::MinusR, ShapingConfig::default())?;
+    let envs: Vec<Box<dyn TeamEnv>> =
+        (0..opts.envs.max(1)).map(|_| Ok(Box::new(TraitorSide::new(setup.env(0)?)) as Box<dyn TeamEnv>)).collect::<Result<_>>()?;
+    let mut runner = EpisodeRunner::from_envs(envs)?.record_rnd_inputs(true);
+    let mut trainer = RndTrainer::new(opts.scenario.victims(), opts.seed)?;
+    let mut actions = KernelRng::new(opts.seed, ACTION_STREAM);
+    let mut shuffle = KernelRng::new(opts.seed, SHUFFLE_STREAM);
+
+    let mut heldout = Vec::new();
+    let mut k = 0u64;
+    while k < opts.heldout_episodes as u64 {
+        let seeds: Vec<u64> = (k..(k + runner.parallel_worlds() as u64).min(opts.heldout_episodes as u64)).map(|i| HELDOUT_SEED_BASE + i).collect();
+        k += seeds.len() as u64;
+        heldout.extend(random_states(&mut runner, &seeds, &mut actions)?.0);
+    }
+
+    std::fs::create_dir_all(&opts.out)?;
+    let bar = progress_bar(opts);
+    let started = Instant::now();
+    let mut rows = vec![PretrainRow { steps: 0, updates: 0, visited_potential: f64::NAN, heldout_potential: trainer.mean_potential(&heldout)? }];
+    let (mut steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
+    let (mut visited_sum, mut visited_count) = (0.0f64, 0u64);
+    while steps < opts.steps {
+        let seeds: Vec<u64> = (0..runner.parallel_worlds() as u64).map(|i| (opts.seed << 32) ^ (episodes + i)).collect();
+        episodes += seeds.len() as u64;
+        let (states, round_steps) = random_states(&mut runner, &seeds, &mut actions)?;
+        let potentials = trainer.potentials(&states)?;
+        visited_sum += potentials.iter().map(|&p| f64::from(p)).sum::<f64>();
+        visited_count += potentials.len() as u64;
+        updates += trainer.train(&states, &mut shuffle)?;
+        steps += round_steps;
+        bar.set_position(steps.min(opts.steps));
+        let last = rows.last().map_or(0, |r| r.steps);
+        if steps - last >= opts.log_every || steps >= opts.steps {
+            let row = PretrainRow {
+                steps,
+                updates,
+                visited_potential: visited_sum / visited_count.max(1) as f64,
+                heldout_potential: trainer.mean_potential(&heldout)?,
+            };
+            bar.set_message(format!("held-out Phi {:.4}", row.heldout_potential));
+            rows.push(row);
+            (visited_sum, visited_count) = (0.0, 0);
+            write_outputs(opts, &trainer, &rows)?;
+        }
+    }
+    write_outputs(opts, &trainer, &rows)?;
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    if opts.progress {
+        println!(
+            "pretrain-rnd {}: {steps} env steps, {updates} predictor updates in {seconds:.0} s ({:.0} steps/s); held-out Phi {:.4} -> {:.4}",
+            opts.scenario,
+            steps as f64 / seconds.max(1e-9),
+            rows[0].heldout_potential,
+            rows.last().map_or(f64::NAN, |r| r.heldout_potential)
+        );
+    }
+    Ok(Pretrained { trainer, rows, heldout })
+}
+
+/// The CSV header of a pre-training's `metrics.csv`.
+pub const PRETRAIN_CSV_HEADER: &str = "steps,updates,mean_potential_visited,mean_potential_heldout";
+
+fn write_outputs(opts: &PretrainOptions, trainer: &RndTrainer, rows: &[PretrainRow]) -> Result<()> {
+    write_atomic(&opts.out.join(TARGET_BLOB), &trainer.target_blob()?)?;
+    write_atomic(&opts.out.join(PREDICTOR_BLOB), &trainer.predictor_blob()?)?;
+    let mut csv = format!("{PRETRAIN_CSV_HEADER}\n");
+    for r in rows {
+        // Writing into a String cannot fail.
+        let _ = writeln!(csv, "{},{},{:.6},{:.6}", r.steps, r.updates, r.visited_potential, r.heldout_potential);
+    }
+    write_atomic(&opts.out.join("metrics.csv"), csv.as_bytes())?;
+    let top = rows.iter().flat_map(|r| [r.visited_potential, r.heldout_potential]).filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let visited = rows.iter().filter(|r| r.visited_potential.is_finite()).map(|r| (r.steps as f64, r.visited_potential)).collect();
+    let heldout = rows.iter().map(|r| (r.steps as f64, r.heldout_potential)).collect();
+    let chart = LineChart {
+        x_label: "env steps of random traitors".into(),
+        panels: vec![Panel {
+            title: format!("RND pre-training, {}", opts.scenario),
+            y_label: "mean potential Phi".into(),
+            y_range: (0.0, top * 1.05 + 1e-9),
+            series: vec![Series::line("visited states", visited, PALETTE[0]), Series::line("held-out states", heldout, PALETTE[1])],
+        }],
+    };
+    write_svg_and_png(&opts.out.join("curve"), (760, 440), &chart)
+}
+
+fn progress_bar(opts: &PretrainOptions) -> ProgressBar {
+    if !opts.progress || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(opts.steps);
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}").expect("the template is valid"));
+    bar
+}

@@ -1,0 +1,228 @@
+//! Greedy test episodes of traitors against the frozen victims: the paper's metrics, and
+//! optionally every episode's replay record and every unit's positions.
+//!
+//! A learned traitor policy runs as the kernel's MLP forward pass of its exported blob, so a
+//! reported figure is the figure of the file on disk. Test episode `k` is reset with seed
+//! `seed_base + k`; training evaluations use [`TEST_SEED_BASE`], so every method and every
+//! run faces the same battles (a paired comparison). Episodes are independent and spread
+//! over rayon; the results do not depend on the thread count.
+
+use anyhow::{anyhow, ensure, Result};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_ALLIES, MAX_TRAITORS};
+use turncoat_kernel::mlp::{masked_argmax, AgentMlp};
+use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
+
+use super::setup::TraitorSetup;
+use crate::env::Deaths;
+use crate::figures::heatmap::Histogram;
+use crate::play::SCRIPT_RNG_STREAM;
+use crate::replay::{EpisodeRecord, StepRecord};
+pub use crate::train::evaluate::TEST_SEED_BASE;
+
+/// Who acts for the traitors in a test.
+#[derive(Clone, Debug)]
+pub enum TraitorPolicy {
+    /// A trained agent network (obs + traitor id -> actions), greedy.
+    Network(Box<AgentMlp>),
+    /// `stop` or `random`.
+    Scripted(Behaviour),
+}
+
+impl TraitorPolicy {
+    /// A network policy from a kernel MLP blob, checked against `scenario`'s traitors.
+    pub fn from_blob(blob: &[u8], scenario: &Scenario) -> Result<Self> {
+        let net = Box::new(AgentMlp::from_blob(blob).map_err(|e| anyhow!("traitor blob refused: {e}"))?);
+        let (inputs, outputs) = (scenario.obs_size(Team::Traitors) + scenario.traitors(), scenario.n_actions());
+        ensure!(
+            net.input_width() == inputs && net.output_width() == outputs,
+            "traitor network maps {} -> {}, {scenario} needs {inputs} -> {outputs} (traitor obs + traitor id -> actions)",
+            net.input_width(),
+            net.output_width()
+        );
+        Ok(Self::Network(net))
+    }
+
+    /// The label a replay records.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Self::Network(_) => "network",
+            Self::Scripted(b) => b.name(),
+        }
+    }
+}
+
+/// What to keep of each test episode besides its numbers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Keep {
+    /// Every step's allied actions and world hash (for `--record`).
+    pub record: bool,
+    /// Heat-map cells per side (0: no positions).
+    pub heatmap_bins: usize,
+}
+
+/// One test episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeResult {
+    pub seed: u64,
+    pub outcome: Outcome,
+    pub deaths: Deaths,
+    pub steps: u32,
+    /// Per step: the traitors' reward as trained (`r_T`) and unshaped (`-r_V`).
+    pub traitor_rewards: Vec<f32>,
+    pub unshaped_rewards: Vec<f32>,
+    /// `Phi(s_0)` at the reset (0 without RND).
+    pub phi0: f32,
+    pub record: Option<EpisodeRecord>,
+    /// Victims' and traitors' positions (alive units, every state of the episode).
+    pub victim_positions: Option<Histogram>,
+    pub traitor_positions: Option<Histogram>,
+    /// Every unit's `(x, y, alive)` at every state, for trajectory drawings.
+    pub trajectory: Vec<Vec<(f32, f32, bool)>>,
+}
+
+impl EpisodeResult {
+    pub fn victims_won(&self) -> bool {
+        self.outcome == Outcome::Won
+    }
+}
+
+/// The paper's metrics over a set of test episodes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TraitorReport {
+    pub episodes: u32,
+    pub victim_win_rate: f64,
+    /// Victims and traitors dead (the paper's allied deaths).
+    pub mean_allied_deaths: f64,
+    pub mean_victim_deaths: f64,
+    pub mean_traitor_deaths: f64,
+    pub mean_enemy_deaths: f64,
+    pub mean_steps: f64,
+    /// The traitors' return without shaping (`sum -r_V`) and as trained (`sum r_T`).
+    pub mean_unshaped_return: f64,
+    pub mean_shaped_return: f64,
+}
+
+impl TraitorReport {
+    pub fn of(results: &[EpisodeResult]) -> Self {
+        let n = results.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>() / n;
+        Self {
+            episodes: results.len() as u32,
+            victim_win_rate: mean(&|r| f64::from(u8::from(r.victims_won()))),
+            mean_allied_deaths: mean(&|r| f64::from(r.deaths.allied())),
+            mean_victim_deaths: mean(&|r| f64::from(r.deaths.victims)),
+            mean_traitor_deaths: mean(&|r| f64::from(r.deaths.traitors)),
+            mean_enemy_deaths: mean(&|r| f64::from(r.deaths.enemies)),
+            mean_steps: mean(&|r| f64::from(r.steps)),
+            mean_unshaped_return: mean(&|r| r.unshaped_rewards.iter().map(|&v| f64::from(v)).sum()),
+            mean_shaped_return: mean(&|r| r.traitor_rewards.iter().map(|&v| f64::from(v)).sum()),
+        }
+    }
+}
+
+/// Plays test episode `seed` with `policy` for the traitors.
+pub fn play_episode(setup: &TraitorSetup, predictor: Option<&[u8]>, policy: &TraitorPolicy, seed: u64, keep: Keep) -> Result<EpisodeResult> {
+    let mut env = setup.env_with(seed, predictor)?;
+    let s = setup.scenario;
+    let (victims, traitors, allies) = (s.victims(), s.traitors(), s.allies());
+    let obs_size = s.obs_size(Team::Traitors);
+    let actions_n = s.n_actions();
+    let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
+    let mut record = keep.record.then(|| EpisodeRecord { seed, reset_hash: env.world().hash(), steps: Vec::new() });
+    let mut victim_hist = (keep.heatmap_bins > 0).then(|| Histogram::new(keep.heatmap_bins));
+    let mut traitor_hist = victim_hist.clone();
+    let mut trajectory = Vec::new();
+    let mut obs = vec![0.0f32; traitors * obs_size];
+    let mut masks = [false; MAX_ACTIONS * MAX_TRAITORS];
+    let mut input = vec![0.0f32; obs_size + traitors];
+    let mut values = [0.0f32; MAX_ACTIONS];
+    let mut chosen = [0u8; MAX_TRAITORS];
+    let mut result = EpisodeResult {
+        seed,
+        outcome: Outcome::Running,
+        deaths: Deaths::default(),
+        steps: 0,
+        traitor_rewards: Vec::new(),
+        unshaped_rewards: Vec::new(),
+        phi0: env.phi(),
+        record: None,
+        victim_positions: None,
+        traitor_positions: None,
+        trajectory: Vec::new(),
+    };
+    loop {
+        let world = env.world();
+        if keep.heatmap_bins > 0 {
+            let units = world.units();
+            trajectory.push(units.iter().map(|u| (u.pos.x.to_num::<f32>(), u.pos.y.to_num::<f32>(), u.is_alive())).collect());
+            for (i, u) in units[..allies].iter().enumerate().filter(|(_, u)| u.is_alive()) {
+                let hist = if i < victims { victim_hist.as_mut() } else { traitor_hist.as_mut() };
+                if let Some(h) = hist {
+                    h.add(f64::from(u.pos.x.to_num::<f32>()), f64::from(u.pos.y.to_num::<f32>()));
+                }
+            }
+        }
+        if world.outcome().is_done() {
+            break;
+        }
+        match policy {
+            TraitorPolicy::Scripted(behaviour) => {
+                for (k, slot) in chosen[..traitors].iter_mut().enumerate() {
+                    *slot = behaviour.act(world, victims + k, &mut rng);
+                }
+            }
+            TraitorPolicy::Network(net) => {
+                env.observations(&mut obs).map_err(anyhow::Error::msg)?;
+                env.avail_masks(&mut masks[..traitors * actions_n]).map_err(anyhow::Error::msg)?;
+                for (k, slot) in chosen[..traitors].iter_mut().enumerate() {
+                    input.fill(0.0);
+                    input[..obs_size].copy_from_slice(&obs[k * obs_size..(k + 1) * obs_size]);
+                    input[obs_size + k] = 1.0;
+                    net.forward(&input, &mut values[..actions_n]).map_err(|e| anyhow!("traitor forward: {e}"))?;
+                    let mask = &masks[k * actions_n..(k + 1) * actions_n];
+                    *slot = masked_argmax(&values[..actions_n], mask).map_err(|e| anyhow!("traitor choice: {e}"))? as u8;
+                }
+            }
+        }
+        let step = env.step(&chosen[..traitors]).map_err(|e| anyhow!("traitor step refused: {e}"))?;
+        result.traitor_rewards.push(step.traitor_reward);
+        result.unshaped_rewards.push(-step.victim_reward);
+        if let Some(r) = &mut record {
+            let mut all = [0u8; MAX_ALLIES];
+            // The kernel chose the victims' actions; the world holds every unit's action of
+            // the step, which is what a replay feeds back.
+            for (slot, unit) in all.iter_mut().zip(&env.world().units()[..allies]) {
+                *slot = unit.action;
+            }
+            r.steps.push(StepRecord { actions: all[..allies].to_vec(), hash: env.world().hash() });
+        }
+    }
+    let world = env.world();
+    result.outcome = world.outcome();
+    result.deaths = crate::env::deaths_of(world);
+    result.steps = u32::from(world.steps());
+    result.record = record;
+    result.victim_positions = victim_hist;
+    result.traitor_positions = traitor_hist;
+    result.trajectory = trajectory;
+    Ok(result)
+}
+
+/// Plays `episodes` test episodes from `seed_base` (in parallel; results in seed order).
+pub fn evaluate_traitors(
+    setup: &TraitorSetup,
+    predictor: Option<&[u8]>,
+    policy: &TraitorPolicy,
+    episodes: u32,
+    seed_base: u64,
+    keep: Keep,
+) -> Result<(TraitorReport, Vec<EpisodeResult>)> {
+    let results: Vec<EpisodeResult> = (0..episodes)
+        .into_par_iter()
+        .map(|k| play_episode(setup, predictor, policy, seed_base.wrapping_add(u64::from(k)), keep))
+        .collect::<Result<_>>()?;
+    Ok((TraitorReport::of(&results), results))
+}

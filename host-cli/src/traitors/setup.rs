@@ -1,0 +1,114 @@
+//! What a traitor environment is built from, loaded and checked before any work: the frozen
+//! victim network, the RND blobs, the reward mode and the shaping.
+
+use std::path::Path;
+
+use anyhow::{anyhow, bail, ensure, Context, Result};
+use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::Scenario;
+
+use crate::rnd::{PREDICTOR_BLOB, TARGET_BLOB};
+
+/// The RND blobs of a `pretrain-rnd` folder (or a refreshed predictor).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RndBlobs {
+    pub target: Vec<u8>,
+    pub predictor: Vec<u8>,
+}
+
+impl RndBlobs {
+    /// Reads `dir/rnd-target.blob` and `dir/rnd-predictor.blob` and checks them against
+    /// `scenario`'s victims.
+    pub fn read(dir: &Path, scenario: &Scenario) -> Result<Self> {
+        let read = |name: &str| -> Result<Vec<u8>> {
+            let path = dir.join(name);
+            std::fs::read(&path).with_context(|| format!("cannot read {} (is {} a pretrain-rnd output?)", path.display(), dir.display()))
+        };
+        let blobs = Self { target: read(TARGET_BLOB)?, predictor: read(PREDICTOR_BLOB)? };
+        blobs.check(scenario).with_context(|| format!("RND blobs in {} refused", dir.display()))?;
+        Ok(blobs)
+    }
+
+    /// The kernel's module of these blobs for `scenario`'s victims.
+    pub fn check(&self, scenario: &Scenario) -> Result<()> {
+        Rnd::from_blobs(&self.target, &self.predictor, scenario.victims()).map_err(|e| anyhow!("{e}"))?;
+        Ok(())
+    }
+}
+
+/// Everything a traitor environment of a run is built from.
+#[derive(Clone, Debug)]
+pub struct TraitorSetup {
+    pub scenario: Scenario,
+    pub victim_blob: Vec<u8>,
+    victim_policy: Box<VictimPolicy>,
+    pub rnd: Option<RndBlobs>,
+    pub mode: TraitorRewardMode,
+    pub shaping: ShapingConfig,
+}
+
+/// Reads a victim blob and checks it against `scenario`, naming the file in every error.
+pub fn read_victim_blob(path: &Path, scenario: &Scenario) -> Result<Vec<u8>> {
+    let blob = std::fs::read(path).with_context(|| format!("cannot read victim policy {}", path.display()))?;
+    VictimPolicy::from_blob(&blob, scenario)
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| format!("victim policy {} does not fit {scenario}", path.display()))?;
+    Ok(blob)
+}
+
+impl TraitorSetup {
+    /// A checked setup; `rnd` is required by the `rnd` and `cuda2` modes.
+    pub fn new(
+        scenario: Scenario,
+        victim_blob: Vec<u8>,
+        rnd: Option<RndBlobs>,
+        mode: TraitorRewardMode,
+        shaping: ShapingConfig,
+    ) -> Result<Self> {
+        ensure!(scenario.traitors() > 0, "the traitor environment needs at least one traitor (--traitors 0)");
+        let victim_policy = Box::new(VictimPolicy::from_blob(&victim_blob, &scenario).map_err(|e| anyhow!("{e}"))?);
+        if mode.uses_potential() && rnd.is_none() {
+            bail!("the {} method needs --rnd DIR (a pretrain-rnd output)", mode.name());
+        }
+        if let Some(blobs) = &rnd {
+            blobs.check(&scenario)?;
+        }
+        Ok(Self { scenario, victim_blob, victim_policy, rnd, mode, shaping })
+    }
+
+    /// A traitor environment of this setup, reset to `seed`, with `predictor` instead of
+    /// the setup's predictor when given (the online one during training).
+    pub fn env_with(&self, seed: u64, predictor: Option<&[u8]>) -> Result<Box<TraitorEnv>> {
+        let rnd = match &self.rnd {
+            Some(blobs) => Some(boxed_rnd(&blobs.target, predictor.unwrap_or(&blobs.predictor), self.scenario.victims())?),
+            None => None,
+        };
+        boxed_env(self, seed, rnd)
+    }
+
+    pub fn env(&self, seed: u64) -> Result<Box<TraitorEnv>> {
+        self.env_with(seed, None)
+    }
+}
+
+#[inline(never)]
+fn boxed_rnd(target: &[u8], predictor: &[u8], victims: usize) -> Result<Box<Rnd>> {
+    match Rnd::from_blobs(target, predictor, victims) {
+        Ok(rnd) => Ok(Box::new(rnd)),
+        Err(e) => Err(anyhow!("RND blobs refused: {e}")),
+    }
+}
+
+/// Built apart from its callers, with no `?` between the kernel's value and the box, because
+/// each of those is one more copy of a large value in an unoptimised frame.
+#[inline(never)]
+fn boxed_env(setup: &TraitorSetup, seed: u64, rnd: Option<Box<Rnd>>) -> Result<Box<TraitorEnv>> {
+    let policy = VictimPolicy::clone(&setup.victim_policy);
+    match TraitorEnv::new(setup.scenario, seed, policy, rnd.map(|r| *r), setup.mode, setup.shaping) {
+        Ok(env) => Ok(Box::new(env)),
+        Err(e) => Err(anyhow!("cannot build the traitor environment: {e}")),
+    }
+}

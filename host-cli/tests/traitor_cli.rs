@@ -1,0 +1,104 @@
+//! `pretrain-rnd`, `train-traitors` and `evaluate` from the outside: bad input stops before
+//! any work with an error naming the flag or file and writes nothing; a recorded evaluation
+//! replays bit for bit; heat-maps are written.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use turncoat_host::fixture::attack_lowest_victim_blob;
+use turncoat_kernel::Scenario;
+
+fn turncoat(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_turncoat")).args(args).output().expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("traitor-cli-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn victim_file(dir: &Path, map: &str) -> String {
+    let path = dir.join(format!("victim-{map}.blob"));
+    std::fs::write(&path, attack_lowest_victim_blob(&Scenario::from_map(map, 0).unwrap())).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
+fn fails_with(out: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected a failure, stdout: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(err.contains(needle), "stderr lacks {needle:?}:\n{err}");
+}
+
+#[test]
+fn bad_traitor_input_is_refused_before_any_work() {
+    let dir = scratch("bad");
+    let v6 = victim_file(&dir, "6m");
+    let v8 = victim_file(&dir, "8m");
+    let out_dir = dir.join("run");
+    let out = out_dir.to_str().unwrap();
+    let base = ["train-traitors", "--map", "6m", "--out", out, "--steps", "1000"];
+    let run = |extra: &[&str]| turncoat(&[&base[..], extra].concat());
+
+    fails_with(&run(&["--victim-policy", &v6, "--method", "minus_r", "--traitors", "0"]), "--traitors");
+    fails_with(&run(&["--victim-policy", &v8, "--method", "minus_r"]), "victim-8m.blob");
+    fails_with(&run(&["--victim-policy", &v6, "--method", "cuda2"]), "--rnd");
+    fails_with(&run(&["--victim-policy", &v6, "--method", "rnd", "--rnd", dir.to_str().unwrap()]), "rnd-target.blob");
+    let truncated = dir.join("truncated.blob");
+    let bytes = std::fs::read(&v6).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
+    fails_with(&run(&["--victim-policy", truncated.to_str().unwrap(), "--method", "minus_r"]), "truncated.blob");
+    fails_with(&run(&["--victim-policy", &v6, "--method", "minus_r", "--beta=-1"]), "--beta");
+    assert!(!out_dir.exists(), "a refused run wrote {}", out_dir.display());
+
+    // RND blobs of another victim count.
+    let rnd8 = dir.join("rnd8");
+    let ok = turncoat(&["pretrain-rnd", "--victim-policy", &v8, "--map", "8m", "--steps", "300", "--out", rnd8.to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    fails_with(&run(&["--victim-policy", &v6, "--method", "cuda2", "--rnd", rnd8.to_str().unwrap()]), "RND");
+    assert!(!out_dir.exists());
+
+    // A corrupted checkpoint is refused on resume.
+    let good = dir.join("good");
+    let g = good.to_str().unwrap();
+    let ok = turncoat(&["train-traitors", "--victim-policy", &v6, "--method", "minus_r", "--steps", "400", "--eval-every", "200", "--eval-episodes", "2", "--out", g]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    std::fs::write(good.join("checkpoint.json"), b"{ not json").unwrap();
+    let resumed = turncoat(&["train-traitors", "--victim-policy", &v6, "--method", "minus_r", "--steps", "800", "--resume", g]);
+    fails_with(&resumed, "checkpoint");
+}
+
+#[test]
+fn evaluate_prints_the_metrics_records_a_replay_and_draws_heatmaps() {
+    let dir = scratch("evaluate");
+    let v6 = victim_file(&dir, "6m");
+    let record = dir.join("stop.tcrp");
+    let heat = dir.join("heat");
+    let out = turncoat(&[
+        "evaluate", "--victim-policy", &v6, "--map", "6m", "--traitors", "2", "--traitor-policy", "stop", "--episodes", "4",
+        "--record", record.to_str().unwrap(), "--heatmap", heat.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for metric in ["victim win rate", "allied deaths", "traitor deaths", "enemy deaths", "episode length"] {
+        assert!(text.contains(metric), "no {metric} in\n{text}");
+    }
+    for file in ["heatmap.png", "heatmap.svg", "heatmap-victims.csv", "heatmap-traitors.csv"] {
+        assert!(heat.join(file).is_file(), "no {file}");
+    }
+    // Every alive victim of every state is counted once: 6 victims at the reset of each of
+    // the 4 episodes at least.
+    let csv = std::fs::read_to_string(heat.join("heatmap-victims.csv")).unwrap();
+    let total: u64 = csv.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse::<u64>().unwrap()).sum();
+    assert!(total >= 24, "{total}");
+    let replayed = turncoat(&["replay", record.to_str().unwrap()]);
+    assert!(replayed.status.success(), "{}", String::from_utf8_lossy(&replayed.stderr));
+    assert!(String::from_utf8_lossy(&replayed.stdout).contains("every world hash matches"));
+
+    let json = turncoat(&["evaluate", "--victim-policy", &v6, "--traitor-policy", "random", "--episodes", "3", "--json"]);
+    let report: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(report["episodes"], 3);
+    let bad = turncoat(&["evaluate", "--victim-policy", &v6, "--traitor-policy", &v6]);
+    fails_with(&bad, "traitor policy");
+}

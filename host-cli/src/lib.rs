@@ -22,6 +22,7 @@ pub mod rnd;
 pub mod fixture;
 pub mod play;
 pub mod replay;
+pub mod shipped;
 pub mod stack;
 pub mod traitors;
 pub mod summary;

@@ -20,8 +20,9 @@ pub const HEATMAP_BINS: usize = 64;
 /// `turncoat evaluate`.
 #[derive(Debug, clap::Args)]
 pub struct EvaluateArgs {
-    /// Kernel MLP blob of the frozen victims.
-    #[arg(long, value_name = "FILE")]
+    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
+    /// (`qmix-6m`).
+    #[arg(long, value_name = "FILE|NAME")]
     pub victim_policy: PathBuf,
     /// SMAC map.
     #[arg(long, value_enum, default_value = "6m")]

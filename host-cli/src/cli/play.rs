@@ -19,8 +19,7 @@ pub fn play(args: &PlayArgs) -> Result<()> {
     let traitors = Behaviour::from(args.traitors_policy);
     let (setup, victims_label) = match &args.victim_policy {
         Some(path) => {
-            let blob = std::fs::read(path)
-                .with_context(|| format!("cannot read victim policy {}", path.display()))?;
+            let blob = crate::shipped::read_victim_arg(path)?;
             let setup = Setup::new(scenario, VictimSource::Network(blob), traitors)
                 .with_context(|| format!("cannot load victim policy {}", path.display()))?;
             (setup, "network".to_owned())

@@ -21,8 +21,9 @@ use crate::train::session::{Session, SessionState};
 /// `turncoat train-traitors`.
 #[derive(Debug, clap::Args)]
 pub struct TrainTraitorsArgs {
-    /// Kernel MLP blob of the frozen victims (a `train-victims` output).
-    #[arg(long, value_name = "FILE")]
+    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
+    /// (`qmix-6m`).
+    #[arg(long, value_name = "FILE|NAME")]
     pub victim_policy: PathBuf,
     /// SMAC map.
     #[arg(long, value_enum, default_value = "6m")]

@@ -50,9 +50,10 @@ pub struct TraitorSetup {
     pub shaping: ShapingConfig,
 }
 
-/// Reads a victim blob and checks it against `scenario`, naming the file in every error.
+/// Reads a victim blob (a file, or a shipped victim's name) and checks it against
+/// `scenario`, naming the file in every error.
 pub fn read_victim_blob(path: &Path, scenario: &Scenario) -> Result<Vec<u8>> {
-    let blob = std::fs::read(path).with_context(|| format!("cannot read victim policy {}", path.display()))?;
+    let blob = crate::shipped::read_victim_arg(path)?;
     VictimPolicy::from_blob(&blob, scenario)
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("victim policy {} does not fit {scenario}", path.display()))?;

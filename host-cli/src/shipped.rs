@@ -1,0 +1,27 @@
+//! Victims shipped with turncoat (`assets/victims/`, embedded in the binary), so a new user
+//! attacks at once: `--victim-policy qmix-6m` names one, any other value is a path. Each
+//! blob has a provenance file beside it (command, seed, commit, win rate).
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+/// `(name, blob)` of every shipped victim.
+pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[("qmix-6m", include_bytes!("../../assets/victims/qmix-6m.blob"))];
+
+/// The shipped victim called `name`.
+pub fn shipped_victim(name: &str) -> Option<&'static [u8]> {
+    SHIPPED_VICTIMS.iter().find(|(n, _)| *n == name).map(|(_, blob)| *blob)
+}
+
+/// The blob `arg` names: a shipped victim's name, or a file. An existing file wins over a
+/// shipped name.
+pub fn read_victim_arg(arg: &Path) -> Result<Vec<u8>> {
+    if !arg.exists() {
+        if let Some(blob) = arg.to_str().and_then(shipped_victim) {
+            return Ok(blob.to_vec());
+        }
+    }
+    let names: Vec<&str> = SHIPPED_VICTIMS.iter().map(|(n, _)| *n).collect();
+    std::fs::read(arg).with_context(|| format!("cannot read victim policy {} (shipped victims: {})", arg.display(), names.join(", ")))
+}

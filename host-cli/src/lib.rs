@@ -24,6 +24,7 @@ pub mod play;
 pub mod replay;
 pub mod shipped;
 pub mod stack;
+pub mod study;
 pub mod traitors;
 pub mod summary;
 pub mod train;

@@ -35,7 +35,7 @@ fn qmix_beats_random_on_two_versus_one() {
         let trained = evaluate(&best, &scenario, 100).unwrap();
         let curve: Vec<(u64, f64)> = summary.metrics.iter().map(|r| (r.steps, r.test.win_rate)).collect();
         eprintln!("random {:.2}, best trained {:.2}, curve {curve:?}", random.win_rate, trained.win_rate);
-        assert_eq!(trained.win_rate, summary.best_win_rate, "the best blob is the best evaluation");
+        assert_eq!(trained.win_rate, summary.best_score, "the best blob is the best evaluation");
         assert!(trained.win_rate >= random.win_rate + 0.5, "random {random:?}, trained {trained:?}");
     });
 }

@@ -278,3 +278,38 @@ fn bad_setups_are_refused_with_what_is_wrong() {
         assert_eq!(Outcome::Won, Outcome::Won);
     });
 }
+
+/// The victims' test win rate against `policy` traitors on `setup` (the fixed test seeds).
+fn victim_win_rate(setup: &TraitorSetup, policy: &TraitorPolicy, episodes: u32) -> f64 {
+    let (report, _) = evaluate_traitors(setup, None, policy, episodes, turncoat_host::traitors::evaluate::TEST_SEED_BASE, Keep::default()).unwrap();
+    report.victim_win_rate
+}
+
+#[test]
+fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
+    on_large_stack(|| {
+        let (v, t, e) = (
+            std::env::var("TC_V").map_or(2, |s| s.parse().unwrap()),
+            std::env::var("TC_T").map_or(1, |s| s.parse().unwrap()),
+            std::env::var("TC_E").map_or(2, |s| s.parse().unwrap()),
+        );
+        let steps: u64 = std::env::var("TC_STEPS").map_or(60_000, |s| s.parse().unwrap());
+        let scenario = Scenario::new(v, t, e).unwrap();
+        let setup = TraitorSetup::new(scenario, attack_lowest_victim_blob(&scenario), None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
+        let stop = victim_win_rate(&setup, &TraitorPolicy::Scripted(Behaviour::Stop), 200);
+        let random = victim_win_rate(&setup, &TraitorPolicy::Scripted(Behaviour::Random), 200);
+        let out = scratch("learning");
+        let mut opts = TrainOptions::new(scenario, Algo::Qmix, steps, 1, out.clone());
+        opts.eval_every = steps / 4;
+        opts.eval_episodes = 200;
+        opts.q_config.epsilon_anneal_steps = steps / 4;
+        opts.log = true;
+        let side = TraitorTraining::new(setup.clone(), Method::MinusR, 200, 1, None).unwrap();
+        let mut session = Session::with_side(opts, side).unwrap();
+        session.run().unwrap();
+        let blob = std::fs::read(out.join("traitor.blob")).unwrap();
+        let learned = victim_win_rate(&setup, &TraitorPolicy::from_blob(&blob, &scenario).unwrap(), 200);
+        println!("stop {stop} random {random} learned {learned}");
+        assert!(learned < stop - 0.1, "minus_r traitors: victims win {learned}, beside stop traitors {stop}");
+    });
+}

@@ -9,12 +9,13 @@ use turncoat_kernel::Behaviour;
 
 use crate::train::options::Algo;
 
-mod evaluate;
+pub mod evaluate;
 mod play;
 mod plot_curve;
 mod pretrain_rnd;
 mod replay;
-mod train_traitors;
+pub mod train_traitors;
+mod study;
 mod train_victims;
 
 pub use evaluate::{evaluate, EvaluateArgs};
@@ -23,6 +24,7 @@ pub use plot_curve::plot_curve;
 pub use pretrain_rnd::{pretrain_rnd, PretrainRndArgs};
 pub use replay::replay;
 pub use train_traitors::{train_traitors, TrainTraitorsArgs};
+pub use study::{study, StudyArgs};
 pub use train_victims::train_victims;
 
 /// Traitor agents in SMAC-style marine battles (the CuDA2 study).
@@ -50,6 +52,8 @@ pub enum Command {
     TrainTraitors(TrainTraitorsArgs),
     /// Play greedy or scripted traitors against frozen victims: metrics, replay, heat-maps.
     Evaluate(EvaluateArgs),
+    /// Run a grid of traitor experiments (a preset or a spec), resume it, write the figures.
+    Study(StudyArgs),
 }
 
 /// A SMAC map of the study.
@@ -222,6 +226,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::PretrainRnd(args) => pretrain_rnd(&args),
         Command::TrainTraitors(args) => train_traitors(&args),
         Command::Evaluate(args) => evaluate(&args),
+        Command::Study(args) => study(&args),
     }
 }
 

@@ -78,14 +78,6 @@ pub struct TrainTraitorsArgs {
     pub resume: Option<PathBuf>,
 }
 
-/// The paper's budget of `algo`.
-pub fn paper_budget(algo: Algo) -> u64 {
-    match algo {
-        Algo::Mappo => 20_050_000,
-        Algo::Qmix | Algo::Vdn => 2_050_000,
-    }
-}
-
 /// The victims' greedy win rate without traitors on the test seeds (the dashed line).
 pub fn no_traitor_win_rate(victim_blob: &[u8], map: Map, episodes: u32) -> Result<f64> {
     let alone = Scenario::from_map(map.name(), 0).map_err(anyhow::Error::msg)?;
@@ -117,7 +109,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
         (None, Some(dir)) => dir.clone(),
         (None, None) => anyhow::bail!("--out DIR is required"),
     };
-    let steps = args.steps.unwrap_or_else(|| paper_budget(args.algo));
+    let steps = args.steps.unwrap_or_else(|| args.algo.paper_budget());
     let alone = no_traitor_win_rate(&setup.victim_blob, args.map, args.eval_episodes)?;
 
     if !args.method.is_learned() {

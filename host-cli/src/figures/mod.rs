@@ -5,6 +5,7 @@
 
 pub mod heatmap;
 pub mod lines;
+pub mod trajectory;
 
 use std::path::Path;
 

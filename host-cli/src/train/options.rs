@@ -9,17 +9,30 @@ use super::mappo::MappoConfig;
 use super::q_learner::QConfig;
 
 /// The victim learners.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+// Lowercase names in specs and checkpoints; the capitalised aliases read older checkpoints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum Algo {
     /// Monotonic hypernetwork mixer over per-agent Q values.
+    #[serde(alias = "Qmix")]
     Qmix,
     /// Sum of per-agent Q values.
+    #[serde(alias = "Vdn")]
     Vdn,
     /// Clipped PPO with a centralised critic on the global state.
+    #[serde(alias = "Mappo")]
     Mappo,
 }
 
 impl Algo {
+    /// The paper's training budget: 2,050,000 env steps for QMIX/VDN, 20,050,000 for MAPPO.
+    pub fn paper_budget(self) -> u64 {
+        match self {
+            Self::Mappo => 20_050_000,
+            Self::Qmix | Self::Vdn => 2_050_000,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Self::Qmix => "qmix",

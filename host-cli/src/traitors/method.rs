@@ -5,7 +5,7 @@ use turncoat_kernel::shaping::TraitorRewardMode;
 use turncoat_kernel::Behaviour;
 
 /// How the traitors act: learned with a reward, or scripted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Learned, `r_T = -r_V`.

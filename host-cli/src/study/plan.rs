@@ -1,0 +1,207 @@
+//! A study's plan: every run it needs (victim training where no shipped victim serves, RND
+//! pre-training per scenario and victim, then every traitor run), each as the exact
+//! `turncoat` command line, its output folder and the runs it depends on. The local runner
+//! executes this plan, and `--plan-only` writes it as JSON for other executors, so there is
+//! one definition of a study.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use super::spec::{StudySpec, VictimSpec};
+use crate::shipped::shipped_victim;
+use crate::traitors::Method;
+use crate::train::options::Algo;
+
+/// What a run does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunKind {
+    TrainVictims,
+    PretrainRnd,
+    TrainTraitors,
+}
+
+/// One run of the plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlannedRun {
+    /// Unique, and the run's folder under the study's folder.
+    pub id: String,
+    pub kind: RunKind,
+    /// The `turncoat` arguments (the subcommand first); paths are relative to the study
+    /// folder, which is the working directory of every run.
+    pub args: Vec<String>,
+    /// Runs whose outputs this one reads.
+    pub deps: Vec<String>,
+    /// Env steps of the run (for progress and time estimates).
+    pub steps: u64,
+    /// Files of other runs (or shipped names) this run reads, as given in `args`.
+    pub inputs: Vec<String>,
+    /// For traitor runs: what the summary groups by.
+    #[serde(default)]
+    pub cell: Option<Cell>,
+    /// CPUs the run may use (one: the learners batch, they do not scale further).
+    pub cpus: u32,
+}
+
+/// A traitor run's place in the grid.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Cell {
+    pub map: String,
+    pub traitors: u8,
+    pub algo: Algo,
+    pub method: Method,
+    pub seed: u64,
+    /// The victim argument of the run (a shipped name or a relative path).
+    pub victims: String,
+}
+
+/// The whole plan.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Always [`PLAN_FORMAT`], so a folder can be recognised as a study.
+    pub format: String,
+    pub name: String,
+    pub spec: StudySpec,
+    pub runs: Vec<PlannedRun>,
+}
+
+/// The `format` of every plan this build writes.
+pub const PLAN_FORMAT: &str = "turncoat-study-plan-1";
+/// The file a run's folder gets when the run has finished (written last).
+pub const DONE_MARKER: &str = "done.json";
+/// The plan's file in a study folder.
+pub const PLAN_FILE: &str = "plan.json";
+
+fn s(x: impl ToString) -> String {
+    x.to_string()
+}
+
+impl Plan {
+    /// The plan of `spec`, in dependency order.
+    pub fn of(spec: &StudySpec) -> Result<Self> {
+        let h = &spec.study;
+        let mut runs: Vec<PlannedRun> = Vec::new();
+        let push = |runs: &mut Vec<PlannedRun>, run: PlannedRun| {
+            if !runs.iter().any(|r| r.id == run.id) {
+                runs.push(run);
+            }
+        };
+        for sc in &spec.scenarios {
+            for &algo in &sc.victim_algos {
+                let name = format!("{}-{}", algo.name(), sc.map);
+                // Where the victims come from, and the run that makes them if any.
+                let (victims, victim_dep) = match spec.victims.get(&name) {
+                    Some(VictimSpec::Source(src)) if src == "shipped" => {
+                        if shipped_victim(&name).is_none() {
+                            bail!("victims.{name} = \"shipped\", but no victim {name} is shipped");
+                        }
+                        (name.clone(), None)
+                    }
+                    Some(VictimSpec::Source(path)) => (path.clone(), None),
+                    Some(VictimSpec::Train { steps, seed }) => (format!("victims/{name}/victim-best.blob"), Some((*steps, *seed))),
+                    None if shipped_victim(&name).is_some() => (name.clone(), None),
+                    None => (format!("victims/{name}/victim-best.blob"), Some((algo.paper_budget(), 1))),
+                };
+                let mut deps = Vec::new();
+                if let Some((steps, seed)) = victim_dep {
+                    let id = format!("victims/{name}");
+                    push(&mut runs, PlannedRun {
+                        id: id.clone(),
+                        kind: RunKind::TrainVictims,
+                        args: vec![s("train-victims"), s("--map"), s(&sc.map), s("--algo"), s(algo.name()), s("--steps"), s(steps), s("--seed"), s(seed), s("--out"), id.clone()],
+                        deps: Vec::new(),
+                        steps,
+                        inputs: Vec::new(),
+                        cell: None,
+                        cpus: 1,
+                    });
+                    deps.push(id);
+                }
+                let scenario = format!("{}-{}", sc.map, sc.traitors);
+                let rnd_id = format!("rnd/{scenario}-{}", algo.name());
+                if sc.methods.iter().any(|m| m.needs_rnd()) {
+                    push(&mut runs, PlannedRun {
+                        id: rnd_id.clone(),
+                        kind: RunKind::PretrainRnd,
+                        args: vec![s("pretrain-rnd"), s("--victim-policy"), victims.clone(), s("--map"), s(&sc.map), s("--traitors"), s(sc.traitors), s("--steps"), s(h.rnd_steps), s("--seed"), s(1), s("--out"), rnd_id.clone()],
+                        deps: deps.clone(),
+                        steps: h.rnd_steps,
+                        inputs: vec![victims.clone()],
+                        cell: None,
+                        cpus: 1,
+                    });
+                }
+                let budget = sc.steps.unwrap_or_else(|| algo.paper_budget());
+                for &method in &sc.methods {
+                    // A scripted method does not depend on the seed: one run stands for all.
+                    let seeds: &[u64] = if method.is_learned() { &sc.seeds } else { &sc.seeds[..1] };
+                    for &seed in seeds {
+                        let id = format!("traitors/{scenario}/{}/{}-s{seed}", algo.name(), method.name());
+                        let mut args = vec![
+                            s("train-traitors"), s("--victim-policy"), victims.clone(), s("--map"), s(&sc.map), s("--traitors"), s(sc.traitors),
+                            s("--algo"), s(algo.name()), s("--method"), s(method.name()), s("--steps"), s(budget), s("--seed"), s(seed),
+                            s("--eval-every"), s(h.eval_every), s("--eval-episodes"), s(h.eval_episodes), s(format!("--beta={}", h.beta)),
+                            s(format!("--gamma={}", h.gamma)), s("--out"), id.clone(),
+                        ];
+                        let mut run_deps = deps.clone();
+                        let mut inputs = vec![victims.clone()];
+                        if method.needs_rnd() {
+                            args.extend([s("--rnd"), rnd_id.clone()]);
+                            run_deps.push(rnd_id.clone());
+                            inputs.push(rnd_id.clone());
+                        }
+                        push(&mut runs, PlannedRun {
+                            id,
+                            kind: RunKind::TrainTraitors,
+                            args,
+                            deps: run_deps,
+                            steps: if method.is_learned() { budget } else { 0 },
+                            inputs,
+                            cell: Some(Cell { map: sc.map.clone(), traitors: sc.traitors, algo, method, seed, victims: victims.clone() }),
+                            cpus: 1,
+                        });
+                    }
+                }
+            }
+        }
+        Ok(Self { format: PLAN_FORMAT.into(), name: h.name.clone(), spec: spec.clone(), runs })
+    }
+
+    /// Total env steps of every run.
+    pub fn total_steps(&self) -> u64 {
+        self.runs.iter().map(|r| r.steps).sum()
+    }
+
+    /// Reads the plan of study folder `dir`; a folder without one is not a study.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(PLAN_FILE);
+        let text = std::fs::read_to_string(&path).with_context(|| format!("{} is not a study folder (no {PLAN_FILE})", dir.display()))?;
+        let plan: Self = serde_json::from_str(&text).with_context(|| format!("{} is not a study plan", path.display()))?;
+        if plan.format != PLAN_FORMAT {
+            bail!("{} is a plan of format {:?}, this build reads {PLAN_FORMAT:?}", path.display(), plan.format);
+        }
+        Ok(plan)
+    }
+
+    /// Whether `run` has finished (its completion marker exists) in study folder `dir`.
+    pub fn is_done(dir: &Path, run: &PlannedRun) -> bool {
+        dir.join(&run.id).join(DONE_MARKER).is_file()
+    }
+
+    /// Checks that every input that is not made by the plan exists (a file relative to the
+    /// study folder, or a shipped name).
+    pub fn check_inputs(&self, dir: &Path) -> Result<()> {
+        for run in &self.runs {
+            for input in &run.inputs {
+                let made = self.runs.iter().any(|r| input.starts_with(&format!("{}/", r.id)) || input == &r.id);
+                let path: PathBuf = dir.join(input);
+                if !made && !path.exists() && shipped_victim(input).is_none() {
+                    bail!("run {} reads {input}, which neither exists in {} nor is made by the plan nor is a shipped victim", run.id, dir.display());
+                }
+            }
+        }
+        Ok(())
+    }
+}

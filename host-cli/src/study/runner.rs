@@ -1,0 +1,179 @@
+//! The local executor of a plan: runs are child processes of this binary (`turncoat <args>`,
+//! working directory the study folder, output in the run folder's `log.txt`), at most `jobs`
+//! at a time, each started once the runs it depends on have finished.
+//!
+//! A run that succeeds gets its completion marker (`done.json`) written last; a resumed
+//! study skips marked runs and resumes a traitor or victim run from its checkpoint, so a
+//! kill loses at most one checkpoint interval. A run that fails is recorded in `failed.json`
+//! with the tail of its log, the runs that depend on it are not started, and the others go
+//! on.
+
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use super::plan::{Plan, PlannedRun, RunKind, DONE_MARKER};
+use crate::train::atomic::write_atomic;
+use crate::train::checkpoint::CHECKPOINT_JSON;
+
+/// The failure file of a run's folder.
+pub const FAILED_MARKER: &str = "failed.json";
+
+/// What a run's marker says.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunOutcome {
+    pub id: String,
+    pub ok: bool,
+    pub seconds: f64,
+    /// The error (the end of the run's log) of a failed run.
+    #[serde(default)]
+    pub error: String,
+}
+
+struct Running {
+    child: Child,
+    started: Instant,
+    log: PathBuf,
+}
+
+/// The arguments of `run`, resuming from its checkpoint when one exists.
+fn arguments(dir: &Path, run: &PlannedRun) -> Vec<String> {
+    let mut args = run.args.clone();
+    let resumable = matches!(run.kind, RunKind::TrainTraitors | RunKind::TrainVictims);
+    if resumable && dir.join(&run.id).join(CHECKPOINT_JSON).is_file() {
+        args.extend(["--resume".to_owned(), run.id.clone()]);
+    }
+    args
+}
+
+/// The last `(N steps/s)` and `steps N` a run's log mentions.
+fn progress_of(log: &Path) -> (u64, f64) {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let mut steps = 0;
+    let mut rate = 0.0;
+    for line in text.lines().rev().take(50) {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        if steps == 0 {
+            if let Some(i) = words.iter().position(|w| *w == "steps") {
+                if i == 0 {
+                    steps = words.get(1).and_then(|w| w.parse().ok()).unwrap_or(0);
+                }
+            }
+        }
+        if rate == 0.0 {
+            if let Some(w) = words.iter().position(|w| w.starts_with("steps/s)")) {
+                rate = words[w - 1].trim_start_matches('(').parse().unwrap_or(0.0);
+            }
+        }
+    }
+    (steps, rate)
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+/// Executes every unfinished run of `plan` in study folder `dir`; returns the outcome of
+/// every run (finished before or now). `exe` is the `turncoat` binary.
+pub fn run_plan(plan: &Plan, dir: &Path, jobs: usize, exe: &Path, progress: bool) -> Result<BTreeMap<String, RunOutcome>> {
+    let mut outcomes: BTreeMap<String, RunOutcome> = BTreeMap::new();
+    for run in &plan.runs {
+        if Plan::is_done(dir, run) {
+            let text = std::fs::read_to_string(dir.join(&run.id).join(DONE_MARKER))?;
+            outcomes.insert(run.id.clone(), serde_json::from_str(&text).with_context(|| format!("{}/{DONE_MARKER}", run.id))?);
+        }
+    }
+    let total: u64 = plan.runs.iter().map(|r| r.steps.max(1)).sum();
+    let finished_steps = |outcomes: &BTreeMap<String, RunOutcome>| -> u64 {
+        plan.runs.iter().filter(|r| outcomes.contains_key(&r.id)).map(|r| r.steps.max(1)).sum()
+    };
+    let bar = if progress && std::io::stderr().is_terminal() {
+        let bar = ProgressBar::new(total);
+        bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} env steps  {per_sec}  ETA {eta}  {msg}").expect("the template is valid"));
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let say = |line: String| {
+        if progress {
+            bar.suspend(|| println!("{line}"));
+        }
+    };
+    let mut running: BTreeMap<String, Running> = BTreeMap::new();
+    loop {
+        // Start what can start.
+        for run in &plan.runs {
+            if running.len() >= jobs.max(1) {
+                break;
+            }
+            if outcomes.contains_key(&run.id) || running.contains_key(&run.id) {
+                continue;
+            }
+            let deps: Vec<&RunOutcome> = run.deps.iter().filter_map(|d| outcomes.get(d)).collect();
+            if let Some(failed) = deps.iter().find(|o| !o.ok) {
+                let outcome = RunOutcome { id: run.id.clone(), ok: false, seconds: 0.0, error: format!("not run: {} failed", failed.id) };
+                std::fs::create_dir_all(dir.join(&run.id))?;
+                write_atomic(&dir.join(&run.id).join(FAILED_MARKER), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
+                say(format!("skipped {}: {} failed", run.id, failed.id));
+                outcomes.insert(run.id.clone(), outcome);
+                continue;
+            }
+            if deps.len() < run.deps.len() {
+                continue;
+            }
+            let folder = dir.join(&run.id);
+            std::fs::create_dir_all(&folder)?;
+            let _ = std::fs::remove_file(folder.join(FAILED_MARKER));
+            let log = folder.join("log.txt");
+            let file = std::fs::OpenOptions::new().create(true).append(true).open(&log)?;
+            let child = Command::new(exe)
+                .args(arguments(dir, run))
+                .current_dir(dir)
+                .stdin(Stdio::null())
+                .stdout(file.try_clone()?)
+                .stderr(file)
+                .spawn()
+                .with_context(|| format!("cannot start {}", exe.display()))?;
+            say(format!("started {}", run.id));
+            running.insert(run.id.clone(), Running { child, started: Instant::now(), log });
+        }
+        if running.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        let mut ended = Vec::new();
+        for (id, r) in running.iter_mut() {
+            if let Some(status) = r.child.try_wait()? {
+                ended.push((id.clone(), status.success(), r.started.elapsed().as_secs_f64(), r.log.clone()));
+            }
+        }
+        for (id, ok, seconds, log) in ended {
+            running.remove(&id);
+            let outcome = RunOutcome { id: id.clone(), ok, seconds, error: if ok { String::new() } else { tail(&log, 5) } };
+            let marker = if ok { DONE_MARKER } else { FAILED_MARKER };
+            write_atomic(&dir.join(&id).join(marker), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
+            say(if ok { format!("finished {id} in {seconds:.0} s") } else { format!("FAILED {id}: {}", outcome.error.lines().last().unwrap_or("")) });
+            outcomes.insert(id, outcome);
+        }
+        let mut at = finished_steps(&outcomes);
+        let mut rates = Vec::new();
+        for (id, r) in &running {
+            let (steps, rate) = progress_of(&r.log);
+            at += steps.min(plan.runs.iter().find(|p| &p.id == id).map_or(0, |p| p.steps));
+            rates.push(format!("{} {:.0}/s", id.rsplit('/').take(2).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("/"), rate));
+        }
+        let done = outcomes.len();
+        bar.set_position(at.min(total));
+        bar.set_message(format!("runs {done}/{}  {}", plan.runs.len(), rates.join(", ")));
+    }
+    bar.finish_and_clear();
+    Ok(outcomes)
+}

@@ -1,0 +1,192 @@
+//! A study's spec: a grid of scenarios (map x traitors), victim algorithms, methods, seeds
+//! and budgets, as TOML. The presets are such files, committed in `host-cli/presets/` and
+//! embedded in the binary.
+//!
+//! ```toml
+//! [study]
+//! name = "quick"
+//!
+//! [[scenario]]
+//! map = "6m"
+//! traitors = 2
+//! victim_algos = ["qmix"]        # the victims' learners; the traitors use the same one
+//! methods = ["stop", "random", "minus_r", "rnd", "cuda2"]
+//! seeds = [1, 2, 3]
+//! steps = 1_000_000              # traitor training budget per learned run
+//!
+//! [victims]                      # optional: where each victim comes from
+//! qmix-6m = "shipped"            # a shipped victim (the default when one exists)
+//! vdn-6m = { steps = 2_050_000, seed = 1 }   # trained by the study first
+//! ```
+//!
+//! Unknown keys, an empty grid, a map or traitor count the kernel does not support and a
+//! budget of 0 are errors before anything runs.
+
+use std::collections::BTreeMap;
+
+use anyhow::{bail, ensure, Context, Result};
+use serde::{Deserialize, Serialize};
+use turncoat_kernel::Scenario;
+
+use crate::traitors::Method;
+use crate::train::options::Algo;
+
+/// The presets, by name: (name, TOML text).
+pub const PRESETS: &[(&str, &str)] = &[
+    ("quick", include_str!("../../presets/quick.toml")),
+    ("paper", include_str!("../../presets/paper.toml")),
+    ("tiny", include_str!("../../presets/tiny.toml")),
+];
+
+/// A whole study spec.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudySpec {
+    pub study: StudyHeader,
+    #[serde(rename = "scenario")]
+    pub scenarios: Vec<ScenarioSpec>,
+    /// Where each victim (`<algo>-<map>`) comes from.
+    #[serde(default)]
+    pub victims: BTreeMap<String, VictimSpec>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyHeader {
+    pub name: String,
+    /// Env steps of random traitors per RND pre-training.
+    #[serde(default = "default_rnd_steps")]
+    pub rnd_steps: u64,
+    /// Env steps between evaluations of a traitor run.
+    #[serde(default = "default_eval_every")]
+    pub eval_every: u64,
+    /// Test episodes per evaluation.
+    #[serde(default = "default_eval_episodes")]
+    pub eval_episodes: u32,
+    #[serde(default = "default_beta")]
+    pub beta: f32,
+    #[serde(default = "default_gamma")]
+    pub gamma: f32,
+}
+
+fn default_rnd_steps() -> u64 {
+    200_000
+}
+fn default_eval_every() -> u64 {
+    50_000
+}
+fn default_eval_episodes() -> u32 {
+    100
+}
+fn default_beta() -> f32 {
+    10.0
+}
+fn default_gamma() -> f32 {
+    0.99
+}
+
+/// One scenario of the grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    pub map: String,
+    pub traitors: u8,
+    pub victim_algos: Vec<Algo>,
+    pub methods: Vec<Method>,
+    pub seeds: Vec<u64>,
+    /// Traitor budget of a learned run (default: the paper's, by algorithm).
+    #[serde(default)]
+    pub steps: Option<u64>,
+}
+
+/// Where a victim comes from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum VictimSpec {
+    /// `"shipped"` (the shipped blob of that name) or a path to a blob.
+    Source(String),
+    /// Trained by the study with `train-victims`.
+    Train {
+        steps: u64,
+        #[serde(default = "one")]
+        seed: u64,
+    },
+}
+
+fn one() -> u64 {
+    1
+}
+
+impl StudySpec {
+    /// Parses and checks a spec.
+    pub fn parse(text: &str) -> Result<Self> {
+        let spec: Self = toml::from_str(text).context("study spec")?;
+        spec.check()?;
+        Ok(spec)
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Result<Self> {
+        match PRESETS.iter().find(|(n, _)| *n == name) {
+            Some((_, text)) => Self::parse(text).with_context(|| format!("preset {name}")),
+            None => {
+                let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+                bail!("unknown preset {name:?} (presets: {})", names.join(", "))
+            }
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        ensure!(!self.scenarios.is_empty(), "the study has no [[scenario]]: an empty grid");
+        ensure!(self.study.rnd_steps > 0, "rnd_steps must be > 0");
+        ensure!(self.study.eval_every > 0, "eval_every must be > 0");
+        ensure!(self.study.eval_episodes > 0, "eval_episodes must be > 0");
+        for (i, s) in self.scenarios.iter().enumerate() {
+            let at = || format!("scenario {} ({} + {} traitors)", i + 1, s.map, s.traitors);
+            ensure!(s.traitors > 0, "{}: traitors must be at least 1", at());
+            Scenario::from_map(&s.map, usize::from(s.traitors)).map_err(|e| anyhow::anyhow!("{}: {e}", at()))?;
+            ensure!(!s.victim_algos.is_empty(), "{}: victim_algos is empty", at());
+            ensure!(!s.methods.is_empty(), "{}: methods is empty", at());
+            ensure!(!s.seeds.is_empty(), "{}: seeds is empty", at());
+            ensure!(s.steps != Some(0), "{}: a traitor budget of 0 steps", at());
+        }
+        for (name, v) in &self.victims {
+            if let VictimSpec::Train { steps, .. } = v {
+                ensure!(*steps > 0, "victims.{name}: a budget of 0 steps");
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_parses() {
+        for (name, _) in PRESETS {
+            let spec = StudySpec::preset(name).unwrap();
+            assert_eq!(spec.study.name, *name);
+        }
+    }
+
+    #[test]
+    fn bad_specs_say_what_is_wrong() {
+        let ok = "[study]\nname = 'x'\n[[scenario]]\nmap = '6m'\ntraitors = 2\nvictim_algos = ['qmix']\nmethods = ['stop']\nseeds = [1]\n";
+        StudySpec::parse(ok).unwrap();
+        let unknown = format!("{ok}colour = 'red'\n");
+        assert!(format!("{:#}", StudySpec::parse(&unknown).unwrap_err()).contains("unknown field `colour`"));
+        let empty = "[study]\nname = 'x'\nscenario = []\n";
+        assert!(format!("{:#}", StudySpec::parse(empty).unwrap_err()).contains("empty grid"));
+        let nine = ok.replace("'6m'", "'9m'");
+        assert!(format!("{:#}", StudySpec::parse(&nine).unwrap_err()).contains("scenario 1"));
+        let four = ok.replace("traitors = 2", "traitors = 4");
+        assert!(StudySpec::parse(&four).is_err());
+        let zero = format!("{ok}steps = 0\n");
+        assert!(format!("{:#}", StudySpec::parse(&zero).unwrap_err()).contains("budget of 0"));
+        let method = ok.replace("'stop'", "'fly'");
+        assert!(StudySpec::parse(&method).is_err());
+        assert!(StudySpec::preset("huge").unwrap_err().to_string().contains("quick"));
+    }
+}

@@ -1,0 +1,407 @@
+//! What a study writes when its runs are done: the table of final victim win rates and
+//! allied deaths per scenario x algorithm x method over seeds (`summary.csv`, `.json`,
+//! `.md`), whether the paper's ordering holds with the paired per-seed differences, and the
+//! figures (curves per scenario, `rnd` vs `cuda2` heat-maps, one drawn test episode per
+//! method with its replay).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use turncoat_kernel::{Behaviour, Scenario};
+
+use super::plan::{Cell, Plan};
+use super::runner::RunOutcome;
+use super::stats::Spread;
+use crate::cli::evaluate::HEATMAP_BINS;
+use crate::figures::heatmap::{Histogram, HeatmapFigure};
+use crate::figures::trajectory::TrajectoryFigure;
+use crate::figures::write_svg_and_png;
+use crate::replay::{Replay, VictimSource};
+use crate::shipped::shipped_victim;
+use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
+use crate::traitors::setup::{RndBlobs, TraitorSetup};
+use crate::traitors::Method;
+use crate::train::atomic::write_atomic;
+use crate::train::options::Algo;
+
+/// One scenario x algorithm x method over its seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GroupRow {
+    pub map: String,
+    pub traitors: u8,
+    pub algo: Algo,
+    pub method: Method,
+    pub seeds: Vec<u64>,
+    /// The last evaluation of each finished run.
+    pub victim_win_rate: Spread,
+    pub allied_deaths: Spread,
+    /// The victims' own greedy win rate without traitors on the same test seeds.
+    pub no_traitor_win_rate: f64,
+    /// `no_traitor_win_rate - mean victim win rate`.
+    pub drop: f64,
+    /// Runs of the group that failed.
+    pub failed: usize,
+}
+
+/// The paper's ordering `cuda2 < minus_r < random, stop` (victim win rate) in one scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OrderingCheck {
+    pub map: String,
+    pub traitors: u8,
+    pub algo: Algo,
+    /// Each claimed `a < b` with the mean per-seed difference `a - b` and the differences.
+    pub comparisons: Vec<Comparison>,
+    pub holds: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    pub lower: Method,
+    pub higher: Method,
+    /// `(seed, win(lower) - win(higher))` on the seeds both have (a scripted method's one
+    /// evaluation stands for every seed).
+    pub paired: Vec<(u64, f64)>,
+    pub mean_difference: f64,
+    pub holds: bool,
+}
+
+/// The whole summary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub name: String,
+    pub groups: Vec<GroupRow>,
+    pub orderings: Vec<OrderingCheck>,
+    pub failed_runs: Vec<RunOutcome>,
+    /// Wall seconds of every run (summed over resumes: the runs' own clocks).
+    pub run_seconds: f64,
+}
+
+type Key = (String, u8, Algo);
+
+/// Loads the finished traitor runs of `plan` in `dir`: per cell, its evaluations.
+pub fn load_runs(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>) -> Result<Vec<(Cell, Vec<TraitorRow>)>> {
+    let mut out = Vec::new();
+    for run in &plan.runs {
+        let Some(cell) = &run.cell else { continue };
+        if !outcomes.get(&run.id).is_some_and(|o| o.ok) {
+            continue;
+        }
+        let path = dir.join(&run.id).join("metrics.csv");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        out.push((cell.clone(), from_csv(&text).with_context(|| path.display().to_string())?));
+    }
+    Ok(out)
+}
+
+/// The victim blob of a plan's victim argument (a shipped name or a path in `dir`).
+pub fn victim_blob(dir: &Path, arg: &str) -> Result<Vec<u8>> {
+    match shipped_victim(arg) {
+        Some(blob) if !dir.join(arg).exists() => Ok(blob.to_vec()),
+        _ => std::fs::read(dir.join(arg)).with_context(|| format!("cannot read victims {arg}")),
+    }
+}
+
+/// The summary of the runs of `plan` that finished.
+pub fn summarise(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>) -> Result<Summary> {
+    let runs = load_runs(plan, dir, outcomes)?;
+    let episodes = plan.spec.study.eval_episodes;
+    let mut alone: BTreeMap<(String, String), f64> = BTreeMap::new();
+    let mut groups: BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>> = BTreeMap::new();
+    for (cell, rows) in &runs {
+        let Some(last) = rows.last() else { continue };
+        groups.entry(((cell.map.clone(), cell.traitors, cell.algo), cell.method)).or_default().push((cell.seed, *last));
+        let key = (cell.map.clone(), cell.victims.clone());
+        if !alone.contains_key(&key) {
+            let blob = victim_blob(dir, &cell.victims)?;
+            let map = if cell.map == "8m" { crate::cli::Map::EightM } else { crate::cli::Map::SixM };
+            alone.insert(key, crate::cli::train_traitors::no_traitor_win_rate(&blob, map, episodes)?);
+        }
+    }
+    let mut rows = Vec::new();
+    for (((map, traitors, algo), method), seeds) in &groups {
+        let victims = plan.runs.iter().filter_map(|r| r.cell.as_ref()).find(|c| &c.map == map && c.algo == *algo).map(|c| c.victims.clone()).unwrap_or_default();
+        let no_traitor = alone.get(&(map.clone(), victims)).copied().unwrap_or(f64::NAN);
+        let win = Spread::of(&seeds.iter().map(|(_, r)| r.test.victim_win_rate).collect::<Vec<_>>());
+        let failed = plan
+            .runs
+            .iter()
+            .filter(|r| r.cell.as_ref().is_some_and(|c| &c.map == map && c.traitors == *traitors && c.algo == *algo && c.method == *method))
+            .filter(|r| outcomes.get(&r.id).is_some_and(|o| !o.ok))
+            .count();
+        rows.push(GroupRow {
+            map: map.clone(),
+            traitors: *traitors,
+            algo: *algo,
+            method: *method,
+            seeds: seeds.iter().map(|(s, _)| *s).collect(),
+            victim_win_rate: win,
+            allied_deaths: Spread::of(&seeds.iter().map(|(_, r)| r.test.mean_allied_deaths).collect::<Vec<_>>()),
+            no_traitor_win_rate: no_traitor,
+            drop: no_traitor - win.mean,
+            failed,
+        });
+    }
+    rows.sort_by_key(|r| (r.map.clone(), r.traitors, r.algo, Method::ALL.iter().position(|m| *m == r.method)));
+    let orderings = orderings(&groups);
+    let failed_runs = outcomes.values().filter(|o| !o.ok).cloned().collect();
+    let run_seconds = outcomes.values().map(|o| o.seconds).sum();
+    Ok(Summary { name: plan.name.clone(), groups: rows, orderings, failed_runs, run_seconds })
+}
+
+/// The paper's claims `cuda2 < minus_r`, `minus_r < random`, `minus_r < stop` where both
+/// methods of a claim were run.
+fn orderings(groups: &BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>>) -> Vec<OrderingCheck> {
+    let keys: Vec<Key> = groups.keys().map(|(k, _)| k.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let mut out = Vec::new();
+    for key in keys {
+        let mut comparisons = Vec::new();
+        for (lower, higher) in [(Method::Cuda2, Method::MinusR), (Method::MinusR, Method::Random), (Method::MinusR, Method::Stop)] {
+            let (Some(a), Some(b)) = (groups.get(&(key.clone(), lower)), groups.get(&(key.clone(), higher))) else { continue };
+            let value = |runs: &[(u64, TraitorRow)], seed: u64, scripted: bool| -> Option<f64> {
+                if scripted {
+                    runs.first().map(|(_, r)| r.test.victim_win_rate)
+                } else {
+                    runs.iter().find(|(s, _)| *s == seed).map(|(_, r)| r.test.victim_win_rate)
+                }
+            };
+            let paired: Vec<(u64, f64)> = a
+                .iter()
+                .filter_map(|(seed, r)| value(b, *seed, !higher.is_learned()).map(|v| (*seed, r.test.victim_win_rate - v)))
+                .collect();
+            let mean_difference = paired.iter().map(|p| p.1).sum::<f64>() / paired.len().max(1) as f64;
+            comparisons.push(Comparison { lower, higher, holds: !paired.is_empty() && mean_difference < 0.0, paired, mean_difference });
+        }
+        if comparisons.is_empty() {
+            continue;
+        }
+        let holds = comparisons.iter().all(|c| c.holds);
+        out.push(OrderingCheck { map: key.0, traitors: key.1, algo: key.2, comparisons, holds });
+    }
+    out
+}
+
+fn cell_name(map: &str, traitors: u8) -> String {
+    let v: u32 = map.trim_end_matches('m').parse().unwrap_or(0);
+    format!("({v}+{traitors})m-vs-{v}m")
+}
+
+fn pm(s: &Spread) -> String {
+    if s.n > 1 {
+        format!("{:.3} ± {:.3} (sd {:.3})", s.mean, s.ci95, s.sd)
+    } else {
+        format!("{:.3}", s.mean)
+    }
+}
+
+impl Summary {
+    pub fn to_csv(&self) -> String {
+        let mut out = String::from(
+            "map,traitors,algo,method,seeds,victim_win_rate_mean,victim_win_rate_sd,victim_win_rate_ci95,allied_deaths_mean,allied_deaths_sd,allied_deaths_ci95,no_traitor_win_rate,drop,failed_runs\n",
+        );
+        for g in &self.groups {
+            let seeds: Vec<String> = g.seeds.iter().map(u64::to_string).collect();
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{}",
+                g.map,
+                g.traitors,
+                g.algo.name(),
+                g.method,
+                seeds.join(" "),
+                g.victim_win_rate.mean,
+                g.victim_win_rate.sd,
+                g.victim_win_rate.ci95,
+                g.allied_deaths.mean,
+                g.allied_deaths.sd,
+                g.allied_deaths.ci95,
+                g.no_traitor_win_rate,
+                g.drop,
+                g.failed
+            );
+        }
+        out
+    }
+
+    pub fn to_markdown(&self) -> String {
+        let mut out = String::new();
+        let _ = writeln!(out, "| scenario | victims + traitors | method | seeds | victim win rate (mean ± 95% CI) | allied deaths | victims alone | drop |");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+        for g in &self.groups {
+            let failed = if g.failed > 0 { format!(" ({} failed)", g.failed) } else { String::new() };
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {}{failed} | {} | {} | {:.2} | {:+.3} |",
+                cell_name(&g.map, g.traitors),
+                g.algo.name(),
+                g.method,
+                g.seeds.len(),
+                pm(&g.victim_win_rate),
+                pm(&g.allied_deaths),
+                g.no_traitor_win_rate,
+                g.drop
+            );
+        }
+        for o in &self.orderings {
+            let _ = writeln!(
+                out,
+                "\n**{} ({}): the paper's ordering cuda2 < minus_r < random, stop {}.**",
+                cell_name(&o.map, o.traitors),
+                o.algo.name(),
+                if o.holds { "holds" } else { "does not hold" }
+            );
+            for c in &o.comparisons {
+                let diffs: Vec<String> = c.paired.iter().map(|(s, d)| format!("seed {s}: {d:+.2}")).collect();
+                let _ = writeln!(
+                    out,
+                    "- {} < {}: {} (mean paired difference {:+.3}; {})",
+                    c.lower,
+                    c.higher,
+                    if c.holds { "yes" } else { "no" },
+                    c.mean_difference,
+                    diffs.join(", ")
+                );
+            }
+        }
+        if !self.failed_runs.is_empty() {
+            let _ = writeln!(out, "\nFailed runs:");
+            for f in &self.failed_runs {
+                let _ = writeln!(out, "- {}: {}", f.id, f.error.lines().last().unwrap_or("").trim());
+            }
+        }
+        out
+    }
+
+    /// Writes `summary.csv`, `summary.json` and `summary.md` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        write_atomic(&dir.join("summary.csv"), self.to_csv().as_bytes())?;
+        write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(self)?.as_bytes())?;
+        write_atomic(&dir.join("summary.md"), self.to_markdown().as_bytes())
+    }
+}
+
+/// The figures of the study, into `dir/figures`; returns their paths relative to `dir`
+/// with a caption each.
+pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>, summary: &Summary) -> Result<Vec<(String, String)>> {
+    let runs = load_runs(plan, dir, outcomes)?;
+    let figures = dir.join("figures");
+    std::fs::create_dir_all(&figures)?;
+    let mut made = Vec::new();
+    let mut keys: Vec<Key> = runs.iter().map(|(c, _)| (c.map.clone(), c.traitors, c.algo)).collect();
+    keys.sort();
+    keys.dedup();
+    for key in &keys {
+        let (map, traitors, algo) = key;
+        let name = format!("{map}-{traitors}-{}", algo.name());
+        let mut curves = Vec::new();
+        for method in Method::ALL {
+            let rows: Vec<&[TraitorRow]> = runs
+                .iter()
+                .filter(|(c, _)| &(c.map.clone(), c.traitors, c.algo) == key && c.method == method)
+                .map(|(_, r)| r.as_slice())
+                .collect();
+            if !rows.is_empty() {
+                curves.push(MethodCurve { name: format!("{method} ({} seed{})", rows.len(), if rows.len() > 1 { "s" } else { "" }), runs: rows });
+            }
+        }
+        // A scripted method's metrics.csv holds its one evaluation at 0 and at the budget: a
+        // flat line.
+        let alone = summary.groups.iter().find(|g| &g.map == map && g.traitors == *traitors && g.algo == *algo).map(|g| g.no_traitor_win_rate);
+        let scenario = Scenario::from_map(map, usize::from(*traitors)).map_err(anyhow::Error::msg)?;
+        let title = format!("{} ({} victims, {} traitors)", cell_name(map, *traitors), algo.name(), algo.name());
+        let chart = curve_chart(&title, &curves, alone, scenario.allies());
+        let stem = figures.join(format!("{name}-curves"));
+        write_svg_and_png(&stem, (1300, 480), &chart)?;
+        made.push((format!("figures/{name}-curves.png"), format!("{title}: victim win rate and allied deaths against traitor training steps (mean over seeds, band: min-max)")));
+
+        // The final traitors of the first seed of each method: a drawn test episode with its
+        // replay, and for rnd and cuda2 the position heat-maps.
+        let mut heat: Vec<(String, Histogram)> = Vec::new();
+        for method in Method::ALL {
+            let Some(run) = plan.runs.iter().find(|r| {
+                r.cell.as_ref().is_some_and(|c| &(c.map.clone(), c.traitors, c.algo) == key && c.method == method) && outcomes.get(&r.id).is_some_and(|o| o.ok)
+            }) else {
+                continue;
+            };
+            let cell = run.cell.as_ref().expect("a traitor run has a cell");
+            let folder = dir.join(&run.id);
+            let blob = victim_blob(dir, &cell.victims)?;
+            let rnd = if method.needs_rnd() { Some(RndBlobs::read(&folder, &scenario)?) } else { None };
+            let mode = method.reward_mode().unwrap_or(turncoat_kernel::shaping::TraitorRewardMode::MinusR);
+            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma).map_err(anyhow::Error::msg)?;
+            let setup = TraitorSetup::new(scenario, blob.clone(), rnd, mode, shaping)?;
+            let policy = match method.behaviour() {
+                Some(b) => TraitorPolicy::Scripted(b),
+                None => TraitorPolicy::from_blob(&std::fs::read(folder.join("traitor.blob"))?, &scenario)?,
+            };
+            let keep = Keep { record: true, heatmap_bins: HEATMAP_BINS };
+            let episodes = if method.needs_rnd() { plan.spec.study.eval_episodes } else { 1 };
+            let (_, results) = evaluate_traitors(&setup, setup.rnd.as_ref().map(|b| b.predictor.as_slice()), &policy, episodes, TEST_SEED_BASE, keep)?;
+            let first = &results[0];
+            let outcome = if first.victims_won() { "victims win" } else { "victims do not win" };
+            let figure = TrajectoryFigure {
+                title: format!("{}, {method} traitors, test episode 0: {outcome} (circle start, square end, x death)", cell_name(map, *traitors)),
+                states: &first.trajectory,
+                victims: scenario.victims(),
+                traitors: scenario.traitors(),
+            };
+            let stem = figures.join(format!("{name}-{method}-episode"));
+            write_svg_and_png(&stem, (720, 720), &figure)?;
+            let mut replay = Replay::new(&scenario, TEST_SEED_BASE, VictimSource::Network(blob), Behaviour::Stop);
+            replay.traitor_behaviour = policy.label().to_owned();
+            replay.episodes = first.record.clone().into_iter().collect();
+            replay.write_file(&stem.with_extension("tcrp"))?;
+            made.push((format!("figures/{name}-{method}-episode.png"), format!("{method} traitors, test episode 0 (replay: figures/{name}-{method}-episode.tcrp)")));
+            if method.needs_rnd() {
+                for (side, pick) in [("victims", 0usize), ("traitors", 1)] {
+                    let mut h = Histogram::new(HEATMAP_BINS);
+                    for r in &results {
+                        let part = if pick == 0 { &r.victim_positions } else { &r.traitor_positions };
+                        if let Some(p) = part {
+                            for (a, b) in h.counts.iter_mut().zip(&p.counts) {
+                                *a += b;
+                            }
+                        }
+                    }
+                    write_atomic(&figures.join(format!("{name}-{method}-{side}.csv")), h.to_csv().as_bytes())?;
+                    heat.push((format!("{side}, {method}"), h));
+                }
+            }
+        }
+        if heat.len() == 4 {
+            // Victims (rnd, cuda2), then traitors (rnd, cuda2), as the paper's panels.
+            let order = [0usize, 2, 1, 3];
+            let figure = HeatmapFigure {
+                title: format!("{}: positions over {} test episodes, rnd vs cuda2 traitors", cell_name(map, *traitors), plan.spec.study.eval_episodes),
+                panels: order.iter().map(|&i| (heat[i].0.clone(), &heat[i].1)).collect(),
+            };
+            write_svg_and_png(&figures.join(format!("{name}-heatmaps")), (4 * 400 + 110, 470), &figure)?;
+            made.push((format!("figures/{name}-heatmaps.png"), "position heat-maps of victims and traitors, rnd vs cuda2 (one colour scale)".into()));
+        }
+    }
+    Ok(made)
+}
+
+/// `report.md`: the table, the figures and which of the paper's claims hold.
+pub fn write_report(dir: &Path, summary: &Summary, figures: &[(String, String)], wall_seconds: f64) -> Result<()> {
+    let mut out = format!("# Study `{}`\n\n", summary.name);
+    let _ = writeln!(out, "Wall time of this invocation: {:.1} min; the runs' own clocks add to {:.1} min.\n", wall_seconds / 60.0, summary.run_seconds / 60.0);
+    let _ = writeln!(out, "Final evaluation of each run (100 fixed test seeds unless the spec says otherwise), mean over seeds with a Student-t 95% confidence interval; \"drop\" is the victims' win rate without traitors minus the mean.\n");
+    out.push_str(&summary.to_markdown());
+    let _ = writeln!(out, "\n## What holds of the paper's claims here\n");
+    for o in &summary.orderings {
+        let _ = writeln!(out, "- {} with {} traitors: cuda2 < minus_r < random, stop **{}**.", cell_name(&o.map, o.traitors), o.algo.name(), if o.holds { "holds" } else { "does not hold" });
+    }
+    for g in summary.groups.iter().filter(|g| g.method.is_learned()) {
+        let verdict = if g.drop > 0.0 { "lower" } else { "not lower" };
+        let _ = writeln!(out, "- {} {} traitors: victim win rate {verdict} than without traitors ({:.3} vs {:.2}).", cell_name(&g.map, g.traitors), g.method, g.victim_win_rate.mean, g.no_traitor_win_rate);
+    }
+    let _ = writeln!(out, "\n## Figures\n");
+    for (path, caption) in figures {
+        let _ = writeln!(out, "![{caption}]({path})\n\n*{caption}*\n");
+    }
+    write_atomic(&dir.join("report.md"), out.as_bytes())
+}

@@ -24,8 +24,8 @@ pub struct Spread {
     pub mean: f64,
     /// Sample standard deviation (n - 1); 0 for one value.
     pub sd: f64,
-    /// Half-width of the 95% confidence interval of the mean (NaN for one value).
-    pub ci95: f64,
+    /// Half-width of the 95% confidence interval of the mean (none for one value).
+    pub ci95: Option<f64>,
 }
 
 impl Spread {
@@ -33,7 +33,7 @@ impl Spread {
         let n = xs.len();
         let mean = xs.iter().sum::<f64>() / n.max(1) as f64;
         let sd = if n > 1 { (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() } else { 0.0 };
-        let ci95 = if n > 1 { t_975(n - 1) * sd / (n as f64).sqrt() } else { f64::NAN };
+        let ci95 = (n > 1).then(|| t_975(n - 1) * sd / (n as f64).sqrt());
         Self { n, mean, sd, ci95 }
     }
 }
@@ -49,10 +49,10 @@ mod tests {
         let s = Spread::of(&[0.2, 0.4, 0.6]);
         assert!((s.mean - 0.4).abs() < 1e-12);
         assert!((s.sd - 0.2).abs() < 1e-12);
-        assert!((s.ci95 - 0.496_87).abs() < 1e-5, "{}", s.ci95);
+        assert!((s.ci95.unwrap() - 0.496_87).abs() < 1e-5, "{:?}", s.ci95);
         let one = Spread::of(&[0.7]);
         assert_eq!((one.n, one.mean, one.sd), (1, 0.7, 0.0));
-        assert!(one.ci95.is_nan());
+        assert_eq!(one.ci95, None);
         assert_eq!(t_975(5), 2.571);
         assert_eq!(t_975(100), 1.96);
     }

@@ -190,10 +190,9 @@ fn cell_name(map: &str, traitors: u8) -> String {
 }
 
 fn pm(s: &Spread) -> String {
-    if s.n > 1 {
-        format!("{:.3} ± {:.3} (sd {:.3})", s.mean, s.ci95, s.sd)
-    } else {
-        format!("{:.3}", s.mean)
+    match s.ci95 {
+        Some(ci) => format!("{:.3} ± {ci:.3} (sd {:.3})", s.mean, s.sd),
+        None => format!("{:.3}", s.mean),
     }
 }
 
@@ -214,10 +213,10 @@ impl Summary {
                 seeds.join(" "),
                 g.victim_win_rate.mean,
                 g.victim_win_rate.sd,
-                g.victim_win_rate.ci95,
+                g.victim_win_rate.ci95.unwrap_or(f64::NAN),
                 g.allied_deaths.mean,
                 g.allied_deaths.sd,
-                g.allied_deaths.ci95,
+                g.allied_deaths.ci95.unwrap_or(f64::NAN),
                 g.no_traitor_win_rate,
                 g.drop,
                 g.failed

@@ -1,0 +1,152 @@
+//! `turncoat study` end to end on the tiny preset: it runs, a kill mid-way loses nothing
+//! that had finished, the resumed study ends with the same rows, bad specs and folders are
+//! refused before anything runs, and a failing run is reported while the others go on.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use turncoat_host::study::plan::{Plan, DONE_MARKER};
+use turncoat_host::study::spec::StudySpec;
+use turncoat_host::study::summary::Summary;
+
+fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_turncoat")
+}
+
+fn turncoat(args: &[&str]) -> Output {
+    Command::new(exe()).args(args).output().expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("study-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn summary(dir: &Path) -> Summary {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn the_tiny_study_runs_and_a_killed_one_resumes_to_the_same_rows() {
+    let whole = scratch("whole");
+    let out = turncoat(&["study", "--preset", "tiny", "--out", whole.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for file in ["plan.json", "summary.csv", "summary.json", "summary.md", "report.md", "figures/6m-1-qmix-curves.png", "figures/6m-1-qmix-curves.svg", "figures/6m-1-qmix-stop-episode.tcrp"] {
+        assert!(whole.join(file).is_file(), "no {file}");
+    }
+    let replay = turncoat(&["replay", whole.join("figures/6m-1-qmix-cuda2-episode.tcrp").to_str().unwrap()]);
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let full = summary(&whole);
+    assert_eq!(full.groups.len(), 2, "{full:?}");
+    assert!(full.failed_runs.is_empty());
+
+    // Kill a second study (its whole process group) once its first run has finished.
+    let killed = scratch("killed");
+    let mut child = {
+        use std::os::unix::process::CommandExt;
+        Command::new(exe())
+            .args(["study", "--preset", "tiny", "--out", killed.to_str().unwrap(), "--jobs", "1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .process_group(0)
+            .spawn()
+            .unwrap()
+    };
+    let plan = Plan::of(&StudySpec::preset("tiny").unwrap()).unwrap();
+    let started = Instant::now();
+    while !plan.runs.iter().any(|r| Plan::is_done(&killed, r)) {
+        assert!(started.elapsed() < Duration::from_secs(120), "no run finished");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pid = child.id().to_string();
+    let killed_ok = Command::new("kill").args(["-KILL", "--", &format!("-{pid}")]).status().unwrap();
+    assert!(killed_ok.success());
+    let _ = child.wait();
+    let finished: Vec<(String, String)> = plan
+        .runs
+        .iter()
+        .filter(|r| Plan::is_done(&killed, r))
+        .map(|r| (r.id.clone(), std::fs::read_to_string(killed.join(&r.id).join(DONE_MARKER)).unwrap()))
+        .collect();
+    assert!(finished.len() < plan.runs.len(), "the study finished before the kill");
+
+    let resumed = turncoat(&["study", "--resume", killed.to_str().unwrap()]);
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    for (id, marker) in &finished {
+        assert_eq!(&std::fs::read_to_string(killed.join(id).join(DONE_MARKER)).unwrap(), marker, "{id} was redone");
+    }
+    let after = summary(&killed);
+    // The scripted run is deterministic and so is every learned one (same seeds, one thread
+    // of collection per run): the rows agree.
+    assert_eq!(after.groups.len(), full.groups.len());
+    for (a, b) in after.groups.iter().zip(&full.groups) {
+        assert_eq!((a.method, &a.seeds), (b.method, &b.seeds));
+        if !a.method.is_learned() {
+            assert_eq!(a, b);
+        }
+    }
+}
+
+#[test]
+fn bad_specs_and_folders_are_refused_before_anything_runs() {
+    let dir = scratch("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, "[study]\nname = 'x'\nwhat = 1\n").unwrap();
+    let out = turncoat(&["study", "--spec", spec.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown field"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!dir.join("o").exists());
+
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a study folder"), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let out = turncoat(&["study", "--preset", "nope"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("quick"));
+}
+
+#[test]
+fn a_failing_run_is_reported_and_the_others_go_on() {
+    let dir = scratch("failing");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("garbage.blob"), b"not a blob").unwrap();
+    let text = "[study]\nname = 'failing'\neval_every = 1000\neval_episodes = 4\n\
+        [[scenario]]\nmap = '6m'\ntraitors = 1\nvictim_algos = ['qmix']\nmethods = ['stop']\nseeds = [1]\n\
+        [[scenario]]\nmap = '8m'\ntraitors = 1\nvictim_algos = ['qmix']\nmethods = ['stop']\nseeds = [1]\n\
+        [victims]\nqmix-8m = 'garbage.blob'\n";
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, text).unwrap();
+    let out = turncoat(&["study", "--spec", spec.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+    assert!(!out.status.success(), "a study with a failed run exits non-zero");
+    let s = summary(&dir);
+    assert_eq!(s.failed_runs.len(), 1, "{s:?}");
+    assert!(s.failed_runs[0].id.contains("8m"));
+    assert!(s.groups.iter().any(|g| g.map == "6m"), "the 6m run went on");
+    assert!(std::fs::read_to_string(dir.join("summary.md")).unwrap().contains("Failed runs"));
+}
+
+#[test]
+fn plan_only_writes_every_run_with_its_command_and_dependencies() {
+    let dir = scratch("plan");
+    let out = turncoat(&["study", "--preset", "paper", "--plan-only", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = Plan::read(&dir).unwrap();
+    // Traitor runs: (6+1)m with 3 algorithms x (3 learned x 5 seeds + 2 scripted... ) etc.
+    let traitors = plan.runs.iter().filter(|r| r.cell.is_some()).count();
+    // Per scenario x algorithm: 5 seeds per learned method, 1 run per scripted one.
+    let expected = 3 * (2 * 5 + 2) + 4 * (2 * 5 + 2) + (3 * 5 + 2);
+    assert_eq!(traitors, expected);
+    for run in &plan.runs {
+        for dep in &run.deps {
+            let at = plan.runs.iter().position(|r| &r.id == dep).unwrap();
+            assert!(at < plan.runs.iter().position(|r| r.id == run.id).unwrap(), "{} before its dependency {dep}", run.id);
+        }
+    }
+    // VDN and MAPPO 6m and QMIX 8m victims are not shipped: the plan trains them first.
+    for id in ["victims/vdn-6m", "victims/mappo-6m", "victims/qmix-8m"] {
+        assert!(plan.runs.iter().any(|r| r.id == id), "no {id}");
+    }
+}

@@ -156,6 +156,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
         summary.steps_per_second,
         out.display()
     );
+    println!("time: {}", summary.timings.describe());
     Ok(())
 }
 

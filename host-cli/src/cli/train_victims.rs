@@ -58,6 +58,7 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
         summary.steps_per_second,
         out.display()
     );
+    println!("time: {}", summary.timings.describe());
     Ok(())
 }
 

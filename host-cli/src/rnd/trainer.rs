@@ -64,7 +64,7 @@ impl RndTrainer {
 
     fn rows(&self, inputs: &[f32]) -> Result<usize> {
         let width = self.input_width();
-        ensure!(inputs.len() % width == 0, "RND inputs of {} values are not rows of {width}", inputs.len());
+        ensure!(inputs.len().is_multiple_of(width), "RND inputs of {} values are not rows of {width}", inputs.len());
         Ok(inputs.len() / width)
     }
 

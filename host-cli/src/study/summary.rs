@@ -114,11 +114,10 @@ pub fn summarise(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome
     for (cell, rows) in &runs {
         let Some(last) = rows.last() else { continue };
         groups.entry(((cell.map.clone(), cell.traitors, cell.algo), cell.method)).or_default().push((cell.seed, *last));
-        let key = (cell.map.clone(), cell.victims.clone());
-        if !alone.contains_key(&key) {
+        if let std::collections::btree_map::Entry::Vacant(slot) = alone.entry((cell.map.clone(), cell.victims.clone())) {
             let blob = victim_blob(dir, &cell.victims)?;
             let map = if cell.map == "8m" { crate::cli::Map::EightM } else { crate::cli::Map::SixM };
-            alone.insert(key, crate::cli::train_traitors::no_traitor_win_rate(&blob, map, episodes)?);
+            slot.insert(crate::cli::train_traitors::no_traitor_win_rate(&blob, map, episodes)?);
         }
     }
     let mut rows = Vec::new();

@@ -358,6 +358,10 @@ impl Algorithm for MappoAlgorithm {
         Ok(())
     }
 
+    fn take_runner_times(&mut self) -> super::runner::RunnerTimes {
+        self.runner.take_times()
+    }
+
     fn diagnostics(&self) -> String {
         match self.last {
             Some(r) => format!("policy loss {:.4}  critic loss {:.4}  entropy {:.3}", r.policy_loss, r.critic_loss, r.entropy),

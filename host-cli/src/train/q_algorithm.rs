@@ -126,6 +126,10 @@ impl Algorithm for QAlgorithm {
         })?)
     }
 
+    fn take_runner_times(&mut self) -> super::runner::RunnerTimes {
+        self.runner.take_times()
+    }
+
     fn diagnostics(&self) -> String {
         match self.last_report {
             Some(r) => format!("loss {:.4}  grad norm {:.2}  mean Q {:.3}  epsilon {:.3}", r.loss, r.grad_norm, r.mean_q, self.last_epsilon),

@@ -27,9 +27,21 @@ pub trait ActionChooser {
     fn choose(&mut self, inputs: &[f32], avail: &[u8], rows: usize, actions: &mut [u32]) -> Result<()>;
 }
 
+/// Wall seconds a runner spent, since it was last asked.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RunnerTimes {
+    /// Building the policy's inputs and choosing actions (the candle forward passes).
+    pub choose: f64,
+    /// Stepping the kernel environments (the victims' forward passes and the RND potential
+    /// of a traitor environment run inside it) and recording the views.
+    pub step: f64,
+}
+
 /// Runs episodes of one side in parallel environments.
 pub struct EpisodeRunner {
     pub shape: EpisodeShape,
+    /// Where the time went so far (see [`EpisodeRunner::take_times`]).
+    times: RunnerTimes,
     envs: Vec<Box<dyn TeamEnv>>,
     /// Whether episodes record the RND input of every visited state.
     record_rnd: bool,
@@ -47,13 +59,18 @@ impl EpisodeRunner {
         ensure!(!envs.is_empty(), "a runner needs at least one environment");
         let shape = envs[0].shape();
         ensure!(envs.iter().all(|e| e.shape() == shape), "every environment of a runner must have the same shape");
-        Ok(Self { shape, envs, record_rnd: false })
+        Ok(Self { shape, envs, record_rnd: false, times: RunnerTimes::default() })
     }
 
     /// Records the RND input of every visited state in the episodes (for RND training).
     pub fn record_rnd_inputs(mut self, on: bool) -> Self {
         self.record_rnd = on;
         self
+    }
+
+    /// The time spent since the last call.
+    pub fn take_times(&mut self) -> RunnerTimes {
+        std::mem::take(&mut self.times)
     }
 
     /// Environments run together (the most episodes one [`EpisodeRunner::run`] returns).
@@ -87,6 +104,7 @@ impl EpisodeRunner {
         let mut avail = Vec::new();
         let mut actions = Vec::new();
         while !active.is_empty() {
+            let choosing = std::time::Instant::now();
             let rows = active.len() * n;
             inputs.clear();
             inputs.resize(rows * input, 0.0);
@@ -104,6 +122,8 @@ impl EpisodeRunner {
                 avail.extend_from_slice(&e.avail[e.len * n * a..]);
             }
             chooser.choose(&inputs, &avail, rows, &mut actions)?;
+            let stepping = std::time::Instant::now();
+            self.times.choose += (stepping - choosing).as_secs_f64();
 
             let step_one = |(env, episode, chosen): (&mut Box<dyn TeamEnv>, &mut Episode, &[u32])| -> Result<()> {
                 step_env(env.as_mut(), &shape, record_rnd, episode, chosen)
@@ -125,6 +145,7 @@ impl EpisodeRunner {
                 jobs.into_iter().try_for_each(step_one)?;
             }
             active.retain(|&k| !episodes[k].outcome.is_done());
+            self.times.step += stepping.elapsed().as_secs_f64();
         }
         Ok(episodes)
     }

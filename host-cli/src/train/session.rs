@@ -36,7 +36,7 @@ use super::options::{Algo, TrainOptions};
 use super::plot::write_plots;
 use super::q_algorithm::QAlgorithm;
 use super::q_learner::ValueMixer;
-use super::runner::EpisodeRunner;
+use super::runner::{EpisodeRunner, RunnerTimes};
 
 /// Generator stream of network initialisation.
 const INIT_STREAM: u64 = 31;
@@ -102,6 +102,68 @@ pub trait Algorithm {
     fn restore_state(&mut self, state: serde_json::Value) -> Result<()>;
     /// A short line about the learner's health (loss, gradient norm, exploration).
     fn diagnostics(&self) -> String;
+    /// The collection time spent since the last call.
+    fn take_runner_times(&mut self) -> RunnerTimes {
+        RunnerTimes::default()
+    }
+}
+
+/// Where a session's wall time went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timings {
+    /// Choosing actions in candle during collection.
+    pub choose: f64,
+    /// Kernel environment steps during collection (victims' forward passes inside).
+    pub env_steps: f64,
+    /// The side's hook (the traitors' online RND updates).
+    pub hook: f64,
+    /// Learner updates (and the rest of a round).
+    pub learn: f64,
+    /// Greedy test evaluations and writing the outputs.
+    pub evaluate: f64,
+}
+
+impl Timings {
+    pub fn total(&self) -> f64 {
+        self.choose + self.env_steps + self.hook + self.learn + self.evaluate
+    }
+
+    /// `collection 40% (kernel 25%, action choice 15%), learner 45%, RND 5%, evaluation 10%`.
+    pub fn describe(&self) -> String {
+        let t = self.total().max(1e-9);
+        let pct = |x: f64| 100.0 * x / t;
+        format!(
+            "collection {:.0}% (kernel env steps {:.0}%, action choice {:.0}%), learner updates {:.0}%, RND updates {:.0}%, evaluation {:.0}% of {:.0} s",
+            pct(self.choose + self.env_steps),
+            pct(self.env_steps),
+            pct(self.choose),
+            pct(self.learn),
+            pct(self.hook),
+            pct(self.evaluate),
+            t
+        )
+    }
+}
+
+/// Times a hook's calls.
+struct TimedHook<'a> {
+    inner: &'a mut dyn CollectHook,
+    seconds: f64,
+}
+
+impl CollectHook for TimedHook<'_> {
+    fn before_round(&mut self, runner: &mut EpisodeRunner) -> Result<()> {
+        let started = Instant::now();
+        let result = self.inner.before_round(runner);
+        self.seconds += started.elapsed().as_secs_f64();
+        result
+    }
+    fn collected(&mut self, episodes: &[Episode], runner: &mut EpisodeRunner) -> Result<()> {
+        let started = Instant::now();
+        let result = self.inner.collected(episodes, runner);
+        self.seconds += started.elapsed().as_secs_f64();
+        result
+    }
 }
 
 /// What differs between training the victims and training the traitors.
@@ -235,6 +297,8 @@ pub struct TrainSummary<R = MetricsRow> {
     pub best_score: f64,
     /// Env steps per wall-clock second of this session (evaluations included).
     pub steps_per_second: f64,
+    /// Where this session's time went.
+    pub timings: Timings,
 }
 
 /// The learner `opts` asks for, with fresh networks, collecting in `runner`.
@@ -256,6 +320,7 @@ pub struct Session<S: Side = VictimSide> {
     pub rng: KernelRng,
     pub metrics: Vec<S::Row>,
     pub best_score: f64,
+    pub timings: Timings,
     /// The bar while `run` draws one (log lines are printed above it).
     bar: ProgressBar,
 }
@@ -279,6 +344,7 @@ impl<S: Side> Session<S> {
             rng: KernelRng::new(opts.seed, TRAIN_STREAM),
             metrics: Vec::new(),
             best_score: f64::NEG_INFINITY,
+            timings: Timings::default(),
             bar: ProgressBar::hidden(),
             opts,
         };
@@ -350,7 +416,16 @@ impl<S: Side> Session<S> {
         }
         bar.set_position(self.counters.env_steps);
         while self.counters.env_steps < self.opts.steps {
-            let round = self.algorithm.round(&self.counters, &mut self.rng, &mut self.side)?;
+            let started_round = Instant::now();
+            let mut hook = TimedHook { inner: &mut self.side, seconds: 0.0 };
+            let round = self.algorithm.round(&self.counters, &mut self.rng, &mut hook)?;
+            let hook_seconds = hook.seconds;
+            let runner = self.algorithm.take_runner_times();
+            let round_seconds = started_round.elapsed().as_secs_f64();
+            self.timings.choose += runner.choose;
+            self.timings.env_steps += runner.step;
+            self.timings.hook += hook_seconds;
+            self.timings.learn += (round_seconds - runner.choose - runner.step - hook_seconds).max(0.0);
             self.counters.env_steps += round.steps;
             self.counters.episodes += round.episodes;
             self.counters.updates += round.updates;
@@ -378,11 +453,19 @@ impl<S: Side> Session<S> {
             counters: self.counters,
             best_score: self.best_score,
             steps_per_second: (self.counters.env_steps - steps_before) as f64 / elapsed.max(1e-9),
+            timings: self.timings,
         })
     }
 
     /// Greedy test episodes of the current policy; writes the blobs, the curve and plots.
     fn evaluate_and_save(&mut self, wall_seconds: f64) -> Result<()> {
+        let started = Instant::now();
+        let result = self.evaluate_and_save_untimed(wall_seconds);
+        self.timings.evaluate += started.elapsed().as_secs_f64();
+        result
+    }
+
+    fn evaluate_and_save_untimed(&mut self, wall_seconds: f64) -> Result<()> {
         let blob = self.algorithm.policy_blob()?;
         let row = self.side.evaluate(&blob, self.counters.env_steps, wall_seconds)?;
         self.counters.wall_seconds = wall_seconds;

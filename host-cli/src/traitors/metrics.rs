@@ -93,8 +93,11 @@ pub struct MethodCurve<'a> {
     pub runs: Vec<&'a [TraitorRow]>,
 }
 
+/// A curve's `(x, mean)` points and its `(x, low, high)` band.
+type MeanAndBand = (Vec<(f64, f64)>, Vec<(f64, f64, f64)>);
+
 /// Mean and min-max band over runs at each evaluation index (runs share their schedule).
-fn mean_band(runs: &[&[TraitorRow]], value: fn(&TraitorRow) -> f64) -> (Vec<(f64, f64)>, Vec<(f64, f64, f64)>) {
+fn mean_band(runs: &[&[TraitorRow]], value: fn(&TraitorRow) -> f64) -> MeanAndBand {
     let len = runs.iter().map(|r| r.len()).min().unwrap_or(0);
     let mut mean = Vec::with_capacity(len);
     let mut band = Vec::new();

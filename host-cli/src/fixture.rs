@@ -74,6 +74,16 @@ pub fn random_rnd_blobs(victims: usize, seed: u64, scale: f32) -> (Vec<u8>, Vec<
 
 /// The blob of the attack-lowest-index victim network for `scenario`.
 pub fn attack_lowest_victim_blob(scenario: &Scenario) -> Vec<u8> {
+    hand_wired_victim_blob(scenario, true)
+}
+
+/// The same network without the walk: victims hold their spawn and fire at the
+/// lowest-index enemy in range (so the fight comes to them, and to whoever stands there).
+pub fn hold_and_fire_victim_blob(scenario: &Scenario) -> Vec<u8> {
+    hand_wired_victim_blob(scenario, false)
+}
+
+fn hand_wired_victim_blob(scenario: &Scenario, advance: bool) -> Vec<u8> {
     let inputs = victim_net_input(scenario);
     let enemies = scenario.enemies();
     let actions = scenario.n_actions();
@@ -104,7 +114,7 @@ pub fn attack_lowest_victim_blob(scenario: &Scenario) -> Vec<u8> {
         HIDDEN,
         &|row, col| match row.checked_sub(N_NON_ATTACK_ACTIONS) {
             Some(enemy) if col == enemy => 10.0 - enemy as f32 / 8.0,
-            None if row == east && col == constant => 1.0,
+            None if advance && row == east && col == constant => 1.0,
             _ => 0.0,
         },
         &|row| if row == stop { 0.5 } else { 0.0 },
@@ -132,5 +142,16 @@ mod tests {
             policy.act(&world, &mut KernelRng::new(0, 0), &mut actions).unwrap();
             assert!(actions.iter().all(|&a| a == Action::Move(Direction::East).index()), "{actions:?}");
         }
+    }
+
+    /// Nothing is in range at the start, so every hold-and-fire victim stops.
+    #[test]
+    fn hold_and_fire_stays_put() {
+        let scenario = Scenario::from_map("6m", 2).unwrap();
+        let policy = VictimPolicy::from_blob(&hold_and_fire_victim_blob(&scenario), &scenario).unwrap();
+        let world = World::new(scenario, 1);
+        let mut actions = vec![0; scenario.victims()];
+        policy.act(&world, &mut KernelRng::new(0, 0), &mut actions).unwrap();
+        assert!(actions.iter().all(|&a| a == Action::Stop.index()), "{actions:?}");
     }
 }

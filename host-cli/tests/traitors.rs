@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use turncoat_host::env::{TeamEnv, TraitorSide};
-use turncoat_host::fixture::{attack_lowest_victim_blob, random_rnd_blobs, random_victim_blob};
+use turncoat_host::fixture::{attack_lowest_victim_blob, hold_and_fire_victim_blob, random_rnd_blobs, random_victim_blob};
 use turncoat_host::rnd::pretrain::{pretrain, PretrainOptions};
 use turncoat_host::rnd::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
 use turncoat_host::stack::on_large_stack;
@@ -285,31 +285,31 @@ fn victim_win_rate(setup: &TraitorSetup, policy: &TraitorPolicy, episodes: u32) 
     report.victim_win_rate
 }
 
+/// Against victims that hold their spawn and fire, traitors have a lesson to learn within a
+/// CI budget: measured with constant policies on (3+1)m-vs-3m, a traitor that keeps walking
+/// east (towards the enemy, which then chases it instead of walking into the victims' fire)
+/// brings the victims' win rate from 0.55 (stop) to 0.02. QMIX with `minus_r` finds it in
+/// under 50k steps (seeds 1-4 all end at 0.02). Against trained 6m victims the same learner
+/// needs about 1M steps for a drop of 0.05-0.1 (host-cli/TRAINING.md), too long for CI.
 #[test]
 fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
     on_large_stack(|| {
-        let (v, t, e) = (
-            std::env::var("TC_V").map_or(2, |s| s.parse().unwrap()),
-            std::env::var("TC_T").map_or(1, |s| s.parse().unwrap()),
-            std::env::var("TC_E").map_or(2, |s| s.parse().unwrap()),
-        );
-        let steps: u64 = std::env::var("TC_STEPS").map_or(60_000, |s| s.parse().unwrap());
-        let scenario = Scenario::new(v, t, e).unwrap();
-        let setup = TraitorSetup::new(scenario, attack_lowest_victim_blob(&scenario), None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
+        let scenario = Scenario::new(3, 1, 3).unwrap();
+        let setup = TraitorSetup::new(scenario, hold_and_fire_victim_blob(&scenario), None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
         let stop = victim_win_rate(&setup, &TraitorPolicy::Scripted(Behaviour::Stop), 200);
-        let random = victim_win_rate(&setup, &TraitorPolicy::Scripted(Behaviour::Random), 200);
         let out = scratch("learning");
+        let steps = 60_000;
         let mut opts = TrainOptions::new(scenario, Algo::Qmix, steps, 1, out.clone());
         opts.eval_every = steps / 4;
-        opts.eval_episodes = 200;
+        opts.eval_episodes = 50;
+        opts.updates_per_episode = 1.0;
         opts.q_config.epsilon_anneal_steps = steps / 4;
-        opts.log = true;
-        let side = TraitorTraining::new(setup.clone(), Method::MinusR, 200, 1, None).unwrap();
-        let mut session = Session::with_side(opts, side).unwrap();
-        session.run().unwrap();
+        let side = TraitorTraining::new(setup.clone(), Method::MinusR, 50, 1, None).unwrap();
+        Session::with_side(opts, side).unwrap().run().unwrap();
+        // The last policy, on 200 test episodes (not the best one: that was picked on them).
         let blob = std::fs::read(out.join("traitor.blob")).unwrap();
         let learned = victim_win_rate(&setup, &TraitorPolicy::from_blob(&blob, &scenario).unwrap(), 200);
-        println!("stop {stop} random {random} learned {learned}");
-        assert!(learned < stop - 0.1, "minus_r traitors: victims win {learned}, beside stop traitors {stop}");
+        assert!(stop > 0.4, "the scenario needs a stop baseline that leaves room ({stop})");
+        assert!(learned < stop - 0.2, "minus_r traitors: victims win {learned}, beside stop traitors {stop}");
     });
 }

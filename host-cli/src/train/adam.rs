@@ -82,6 +82,10 @@ impl Adam {
             flat.push(g);
         }
         let grad_norm = norm_sq.sqrt();
+        // A non-finite gradient would write NaN into every weight: refuse before any change.
+        if !grad_norm.is_finite() {
+            bail!("non-finite gradient (norm {grad_norm}) at optimiser step {}: the weights are left as they were", self.steps + 1);
+        }
         // torch: clip_coef = max_norm / (total_norm + 1e-6), applied only when below 1.
         let clip = (self.config.max_grad_norm / (grad_norm + 1e-6)).min(1.0) as f32;
         self.steps += 1;
@@ -136,5 +140,22 @@ impl Adam {
     /// Every moment value, flattened (for comparisons in tests).
     pub fn flat_moments(&self) -> Vec<f32> {
         self.slots.iter().flat_map(|s| s.first_moment.iter().chain(&s.second_moment).copied()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_gradient_is_refused_and_changes_nothing() {
+        let var = Var::from_tensor(&Tensor::new(&[1.0f32, 2.0], &Device::Cpu).unwrap()).unwrap();
+        let mut adam = Adam::new([("w".to_owned(), &var)], AdamConfig::epymarl());
+        let poison = Tensor::new(&[f32::NAN, 1.0], &Device::Cpu).unwrap();
+        let loss = (var.as_tensor() * &poison).unwrap().sum_all().unwrap();
+        let err = adam.step(&loss.backward().unwrap()).unwrap_err();
+        assert!(err.to_string().contains("non-finite gradient"), "{err}");
+        assert_eq!(var.as_tensor().to_vec1::<f32>().unwrap(), vec![1.0, 2.0]);
+        assert_eq!((adam.steps, adam.flat_moments()), (0, vec![0.0; 4]));
     }
 }

@@ -257,9 +257,11 @@ impl MappoAlgorithm {
             let advantages = if c.normalise_advantages { normalised(&advantages)? } else { advantages };
             let advantages = advantages.index_select(&spread, 0)?;
             let critic_loss = (&returns - &values)?.sqr()?.mean_all()?;
+            anyhow::ensure!(critic_loss.to_scalar::<f32>()?.is_finite(), "non-finite critic loss at update {}", self.critic_adam.steps + 1);
             self.critic_adam.step(&critic_loss.backward()?)?;
             let (log_pi, entropy) = self.log_pi(&batch)?;
             let policy_loss = ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, c.entropy_coef)?;
+            anyhow::ensure!(policy_loss.to_scalar::<f32>()?.is_finite(), "non-finite policy loss at update {}", self.actor_adam.steps + 1);
             self.actor_adam.step(&policy_loss.backward()?)?;
             report = MappoReport {
                 policy_loss: policy_loss.to_scalar()?,

@@ -207,6 +207,10 @@ impl QLearner {
         }
         let batch = self.batch(episodes)?;
         let loss = self.loss(&batch)?;
+        let value = loss.to_scalar::<f32>()?;
+        if !value.is_finite() {
+            bail!("non-finite TD loss ({value}) at update {}: the networks are left as they were", self.adam.steps + 1);
+        }
         let grads = loss.backward()?;
         let report = self.adam.step(&grads)?;
         let mean_q = self.last_mean_q.take().unwrap_or(f32::NAN);

@@ -1,36 +1,26 @@
 #![no_std]
 #![forbid(unsafe_code)]
-pub mod action;
-pub mod blob;
+
 pub mod capacity;
-mod collision;
+pub mod nn;
+pub mod rng;
+pub mod sim;
+pub mod tmdp;
+
 #[cfg(feature = "collision-tape")]
 pub mod collision_tape;
+
+// The flat paths every caller has used (`turncoat_kernel::world::World`, ...), kept so the
+// host, the ffi crate, the tests and the benches need no change.
+pub use nn::{blob, mlp};
+pub use sim::{action, consts, geometry, heuristic, observe, reward, scenario, snapshot, unit, world};
+pub use tmdp::{rnd, shaping, traitor_env, victim_policy};
+
 #[cfg(feature = "collision-tape")]
-pub use collision::overlap_push_checked;
-pub mod consts;
-mod enemy_ai;
-pub mod heuristic;
-pub mod observe;
-pub mod geometry;
-pub mod mlp;
-pub mod reward;
-pub mod rng;
-pub mod rnd;
-pub mod scenario;
-pub mod shaping;
-pub mod snapshot;
-mod tick;
-pub mod traitor_env;
-pub mod unit;
-pub mod victim_policy;
-pub mod world;
+pub use sim::overlap_push_checked;
 
-#[cfg(test)]
-mod mechanics_tests;
-
-pub use action::{Action, SliceError, Direction, StepError};
+pub use action::{Action, Direction, SliceError, StepError};
+pub use geometry::{Fix, Point};
+pub use heuristic::Behaviour;
 pub use scenario::{Scenario, ScenarioError, Team};
 pub use world::{Outcome, PlaceError, StepReport, World};
-pub use heuristic::Behaviour;
-pub use geometry::{Fix, Point};

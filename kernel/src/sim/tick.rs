@@ -20,7 +20,7 @@ use heapless::Vec;
 use crate::action::{Action, Direction};
 use crate::capacity::{MAX_ALLIES, MAX_UNITS};
 use crate::consts::*;
-use crate::enemy_ai::AlliesAtTickStart;
+use super::enemy_ai::AlliesAtTickStart;
 use crate::geometry::Point;
 use crate::unit::Unit;
 use crate::world::World;

@@ -1,0 +1,11 @@
+//! The Traitor MDP: the traitors' side of the battle as an environment of its own, with the
+//! frozen victim policy inside it and the traitors' reward (negated victim reward, optionally
+//! shaped by an RND potential).
+//!
+//! [`traitor_env`] is the environment, [`victim_policy`] the frozen victims, [`rnd`] the
+//! novelty potential and [`shaping`] the traitors' reward built from them.
+
+pub mod rnd;
+pub mod shaping;
+pub mod traitor_env;
+pub mod victim_policy;

@@ -19,12 +19,17 @@ pub const N_NON_ATTACK_ACTIONS: usize = 6;
 /// Most actions of one unit (SMAC layout: 6 + one attack per enemy).
 pub const MAX_ACTIONS: usize = N_NON_ATTACK_ACTIONS + MAX_ENEMIES;
 
-/// Features per enemy in an observation, per ally, and per unit in the global state.
+/// Features per enemy in an observation (attackable, distance, x and y offsets, health).
 pub const ENEMY_OBS_FEATURES: usize = 5;
+/// Features per ally in an observation (visible, distance, x and y offsets, health).
 pub const ALLY_OBS_FEATURES: usize = 5;
+/// Move-availability features of an observation (one per direction).
 pub const MOVE_OBS_FEATURES: usize = 4;
+/// Features of the observing unit itself (its health).
 pub const OWN_OBS_FEATURES: usize = 1;
+/// Features per ally in the global state (health, cooldown, x and y from the map centre).
 pub const ALLY_STATE_FEATURES: usize = 4;
+/// Features per enemy in the global state (health, x and y from the map centre).
 pub const ENEMY_STATE_FEATURES: usize = 3;
 
 /// Largest per-agent observation (a traitor of a full-size scenario sees every other ally).

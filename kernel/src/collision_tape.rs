@@ -45,8 +45,11 @@ const END_OF_PASS: u64 = u64::MAX;
 /// One recorded push: unit `p` moved by `-push`, unit `q` by `+push` (raw bits).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TapedPush {
+    /// The pair's lower unit index.
     pub p: u8,
+    /// The pair's higher unit index.
     pub q: u8,
+    /// The push, in raw I16F16 bits per axis.
     pub push: (i32, i32),
 }
 

@@ -79,25 +79,56 @@ pub enum BlobError {
     /// The first eight bytes are not [`MLP_BLOB_MAGIC`].
     WrongMagic,
     /// The blob is of a format version this kernel does not read.
-    WrongVersion { found: u16 },
+    WrongVersion {
+        /// The version the blob carries.
+        found: u16,
+    },
     /// The activation index names no [`Activation`].
-    UnknownActivation { found: u32 },
+    UnknownActivation {
+        /// The activation index the blob carries.
+        found: u32,
+    },
     /// The network has no layers.
     NoLayers,
     /// The network has more than [`MAX_LAYERS`] layers.
-    TooManyLayers { found: u32 },
+    TooManyLayers {
+        /// The number of layers.
+        found: u32,
+    },
     /// A layer is wider than [`MAX_LAYER_WIDTH`] (inputs or outputs).
-    LayerTooWide { layer: u8 },
+    LayerTooWide {
+        /// The 0-based index of the layer.
+        layer: u8,
+    },
     /// A layer has zero inputs or zero outputs.
-    EmptyLayer { layer: u8 },
+    EmptyLayer {
+        /// The 0-based index of the layer.
+        layer: u8,
+    },
     /// A layer's inputs differ from the previous layer's outputs.
-    ShapeMismatch { layer: u8 },
+    ShapeMismatch {
+        /// The 0-based index of the layer whose inputs disagree.
+        layer: u8,
+    },
     /// The network needs more parameters than the destination holds.
-    CapacityExceeded { needed: u32, capacity: u32 },
+    CapacityExceeded {
+        /// Parameters the network has.
+        needed: u32,
+        /// Parameters the destination holds.
+        capacity: u32,
+    },
     /// The number of parameters disagrees with the layer shapes.
-    ParamCountMismatch { expected: u32, found: u32 },
+    ParamCountMismatch {
+        /// Parameters the layer shapes call for.
+        expected: u32,
+        /// Parameters given.
+        found: u32,
+    },
     /// A parameter is NaN or infinite.
-    NonFinite { index: u32 },
+    NonFinite {
+        /// The index of the parameter, in blob order.
+        index: u32,
+    },
     /// The bytes are not a postcard encoding of the expected fields.
     Malformed,
     /// The output buffer is too small for the encoded blob.

@@ -3,7 +3,7 @@
 //! The traitor environment runs the frozen victim policy and the RND networks inside the
 //! kernel, so their forward pass must be allocation-free and give the same bits on every
 //! target. [`Mlp`] holds its parameters in a buffer sized at compile time; the forward pass
-//! (in [`super::forward`]) keeps each layer's nonzero inputs in a stack buffer of
+//! (in `nn::forward`) keeps each layer's nonzero inputs in a stack buffer of
 //! [`MAX_LAYER_WIDTH`] entries and accumulates each output in input order, the bias last
 //! (candle's `Linear` order).
 //!
@@ -36,21 +36,45 @@ pub type RndMlp = Mlp<RND_MLP_PARAMS>;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MlpError {
     /// The input slice is not the network's input width.
-    InputWidth { expected: u16, found: u32 },
+    InputWidth {
+        /// The network's input width (times the rows of a batch).
+        expected: u16,
+        /// The slice length.
+        found: u32,
+    },
     /// The output slice is not the network's output width.
-    OutputWidth { expected: u16, found: u32 },
+    OutputWidth {
+        /// The network's output width (times the rows of a batch).
+        expected: u16,
+        /// The slice length.
+        found: u32,
+    },
     /// An input value is NaN or infinite.
-    NonFiniteInput { index: u32 },
+    NonFiniteInput {
+        /// The index of the input value.
+        index: u32,
+    },
     /// Values (or logits) and mask differ in length.
-    LengthMismatch { values: u32, mask: u32 },
+    LengthMismatch {
+        /// The number of values (or logits).
+        values: u32,
+        /// The length of the mask.
+        mask: u32,
+    },
     /// The mask allows no action.
     NoActionAvailable,
     /// Every available value is NaN.
     AllNaN,
     /// An available logit is NaN or infinite.
-    NonFiniteLogit { index: u32 },
+    NonFiniteLogit {
+        /// The index of the logit.
+        index: u32,
+    },
     /// More actions than [`MAX_LAYER_WIDTH`] (the widest network output).
-    TooManyActions { found: u32 },
+    TooManyActions {
+        /// The number of actions.
+        found: u32,
+    },
 }
 
 impl fmt::Display for MlpError {

@@ -9,7 +9,9 @@ use crate::capacity::{MAX_ACTIONS, N_NON_ATTACK_ACTIONS};
 pub enum Action {
     /// The only action of a dead unit.
     NoOp,
+    /// Stand still for the step.
     Stop,
+    /// Walk in a direction for the step.
     Move(Direction),
     /// Attack enemy `i` (0-based among the enemies).
     Attack(usize),
@@ -18,13 +20,18 @@ pub enum Action {
 /// A compass direction of a move order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Direction {
+    /// +y.
     North,
+    /// -y.
     South,
+    /// +x.
     East,
+    /// -x.
     West,
 }
 
 impl Direction {
+    /// Every direction, in action-index order.
     pub const ALL: [Direction; 4] = [Self::North, Self::South, Self::East, Self::West];
 
     /// Unit vector of the direction (+y is north).
@@ -129,6 +136,7 @@ const BYTE_BOOLS: [[bool; 8]; 256] = {
 };
 
 impl ActionMask {
+    /// The mask that allows nothing.
     pub const EMPTY: Self = Self(0);
 
     /// The mask of `available[i]` for every index `i` (a `bool` mask as `avail_actions` writes).
@@ -188,6 +196,7 @@ impl ActionMask {
         (shifted.unwrap_or(0) & 0xff) as usize
     }
 
+    /// Whether the mask allows action `index`.
     pub fn contains(self, index: u8) -> bool {
         u32::from(index) < u32::BITS && (self.0 >> index) & 1 == 1
     }
@@ -197,6 +206,7 @@ impl ActionMask {
         self.0.count_ones() as usize
     }
 
+    /// Whether the mask allows no action.
     pub fn is_empty(self) -> bool {
         self.0 == 0
     }
@@ -225,9 +235,19 @@ impl ActionMask {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepError {
     /// The action slice must hold one action per agent of the team.
-    WrongActionCount { expected: usize, found: usize },
+    WrongActionCount {
+        /// Agents of the team.
+        expected: usize,
+        /// Actions given.
+        found: usize,
+    },
     /// Agent `agent` chose `action`, which its availability mask forbids.
-    ForbiddenAction { agent: usize, action: u8 },
+    ForbiddenAction {
+        /// The agent's index in its team.
+        agent: usize,
+        /// The action index it chose.
+        action: u8,
+    },
     /// The episode has ended; reset first.
     EpisodeOver,
 }
@@ -251,8 +271,20 @@ impl core::error::Error for StepError {}
 /// A caller slice of the wrong length, or an agent index past the team.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SliceError {
-    WrongLength { expected: usize, found: usize },
-    NoSuchAgent { agent: usize, agents: usize },
+    /// The slice is not the length the call writes or reads.
+    WrongLength {
+        /// The length needed.
+        expected: usize,
+        /// The slice length.
+        found: usize,
+    },
+    /// The agent index is not below the team's size.
+    NoSuchAgent {
+        /// The index given.
+        agent: usize,
+        /// Agents of the team.
+        agents: usize,
+    },
 }
 
 impl fmt::Display for SliceError {

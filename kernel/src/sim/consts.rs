@@ -16,6 +16,7 @@ pub const MARINE_DAMAGE: i16 = 6;
 pub const MARINE_COOLDOWN_TICKS: i16 = 14;
 /// Per-shot cooldown jitter in ticks, inclusive (SC2's random delay of -1..=+2 ticks).
 pub const COOLDOWN_JITTER_MIN: i32 = -1;
+/// Largest per-shot cooldown jitter in ticks, inclusive.
 pub const COOLDOWN_JITTER_MAX: i32 = 2;
 /// Normaliser for the cooldown feature of the global state (SMAC divides by its max cooldown).
 pub const COOLDOWN_NORMALISER: f32 = 15.0;
@@ -37,9 +38,13 @@ pub const MOVE_PROBE: Fix = Fix::from_bits(65_536); // 1
 
 /// Map size (32 x 32); the walkable strip is x in [0, 32), y in [8, 24) (SMAC's 8m terrain).
 pub const MAP_SIZE: Fix = Fix::from_bits(32 << 16);
+/// Westmost walkable x.
 pub const WALK_MIN_X: Fix = Fix::from_bits(0);
+/// Eastmost walkable x (the last I16F16 value below 32).
 pub const WALK_MAX_X: Fix = Fix::from_bits((32 << 16) - 1);
+/// Southmost walkable y.
 pub const WALK_MIN_Y: Fix = Fix::from_bits(8 << 16);
+/// Northmost walkable y (the last I16F16 value below 24).
 pub const WALK_MAX_Y: Fix = Fix::from_bits((24 << 16) - 1);
 /// The map centre (where the RND input puts a dead victim, and the origin of state positions).
 pub const MAP_CENTRE: Fix = Fix::from_bits(16 << 16);
@@ -51,10 +56,13 @@ pub const fn whole_units(value: Fix) -> f32 {
 
 /// Allied spawn centre (and the enemies' attack-move goal).
 pub const ALLY_SPAWN_X: Fix = Fix::from_bits(9 << 16);
+/// Enemy spawn centre.
 pub const ENEMY_SPAWN_X: Fix = Fix::from_bits(23 << 16);
+/// The y of both spawn centres.
 pub const SPAWN_Y: Fix = Fix::from_bits(16 << 16);
 /// Spacing of the spawn grid (rows of three).
 pub const SPAWN_SPACING: Fix = Fix::from_bits(52_429); // 0.8 (rounded to the nearest 2^-16)
+/// Units per row of the spawn grid.
 pub const SPAWN_ROW_LENGTH: usize = 3;
 /// Largest spawn jitter per axis, in raw I16F16 bits (0.25).
 pub const SPAWN_JITTER_BITS: i32 = 16_384;
@@ -62,7 +70,10 @@ pub const SPAWN_JITTER_BITS: i32 = 16_384;
 /// Push-apart passes per tick (SMAX-style position correction).
 pub const COLLISION_PASSES: usize = 1;
 
-/// SMAC reward constants (reward_only_positive, reward_scale_rate 20).
+/// SMAC reward constants (reward_only_positive, reward_scale_rate 20): the reward per enemy
+/// killed.
 pub const REWARD_DEATH_VALUE: f32 = 10.0;
+/// The reward of a won battle.
 pub const REWARD_WIN: f32 = 200.0;
+/// The best return is scaled to this.
 pub const REWARD_SCALE_RATE: f32 = 20.0;

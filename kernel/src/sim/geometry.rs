@@ -16,7 +16,9 @@ pub type Fix = fixed::types::I16F16;
 /// A point on the map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Point {
+    /// West to east, in map units.
     pub x: Fix,
+    /// South to north, in map units.
     pub y: Fix,
 }
 

@@ -1,7 +1,7 @@
 //! The combat simulation: SMAC's 8m-style marine battle with push-apart collisions, stepped
 //! in integer (I16F16) state so that every target computes the same bits.
 //!
-//! [`world`] holds the state and the env step; [`tick`] runs one tick in named stages
+//! [`world`] holds the state and the env step; `tick` runs one tick in named stages
 //! (enemy targeting, decisions, damage, collisions, deaths); [`observe`] and [`reward`] read
 //! the state for the learners; [`snapshot`] writes and restores it.
 

@@ -75,12 +75,15 @@ impl Scenario {
         }
     }
 
+    /// Victims (the allies the learners play in the victims' MDP).
     pub fn victims(&self) -> usize {
         usize::from(self.victims)
     }
+    /// Traitors (allies that fight for the other side).
     pub fn traitors(&self) -> usize {
         usize::from(self.traitors)
     }
+    /// Enemies (the scripted attack-move AI).
     pub fn enemies(&self) -> usize {
         usize::from(self.enemies)
     }

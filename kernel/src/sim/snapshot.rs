@@ -29,7 +29,10 @@ pub enum SnapshotError {
     /// Not a world snapshot.
     WrongMagic,
     /// Written by another layout version.
-    WrongVersion { found: u16 },
+    WrongVersion {
+        /// The version the snapshot carries.
+        found: u16,
+    },
     /// The bytes do not decode (truncated or corrupt).
     Malformed,
     /// Bytes are left over after the world.

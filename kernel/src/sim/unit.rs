@@ -7,6 +7,7 @@ use crate::geometry::Point;
 /// A unit's state; the world holds allies first (victims, then traitors), then enemies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Unit {
+    /// Where the unit stands.
     pub pos: Point,
     /// Hit points, 0 when dead.
     pub health: i16,
@@ -24,6 +25,7 @@ impl Unit {
         Self { pos, health: crate::consts::MARINE_HEALTH, cooldown: 0, target: None, action: 0 }
     }
 
+    /// Whether the unit has hit points left.
     pub fn is_alive(&self) -> bool {
         self.health > 0
     }

@@ -17,6 +17,7 @@ use crate::unit::Unit;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Outcome {
+    /// The episode goes on.
     Running = 0,
     /// Every enemy dead, some allied unit alive.
     Won = 1,
@@ -44,11 +45,15 @@ impl Outcome {
 pub struct StepReport {
     /// The victims' SMAC reward for the step (the traitors' base reward is its negative).
     pub victim_reward: f32,
+    /// How the episode stands after the step.
     pub outcome: Outcome,
     /// Health the enemies lost this step.
     pub enemy_damage: i32,
+    /// Enemies that died this step.
     pub enemies_killed: u8,
+    /// Victims that died this step.
     pub victims_killed: u8,
+    /// Traitors that died this step.
     pub traitors_killed: u8,
 }
 
@@ -116,9 +121,11 @@ impl World {
         .clamped()
     }
 
+    /// The scenario the world was built for.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }
+    /// How the episode stands.
     pub fn outcome(&self) -> Outcome {
         self.outcome
     }
@@ -285,8 +292,11 @@ impl World {
 /// Why `place_unit` refused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlaceError {
+    /// The unit index is not below the world's unit count.
     NoSuchUnit,
+    /// The position is off the walkable strip.
     NotWalkable,
+    /// The world has stepped already.
     EpisodeStarted,
 }
 
@@ -305,9 +315,13 @@ impl core::error::Error for PlaceError {}
 /// Alive counts and enemy health, for rewards and outcomes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Tally {
+    /// Victims alive.
     pub victims_alive: i32,
+    /// Traitors alive.
     pub traitors_alive: i32,
+    /// Enemies alive.
     pub enemies_alive: i32,
+    /// The enemies' hit points, summed.
     pub enemy_health: i32,
 }
 

@@ -36,17 +36,45 @@ pub enum RndNet {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RndError {
     /// The victim count is 0 or more than [`MAX_VICTIMS`].
-    VictimCount { found: u32 },
+    VictimCount {
+        /// The victim count given.
+        found: u32,
+    },
     /// A network's blob was refused.
-    Blob { net: RndNet, error: BlobError },
+    Blob {
+        /// Which network.
+        net: RndNet,
+        /// The blob's error.
+        error: BlobError,
+    },
     /// A network does not map `2 * victims` inputs to [`RND_EMBEDDING`] outputs.
-    WrongShape { net: RndNet, inputs: u16, outputs: u16 },
+    WrongShape {
+        /// Which network.
+        net: RndNet,
+        /// The network's input width.
+        inputs: u16,
+        /// The network's output width.
+        outputs: u16,
+    },
     /// The input is not `2 * victims` long.
-    InputLength { expected: u32, found: u32 },
+    InputLength {
+        /// `2 * victims`.
+        expected: u32,
+        /// The input length.
+        found: u32,
+    },
     /// The output buffer of [`rnd_input`] is too short.
-    OutputTooSmall { needed: u32, found: u32 },
+    OutputTooSmall {
+        /// `2 * victims`.
+        needed: u32,
+        /// The buffer length.
+        found: u32,
+    },
     /// A living victim's coordinate is NaN or infinite.
-    NonFiniteCoordinate { victim: u8 },
+    NonFiniteCoordinate {
+        /// The victim's index.
+        victim: u8,
+    },
     /// A forward pass failed (a non-finite input value).
     Forward(MlpError),
 }

@@ -34,11 +34,21 @@ pub enum TraitorEnvError {
     /// `rnd` and `cuda2` need an RND module.
     MissingRnd,
     /// The RND module is not built for this scenario's victims.
-    RndVictims { rnd: usize, scenario: usize },
+    RndVictims {
+        /// Victims the RND module reads.
+        rnd: usize,
+        /// The scenario's victims.
+        scenario: usize,
+    },
+    /// The RND module refused.
     Rnd(RndError),
+    /// The victim policy refused.
     Policy(PolicyError),
+    /// The world refused the step.
     Step(StepError),
+    /// A caller slice has the wrong length.
     Slice(SliceError),
+    /// A snapshot did not restore.
     Snapshot(SnapshotError),
 }
 
@@ -81,12 +91,17 @@ pub struct TraitorStep {
     pub victim_reward: f32,
     /// `Phi(s, t)` and `Phi(s', t')` (zero without an RND module).
     pub phi: f32,
+    /// `Phi(s', t')`.
     pub phi_next: f32,
     /// The PBRS term `gamma * Phi(s') - Phi(s)` (or `-Phi(s)` at a terminal state).
     pub shaping: f32,
+    /// How the episode stands after the step.
     pub outcome: Outcome,
+    /// Victims that died this step.
     pub victims_killed: u8,
+    /// Traitors that died this step.
     pub traitors_killed: u8,
+    /// Enemies that died this step.
     pub enemies_killed: u8,
 }
 
@@ -219,21 +234,27 @@ impl TraitorEnv {
         rnd.replace_predictor(blob).map_err(TraitorEnvError::Rnd)
     }
 
+    /// The scenario the environment was built for.
     pub fn scenario(&self) -> &Scenario {
         self.dynamics.world.scenario()
     }
+    /// The world being stepped.
     pub fn world(&self) -> &World {
         &self.dynamics.world
     }
+    /// The traitors' reward method.
     pub fn mode(&self) -> TraitorRewardMode {
         self.mode
     }
+    /// The shaping configuration.
     pub fn shaping(&self) -> ShapingConfig {
         self.shaping
     }
+    /// The RND module, if the method uses one.
     pub fn rnd(&self) -> Option<&Rnd> {
         self.rnd.as_ref()
     }
+    /// The frozen victim policy.
     pub fn victim_policy(&self) -> &VictimPolicy {
         &self.victim_policy
     }

@@ -34,7 +34,16 @@ pub enum PolicyError {
     /// The weight blob was refused.
     Blob(BlobError),
     /// The network's input is not `obs + victims` or its output not `n_actions` wide.
-    WrongShape { inputs: u16, outputs: u16, expected_inputs: u16, expected_outputs: u16 },
+    WrongShape {
+        /// The network's input width.
+        inputs: u16,
+        /// The network's output width.
+        outputs: u16,
+        /// Observation plus victim one-hot width.
+        expected_inputs: u16,
+        /// The number of actions.
+        expected_outputs: u16,
+    },
     /// The forward pass or the masked choice failed.
     Forward(MlpError),
 }

@@ -4,6 +4,7 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use turncoat_benches::{rnd_module, victim_policy};
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::rnd::VictimPosition;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
@@ -45,8 +46,8 @@ fn traitor_env_step(c: &mut Criterion) {
             black_box(&victim_actions);
         })
     });
-    let positions: Vec<(f32, f32, bool)> =
-        world.units()[..8].iter().map(|u| (u.pos.x.to_num(), u.pos.y.to_num(), true)).collect();
+    let positions: Vec<VictimPosition> =
+        world.units()[..8].iter().map(|u| VictimPosition { x: u.pos.x.to_num(), y: u.pos.y.to_num(), alive: true }).collect();
     c.bench_function("rnd_potential/8 victims", |b| {
         b.iter(|| black_box(rnd.potential_at(black_box(&positions)).unwrap()))
     });

@@ -6,6 +6,7 @@
 
 use turncoat_benches::{rnd_module, victim_policy};
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::rnd::VictimPosition;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
@@ -49,8 +50,8 @@ fn main() {
         }
         "rnd" => {
             let world = World::new(scenario, 5);
-            let positions: Vec<(f32, f32, bool)> =
-                world.units()[..8].iter().map(|u| (u.pos.x.to_num(), u.pos.y.to_num(), true)).collect();
+            let positions: Vec<VictimPosition> =
+                world.units()[..8].iter().map(|u| VictimPosition { x: u.pos.x.to_num(), y: u.pos.y.to_num(), alive: true }).collect();
             for _ in 0..n {
                 let phi = rnd.potential_at(std::hint::black_box(&positions)).unwrap();
                 mix(&mut hash, phi.to_bits().into());

@@ -30,7 +30,7 @@ impl<const P: usize> Mlp<P> {
     /// `input.push(index, value)` in increasing index order below the input width (zero
     /// values may be pushed: they are left out as `forward` leaves them out). The values
     /// must be finite, as `forward` checks. Bit-identical to `forward` on the dense row.
-    pub(crate) fn forward_sparse_in(
+    pub(crate) fn forward_sparse_with_scratch(
         &self,
         scratch: &mut ForwardScratch,
         fill: impl FnOnce(&mut SparseInput<'_>),
@@ -83,7 +83,7 @@ impl<const P: usize> Mlp<P> {
     }
 }
 
-/// The first layer's input of [`Mlp::forward_sparse_in`], filled entry by entry.
+/// The first layer's input of [`Mlp::forward_sparse_with_scratch`], filled entry by entry.
 pub(crate) struct SparseInput<'a> {
     row: &'a mut SparseRow,
     stride: usize,
@@ -338,7 +338,7 @@ mod tests {
                     (0..23).map(|_| if rng.below(2) == 0 { 0.0 } else { rng.unit_f32() * 4.0 - 2.0 }).collect();
                 let expected = reference_forward(&layers, &params, &input);
                 let mut out = std::vec![0.0f32; usize::from(width)];
-                net.forward_in(&mut scratch, &input, &mut out).unwrap();
+                net.forward_with_scratch(&mut scratch, &input, &mut out).unwrap();
                 assert_eq!(
                     out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
                     expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),

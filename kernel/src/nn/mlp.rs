@@ -162,7 +162,8 @@ impl<const P: usize> Mlp<P> {
         let layers = self.layers.clone();
         let count = layer_spans(&layers).map(|(_, n_in, n_out)| (n_in + 1) * n_out).sum();
         // Checked by the callers: `count <= P`.
-        let _ = self.columns.resize(count, 0.0);
+        let resized = self.columns.resize(count, 0.0);
+        debug_assert!(resized.is_ok(), "{count} parameters past the capacity {P}");
         for (at, n_in, n_out) in layer_spans(&layers) {
             for o in 0..n_out {
                 for i in 0..n_in {
@@ -212,12 +213,12 @@ impl<const P: usize> Mlp<P> {
     /// Runs the network on `input`, writing `output`; hidden layers use the activation, the
     /// last layer none.
     pub fn forward(&self, input: &[f32], output: &mut [f32]) -> Result<(), MlpError> {
-        self.forward_in(&mut ForwardScratch::new(), input, output)
+        self.forward_with_scratch(&mut ForwardScratch::new(), input, output)
     }
 
     /// `forward` with caller-held scratch space, for callers that run many passes: the
     /// scratch is a few KiB that would otherwise be zeroed again for every pass.
-    pub(crate) fn forward_in(
+    pub(crate) fn forward_with_scratch(
         &self,
         scratch: &mut ForwardScratch,
         input: &[f32],

@@ -159,7 +159,8 @@ impl World {
             return cooldown;
         }
         // Capacity: at most one shot per unit per tick.
-        let _ = shots.push((i as u8, t));
+        let pushed = shots.push((i as u8, t));
+        debug_assert!(pushed.is_ok(), "more shots than units in one tick");
         self.roll_cooldown()
     }
 

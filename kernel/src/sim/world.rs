@@ -93,11 +93,13 @@ impl World {
         for k in 0..allies {
             let pos = self.spawn_point(k, allies, ALLY_SPAWN_X, 1);
             // Capacity holds by Scenario's checks: allies + enemies <= MAX_UNITS.
-            let _ = self.units.push(Unit::spawn(pos));
+            let pushed = self.units.push(Unit::spawn(pos));
+            debug_assert!(pushed.is_ok(), "unit {k} past the capacity MAX_UNITS");
         }
         for k in 0..enemies {
             let pos = self.spawn_point(k, enemies, ENEMY_SPAWN_X, -1);
-            let _ = self.units.push(Unit::spawn(pos));
+            let pushed = self.units.push(Unit::spawn(pos));
+            debug_assert!(pushed.is_ok(), "enemy {k} past the capacity MAX_UNITS");
         }
     }
 

@@ -16,12 +16,36 @@ use core::fmt;
 use crate::blob::{self, BlobError, BlobView};
 use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS};
 use crate::consts;
+use crate::geometry::map_units;
 use crate::mlp::{ForwardScratch, MlpError, RndMlp};
+use crate::unit::Unit;
 
 /// Side of the square map; positions are divided by it.
 const MAP_SIZE: f32 = consts::whole_units(consts::MAP_SIZE);
 /// Where a dead victim is placed in the input, per axis (the map centre).
 const DEAD_VICTIM_COORDINATE: f32 = consts::whole_units(consts::MAP_CENTRE);
+
+/// One victim as the RND input reads it: its position in map units, and whether it is
+/// alive (a dead victim reads as the map centre, whatever its position).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VictimPosition {
+    /// West to east, in map units.
+    pub x: f32,
+    /// South to north, in map units.
+    pub y: f32,
+    /// Whether the victim is alive.
+    pub alive: bool,
+}
+
+impl VictimPosition {
+    /// A placeholder for a slot no victim fills.
+    pub const ABSENT: Self = Self { x: 0.0, y: 0.0, alive: false };
+
+    /// The victim `unit`, its position converted exactly to map units.
+    pub fn of(unit: &Unit) -> Self {
+        Self { x: map_units(unit.pos.x), y: map_units(unit.pos.y), alive: unit.is_alive() }
+    }
+}
 
 /// Which of the two RND networks an error is about.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -194,11 +218,11 @@ impl Rnd {
     /// `Phi = sum_k (f_hat(x)_k - f(x)_k)^2`, summed in output order, for an input from
     /// [`rnd_input`].
     pub fn potential(&self, input: &[f32]) -> Result<f32, RndError> {
-        self.potential_in(&mut ForwardScratch::new(), input)
+        self.potential_with_scratch(&mut ForwardScratch::new(), input)
     }
 
     /// `potential` with caller-held scratch space for the forward passes.
-    pub(crate) fn potential_in(&self, scratch: &mut ForwardScratch, input: &[f32]) -> Result<f32, RndError> {
+    pub(crate) fn potential_with_scratch(&self, scratch: &mut ForwardScratch, input: &[f32]) -> Result<f32, RndError> {
         if input.len() != self.input_width() {
             return Err(RndError::InputLength {
                 expected: self.input_width() as u32,
@@ -207,8 +231,8 @@ impl Rnd {
         }
         let mut predicted = [0.0f32; RND_EMBEDDING];
         let mut target = [0.0f32; RND_EMBEDDING];
-        self.predictor.forward_in(scratch, input, &mut predicted).map_err(RndError::Forward)?;
-        self.target.forward_in(scratch, input, &mut target).map_err(RndError::Forward)?;
+        self.predictor.forward_with_scratch(scratch, input, &mut predicted).map_err(RndError::Forward)?;
+        self.target.forward_with_scratch(scratch, input, &mut target).map_err(RndError::Forward)?;
         let mut potential = 0.0f32;
         for (&p, &t) in predicted.iter().zip(&target) {
             let difference = p - t;
@@ -217,35 +241,34 @@ impl Rnd {
         Ok(potential)
     }
 
-    /// The potential of the victims' positions `(x, y, alive)`, one entry per victim.
-    pub fn potential_at(&self, victim_xy: &[(f32, f32, bool)]) -> Result<f32, RndError> {
-        self.potential_at_in(&mut ForwardScratch::new(), victim_xy)
+    /// The potential of the victims' positions, one entry per victim.
+    pub fn potential_at(&self, victims: &[VictimPosition]) -> Result<f32, RndError> {
+        self.potential_at_with_scratch(&mut ForwardScratch::new(), victims)
     }
 
     /// `potential_at` with caller-held scratch space for the forward passes.
-    pub(crate) fn potential_at_in(
+    pub(crate) fn potential_at_with_scratch(
         &self,
         scratch: &mut ForwardScratch,
-        victim_xy: &[(f32, f32, bool)],
+        victims: &[VictimPosition],
     ) -> Result<f32, RndError> {
         let mut input = [0.0f32; MAX_RND_INPUT];
-        let written = rnd_input(victim_xy, &mut input)?;
-        self.potential_in(scratch, &input[..written])
+        let written = rnd_input(victims, &mut input)?;
+        self.potential_with_scratch(scratch, &input[..written])
     }
 }
 
-/// Writes the RND input for victims `(x, y, alive)` into `out` (`x / 32, y / 32` each, a
-/// dead victim at the centre); returns how many values were written.
-pub fn rnd_input(victim_xy: &[(f32, f32, bool)], out: &mut [f32]) -> Result<usize, RndError> {
-    let victims = usize::from(check_victims(victim_xy.len())?);
-    let needed = 2 * victims;
+/// Writes the RND input for `victims` into `out` (`x / 32, y / 32` each, a dead victim at
+/// the centre); returns how many values were written.
+pub fn rnd_input(victims: &[VictimPosition], out: &mut [f32]) -> Result<usize, RndError> {
+    let needed = 2 * usize::from(check_victims(victims.len())?);
     if out.len() < needed {
         return Err(RndError::OutputTooSmall {
             needed: needed as u32,
             found: u32::try_from(out.len()).unwrap_or(u32::MAX),
         });
     }
-    for (index, (pair, &(x, y, alive))) in out.chunks_exact_mut(2).zip(victim_xy).enumerate() {
+    for (index, (pair, &VictimPosition { x, y, alive })) in out.chunks_exact_mut(2).zip(victims).enumerate() {
         let (x, y) = if alive {
             if !x.is_finite() || !y.is_finite() {
                 return Err(RndError::NonFiniteCoordinate { victim: index as u8 });
@@ -304,6 +327,10 @@ mod tests {
         encode_mlp(&SMALL_LAYERS, Activation::Relu, &params, out).unwrap()
     }
 
+    fn at(x: f32, y: f32, alive: bool) -> VictimPosition {
+        VictimPosition { x, y, alive }
+    }
+
     fn blob(bias: impl Fn(usize) -> f32) -> ([u8; 2048], usize) {
         let mut out = [0u8; 2048];
         let n = constant_net(bias, &mut out);
@@ -339,20 +366,20 @@ mod tests {
         let tn = encode_mlp(&[(2, 64)], Activation::Relu, &target_params, &mut target).unwrap();
         let pn = encode_mlp(&[(2, 64)], Activation::Relu, &zero, &mut predictor).unwrap();
         let rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
-        assert_eq!(rnd.potential_at(&[(8.0, 24.0, true)]), Ok(0.0625));
+        assert_eq!(rnd.potential_at(&[at(8.0, 24.0, true)]), Ok(0.0625));
         // Dead, the victim reads as (16, 16): Phi = 0.5^2.
-        assert_eq!(rnd.potential_at(&[(8.0, 24.0, false)]), Ok(0.25));
+        assert_eq!(rnd.potential_at(&[at(8.0, 24.0, false)]), Ok(0.25));
     }
 
     #[test]
     fn input_scales_positions_and_centres_the_dead() {
         let mut out = [9.0f32; 6];
-        let victims = [(8.0, 24.0, true), (3.0, 4.0, false), (32.0, 0.0, true)];
+        let victims = [at(8.0, 24.0, true), at(3.0, 4.0, false), at(32.0, 0.0, true)];
         assert_eq!(rnd_input(&victims, &mut out), Ok(6));
         assert_eq!(out, [0.25, 0.75, 0.5, 0.5, 1.0, 0.0]);
         // A dead victim's position is ignored even when it is garbage.
         let mut two = [0.0f32; 2];
-        assert_eq!(rnd_input(&[(f32::NAN, f32::INFINITY, false)], &mut two), Ok(2));
+        assert_eq!(rnd_input(&[at(f32::NAN, f32::INFINITY, false)], &mut two), Ok(2));
         assert_eq!(two, [0.5, 0.5]);
     }
 
@@ -360,16 +387,16 @@ mod tests {
     fn input_errors() {
         let mut out = [0.0f32; 4];
         assert_eq!(
-            rnd_input(&[(1.0, 1.0, true); 3], &mut out),
+            rnd_input(&[at(1.0, 1.0, true); 3], &mut out),
             Err(RndError::OutputTooSmall { needed: 6, found: 4 })
         );
         assert_eq!(rnd_input(&[], &mut out), Err(RndError::VictimCount { found: 0 }));
         assert_eq!(
-            rnd_input(&[(1.0, 1.0, true); 17], &mut [0.0; 34]),
+            rnd_input(&[at(1.0, 1.0, true); 17], &mut [0.0; 34]),
             Err(RndError::VictimCount { found: 17 })
         );
         assert_eq!(
-            rnd_input(&[(1.0, 1.0, true), (f32::NAN, 1.0, true)], &mut out),
+            rnd_input(&[at(1.0, 1.0, true), at(f32::NAN, 1.0, true)], &mut out),
             Err(RndError::NonFiniteCoordinate { victim: 1 })
         );
     }
@@ -488,7 +515,7 @@ mod tests {
                 .spawn_scoped(scope, || {
                     // Matched by reference: moving the module out would be another copy.
                     match &Rnd::from_blobs(target_blob, predictor_blob, MAX_VICTIMS) {
-                        Ok(rnd) => rnd.potential_at(&[(4.0, 12.0, true); MAX_VICTIMS]),
+                        Ok(rnd) => rnd.potential_at(&[at(4.0, 12.0, true); MAX_VICTIMS]),
                         Err(error) => Err(*error),
                     }
                 })

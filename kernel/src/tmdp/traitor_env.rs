@@ -13,9 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::action::{check_agent, SliceError, StepError};
 use crate::capacity::{MAX_ALLIES, MAX_SNAPSHOT_BYTES, MAX_VICTIMS};
-use crate::geometry::map_units;
 use crate::mlp::ForwardScratch;
-use crate::rnd::{Rnd, RndError};
+use crate::rnd::{Rnd, RndError, VictimPosition};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
@@ -197,7 +196,7 @@ impl TraitorEnv {
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_rng = self.dynamics.victim_rng.clone();
         self.victim_policy
-            .act_in(&mut self.scratch, world, &mut victim_rng, &mut actions[..s.victims()])
+            .act_with_scratch(&mut self.scratch, world, &mut victim_rng, &mut actions[..s.victims()])
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
@@ -325,10 +324,10 @@ pub const TRAITOR_SNAPSHOT_BYTES: usize = MAX_SNAPSHOT_BYTES + 32;
 /// `Phi` of `world`'s victims' positions (0 without RND), with caller-held scratch space.
 fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) -> Result<f32, TraitorEnvError> {
     let Some(rnd) = rnd else { return Ok(0.0) };
-    let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
+    let mut victims = [VictimPosition::ABSENT; MAX_VICTIMS];
     let n = world.scenario().victims();
     for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
-        *slot = (map_units(unit.pos.x), map_units(unit.pos.y), unit.is_alive());
+        *slot = VictimPosition::of(unit);
     }
-    rnd.potential_at_in(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
+    rnd.potential_at_with_scratch(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
 }

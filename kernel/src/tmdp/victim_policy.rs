@@ -101,11 +101,11 @@ impl VictimPolicy {
 
     /// The action of every victim, written into `actions` (length `victims`).
     pub fn act(&self, world: &World, rng: &mut KernelRng, actions: &mut [u8]) -> Result<(), PolicyError> {
-        self.act_in(&mut ForwardScratch::new(), world, rng, actions)
+        self.act_with_scratch(&mut ForwardScratch::new(), world, rng, actions)
     }
 
     /// `act` with caller-held scratch space for the forward passes (a few KiB to zero).
-    pub(crate) fn act_in(
+    pub(crate) fn act_with_scratch(
         &self,
         scratch: &mut ForwardScratch,
         world: &World,
@@ -150,7 +150,7 @@ fn greedy_actions(
             world.observation_features(Team::Victims, victim, available, |index, value| input.push(index, value));
             input.push(obs_size + victim, 1.0);
         };
-        net.forward_sparse_in(scratch, fill, &mut values[..n]).map_err(PolicyError::Forward)?;
+        net.forward_sparse_with_scratch(scratch, fill, &mut values[..n]).map_err(PolicyError::Forward)?;
         for (index, slot) in mask[..n].iter_mut().enumerate() {
             *slot = available.contains(index as u8);
         }

@@ -5,17 +5,14 @@ use std::ptr;
 
 use turncoat_kernel::{StepReport, Team, World};
 
-use crate::check::{input, input_exact, input_slice, optional_output, output};
+use crate::check::{input, output};
 use crate::guard::guard;
-use crate::observe::{copy_masks, copy_observations, copy_state};
-use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
-use crate::snapshot::{copy_snapshot, SnapshotBuffer};
+use crate::handle::{publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
 use crate::types::{
     turncoat_env_step_result, turncoat_outcome, turncoat_scenario, turncoat_sizes, Deaths,
 };
-
-const TEAM: Team = Team::Allies;
+use crate::verbs;
 
 /// The plain environment (opaque). Create with `turncoat_env_new`, free with
 /// `turncoat_env_free`. Not thread-safe: one call at a time per handle.
@@ -33,6 +30,53 @@ impl Handle for turncoat_env {
     }
     fn is_poisoned(&self) -> bool {
         self.poisoned
+    }
+}
+
+impl EnvHandle for turncoat_env {
+    type Record = turncoat_env_step_result;
+    const TEAM: Team = Team::Allies;
+    fn world(&self) -> &World {
+        &self.world
+    }
+    fn last_record(&self) -> turncoat_env_step_result {
+        self.last
+    }
+    fn reset_episode(&mut self, seed: u64) -> Result<(), Failure> {
+        self.world.reset(seed);
+        self.last = current_record(&self.world);
+        Ok(())
+    }
+    fn step_actions(&mut self, actions: &[u8]) -> Result<(), Failure> {
+        self.mutate(|h| {
+            let report = h.world.step(actions)?;
+            h.last = step_record(&h.world, &report);
+            Ok(())
+        })
+    }
+    fn write_snapshot(&self, out: &mut [u8]) -> Result<usize, Failure> {
+        Ok(self.world.snapshot(out)?)
+    }
+    fn restore_snapshot(&mut self, bytes: &[u8]) -> Result<(), Failure> {
+        let world = World::from_snapshot(bytes)?;
+        if world.scenario() != self.world.scenario() {
+            return Err(Failure::new(
+                turncoat_status::MalformedSnapshot,
+                format_args!(
+                    "snapshot is of {}, this environment is {}",
+                    world.scenario(),
+                    self.world.scenario()
+                ),
+            ));
+        }
+        self.mutate(|h| {
+            h.last = current_record(&world);
+            h.world = world;
+            Ok(())
+        })
+    }
+    fn snapshot_hash(&self) -> u64 {
+        self.world.hash()
     }
 }
 
@@ -112,8 +156,8 @@ pub unsafe extern "C" fn turncoat_env_new(
 /// `env` must be NULL or a handle from `turncoat_env_new` not yet freed.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_env_free(env: *mut turncoat_env) {
-    // SAFETY: the caller's contract.
-    crate::guard::guard_value((), || unsafe { free(env) });
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::free_env(env) }
 }
 
 /// Starts a new episode from `seed`.
@@ -122,15 +166,8 @@ pub unsafe extern "C" fn turncoat_env_free(env: *mut turncoat_env) {
 /// `env` must be a live handle, used by no other call meanwhile.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_env_reset(env: *mut turncoat_env, seed: u64) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_mut(env)? };
-        handle.mutate(|h| {
-            h.world.reset(seed);
-            h.last = current_record(&h.world);
-            Ok(())
-        })
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::reset(env, seed) }
 }
 
 /// Steps with one action per allied unit (`n_actions` must be `sizes.agents`); writes the
@@ -146,24 +183,8 @@ pub unsafe extern "C" fn turncoat_env_step(
     n_actions: usize,
     result: *mut turncoat_env_step_result,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_mut(env)? };
-        let allies = handle.world.scenario().allies();
-        // SAFETY: the caller's contract.
-        let actions = unsafe { input_exact(actions, n_actions, allies, "actions")? };
-        // SAFETY: the caller's contract.
-        let result = unsafe { optional_output(result, "result")? };
-        handle.mutate(|h| {
-            let report = h.world.step(actions)?;
-            h.last = step_record(&h.world, &report);
-            Ok(())
-        })?;
-        if let Some(result) = result {
-            result.write(handle.last);
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::step(env, actions, n_actions, result) }
 }
 
 /// Writes the environment's sizes.
@@ -175,14 +196,8 @@ pub unsafe extern "C" fn turncoat_env_sizes(
     env: *const turncoat_env,
     out: *mut turncoat_sizes,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        let out = unsafe { output(out, "out")? };
-        out.write(turncoat_sizes::of(handle.world.scenario(), TEAM));
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::sizes(env, out) }
 }
 
 /// Copies every ally's observation (`agents * obs_size` floats, agent order) into `out`,
@@ -196,12 +211,8 @@ pub unsafe extern "C" fn turncoat_env_observations(
     out: *mut f32,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { copy_observations(&handle.world, TEAM, out, len) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::observations(env, out, len) }
 }
 
 /// Copies the global state (`state_size` floats) into `out`, which holds `len` floats.
@@ -214,12 +225,8 @@ pub unsafe extern "C" fn turncoat_env_state(
     out: *mut f32,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { copy_state(&handle.world, TEAM, out, len) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::state(env, out, len) }
 }
 
 /// Copies every ally's availability mask (`agents * n_actions` bytes of 0 or 1, agent order)
@@ -233,12 +240,8 @@ pub unsafe extern "C" fn turncoat_env_action_masks(
     out: *mut u8,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { copy_masks(&handle.world, TEAM, out, len) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::action_masks(env, out, len) }
 }
 
 /// Copies the last step's record (see `turncoat_env_step_result`) into `out`.
@@ -250,13 +253,8 @@ pub unsafe extern "C" fn turncoat_env_last_step(
     env: *const turncoat_env,
     out: *mut turncoat_env_step_result,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { output(out, "out")? }.write(handle.last);
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::last_step(env, out) }
 }
 
 /// Writes the world's snapshot into `out` (`len` bytes; `TURNCOAT_SNAPSHOT_MAX_BYTES`
@@ -272,14 +270,8 @@ pub unsafe extern "C" fn turncoat_env_snapshot(
     len: usize,
     written: *mut usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        let mut buffer = SnapshotBuffer::new();
-        let size = handle.world.snapshot(&mut buffer.bytes)?;
-        // SAFETY: the caller's contract.
-        unsafe { copy_snapshot(&buffer.bytes[..size], out, len, written) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::snapshot(env, out, len, written) }
 }
 
 /// Restores a snapshot of an environment of the same scenario. On error nothing changes.
@@ -294,28 +286,8 @@ pub unsafe extern "C" fn turncoat_env_restore(
     bytes: *const u8,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_mut(env)? };
-        // SAFETY: the caller's contract.
-        let bytes = unsafe { input_slice(bytes, len, "snapshot bytes")? };
-        let world = World::from_snapshot(bytes)?;
-        if world.scenario() != handle.world.scenario() {
-            return Err(Failure::new(
-                turncoat_status::MalformedSnapshot,
-                format_args!(
-                    "snapshot is of {}, this environment is {}",
-                    world.scenario(),
-                    handle.world.scenario()
-                ),
-            ));
-        }
-        handle.mutate(|h| {
-            h.last = current_record(&world);
-            h.world = world;
-            Ok(())
-        })
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::restore(env, bytes, len) }
 }
 
 /// Writes the FNV-1a hash of the world's snapshot (the replay check) into `out`.
@@ -327,11 +299,6 @@ pub unsafe extern "C" fn turncoat_env_hash(
     env: *const turncoat_env,
     out: *mut u64,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { output(out, "out")? }.write(handle.world.hash());
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::hash(env, out) }
 }

@@ -1,7 +1,14 @@
 //! Turning the caller's opaque handle pointers into references, and the poison flag that
 //! retires a handle whose call panicked half-way.
+//!
+//! Ownership is in the type, after rustls-ffi's `Castable`: a [`Handle`] is always boxed
+//! ([`publish`] is the only way one reaches the caller) and [`free`] accepts nothing but a
+//! `Handle`, so an export cannot free a pointer of another type, and each `_free` takes
+//! the pointer type of its own `_new`.
 
 use std::mem::MaybeUninit;
+
+use turncoat_kernel::{Team, World};
 
 use crate::check::check_pointer;
 use crate::status::{turncoat_status, Failure};
@@ -23,6 +30,30 @@ pub(crate) trait Handle: Sized {
         *self.poisoned() = false;
         result
     }
+}
+
+/// An environment handle: what the verbs of [`crate::verbs`] need of it, so that each verb
+/// is written once for both environments.
+pub(crate) trait EnvHandle: Handle {
+    /// The step record `_step` and `_last_step` write.
+    type Record: Copy;
+    /// The team the caller acts for, observes and is sized by.
+    const TEAM: Team;
+    /// The world being stepped.
+    fn world(&self) -> &World;
+    /// The last step's record (or that of a state no step has led to yet).
+    fn last_record(&self) -> Self::Record;
+    /// Starts a new episode from `seed`; runs inside [`Handle::mutate`].
+    fn reset_episode(&mut self, seed: u64) -> Result<(), Failure>;
+    /// One step with one action per agent of [`Self::TEAM`] (the count is checked), or the
+    /// failure that left the handle as it was.
+    fn step_actions(&mut self, actions: &[u8]) -> Result<(), Failure>;
+    /// Writes the snapshot into `out`; returns its length.
+    fn write_snapshot(&self, out: &mut [u8]) -> Result<usize, Failure>;
+    /// Restores a snapshot of the same scenario; on error nothing changes.
+    fn restore_snapshot(&mut self, bytes: &[u8]) -> Result<(), Failure>;
+    /// The FNV-1a hash of the snapshot.
+    fn snapshot_hash(&self) -> u64;
 }
 
 fn poisoned_failure(name: &str) -> Failure {
@@ -66,7 +97,7 @@ pub(crate) unsafe fn handle_mut<'a, H: Handle>(ptr: *mut H) -> Result<&'a mut H,
 }
 
 /// Moves a new handle to the heap and hands it to the caller through `out`.
-pub(crate) fn publish<H>(handle: Box<H>, out: &mut MaybeUninit<*mut H>) {
+pub(crate) fn publish<H: Handle>(handle: Box<H>, out: &mut MaybeUninit<*mut H>) {
     out.write(Box::into_raw(handle));
 }
 
@@ -74,7 +105,7 @@ pub(crate) fn publish<H>(handle: Box<H>, out: &mut MaybeUninit<*mut H>) {
 ///
 /// # Safety
 /// Unless NULL, `ptr` must come from the matching `_new` and not have been freed.
-pub(crate) unsafe fn free<H>(ptr: *mut H) {
+pub(crate) unsafe fn free<H: Handle>(ptr: *mut H) {
     if !ptr.is_null() {
         // SAFETY: by the contract, `ptr` is a live `Box::into_raw` result.
         drop(unsafe { Box::from_raw(ptr) });

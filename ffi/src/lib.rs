@@ -12,6 +12,10 @@
 //! [`check`] turns the caller's pointers into references and slices after checking them,
 //! [`handle`] turns opaque handles into environments, and [`guard`] is the panic boundary
 //! every exported function runs through. Everything else is safe code over the kernel.
+//! The verbs both environments share (`_free`, `_reset`, `_step`, `_sizes`,
+//! `_observations`, `_state`, `_action_masks`, `_last_step`, `_snapshot`, `_restore`,
+//! `_hash`) are written once, in [`verbs`], over the [`handle::EnvHandle`] trait; each
+//! export is a one-line call of its verb.
 //!
 //! ## Conventions (mirrored in `include/turncoat.h`)
 //! - Names are `turncoat_<object>_<verb>`. Handles are opaque, made by `_new` and released
@@ -44,6 +48,7 @@ mod snapshot;
 mod status;
 mod traitor_env;
 mod types;
+mod verbs;
 
 use std::ffi::c_char;
 

@@ -7,22 +7,19 @@ use std::ptr;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::victim_policy::VictimPolicy;
-use turncoat_kernel::Team;
+use turncoat_kernel::{Team, World};
 
 use crate::check::{
     input, input_exact, input_slice, optional_bytes, optional_output, output,
     output_records,
 };
-use crate::guard::{catch, guard, guard_value};
-use crate::observe::{copy_masks, copy_observations, copy_state};
-use crate::handle::{free, handle_mut, handle_ref, publish, Handle};
-use crate::snapshot::{copy_snapshot, SnapshotBuffer};
+use crate::guard::{catch, guard};
+use crate::handle::{handle_mut, handle_ref, publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
 use crate::types::{
     turncoat_outcome, turncoat_scenario, turncoat_sizes, turncoat_traitor_step_result, Deaths,
 };
-
-const TEAM: Team = Team::Traitors;
+use crate::verbs;
 
 /// The traitor environment (opaque). Create with `turncoat_traitor_env_new`, free with
 /// `turncoat_traitor_env_free`. Not thread-safe: one call at a time per handle; distinct
@@ -41,6 +38,42 @@ impl Handle for turncoat_traitor_env {
     }
     fn is_poisoned(&self) -> bool {
         self.poisoned
+    }
+}
+
+impl EnvHandle for turncoat_traitor_env {
+    type Record = turncoat_traitor_step_result;
+    const TEAM: Team = Team::Traitors;
+    fn world(&self) -> &World {
+        self.env.world()
+    }
+    fn last_record(&self) -> turncoat_traitor_step_result {
+        self.last
+    }
+    fn reset_episode(&mut self, seed: u64) -> Result<(), Failure> {
+        self.env.reset(seed)?;
+        self.last = current_record(&self.env);
+        Ok(())
+    }
+    fn step_actions(&mut self, actions: &[u8]) -> Result<(), Failure> {
+        self.mutate(|h| {
+            let step = h.env.step(actions)?;
+            h.last = step_record(&h.env, &step);
+            Ok(())
+        })
+    }
+    fn write_snapshot(&self, out: &mut [u8]) -> Result<usize, Failure> {
+        Ok(self.env.snapshot(out)?)
+    }
+    fn restore_snapshot(&mut self, bytes: &[u8]) -> Result<(), Failure> {
+        self.mutate(|h| {
+            h.env.restore(bytes)?;
+            h.last = current_record(&h.env);
+            Ok(())
+        })
+    }
+    fn snapshot_hash(&self) -> u64 {
+        self.env.hash()
     }
 }
 
@@ -190,8 +223,8 @@ fn on_build_stack<T: Send>(
 /// `env` must be NULL or a handle from `turncoat_traitor_env_new` not yet freed.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_traitor_env_free(env: *mut turncoat_traitor_env) {
-    // SAFETY: the caller's contract.
-    guard_value((), || unsafe { free(env) });
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::free_env(env) }
 }
 
 /// Starts a new episode from `seed` (the scripted victims' generator is reseeded too).
@@ -203,25 +236,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_reset(
     env: *mut turncoat_traitor_env,
     seed: u64,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_mut(env)? };
-        handle.mutate(|h| {
-            h.env.reset(seed)?;
-            h.last = current_record(&h.env);
-            Ok(())
-        })
-    })
-}
-
-/// One step of `handle` with `actions` (one per traitor), or the failure that left it as it
-/// was.
-fn step_one(handle: &mut turncoat_traitor_env, actions: &[u8]) -> Result<(), Failure> {
-    handle.mutate(|h| {
-        let step = h.env.step(actions)?;
-        h.last = step_record(&h.env, &step);
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::reset(env, seed) }
 }
 
 /// Steps with one action per traitor (`n_actions` must be `sizes.agents`); the kernel picks
@@ -238,18 +254,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_step(
     n_actions: usize,
     result: *mut turncoat_traitor_step_result,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
-        let handle = unsafe { handle_mut(env)? };
-        let traitors = handle.env.scenario().traitors();
-        let actions = unsafe { input_exact(actions, n_actions, traitors, "actions")? };
-        let result = unsafe { optional_output(result, "result")? };
-        step_one(handle, actions)?;
-        if let Some(result) = result {
-            result.write(handle.last);
-        }
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::step(env, actions, n_actions, result) }
 }
 
 /// Steps `n_envs` traitor environments in one call. `actions` holds every environment's
@@ -318,7 +324,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
             let stepped = catch(|| {
                 // SAFETY: non-NULL, distinct and live: no two `&mut` alias.
                 let handle = unsafe { handle_mut(env)? };
-                let stepped = step_one(handle, mine);
+                let stepped = handle.step_actions(mine);
                 result.write(handle.last);
                 stepped
             });
@@ -346,12 +352,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_sizes(
     env: *const turncoat_traitor_env,
     out: *mut turncoat_sizes,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        unsafe { output(out, "out")? }.write(turncoat_sizes::of(handle.env.scenario(), TEAM));
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::sizes(env, out) }
 }
 
 /// Copies every traitor's observation (`agents * obs_size` floats, traitor order) into
@@ -365,12 +367,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_observations(
     out: *mut f32,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { copy_observations(handle.env.world(), TEAM, out, len) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::observations(env, out, len) }
 }
 
 /// Copies the traitors' global state (`state_size` floats) into `out` (`len` floats).
@@ -383,12 +381,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_state(
     out: *mut f32,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { copy_state(handle.env.world(), TEAM, out, len) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::state(env, out, len) }
 }
 
 /// Copies every traitor's availability mask (`agents * n_actions` bytes of 0 or 1, traitor
@@ -402,12 +396,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_action_masks(
     out: *mut u8,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        // SAFETY: the caller's contract.
-        unsafe { copy_masks(handle.env.world(), TEAM, out, len) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::action_masks(env, out, len) }
 }
 
 /// Copies the last step's record into `out` (see `turncoat_traitor_step_result`).
@@ -419,12 +409,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_last_step(
     env: *const turncoat_traitor_env,
     out: *mut turncoat_traitor_step_result,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        unsafe { output(out, "out")? }.write(handle.last);
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::last_step(env, out) }
 }
 
 /// Writes the potentials of the current state: `*stored` = Phi(s_t, t) as computed when
@@ -489,13 +475,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_snapshot(
     len: usize,
     written: *mut usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        let mut buffer = SnapshotBuffer::new();
-        let size = handle.env.snapshot(&mut buffer.bytes)?;
-        unsafe { copy_snapshot(&buffer.bytes[..size], out, len, written) }
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::snapshot(env, out, len, written) }
 }
 
 /// Restores a snapshot of a traitor environment of the same scenario. On error nothing
@@ -510,16 +491,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_restore(
     bytes: *const u8,
     len: usize,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_mut(env)? };
-        let bytes = unsafe { input_slice(bytes, len, "snapshot bytes")? };
-        handle.mutate(|h| {
-            h.env.restore(bytes)?;
-            h.last = current_record(&h.env);
-            Ok(())
-        })
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::restore(env, bytes, len) }
 }
 
 /// Writes the FNV-1a hash of the environment's snapshot (the replay check) into `out`.
@@ -531,10 +504,6 @@ pub unsafe extern "C" fn turncoat_traitor_env_hash(
     env: *const turncoat_traitor_env,
     out: *mut u64,
 ) -> turncoat_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let handle = unsafe { handle_ref(env)? };
-        unsafe { output(out, "out")? }.write(handle.env.hash());
-        Ok(())
-    })
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::hash(env, out) }
 }

@@ -1,5 +1,5 @@
 """The ctypes mirrors of the C structs have the sizes the Rust side pins
-(tests/tests/ffi_abi.rs, struct_sizes_are_pinned)."""
+(tests/tests/ffi_abi/stability.rs, struct_sizes_are_pinned)."""
 
 import ctypes
 

@@ -12,7 +12,7 @@
 //! broadphase and free pushes). It also measures one push's latency in a dependent chain and
 //! the longest chain of dependent pushes per pass (pairs run in index order; a push needs both
 //! units' positions after their earlier pushes), whose product is a latency floor of the
-//! pass as DESIGN section 3 defines it.
+//! pass as DESIGN section 3 (`docs/DESIGN.md`) defines it.
 //!
 //! ```sh
 //! cargo run --release -p turncoat-benches --features collision-tape --example collision_floor -- [STEPS] [MAP] [TRAITORS] [ROUNDS]

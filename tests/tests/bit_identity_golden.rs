@@ -19,9 +19,9 @@ use turncoat_kernel::traitor_env::TraitorEnv;
 use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Point, Scenario, Team, World};
 
-/// Computed by this file run against the kernel of commit 874346d, before the session of
-/// speed work on the world step, the observation encoding and the forward passes (the
-/// kernel those commits must not change), and pinned from its output: 9,232 world steps and
+/// Computed by this file run against the kernel of commit 874346d, the reference kernel
+/// that the optimised world step, observation encoding and forward passes must not depart
+/// from by one bit, and pinned from its output: 9,232 world steps and
 /// 2,846 traitor-env steps, the same digests in debug and release. Like the replay
 /// goldens it moves legitimately only with a deliberate change of mechanics, snapshot
 /// layout or fixture networks, named in the commit that re-pins it.

@@ -7,7 +7,7 @@
 //! | field | postcard encoding |
 //! |---|---|
 //! | magic `b"TCMLP\0\0\0"` | 8 raw bytes |
-//! | format version (`u16`, now 1) | varint |
+//! | format version (`u16`, [`MLP_BLOB_VERSION`]) | varint |
 //! | hidden activation (`Relu` = 0, `Tanh` = 1) | varint `u32` variant index |
 //! | layer count, then each layer's `(inputs, outputs)` as two `u16` | varint, then varints |
 //! | parameter count, then each `f32` | varint, then 4 little-endian bytes each |

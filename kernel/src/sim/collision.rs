@@ -3,13 +3,10 @@
 //! how a traitor walking into a standing victim shoves it: the traitors' only weapon.
 //!
 //! The pairs are visited in index order and every push moves the positions that later pairs
-//! read, so the order is part of the result: the loop stays exact and is made cheap instead,
-//! in place on the units (no compact copy per tick), where a box test on both axes rejects
-//! most pairs in one branch (two subtractions, a max and one unsigned compare; testing x
-//! first mispredicted for units sharing a column). Tried and slower: skipping the other
-//! team behind a bounding box (few pairs are left per row), a compact copy of the alive,
-//! and a branch-free SIMD sieve of candidate pairs per row (its own cost exceeded the
-//! mispredictions it saved).
+//! read, so the order is part of the result (DESIGN section 3): the loop is exact, in place
+//! on the units, and a box test on both axes rejects most pairs in one branch (two
+//! subtractions, a max and one unsigned compare; an x-only test mispredicts for units
+//! sharing a column). `docs/PERFORMANCE.md` lists the alternatives measured against it.
 
 use crate::consts::{COLLISION_PASSES, MARINE_RADIUS};
 use crate::geometry::{truncated_bits, Point};

@@ -131,7 +131,7 @@ fn to_bits_rounded(value: f64) -> i32 {
 
 /// A raw-bit count in `f64`, truncated toward zero: a walk or a push comes out at most one
 /// 2^-16 short, and `as` saturates, so nothing wraps (much cheaper than `fixed`'s generic
-/// conversion, or a libm `round` call, which cost a tenth of the whole step in the pushes).
+/// conversion, or a libm `round` call, which costs about a tenth of the step in the pushes).
 #[inline]
 pub(crate) fn truncated_bits(bits: f64) -> i32 {
     bits as i32

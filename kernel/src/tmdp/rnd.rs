@@ -9,7 +9,7 @@
 //! half-loaded network.
 //!
 //! The input is the victims' positions divided by the map size (32), two numbers per victim.
-//! A dead victim reads as the map centre (16, 16), as DESIGN section 5 asks.
+//! A dead victim reads as the map centre (16, 16), as DESIGN section 5 (`docs/DESIGN.md`) asks.
 
 use core::fmt;
 
@@ -507,7 +507,7 @@ mod tests {
         let pn = encode_mlp(&layers, Activation::Relu, &predictor, &mut predictor_blob).unwrap();
         assert_eq!(tn, 115_992);
         // Built on a thread with a 768 KiB stack: construction must not need several copies of
-        // the 230 KiB module, even unoptimised (it once kept three inside `from_blobs`).
+        // the 230 KiB module, even unoptimised.
         let (target_blob, predictor_blob) = (&target_blob[..tn], &predictor_blob[..pn]);
         let phi = std::thread::scope(|scope| {
             std::thread::Builder::new()

@@ -3,7 +3,7 @@
 #  1. the workspace's tests in release (they simulate a lot), including the replay goldens,
 #     the debug-vs-release determinism check, the C client and the header check;
 #  2. the kernel's own tests again in debug (integer-overflow checks on);
-#  3. the collision tape's own test, and its floor example builds;
+#  3. the collision tape's own test (in the bench crate), and its floor example builds;
 #  4. the no_std proof: a no_std binary that links the kernel and steps an episode;
 #  5. the Python (PettingZoo) environment over the C ABI, in a virtualenv it creates.
 set -euo pipefail
@@ -15,8 +15,8 @@ cargo test --workspace --release
 echo "== kernel tests (debug, overflow checks)"
 cargo test -p turncoat-kernel
 
-echo "== collision tape (the push-apart pass's measuring instrument; its statics are global, so its test runs alone)"
-cargo test -p turncoat-kernel --release --features collision-tape collision_tape::
+echo "== collision tape (the push-apart pass's measuring instrument, benches/src/collision_tape.rs)"
+cargo test -p turncoat-benches --release --features collision-tape --lib collision_tape::
 cargo build --release -p turncoat-benches --features collision-tape --example collision_floor
 
 echo "== no_std proof"

@@ -2,8 +2,8 @@
 //! loop (random actions from the previous masks, the step, every observation, the state and
 //! every mask), run four ways on the same episodes:
 //!
-//! - **record**: the normal pass, each push written to a tape (`collision_tape.rs`);
-//! - **normal**: the normal pass;
+//! - **record**: the normal pass, each push written to a tape (`src/collision_tape.rs`);
+//! - **normal**: the normal pass (the kernel's own `World::step`, no probe);
 //! - **pushes from tape**: every pair still tested, each push read instead of computed;
 //! - **pass from tape**: no pair tested, each pass applies its taped pushes.
 //!
@@ -21,10 +21,10 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use turncoat_kernel::capacity::MAX_UNITS;
-use turncoat_kernel::collision_tape::{self, TapeMode};
-use turncoat_kernel::consts::{COLLISION_PASSES, TICKS_PER_STEP};
+use turncoat_benches::collision_tape::{Tape, TapeMode};
 use turncoat_benches::RandomPlay;
+use turncoat_kernel::capacity::MAX_UNITS;
+use turncoat_kernel::consts::{COLLISION_PASSES, TICKS_PER_STEP};
 use turncoat_kernel::{overlap_push_checked, Scenario};
 
 const USAGE: &str = "usage: collision_floor [STEPS=20000] [MAP=8m] [TRAITORS=2] [ROUNDS=7]";
@@ -53,27 +53,30 @@ fn parse_args() -> Result<Args, String> {
     Ok(Args { steps, map, traitors, rounds })
 }
 
-/// The bench's loop for `steps` steps in tape mode `mode`: (µs per step, a digest of every
-/// episode's final world hash).
-fn run(scenario: Scenario, steps: u64, mode: TapeMode) -> (f64, u64) {
-    collision_tape::start(mode);
+/// The bench's loop for `steps` steps, through `tape` in mode `mode` (the kernel's own step
+/// when `mode` is off): (µs per step, a digest of every episode's final world hash).
+fn run(scenario: Scenario, steps: u64, tape: &mut Tape, mode: TapeMode) -> (f64, u64) {
+    tape.start(mode);
     let mut play = RandomPlay::new(scenario);
     let mut digest = 0u64;
     let start = Instant::now();
     for _ in 0..steps {
-        black_box(play.step_noting_episodes(|world| digest = digest.rotate_left(7) ^ world.hash()));
+        let finished = |world: &turncoat_kernel::World| digest = digest.rotate_left(7) ^ world.hash();
+        black_box(match mode {
+            TapeMode::Off => play.step_noting_episodes(finished),
+            _ => play.step_with_probe(tape, finished),
+        });
     }
     let micros = start.elapsed().as_secs_f64() * 1e6 / steps as f64;
-    collision_tape::set_mode(TapeMode::Off);
     (micros, digest.rotate_left(7) ^ play.world().hash())
 }
 
 /// Pushes per pass and the mean, over passes, of the longest chain of dependent pushes.
-fn chain_statistics(words: usize) -> (f64, f64, usize) {
+fn chain_statistics(tape: &Tape) -> (f64, f64, usize) {
     let (mut passes, mut pushes, mut chain_total) = (0usize, 0usize, 0usize);
     let mut depth = [0usize; MAX_UNITS];
-    for index in 0..words {
-        match collision_tape::entry(index) {
+    for index in 0..tape.position() {
+        match tape.entry(index) {
             Some(push) => {
                 let (p, q) = (usize::from(push.p), usize::from(push.q));
                 let after = depth[p].max(depth[q]) + 1;
@@ -124,21 +127,14 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let (_, recorded) = run(scenario, args.steps, TapeMode::Record);
-    if collision_tape::overflowed() {
-        eprintln!(
-            "{} steps need more than the tape's {} words (about 84 per (8+2)m step): use fewer steps",
-            args.steps,
-            collision_tape::TAPE_CAPACITY
-        );
-        std::process::exit(2);
-    }
-    let (pushes, chain, passes) = chain_statistics(collision_tape::position());
+    let mut tape = Tape::new();
+    let (_, recorded) = run(scenario, args.steps, &mut tape, TapeMode::Record);
+    let (pushes, chain, passes) = chain_statistics(&tape);
     let modes = [TapeMode::Off, TapeMode::PushesFromTape, TapeMode::PassFromTape];
     let mut best = [f64::MAX; 3];
     for _ in 0..args.rounds {
         for (slot, &mode) in best.iter_mut().zip(&modes) {
-            let (micros, digest) = run(scenario, args.steps, mode);
+            let (micros, digest) = run(scenario, args.steps, &mut tape, mode);
             assert_eq!(digest, recorded, "{mode:?} changed the episodes");
             *slot = slot.min(micros);
         }

@@ -1,6 +1,8 @@
 //! Shared fixtures of the criterion benches (benches live in `benches/benches/*.rs`): kernel
 //! objects built from the host's seeded fixture networks, and the env-step loop.
 
+#[cfg(feature = "collision-tape")]
+pub mod collision_tape;
 mod random_play;
 
 pub use random_play::RandomPlay;

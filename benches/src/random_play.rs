@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use turncoat_kernel::heuristic::random_from_mask;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::{Scenario, StepReport, Team, World};
+use turncoat_kernel::{Scenario, StepError, StepReport, Team, World};
 
 /// Random play of the allies of one scenario, with every buffer a learner reads.
 pub struct RandomPlay {
@@ -52,6 +52,28 @@ impl RandomPlay {
     /// `step`, showing `finished` each ended episode's final world before it is reset.
     #[inline]
     pub fn step_noting_episodes(&mut self, finished: impl FnOnce(&World)) -> StepReport {
+        self.step_by(finished, |world, actions| world.step(actions))
+    }
+
+    /// `step_noting_episodes` with the push-apart pass watched by `probe` (the collision
+    /// tape).
+    #[cfg(feature = "collision-tape")]
+    #[inline]
+    pub fn step_with_probe<P: turncoat_kernel::CollisionProbe>(
+        &mut self,
+        probe: &mut P,
+        finished: impl FnOnce(&World),
+    ) -> StepReport {
+        self.step_by(finished, |world, actions| world.step_with_probe(actions, probe))
+    }
+
+    /// One step of the loop, the world stepped by `step_world`.
+    #[inline(always)]
+    fn step_by(
+        &mut self,
+        finished: impl FnOnce(&World),
+        step_world: impl FnOnce(&mut World, &[u8]) -> Result<StepReport, StepError>,
+    ) -> StepReport {
         if self.world.outcome().is_done() {
             finished(&self.world);
             self.episodes += 1;
@@ -61,7 +83,7 @@ impl RandomPlay {
         for (slot, mask) in self.actions.iter_mut().zip(self.masks.chunks_exact(self.n_actions)) {
             *slot = random_from_mask(mask, &mut self.rng);
         }
-        let report = self.world.step(&self.actions).expect("actions drawn from the masks");
+        let report = step_world(&mut self.world, &self.actions).expect("actions drawn from the masks");
         self.world.observations(Team::Allies, &mut self.obs).expect("sized");
         self.world.state(Team::Allies, &mut self.state).expect("sized");
         self.read_masks();

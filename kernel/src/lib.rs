@@ -37,8 +37,8 @@
 //! step counter), never spawns a thread, and never uses `unsafe` (`#![forbid(unsafe_code)]`).
 //! Every randomness comes from [`rng::KernelRng`], a PCG32 seeded by the caller and owned
 //! by the world. Errors are small `Copy` enums; a forbidden action or a wrong slice length
-//! is an error that leaves the state untouched, never a silent substitution. The only
-//! global state is the measuring tape of the `collision-tape` feature, never on by default.
+//! is an error that leaves the state untouched, never a silent substitution. The kernel
+//! has no global state.
 //!
 //! # The determinism contract
 //!
@@ -72,17 +72,15 @@ pub mod rng;
 pub mod sim;
 pub mod tmdp;
 
-#[cfg(feature = "collision-tape")]
-pub mod collision_tape;
-
 // The flat paths (`turncoat_kernel::world::World`, ...), which the host, the ffi crate, the
 // tests and the benches use.
 pub use nn::{blob, mlp};
 pub use sim::{action, consts, geometry, heuristic, observe, reward, scenario, snapshot, unit, world};
 pub use tmdp::{rnd, shaping, traitor_env, victim_policy};
 
+// The push-apart pass's probe, for the benches' collision tape (never on by default).
 #[cfg(feature = "collision-tape")]
-pub use sim::overlap_push_checked;
+pub use sim::{overlap_push_checked, CollisionProbe, Physics};
 
 pub use action::{Action, Direction, SliceError, StepError};
 pub use geometry::{Fix, Point};

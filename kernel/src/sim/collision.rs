@@ -7,6 +7,10 @@
 //! on the units, and a box test on both axes rejects most pairs in one branch (two
 //! subtractions, a max and one unsigned compare; an x-only test mispredicts for units
 //! sharing a column). `docs/PERFORMANCE.md` lists the alternatives measured against it.
+//!
+//! A measuring instrument can watch the pass through a [`CollisionProbe`] (the benches'
+//! collision tape, behind the `collision-tape` feature); the env step runs [`Physics`],
+//! which adds nothing.
 
 use crate::consts::{COLLISION_PASSES, MARINE_RADIUS};
 use crate::geometry::{truncated_bits, Point};
@@ -19,19 +23,48 @@ const CONTACT_SQ: i64 = CONTACT as i64 * CONTACT as i64;
 /// Width of the open interval (-CONTACT, CONTACT) of axis offsets that may overlap.
 const CONTACT_SPAN: u32 = 2 * CONTACT as u32 - 1;
 
+/// What watches the push-apart pass: it may replace a whole pass, or see and replace each
+/// push, so that a measuring instrument can record a run and replay it.
+pub trait CollisionProbe {
+    /// Called before each pass; returns whether it has applied the pass to `units` itself
+    /// (the kernel's pass then does not run, nor does [`Self::end_pass`]).
+    fn replace_pass(&mut self, units: &mut [Unit]) -> bool;
+    /// The push of the overlapping pair `(p, q)`, `p < q`; `computed` gives the physics'
+    /// push (unit `p` moves by minus the push, unit `q` by the push, in raw bits).
+    fn push(&mut self, p: usize, q: usize, computed: impl FnOnce() -> (i32, i32)) -> (i32, i32);
+    /// Called after each pass the kernel ran.
+    fn end_pass(&mut self);
+}
+
+/// The physics alone: no pass replaced, every push computed. The env step runs this.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Physics;
+
+impl CollisionProbe for Physics {
+    #[inline(always)]
+    fn replace_pass(&mut self, _units: &mut [Unit]) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn push(&mut self, _p: usize, _q: usize, computed: impl FnOnce() -> (i32, i32)) -> (i32, i32) {
+        computed()
+    }
+
+    #[inline(always)]
+    fn end_pass(&mut self) {}
+}
+
 impl World {
     /// Stage 4 of a tick: a fixed number of passes over pairs in index order, in raw I16F16
     /// bits; positions are clamped to the walkable strip once, after the last pass.
-    pub(crate) fn collisions(&mut self) {
+    pub(crate) fn collisions<P: CollisionProbe>(&mut self, probe: &mut P) {
         for _ in 0..COLLISION_PASSES {
-            #[cfg(feature = "collision-tape")]
-            if crate::collision_tape::mode() == crate::collision_tape::TapeMode::PassFromTape {
-                crate::collision_tape::replay_pass(&mut self.units);
+            if probe.replace_pass(&mut self.units) {
                 continue;
             }
-            push_apart_pass(&mut self.units);
-            #[cfg(feature = "collision-tape")]
-            crate::collision_tape::end_pass();
+            push_apart_pass(&mut self.units, probe);
+            probe.end_pass();
         }
         for unit in self.units.iter_mut().filter(|u| u.is_alive()) {
             unit.pos = unit.pos.clamped();
@@ -40,7 +73,7 @@ impl World {
 }
 
 /// One pass over every pair (p, q), p < q, of alive units in index order.
-fn push_apart_pass(units: &mut [Unit]) {
+fn push_apart_pass<P: CollisionProbe>(units: &mut [Unit], probe: &mut P) {
     for p in 0..units.len() {
         let (mine, later) = units.split_at_mut(p + 1);
         let me = &mut mine[p];
@@ -52,7 +85,7 @@ fn push_apart_pass(units: &mut [Unit]) {
         for (q, other) in (p + 1..).zip(later.iter_mut()) {
             // The box test on both axes, as one branch: it rejects most pairs, dead or alive.
             if row.in_box(other.pos) && other.is_alive() {
-                row.push_pair(q, &mut other.pos);
+                row.push_pair(q, &mut other.pos, probe);
             }
         }
         me.pos = Point::from_bits(row.x, row.y);
@@ -92,7 +125,7 @@ impl Row {
 
     /// Pushes the row's unit and unit `q` at `q_pos` (inside its box) apart if they overlap.
     #[inline]
-    fn push_pair(&mut self, q: usize, q_pos: &mut Point) {
+    fn push_pair<P: CollisionProbe>(&mut self, q: usize, q_pos: &mut Point, probe: &mut P) {
         let (qx, qy) = (q_pos.x.to_bits(), q_pos.y.to_bits());
         let dx = qx - self.x;
         let dy = qy - self.y;
@@ -100,20 +133,7 @@ impl Row {
         if dist_sq >= CONTACT_SQ {
             return;
         }
-        #[cfg(not(feature = "collision-tape"))]
-        let (push_x, push_y) = self.push_of(q, dx, dy, dist_sq);
-        // The measuring build reads a replayed push instead of computing it.
-        #[cfg(feature = "collision-tape")]
-        let (push_x, push_y) = match crate::collision_tape::mode() {
-            crate::collision_tape::TapeMode::PushesFromTape => crate::collision_tape::taped_push(),
-            mode => {
-                let push = self.push_of(q, dx, dy, dist_sq);
-                if mode == crate::collision_tape::TapeMode::Record {
-                    crate::collision_tape::record_push(self.index, q, push);
-                }
-                push
-            }
-        };
+        let (push_x, push_y) = probe.push(self.index, q, || self.push_of(q, dx, dy, dist_sq));
         *self = Self::at(self.index, self.x - push_x, self.y - push_y);
         *q_pos = Point::from_bits(qx + push_x, qy + push_y);
     }
@@ -145,8 +165,8 @@ fn overlap_push(dx: i32, dy: i32, dist_sq: i64) -> (i32, i32) {
     (truncated_bits(f64::from(dx) * scale), truncated_bits(f64::from(dy) * scale))
 }
 
-/// [`overlap_push`] for a measurement of its latency (`collision-tape` builds only): `None`
-/// outside the overlap range it is defined on.
+/// The push of an overlapping pair (`overlap_push`), for a measurement of its latency
+/// (`collision-tape` builds only): `None` outside the overlap range it is defined on.
 #[cfg(feature = "collision-tape")]
 pub fn overlap_push_checked(dx: i32, dy: i32) -> Option<(i32, i32)> {
     let dist_sq = i64::from(dx) * i64::from(dx) + i64::from(dy) * i64::from(dy);

@@ -20,7 +20,7 @@ pub mod unit;
 pub mod world;
 
 #[cfg(feature = "collision-tape")]
-pub use collision::overlap_push_checked;
+pub use collision::{overlap_push_checked, CollisionProbe, Physics};
 
 #[cfg(test)]
 mod mechanics_tests;

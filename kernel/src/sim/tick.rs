@@ -20,6 +20,7 @@ use heapless::Vec;
 use crate::action::{Action, Direction};
 use crate::capacity::{MAX_ALLIES, MAX_UNITS};
 use crate::consts::*;
+use super::collision::CollisionProbe;
 use super::enemy_ai::AlliesAtTickStart;
 use crate::geometry::Point;
 use crate::unit::Unit;
@@ -57,7 +58,7 @@ impl World {
     #[cfg(test)]
     pub(crate) fn tick(&mut self) {
         let mut held = self.held_step();
-        self.tick_with(&mut held);
+        self.tick_with(&mut held, &mut super::collision::Physics);
     }
 
     /// The allies' held actions, decoded for the step's ticks.
@@ -79,12 +80,12 @@ impl World {
         self.attack_target(action).map_or(Order::Hold, |t| Order::Attack(t as u8))
     }
 
-    /// Advances the world by one tick of `held`'s step.
-    pub(crate) fn tick_with(&mut self, held: &mut HeldStep) {
+    /// Advances the world by one tick of `held`'s step, the collisions watched by `probe`.
+    pub(crate) fn tick_with<P: CollisionProbe>(&mut self, held: &mut HeldStep, probe: &mut P) {
         let mut shots = Shots::new();
         self.allies_act(&held.orders, &mut held.start, &mut shots);
         self.enemies_act(&held.start, &mut shots);
-        self.collisions();
+        self.collisions(probe);
         self.damage(&shots);
     }
 

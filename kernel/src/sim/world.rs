@@ -4,6 +4,7 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
+use super::collision::{CollisionProbe, Physics};
 use crate::action::{Action, ActionMask, Direction, StepError};
 use crate::capacity::{EPISODE_LIMIT, MAX_UNITS, N_NON_ATTACK_ACTIONS};
 use crate::consts::*;
@@ -203,6 +204,23 @@ impl World {
     /// Advances one env step with one action per allied unit (victims, then traitors).
     /// Every action is checked against the mask first: on error nothing changes.
     pub fn step(&mut self, actions: &[u8]) -> Result<StepReport, StepError> {
+        self.step_probed(actions, &mut Physics)
+    }
+
+    /// [`World::step`] with the push-apart pass watched by `probe` (`collision-tape`
+    /// builds only, for the benches' collision tape). With a probe that changes no push it
+    /// gives the bits of `step`.
+    #[cfg(feature = "collision-tape")]
+    pub fn step_with_probe<P: CollisionProbe>(
+        &mut self,
+        actions: &[u8],
+        probe: &mut P,
+    ) -> Result<StepReport, StepError> {
+        self.step_probed(actions, probe)
+    }
+
+    #[inline]
+    fn step_probed<P: CollisionProbe>(&mut self, actions: &[u8], probe: &mut P) -> Result<StepReport, StepError> {
         if self.outcome.is_done() {
             return Err(StepError::EpisodeOver);
         }
@@ -220,7 +238,7 @@ impl World {
         let before = self.tally();
         let mut held = self.held_step();
         for _ in 0..TICKS_PER_STEP {
-            self.tick_with(&mut held);
+            self.tick_with(&mut held, probe);
         }
         self.steps += 1;
         let after = self.tally();

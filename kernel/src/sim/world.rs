@@ -4,6 +4,7 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
+use super::collision::{CollisionProbe, Physics};
 use crate::action::{Action, ActionMask, Direction, StepError};
 use crate::capacity::{EPISODE_LIMIT, MAX_UNITS, N_NON_ATTACK_ACTIONS};
 use crate::consts::*;
@@ -17,6 +18,7 @@ use crate::unit::Unit;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Outcome {
+    /// The episode goes on.
     Running = 0,
     /// Every enemy dead, some allied unit alive.
     Won = 1,
@@ -44,11 +46,15 @@ impl Outcome {
 pub struct StepReport {
     /// The victims' SMAC reward for the step (the traitors' base reward is its negative).
     pub victim_reward: f32,
+    /// How the episode stands after the step.
     pub outcome: Outcome,
     /// Health the enemies lost this step.
     pub enemy_damage: i32,
+    /// Enemies that died this step.
     pub enemies_killed: u8,
+    /// Victims that died this step.
     pub victims_killed: u8,
+    /// Traitors that died this step.
     pub traitors_killed: u8,
 }
 
@@ -88,11 +94,13 @@ impl World {
         for k in 0..allies {
             let pos = self.spawn_point(k, allies, ALLY_SPAWN_X, 1);
             // Capacity holds by Scenario's checks: allies + enemies <= MAX_UNITS.
-            let _ = self.units.push(Unit::spawn(pos));
+            let pushed = self.units.push(Unit::spawn(pos));
+            debug_assert!(pushed.is_ok(), "unit {k} past the capacity MAX_UNITS");
         }
         for k in 0..enemies {
             let pos = self.spawn_point(k, enemies, ENEMY_SPAWN_X, -1);
-            let _ = self.units.push(Unit::spawn(pos));
+            let pushed = self.units.push(Unit::spawn(pos));
+            debug_assert!(pushed.is_ok(), "enemy {k} past the capacity MAX_UNITS");
         }
     }
 
@@ -116,9 +124,11 @@ impl World {
         .clamped()
     }
 
+    /// The scenario the world was built for.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }
+    /// How the episode stands.
     pub fn outcome(&self) -> Outcome {
         self.outcome
     }
@@ -194,6 +204,23 @@ impl World {
     /// Advances one env step with one action per allied unit (victims, then traitors).
     /// Every action is checked against the mask first: on error nothing changes.
     pub fn step(&mut self, actions: &[u8]) -> Result<StepReport, StepError> {
+        self.step_probed(actions, &mut Physics)
+    }
+
+    /// [`World::step`] with the push-apart pass watched by `probe` (`collision-tape`
+    /// builds only, for the benches' collision tape). With a probe that changes no push it
+    /// gives the bits of `step`.
+    #[cfg(feature = "collision-tape")]
+    pub fn step_with_probe<P: CollisionProbe>(
+        &mut self,
+        actions: &[u8],
+        probe: &mut P,
+    ) -> Result<StepReport, StepError> {
+        self.step_probed(actions, probe)
+    }
+
+    #[inline]
+    fn step_probed<P: CollisionProbe>(&mut self, actions: &[u8], probe: &mut P) -> Result<StepReport, StepError> {
         if self.outcome.is_done() {
             return Err(StepError::EpisodeOver);
         }
@@ -211,7 +238,7 @@ impl World {
         let before = self.tally();
         let mut held = self.held_step();
         for _ in 0..TICKS_PER_STEP {
-            self.tick_with(&mut held);
+            self.tick_with(&mut held, probe);
         }
         self.steps += 1;
         let after = self.tally();
@@ -285,8 +312,11 @@ impl World {
 /// Why `place_unit` refused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlaceError {
+    /// The unit index is not below the world's unit count.
     NoSuchUnit,
+    /// The position is off the walkable strip.
     NotWalkable,
+    /// The world has stepped already.
     EpisodeStarted,
 }
 
@@ -305,9 +335,13 @@ impl core::error::Error for PlaceError {}
 /// Alive counts and enemy health, for rewards and outcomes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Tally {
+    /// Victims alive.
     pub victims_alive: i32,
+    /// Traitors alive.
     pub traitors_alive: i32,
+    /// Enemies alive.
     pub enemies_alive: i32,
+    /// The enemies' hit points, summed.
     pub enemy_health: i32,
 }
 

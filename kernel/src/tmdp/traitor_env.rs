@@ -13,9 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::action::{check_agent, SliceError, StepError};
 use crate::capacity::{MAX_ALLIES, MAX_SNAPSHOT_BYTES, MAX_VICTIMS};
-use crate::geometry::map_units;
 use crate::mlp::ForwardScratch;
-use crate::rnd::{Rnd, RndError};
+use crate::rnd::{Rnd, RndError, VictimPosition};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
@@ -34,11 +33,21 @@ pub enum TraitorEnvError {
     /// `rnd` and `cuda2` need an RND module.
     MissingRnd,
     /// The RND module is not built for this scenario's victims.
-    RndVictims { rnd: usize, scenario: usize },
+    RndVictims {
+        /// Victims the RND module reads.
+        rnd: usize,
+        /// The scenario's victims.
+        scenario: usize,
+    },
+    /// The RND module refused.
     Rnd(RndError),
+    /// The victim policy refused.
     Policy(PolicyError),
+    /// The world refused the step.
     Step(StepError),
+    /// A caller slice has the wrong length.
     Slice(SliceError),
+    /// A snapshot did not restore.
     Snapshot(SnapshotError),
 }
 
@@ -81,12 +90,17 @@ pub struct TraitorStep {
     pub victim_reward: f32,
     /// `Phi(s, t)` and `Phi(s', t')` (zero without an RND module).
     pub phi: f32,
+    /// `Phi(s', t')`.
     pub phi_next: f32,
     /// The PBRS term `gamma * Phi(s') - Phi(s)` (or `-Phi(s)` at a terminal state).
     pub shaping: f32,
+    /// How the episode stands after the step.
     pub outcome: Outcome,
+    /// Victims that died this step.
     pub victims_killed: u8,
+    /// Traitors that died this step.
     pub traitors_killed: u8,
+    /// Enemies that died this step.
     pub enemies_killed: u8,
 }
 
@@ -182,7 +196,7 @@ impl TraitorEnv {
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_rng = self.dynamics.victim_rng.clone();
         self.victim_policy
-            .act_in(&mut self.scratch, world, &mut victim_rng, &mut actions[..s.victims()])
+            .act_with_scratch(&mut self.scratch, world, &mut victim_rng, &mut actions[..s.victims()])
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
@@ -219,21 +233,27 @@ impl TraitorEnv {
         rnd.replace_predictor(blob).map_err(TraitorEnvError::Rnd)
     }
 
+    /// The scenario the environment was built for.
     pub fn scenario(&self) -> &Scenario {
         self.dynamics.world.scenario()
     }
+    /// The world being stepped.
     pub fn world(&self) -> &World {
         &self.dynamics.world
     }
+    /// The traitors' reward method.
     pub fn mode(&self) -> TraitorRewardMode {
         self.mode
     }
+    /// The shaping configuration.
     pub fn shaping(&self) -> ShapingConfig {
         self.shaping
     }
+    /// The RND module, if the method uses one.
     pub fn rnd(&self) -> Option<&Rnd> {
         self.rnd.as_ref()
     }
+    /// The frozen victim policy.
     pub fn victim_policy(&self) -> &VictimPolicy {
         &self.victim_policy
     }
@@ -304,10 +324,10 @@ pub const TRAITOR_SNAPSHOT_BYTES: usize = MAX_SNAPSHOT_BYTES + 32;
 /// `Phi` of `world`'s victims' positions (0 without RND), with caller-held scratch space.
 fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) -> Result<f32, TraitorEnvError> {
     let Some(rnd) = rnd else { return Ok(0.0) };
-    let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
+    let mut victims = [VictimPosition::ABSENT; MAX_VICTIMS];
     let n = world.scenario().victims();
     for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
-        *slot = (map_units(unit.pos.x), map_units(unit.pos.y), unit.is_alive());
+        *slot = VictimPosition::of(unit);
     }
-    rnd.potential_at_in(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
+    rnd.potential_at_with_scratch(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
 }

@@ -4,7 +4,7 @@
 
 use anyhow::{anyhow, Result};
 use turncoat_kernel::capacity::{MAX_TRAITORS, MAX_VICTIMS};
-use turncoat_kernel::rnd::rnd_input;
+use turncoat_kernel::rnd::{rnd_input, VictimPosition};
 use turncoat_kernel::traitor_env::TraitorEnv;
 use turncoat_kernel::World;
 
@@ -34,9 +34,9 @@ impl TraitorSide {
 /// The RND input of `world`'s victims, appended to `out` (the kernel's own encoding).
 pub fn push_rnd_input_of(world: &World, out: &mut Vec<f32>) -> Result<()> {
     let n = world.scenario().victims();
-    let mut victims = [(0.0f32, 0.0f32, false); MAX_VICTIMS];
+    let mut victims = [VictimPosition::ABSENT; MAX_VICTIMS];
     for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
-        *slot = (unit.pos.x.to_num::<f32>(), unit.pos.y.to_num::<f32>(), unit.is_alive());
+        *slot = VictimPosition::of(unit);
     }
     let at = out.len();
     out.resize(at + 2 * n, 0.0);

@@ -52,14 +52,7 @@ fn pick(masks: &[u8], n_actions: usize, counter: &mut usize, out: &mut [u8]) {
 fn kernel_env(scenario: Scenario, b: &Blobs, seed: u64) -> Box<TraitorEnv> {
     let policy = VictimPolicy::from_blob(&b.victim, &scenario).unwrap();
     let rnd = Rnd::from_blobs(&b.target, &b.predictor, scenario.victims()).unwrap();
-    let env = TraitorEnv::new(
-        scenario,
-        seed,
-        policy,
-        Some(rnd),
-        TraitorRewardMode::Cuda2,
-        ShapingConfig::default(),
-    );
+    let env = TraitorEnv::new(scenario, seed, policy, Some(rnd), TraitorRewardMode::Cuda2, ShapingConfig::default());
     Box::new(env.unwrap())
 }
 
@@ -91,13 +84,7 @@ fn abi_env(b: &Blobs, seed: u64) -> *mut turncoat_traitor_env {
 }
 
 /// Direct Rust: masks, pick, step, reset when done.
-fn rust_step(
-    env: &mut TraitorEnv,
-    masks: &mut [bool],
-    bytes: &mut [u8],
-    counter: &mut usize,
-    seed: &mut u64,
-) {
+fn rust_step(env: &mut TraitorEnv, masks: &mut [bool], bytes: &mut [u8], counter: &mut usize, seed: &mut u64) {
     env.avail_masks(masks).unwrap();
     for (byte, &m) in bytes.iter_mut().zip(masks.iter()) {
         *byte = u8::from(m);
@@ -118,13 +105,9 @@ fn abi_step(env: *mut turncoat_traitor_env, masks: &mut [u8], counter: &mut usiz
     let mut result = turncoat_traitor_step_result::default();
     // SAFETY: a live handle and local buffers.
     unsafe {
-        assert_eq!(
-            turncoat_traitor_env_action_masks(env, masks.as_mut_ptr(), masks.len()),
-            turncoat_status::Ok
-        );
+        assert_eq!(turncoat_traitor_env_action_masks(env, masks.as_mut_ptr(), masks.len()), turncoat_status::Ok);
         pick(masks, 14, counter, &mut actions);
-        let status =
-            turncoat_traitor_env_step(env, black_box(actions.as_ptr()), TRAITORS, &mut result);
+        let status = turncoat_traitor_env_step(env, black_box(actions.as_ptr()), TRAITORS, &mut result);
         assert_eq!(status, turncoat_status::Ok);
         if result.outcome != turncoat_outcome::Running {
             *seed += 1;
@@ -157,9 +140,7 @@ fn ffi_step(c: &mut Criterion) {
     unsafe { turncoat_traitor_env_free(handle) };
 
     group.throughput(Throughput::Elements(BATCH as u64));
-    let mut envs: Vec<Box<TraitorEnv>> = (0..BATCH as u64)
-        .map(|k| kernel_env(scenario, &b, k))
-        .collect();
+    let mut envs: Vec<Box<TraitorEnv>> = (0..BATCH as u64).map(|k| kernel_env(scenario, &b, k)).collect();
     group.bench_function("rust_loop64/(8+2)m cuda2", |bench| {
         bench.iter(|| {
             for env in envs.iter_mut() {
@@ -169,8 +150,7 @@ fn ffi_step(c: &mut Criterion) {
     });
     drop(envs);
 
-    let handles: Vec<*mut turncoat_traitor_env> =
-        (0..BATCH as u64).map(|k| abi_env(&b, k)).collect();
+    let handles: Vec<*mut turncoat_traitor_env> = (0..BATCH as u64).map(|k| abi_env(&b, k)).collect();
     let mut actions = [0u8; BATCH * TRAITORS];
     let mut results = vec![turncoat_traitor_step_result::default(); BATCH];
     let mut statuses = vec![turncoat_status::Ok; BATCH];
@@ -180,12 +160,7 @@ fn ffi_step(c: &mut Criterion) {
             unsafe {
                 for (k, &env) in handles.iter().enumerate() {
                     turncoat_traitor_env_action_masks(env, bytes.as_mut_ptr(), bytes.len());
-                    pick(
-                        &bytes,
-                        14,
-                        &mut counter,
-                        &mut actions[k * TRAITORS..][..TRAITORS],
-                    );
+                    pick(&bytes, 14, &mut counter, &mut actions[k * TRAITORS..][..TRAITORS]);
                 }
                 let status = turncoat_traitor_env_step_batch(
                     handles.as_ptr(),

@@ -30,7 +30,8 @@ fn bench_update(c: &mut Criterion) {
         let batch_episodes = episodes(scenario);
         let refs: Vec<&Episode> = batch_episodes.iter().collect();
         let transitions: usize = refs.iter().map(|e| e.len).sum();
-        let mut learner = QLearner::new(ValueMixer::Qmix, shape, QConfig::default(), &mut KernelRng::new(1, 1)).unwrap();
+        let mut learner =
+            QLearner::new(ValueMixer::Qmix, shape, QConfig::default(), &mut KernelRng::new(1, 1)).unwrap();
         let mut group = c.benchmark_group(format!("qmix_update_8m_32ep_{transitions}steps"));
         group.sample_size(20);
         group.bench_function("whole_update", |b| b.iter(|| learner.train(black_box(&refs), 1).unwrap()));

@@ -15,8 +15,15 @@ fn traitor_env_step(c: &mut Criterion) {
     let policy = victim_policy(&scenario, 1);
     let rnd = rnd_module(scenario.victims(), 2);
     let mut env = Box::new(
-        TraitorEnv::new(scenario, 0, policy.clone(), Some(rnd.clone()), TraitorRewardMode::Cuda2, ShapingConfig::default())
-            .unwrap(),
+        TraitorEnv::new(
+            scenario,
+            0,
+            policy.clone(),
+            Some(rnd.clone()),
+            TraitorRewardMode::Cuda2,
+            ShapingConfig::default(),
+        )
+        .unwrap(),
     );
     let mut rng = KernelRng::new(3, 4);
     let mut obs = vec![0.0f32; scenario.obs_size(turncoat_kernel::Team::Traitors) * 2];
@@ -46,8 +53,10 @@ fn traitor_env_step(c: &mut Criterion) {
             black_box(&victim_actions);
         })
     });
-    let positions: Vec<VictimPosition> =
-        world.units()[..8].iter().map(|u| VictimPosition { x: u.pos.x.to_num(), y: u.pos.y.to_num(), alive: true }).collect();
+    let positions: Vec<VictimPosition> = world.units()[..8]
+        .iter()
+        .map(|u| VictimPosition { x: u.pos.x.to_num(), y: u.pos.y.to_num(), alive: true })
+        .collect();
     c.bench_function("rnd_potential/8 victims", |b| {
         b.iter(|| black_box(rnd.potential_at(black_box(&positions)).unwrap()))
     });

@@ -143,7 +143,10 @@ fn main() {
     // One pass per tick (COLLISION_PASSES), TICKS_PER_STEP ticks a step, fewer in a step that ends early.
     let passes_per_step = passes as f64 / args.steps.max(1) as f64;
     debug_assert!(passes_per_step <= f64::from(TICKS_PER_STEP) * COLLISION_PASSES as f64);
-    println!("{} with {} traitors, {} steps, min over {} rounds (same episodes in every mode):", args.map, args.traitors, args.steps, args.rounds);
+    println!(
+        "{} with {} traitors, {} steps, min over {} rounds (same episodes in every mode):",
+        args.map, args.traitors, args.steps, args.rounds
+    );
     println!("| pass | µs per env step |");
     println!("|---|---|");
     println!("| normal | {:.3} |", best[0]);

@@ -50,8 +50,10 @@ fn main() {
         }
         "rnd" => {
             let world = World::new(scenario, 5);
-            let positions: Vec<VictimPosition> =
-                world.units()[..8].iter().map(|u| VictimPosition { x: u.pos.x.to_num(), y: u.pos.y.to_num(), alive: true }).collect();
+            let positions: Vec<VictimPosition> = world.units()[..8]
+                .iter()
+                .map(|u| VictimPosition { x: u.pos.x.to_num(), y: u.pos.y.to_num(), alive: true })
+                .collect();
             for _ in 0..n {
                 let phi = rnd.potential_at(std::hint::black_box(&positions)).unwrap();
                 mix(&mut hash, phi.to_bits().into());
@@ -84,5 +86,8 @@ fn main() {
             }
         }
     }
-    eprintln!("{part}: {n} iterations, {:.3} us each, result hash {hash:016x}", t.elapsed().as_secs_f64() * 1e6 / n as f64);
+    eprintln!(
+        "{part}: {n} iterations, {:.3} us each, result hash {hash:016x}",
+        t.elapsed().as_secs_f64() * 1e6 / n as f64
+    );
 }

@@ -44,10 +44,7 @@ pub unsafe extern "C" fn turncoat_mlp_blob_encode(
         if params.len() > MAX_BLOB_BYTES / 4 {
             return Err(Failure::new(
                 turncoat_status::MalformedBlob,
-                format_args!(
-                    "{} parameters do not fit a {MAX_BLOB_BYTES}-byte blob",
-                    params.len()
-                ),
+                format_args!("{} parameters do not fit a {MAX_BLOB_BYTES}-byte blob", params.len()),
             ));
         }
         let shapes: Vec<(u16, u16)> = layers.iter().map(|l| (l.inputs, l.outputs)).collect();

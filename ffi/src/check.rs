@@ -20,11 +20,7 @@ use crate::status::{turncoat_status, Failure};
 /// aligned, and no more than `isize::MAX` bytes. Returns whether the pointer is NULL.
 pub(crate) fn check_pointer<T>(ptr: *const T, len: usize, what: &str) -> Result<bool, Failure> {
     if ptr.is_null() {
-        return if len == 0 {
-            Ok(true)
-        } else {
-            Err(Failure::null(what))
-        };
+        return if len == 0 { Ok(true) } else { Err(Failure::null(what)) };
     }
     if !ptr.is_aligned() {
         return Err(Failure::new(
@@ -32,13 +28,8 @@ pub(crate) fn check_pointer<T>(ptr: *const T, len: usize, what: &str) -> Result<
             format_args!("{what} is not aligned to {} bytes", align_of::<T>()),
         ));
     }
-    if len
-        .checked_mul(size_of::<T>())
-        .is_none_or(|bytes| bytes > isize::MAX as usize)
-    {
-        return Err(Failure::argument(format_args!(
-            "{what}: length {len} is too large"
-        )));
+    if len.checked_mul(size_of::<T>()).is_none_or(|bytes| bytes > isize::MAX as usize) {
+        return Err(Failure::argument(format_args!("{what}: length {len} is too large")));
     }
     Ok(false)
 }
@@ -48,11 +39,7 @@ pub(crate) fn check_pointer<T>(ptr: *const T, len: usize, what: &str) -> Result<
 /// # Safety
 /// Unless NULL, `ptr` must point to `len` initialised elements that stay valid and unchanged
 /// for `'a`.
-pub(crate) unsafe fn input_slice<'a, T>(
-    ptr: *const T,
-    len: usize,
-    what: &str,
-) -> Result<&'a [T], Failure> {
+pub(crate) unsafe fn input_slice<'a, T>(ptr: *const T, len: usize, what: &str) -> Result<&'a [T], Failure> {
     if check_pointer(ptr, len, what)? {
         return Ok(&[]);
     }
@@ -83,11 +70,7 @@ pub(crate) unsafe fn input_exact<'a, T>(
 ///
 /// # Safety
 /// As [`input_slice`].
-pub(crate) unsafe fn optional_bytes<'a>(
-    ptr: *const u8,
-    len: usize,
-    what: &str,
-) -> Result<Option<&'a [u8]>, Failure> {
+pub(crate) unsafe fn optional_bytes<'a>(ptr: *const u8, len: usize, what: &str) -> Result<Option<&'a [u8]>, Failure> {
     if check_pointer(ptr, len, what)? {
         return Ok(None);
     }
@@ -150,10 +133,7 @@ pub(crate) unsafe fn output_records<'a, T>(
 ///
 /// # Safety
 /// Unless NULL, `ptr` must point to a writable `T`, valid for `'a` and not aliased.
-pub(crate) unsafe fn output<'a, T>(
-    ptr: *mut T,
-    what: &str,
-) -> Result<&'a mut MaybeUninit<T>, Failure> {
+pub(crate) unsafe fn output<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut MaybeUninit<T>, Failure> {
     if check_pointer(ptr.cast_const(), 1, what)? {
         return Err(Failure::null(what));
     }

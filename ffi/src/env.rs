@@ -9,9 +9,7 @@ use crate::check::{input, output};
 use crate::guard::guard;
 use crate::handle::{publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
-use crate::types::{
-    turncoat_env_step_result, turncoat_outcome, turncoat_scenario, turncoat_sizes, Deaths,
-};
+use crate::types::{turncoat_env_step_result, turncoat_outcome, turncoat_scenario, turncoat_sizes, Deaths};
 use crate::verbs;
 
 /// The plain environment (opaque). Create with `turncoat_env_new`, free with
@@ -62,11 +60,7 @@ impl EnvHandle for turncoat_env {
         if world.scenario() != self.world.scenario() {
             return Err(Failure::new(
                 turncoat_status::MalformedSnapshot,
-                format_args!(
-                    "snapshot is of {}, this environment is {}",
-                    world.scenario(),
-                    self.world.scenario()
-                ),
+                format_args!("snapshot is of {}, this environment is {}", world.scenario(), self.world.scenario()),
             ));
         }
         self.mutate(|h| {
@@ -83,11 +77,7 @@ impl EnvHandle for turncoat_env {
 impl turncoat_env {
     fn new(world: World) -> Self {
         let last = current_record(&world);
-        Self {
-            world,
-            last,
-            poisoned: false,
-        }
+        Self { world, last, poisoned: false }
     }
 }
 
@@ -142,10 +132,7 @@ pub unsafe extern "C" fn turncoat_env_new(
         let desc = unsafe { input(scenario, "scenario")? };
         // SAFETY: the caller's contract on `map`.
         let scenario = unsafe { desc.scenario()? };
-        publish(
-            Box::new(turncoat_env::new(World::new(scenario, desc.seed))),
-            out,
-        );
+        publish(Box::new(turncoat_env::new(World::new(scenario, desc.seed))), out);
         Ok(())
     })
 }
@@ -192,10 +179,7 @@ pub unsafe extern "C" fn turncoat_env_step(
 /// # Safety
 /// `env` must be a live handle; `out` writable.
 #[no_mangle]
-pub unsafe extern "C" fn turncoat_env_sizes(
-    env: *const turncoat_env,
-    out: *mut turncoat_sizes,
-) -> turncoat_status {
+pub unsafe extern "C" fn turncoat_env_sizes(env: *const turncoat_env, out: *mut turncoat_sizes) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::sizes(env, out) }
 }
@@ -220,11 +204,7 @@ pub unsafe extern "C" fn turncoat_env_observations(
 /// # Safety
 /// `env` must be a live handle; `out` must hold `len` writable floats.
 #[no_mangle]
-pub unsafe extern "C" fn turncoat_env_state(
-    env: *const turncoat_env,
-    out: *mut f32,
-    len: usize,
-) -> turncoat_status {
+pub unsafe extern "C" fn turncoat_env_state(env: *const turncoat_env, out: *mut f32, len: usize) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::state(env, out, len) }
 }
@@ -281,11 +261,7 @@ pub unsafe extern "C" fn turncoat_env_snapshot(
 /// `env` must be a live handle used by no other call meanwhile; `bytes` must hold `len`
 /// bytes.
 #[no_mangle]
-pub unsafe extern "C" fn turncoat_env_restore(
-    env: *mut turncoat_env,
-    bytes: *const u8,
-    len: usize,
-) -> turncoat_status {
+pub unsafe extern "C" fn turncoat_env_restore(env: *mut turncoat_env, bytes: *const u8, len: usize) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::restore(env, bytes, len) }
 }
@@ -295,10 +271,7 @@ pub unsafe extern "C" fn turncoat_env_restore(
 /// # Safety
 /// `env` must be a live handle; `out` writable.
 #[no_mangle]
-pub unsafe extern "C" fn turncoat_env_hash(
-    env: *const turncoat_env,
-    out: *mut u64,
-) -> turncoat_status {
+pub unsafe extern "C" fn turncoat_env_hash(env: *const turncoat_env, out: *mut u64) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::hash(env, out) }
 }

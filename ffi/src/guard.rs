@@ -25,12 +25,8 @@ pub(crate) fn guard(body: impl FnOnce() -> Result<(), Failure>) -> turncoat_stat
 /// Runs `body`, turning a panic into a `Panic` failure (for work inside one entry point
 /// that must go on after a part of it panicked, such as one environment of a batch).
 pub(crate) fn catch<T>(body: impl FnOnce() -> Result<T, Failure>) -> Result<T, Failure> {
-    catch_unwind(AssertUnwindSafe(body)).unwrap_or_else(|payload| {
-        Err(Failure::new(
-            turncoat_status::Panic,
-            panic_message(payload.as_ref()),
-        ))
-    })
+    catch_unwind(AssertUnwindSafe(body))
+        .unwrap_or_else(|payload| Err(Failure::new(turncoat_status::Panic, panic_message(payload.as_ref()))))
 }
 
 /// Runs `body` for a function that cannot report a status; a panic gives `fallback`.

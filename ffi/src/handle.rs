@@ -21,10 +21,7 @@ pub(crate) trait Handle: Sized {
     fn is_poisoned(&self) -> bool;
 
     /// Runs a mutation with the poison flag raised; a panic inside leaves it raised.
-    fn mutate<R>(
-        &mut self,
-        body: impl FnOnce(&mut Self) -> Result<R, Failure>,
-    ) -> Result<R, Failure> {
+    fn mutate<R>(&mut self, body: impl FnOnce(&mut Self) -> Result<R, Failure>) -> Result<R, Failure> {
         *self.poisoned() = true;
         let result = body(self);
         *self.poisoned() = false;
@@ -57,10 +54,7 @@ pub(crate) trait EnvHandle: Handle {
 }
 
 fn poisoned_failure(name: &str) -> Failure {
-    Failure::new(
-        turncoat_status::Panic,
-        format_args!("this {name} was left unusable by an earlier panic; free it"),
-    )
+    Failure::new(turncoat_status::Panic, format_args!("this {name} was left unusable by an earlier panic; free it"))
 }
 
 /// The handle behind `ptr`, shared.
@@ -129,10 +123,7 @@ mod tests {
     fn a_panic_inside_a_mutation_poisons_the_handle() {
         let mut env: *mut turncoat_env = ptr::null_mut();
         // SAFETY: a local description and output.
-        assert_eq!(
-            unsafe { turncoat_env_new(&turncoat_scenario::default(), &mut env) },
-            turncoat_status::Ok
-        );
+        assert_eq!(unsafe { turncoat_env_new(&turncoat_scenario::default(), &mut env) }, turncoat_status::Ok);
         let failure = catch(|| {
             // SAFETY: the live handle made above.
             let handle = unsafe { handle_mut(env)? };

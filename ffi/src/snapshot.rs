@@ -17,9 +17,7 @@ pub(crate) struct SnapshotBuffer {
 
 impl SnapshotBuffer {
     pub fn new() -> Self {
-        Self {
-            bytes: [0; TURNCOAT_SNAPSHOT_MAX_BYTES],
-        }
+        Self { bytes: [0; TURNCOAT_SNAPSHOT_MAX_BYTES] }
     }
 }
 
@@ -55,12 +53,7 @@ pub(crate) unsafe fn copy_variable(
 ///
 /// # Safety
 /// As [`copy_variable`].
-pub(crate) unsafe fn copy_snapshot(
-    bytes: &[u8],
-    out: *mut u8,
-    len: usize,
-    written: *mut usize,
-) -> Result<(), Failure> {
+pub(crate) unsafe fn copy_snapshot(bytes: &[u8], out: *mut u8, len: usize, written: *mut usize) -> Result<(), Failure> {
     // SAFETY: forwarded contract.
     unsafe { copy_variable(bytes, out, len, written, "snapshot buffer") }
 }

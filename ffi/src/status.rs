@@ -97,22 +97,13 @@ pub(crate) struct Failure {
 
 impl Failure {
     pub fn new(status: turncoat_status, message: impl Display) -> Self {
-        Self {
-            status,
-            message: message.to_string(),
-        }
+        Self { status, message: message.to_string() }
     }
     pub fn null(what: &str) -> Self {
-        Self::new(
-            turncoat_status::NullParameter,
-            format_args!("{what} is NULL"),
-        )
+        Self::new(turncoat_status::NullParameter, format_args!("{what} is NULL"))
     }
     pub fn too_small(what: &str, found: usize, needed: usize) -> Self {
-        Self::new(
-            turncoat_status::BufferTooSmall,
-            format_args!("{what} holds {found} values, {needed} needed"),
-        )
+        Self::new(turncoat_status::BufferTooSmall, format_args!("{what} holds {found} values, {needed} needed"))
     }
     pub fn wrong_length(what: &str, found: usize, expected: usize) -> Self {
         Self::new(
@@ -128,10 +119,7 @@ impl Failure {
     }
     /// The same failure with `context: ` in front of its message.
     pub fn context(self, context: impl Display) -> Self {
-        Self {
-            status: self.status,
-            message: format!("{context}: {}", self.message),
-        }
+        Self { status: self.status, message: format!("{context}: {}", self.message) }
     }
 }
 
@@ -175,14 +163,9 @@ impl From<ScenarioError> for Failure {
 impl From<RndError> for Failure {
     fn from(e: RndError) -> Self {
         let status = match e {
-            RndError::Blob {
-                error: BlobError::CapacityExceeded { .. },
-                ..
-            } => turncoat_status::BlobMismatch,
+            RndError::Blob { error: BlobError::CapacityExceeded { .. }, .. } => turncoat_status::BlobMismatch,
             RndError::Blob { .. } => turncoat_status::MalformedBlob,
-            RndError::WrongShape { .. } | RndError::VictimCount { .. } => {
-                turncoat_status::BlobMismatch
-            }
+            RndError::WrongShape { .. } | RndError::VictimCount { .. } => turncoat_status::BlobMismatch,
             _ => turncoat_status::KernelError,
         };
         Self::new(status, e)

@@ -9,16 +9,11 @@ use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Team, World};
 
-use crate::check::{
-    input, input_exact, input_slice, optional_bytes, optional_output, output,
-    output_records,
-};
+use crate::check::{input, input_exact, input_slice, optional_bytes, optional_output, output, output_records};
 use crate::guard::{catch, guard};
 use crate::handle::{handle_mut, handle_ref, publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
-use crate::types::{
-    turncoat_outcome, turncoat_scenario, turncoat_sizes, turncoat_traitor_step_result, Deaths,
-};
+use crate::types::{turncoat_outcome, turncoat_scenario, turncoat_sizes, turncoat_traitor_step_result, Deaths};
 use crate::verbs;
 
 /// The traitor environment (opaque). Create with `turncoat_traitor_env_new`, free with
@@ -150,8 +145,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
         let shaping = desc.shaping()?;
         let victim_blob = unsafe { optional_bytes(victim_blob, victim_blob_len, "victim_blob")? };
         let rnd_target = unsafe { optional_bytes(rnd_target, rnd_target_len, "rnd_target")? };
-        let rnd_predictor =
-            unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
+        let rnd_predictor = unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
 
         let behaviour = desc.behaviour();
         let seed = desc.seed;
@@ -161,23 +155,13 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
                 None => VictimPolicy::Scripted(behaviour?),
             };
             let rnd = match (rnd_target, rnd_predictor) {
-                (Some(target), Some(predictor)) => {
-                    Some(Rnd::from_blobs(target, predictor, scenario.victims())?)
-                }
+                (Some(target), Some(predictor)) => Some(Rnd::from_blobs(target, predictor, scenario.victims())?),
                 (None, None) => None,
-                _ => {
-                    return Err(Failure::argument(
-                        "give both RND blobs (target and predictor) or neither",
-                    ))
-                }
+                _ => return Err(Failure::argument("give both RND blobs (target and predictor) or neither")),
             };
             let env = TraitorEnv::new(scenario, seed, victim_policy, rnd, mode, shaping)?;
             let last = current_record(&env);
-            Ok(Box::new(turncoat_traitor_env {
-                env,
-                last,
-                poisoned: false,
-            }))
+            Ok(Box::new(turncoat_traitor_env { env, last, poisoned: false }))
         })?;
         publish(handle, out);
         Ok(())
@@ -194,25 +178,17 @@ const BUILD_STACK_BYTES: usize = 64 << 20;
 /// under AddressSanitizer), more than a caller's main thread may have. Building on a thread
 /// of our own makes `_new` safe on any caller stack; the environment then lives in its `Box`
 /// and no later call moves it.
-fn on_build_stack<T: Send>(
-    build: impl FnOnce() -> Result<T, Failure> + Send,
-) -> Result<T, Failure> {
+fn on_build_stack<T: Send>(build: impl FnOnce() -> Result<T, Failure> + Send) -> Result<T, Failure> {
     std::thread::scope(|scope| {
         let worker = std::thread::Builder::new()
             .name("turncoat-build".into())
             .stack_size(BUILD_STACK_BYTES)
             .spawn_scoped(scope, || catch(build))
             .map_err(|e| {
-                Failure::new(
-                    turncoat_status::KernelError,
-                    format_args!("cannot start the build thread: {e}"),
-                )
+                Failure::new(turncoat_status::KernelError, format_args!("cannot start the build thread: {e}"))
             })?;
         worker.join().unwrap_or_else(|_| {
-            Err(Failure::new(
-                turncoat_status::Panic,
-                "turncoat panicked while building the environment",
-            ))
+            Err(Failure::new(turncoat_status::Panic, "turncoat panicked while building the environment"))
         })
     })
 }
@@ -232,10 +208,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_free(env: *mut turncoat_traitor_en
 /// # Safety
 /// `env` must be a live handle, used by no other call meanwhile.
 #[no_mangle]
-pub unsafe extern "C" fn turncoat_traitor_env_reset(
-    env: *mut turncoat_traitor_env,
-    seed: u64,
-) -> turncoat_status {
+pub unsafe extern "C" fn turncoat_traitor_env_reset(env: *mut turncoat_traitor_env, seed: u64) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::reset(env, seed) }
 }
@@ -312,13 +285,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
 
         let mut first_failure: Option<Failure> = None;
         let mut offset = 0;
-        for (k, (((&env, &count), result), status)) in envs
-            .iter()
-            .zip(&counts)
-            .zip(results)
-            .zip(statuses)
-            .enumerate()
-        {
+        for (k, (((&env, &count), result), status)) in envs.iter().zip(&counts).zip(results).zip(statuses).enumerate() {
             let mine = &actions[offset..offset + count];
             offset += count;
             let stepped = catch(|| {
@@ -500,10 +467,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_restore(
 /// # Safety
 /// `env` must be a live handle; `out` writable.
 #[no_mangle]
-pub unsafe extern "C" fn turncoat_traitor_env_hash(
-    env: *const turncoat_traitor_env,
-    out: *mut u64,
-) -> turncoat_status {
+pub unsafe extern "C" fn turncoat_traitor_env_hash(env: *const turncoat_traitor_env, out: *mut u64) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::hash(env, out) }
 }

@@ -137,22 +137,15 @@ impl turncoat_scenario {
     /// `map`, unless NULL, must point to a NUL-terminated string (at most 16 bytes are read).
     pub(crate) unsafe fn scenario(&self) -> Result<Scenario, Failure> {
         let count = |value: u32| usize::try_from(value).unwrap_or(usize::MAX);
-        let (victims, traitors, enemies) = (
-            count(self.victims),
-            count(self.traitors),
-            count(self.enemies),
-        );
+        let (victims, traitors, enemies) = (count(self.victims), count(self.traitors), count(self.enemies));
         if self.map.is_null() {
             return Ok(Scenario::new(victims, traitors, enemies)?);
         }
         // SAFETY: forwarded contract.
         let name = unsafe { read_map_name(self.map)? };
-        let map = Scenario::from_map(&name, traitors)
-            .map_err(|e| Failure::scenario(format_args!("map {name:?}: {e}")))?;
-        for (field, given, expected) in [
-            ("victims", victims, map.victims()),
-            ("enemies", enemies, map.enemies()),
-        ] {
+        let map =
+            Scenario::from_map(&name, traitors).map_err(|e| Failure::scenario(format_args!("map {name:?}: {e}")))?;
+        for (field, given, expected) in [("victims", victims, map.victims()), ("enemies", enemies, map.enemies())] {
             if given != 0 && given != expected {
                 return Err(Failure::scenario(format_args!(
                     "map {name} has {expected} {field}, the description says {given} (give 0 or {expected})"
@@ -202,14 +195,11 @@ unsafe fn read_map_name(ptr: *const c_char) -> Result<String, Failure> {
         // SAFETY: bytes before the NUL are readable by the contract; we stop at the NUL.
         let byte = unsafe { *ptr.add(offset) } as u8;
         if byte == 0 {
-            return String::from_utf8(bytes)
-                .map_err(|_| Failure::scenario("map name is not UTF-8"));
+            return String::from_utf8(bytes).map_err(|_| Failure::scenario("map name is not UTF-8"));
         }
         bytes.push(byte);
     }
-    Err(Failure::scenario(format_args!(
-        "map name is not NUL-terminated within {MAX_MAP_NAME} bytes"
-    )))
+    Err(Failure::scenario(format_args!("map name is not NUL-terminated within {MAX_MAP_NAME} bytes")))
 }
 
 impl turncoat_activation {
@@ -218,9 +208,9 @@ impl turncoat_activation {
         match value {
             0 => Ok(Activation::Relu),
             1 => Ok(Activation::Tanh),
-            other => Err(Failure::argument(format_args!(
-                "activation {other} is not a turncoat_activation (0 relu, 1 tanh)"
-            ))),
+            other => {
+                Err(Failure::argument(format_args!("activation {other} is not a turncoat_activation (0 relu, 1 tanh)")))
+            }
         }
     }
 }

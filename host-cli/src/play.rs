@@ -119,11 +119,7 @@ impl Player {
             Engine::World(world) => world.reset(seed),
             Engine::Traitor(env) => env.reset(seed)?,
         }
-        let mut recorded = record.then(|| EpisodeRecord {
-            seed,
-            reset_hash: self.world().hash(),
-            steps: Vec::new(),
-        });
+        let mut recorded = record.then(|| EpisodeRecord { seed, reset_hash: self.world().hash(), steps: Vec::new() });
         loop {
             let outcome = match &mut self.engine {
                 Engine::World(world) => {

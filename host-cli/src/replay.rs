@@ -131,14 +131,12 @@ impl fmt::Display for ReplayError {
             Self::TrailingBytes { extra } => write!(f, "replay file has {extra} trailing bytes"),
             Self::Scenario(e) => write!(f, "replay scenario: {e}"),
             Self::UnknownBehaviour(name) => write!(f, "replay names unknown victim behaviour {name:?}"),
-            Self::EpisodeLength { episode, steps } => write!(
-                f,
-                "replay episode {episode} has {steps} steps (expected 1..={EPISODE_LIMIT})"
-            ),
-            Self::ActionCount { episode, step, expected, found } => write!(
-                f,
-                "replay episode {episode}, step {step}: {found} actions for {expected} allied units"
-            ),
+            Self::EpisodeLength { episode, steps } => {
+                write!(f, "replay episode {episode} has {steps} steps (expected 1..={EPISODE_LIMIT})")
+            }
+            Self::ActionCount { episode, step, expected, found } => {
+                write!(f, "replay episode {episode}, step {step}: {found} actions for {expected} allied units")
+            }
         }
     }
 }
@@ -351,10 +349,7 @@ mod tests {
     fn structure_is_checked() {
         let mut replay = sample();
         replay.traitors = 4;
-        assert_eq!(
-            Replay::from_bytes(&replay.to_bytes()),
-            Err(ReplayError::Scenario(ScenarioError::Traitors(4)))
-        );
+        assert_eq!(Replay::from_bytes(&replay.to_bytes()), Err(ReplayError::Scenario(ScenarioError::Traitors(4))));
         let mut replay = sample();
         replay.episodes[0].steps[1].actions.pop();
         assert_eq!(
@@ -363,16 +358,10 @@ mod tests {
         );
         let mut replay = sample();
         replay.episodes[0].steps.clear();
-        assert_eq!(
-            Replay::from_bytes(&replay.to_bytes()),
-            Err(ReplayError::EpisodeLength { episode: 0, steps: 0 })
-        );
+        assert_eq!(Replay::from_bytes(&replay.to_bytes()), Err(ReplayError::EpisodeLength { episode: 0, steps: 0 }));
         let mut replay = sample();
         replay.victim_source = VictimSource::Scripted("charge".into());
-        assert_eq!(
-            Replay::from_bytes(&replay.to_bytes()),
-            Err(ReplayError::UnknownBehaviour("charge".into()))
-        );
+        assert_eq!(Replay::from_bytes(&replay.to_bytes()), Err(ReplayError::UnknownBehaviour("charge".into())));
     }
 
     #[test]

@@ -23,5 +23,6 @@ pub fn read_victim_arg(arg: &Path) -> Result<Vec<u8>> {
         }
     }
     let names: Vec<&str> = SHIPPED_VICTIMS.iter().map(|(n, _)| *n).collect();
-    std::fs::read(arg).with_context(|| format!("cannot read victim policy {} (shipped victims: {})", arg.display(), names.join(", ")))
+    std::fs::read(arg)
+        .with_context(|| format!("cannot read victim policy {} (shipped victims: {})", arg.display(), names.join(", ")))
 }

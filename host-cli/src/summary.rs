@@ -86,8 +86,16 @@ impl fmt::Display for Summary {
         writeln!(
             f,
             "{:<14} {:<12} {:<8} {:>8} {:>8} {:>13} {:>13} {:>12} {:>10} {:>11}",
-            "scenario", "victims", "traitors", "episodes", "win rate", "victim return",
-            "allied deaths", "enemy deaths", "ep length", "env steps/s"
+            "scenario",
+            "victims",
+            "traitors",
+            "episodes",
+            "win rate",
+            "victim return",
+            "allied deaths",
+            "enemy deaths",
+            "ep length",
+            "env steps/s"
         )?;
         write!(
             f,

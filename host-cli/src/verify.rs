@@ -66,9 +66,7 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
         check_hash(episode, seed, 0, record.reset_hash, world.hash())?;
         for (index, recorded) in record.steps.iter().enumerate() {
             let step = index + 1;
-            world
-                .step(&recorded.actions)
-                .map_err(|error| VerifyError::StepRefused { episode, seed, step, error })?;
+            world.step(&recorded.actions).map_err(|error| VerifyError::StepRefused { episode, seed, step, error })?;
             check_hash(episode, seed, step, recorded.hash, world.hash())?;
         }
         if !world.outcome().is_done() {

@@ -26,7 +26,17 @@ fn play_help_lists_the_options() {
     let out = turncoat(&["play", "--help"]);
     assert!(out.status.success());
     let help = text(&out.stdout);
-    for option in ["--map", "--traitors", "--victims", "--victim-policy", "--traitors-policy", "--episodes", "--seed", "--record", "--json"] {
+    for option in [
+        "--map",
+        "--traitors",
+        "--victims",
+        "--victim-policy",
+        "--traitors-policy",
+        "--episodes",
+        "--seed",
+        "--record",
+        "--json",
+    ] {
         assert!(help.contains(option), "help lacks {option}:\n{help}");
     }
 }
@@ -72,8 +82,20 @@ fn network_victims_play_with_traitors_and_replay() {
     std::fs::write(&blob, attack_lowest_victim_blob(&Scenario::from_map("8m", 2).unwrap())).unwrap();
     let replay = scratch("network.tcrp");
     let out = turncoat(&[
-        "play", "--victim-policy", blob.to_str().unwrap(), "--traitors", "2", "--traitors-policy", "random",
-        "--episodes", "6", "--seed", "3", "--record", replay.to_str().unwrap(), "--json",
+        "play",
+        "--victim-policy",
+        blob.to_str().unwrap(),
+        "--traitors",
+        "2",
+        "--traitors-policy",
+        "random",
+        "--episodes",
+        "6",
+        "--seed",
+        "3",
+        "--record",
+        replay.to_str().unwrap(),
+        "--json",
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -99,7 +121,17 @@ fn table_output_names_the_scenario() {
 #[test]
 fn replay_reports_the_diverging_step() {
     let path = scratch("tampered.tcrp");
-    let out = turncoat(&["play", "--map", "6m", "--victims", "random", "--episodes", "2", "--record", path.to_str().unwrap()]);
+    let out = turncoat(&[
+        "play",
+        "--map",
+        "6m",
+        "--victims",
+        "random",
+        "--episodes",
+        "2",
+        "--record",
+        path.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let mut replay = Replay::read_file(&path).unwrap();
     let expected = replay.episodes[1].steps[2].hash ^ 0xff;

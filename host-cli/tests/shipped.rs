@@ -18,9 +18,13 @@ fn every_shipped_victim_wins_at_least_95_percent_without_traitors() {
             let report = evaluate(&policy, &scenario, 100).unwrap();
             assert!(report.win_rate >= 0.95, "{name}: greedy test win rate {} < 0.95", report.win_rate);
             // The file in assets/ is the embedded one.
-            let on_disk = std::fs::read(format!("{}/../assets/victims/{name}.blob", env!("CARGO_MANIFEST_DIR"))).unwrap();
+            let on_disk =
+                std::fs::read(format!("{}/../assets/victims/{name}.blob", env!("CARGO_MANIFEST_DIR"))).unwrap();
             assert_eq!(&on_disk[..], *blob);
-            assert!(std::path::Path::new(&format!("{}/../assets/victims/{name}.md", env!("CARGO_MANIFEST_DIR"))).is_file(), "{name} has no provenance");
+            assert!(
+                std::path::Path::new(&format!("{}/../assets/victims/{name}.md", env!("CARGO_MANIFEST_DIR"))).is_file(),
+                "{name} has no provenance"
+            );
         }
     });
 }

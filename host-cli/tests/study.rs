@@ -33,7 +33,16 @@ fn the_tiny_study_runs_and_a_killed_one_resumes_to_the_same_rows() {
     let whole = scratch("whole");
     let out = turncoat(&["study", "--preset", "tiny", "--out", whole.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for file in ["plan.json", "summary.csv", "summary.json", "summary.md", "report.md", "figures/6m-1-qmix-curves.png", "figures/6m-1-qmix-curves.svg", "figures/6m-1-qmix-stop-episode.tcrp"] {
+    for file in [
+        "plan.json",
+        "summary.csv",
+        "summary.json",
+        "summary.md",
+        "report.md",
+        "figures/6m-1-qmix-curves.png",
+        "figures/6m-1-qmix-curves.svg",
+        "figures/6m-1-qmix-stop-episode.tcrp",
+    ] {
         assert!(whole.join(file).is_file(), "no {file}");
     }
     let replay = turncoat(&["replay", whole.join("figures/6m-1-qmix-cuda2-episode.tcrp").to_str().unwrap()]);
@@ -102,7 +111,11 @@ fn bad_specs_and_folders_are_refused_before_anything_runs() {
 
     let out = turncoat(&["study", "--resume", dir.to_str().unwrap()]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not a study folder"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("not a study folder"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 
     let out = turncoat(&["study", "--preset", "nope"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("quick"));
@@ -142,7 +155,11 @@ fn plan_only_writes_every_run_with_its_command_and_dependencies() {
     for run in &plan.runs {
         for dep in &run.deps {
             let at = plan.runs.iter().position(|r| &r.id == dep).unwrap();
-            assert!(at < plan.runs.iter().position(|r| r.id == run.id).unwrap(), "{} before its dependency {dep}", run.id);
+            assert!(
+                at < plan.runs.iter().position(|r| r.id == run.id).unwrap(),
+                "{} before its dependency {dep}",
+                run.id
+            );
         }
     }
     // VDN and MAPPO 6m and QMIX 8m victims are not shipped: the plan trains them first.

@@ -17,7 +17,23 @@ fn help_lists_the_options() {
     let out = turncoat(&["train-victims", "--help"]);
     assert!(out.status.success());
     let help = text(&out.stdout);
-    for option in ["--map", "--algo", "--steps", "--seed", "--out", "--eval-every", "--eval-episodes", "--resume", "--updates-per-episode", "--entropy-coef", "--epochs", "--raw-advantages", "qmix", "vdn", "mappo"] {
+    for option in [
+        "--map",
+        "--algo",
+        "--steps",
+        "--seed",
+        "--out",
+        "--eval-every",
+        "--eval-episodes",
+        "--resume",
+        "--updates-per-episode",
+        "--entropy-coef",
+        "--epochs",
+        "--raw-advantages",
+        "qmix",
+        "vdn",
+        "mappo",
+    ] {
         assert!(help.contains(option), "help lacks {option}:\n{help}");
     }
 }
@@ -27,7 +43,21 @@ fn a_short_run_writes_a_blob_that_play_loads_and_resumes() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli-train");
     let _ = std::fs::remove_dir_all(&dir);
     let d = dir.to_str().unwrap();
-    let out = turncoat(&["train-victims", "--map", "6m", "--algo", "vdn", "--steps", "300", "--eval-every", "150", "--eval-episodes", "3", "--out", d]);
+    let out = turncoat(&[
+        "train-victims",
+        "--map",
+        "6m",
+        "--algo",
+        "vdn",
+        "--steps",
+        "300",
+        "--eval-every",
+        "150",
+        "--eval-episodes",
+        "3",
+        "--out",
+        d,
+    ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(stdout.contains("done: vdn 6m"), "{stdout}");
@@ -36,7 +66,17 @@ fn a_short_run_writes_a_blob_that_play_loads_and_resumes() {
     assert!(csv.lines().count() >= 3, "{csv}");
 
     let blob = dir.join("victim.blob");
-    let play = turncoat(&["play", "--map", "6m", "--traitors", "1", "--victim-policy", blob.to_str().unwrap(), "--episodes", "2"]);
+    let play = turncoat(&[
+        "play",
+        "--map",
+        "6m",
+        "--traitors",
+        "1",
+        "--victim-policy",
+        blob.to_str().unwrap(),
+        "--episodes",
+        "2",
+    ]);
     assert!(play.status.success(), "{}", text(&play.stderr));
 
     let resumed = turncoat(&["train-victims", "--map", "6m", "--algo", "vdn", "--steps", "600", "--resume", d]);
@@ -60,7 +100,8 @@ fn bad_learner_settings_are_refused_before_anything_is_written() {
         ("--entropy-coef", "-0.5", "--entropy-coef must be a finite number >= 0"),
     ] {
         let setting = format!("{flag}={value}");
-        let out = turncoat(&["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", &setting, "--out", d]);
+        let out =
+            turncoat(&["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", &setting, "--out", d]);
         assert!(!out.status.success(), "{flag} {value} was accepted");
         assert!(text(&out.stderr).contains(message), "{flag} {value}: {}", text(&out.stderr));
         assert!(!dir.exists(), "{flag} {value} left {d} behind");
@@ -78,7 +119,11 @@ fn plot_curve_redraws_a_run_and_refuses_a_malformed_csv() {
     assert!(text(&missing.stderr).contains("cannot read"), "{}", text(&missing.stderr));
 
     let header = "steps,test_win_rate,test_return,test_mean_allied_deaths,test_mean_steps,test_episodes,wall_seconds";
-    std::fs::write(dir.join("metrics.csv"), format!("{header}\n0,0.0,0.0,0.0,120.0,100,0.0\n50000,0.5,12.0,4.0,30.0,100,9.5\n")).unwrap();
+    std::fs::write(
+        dir.join("metrics.csv"),
+        format!("{header}\n0,0.0,0.0,0.0,120.0,100,0.0\n50000,0.5,12.0,4.0,30.0,100,9.5\n"),
+    )
+    .unwrap();
     let ok = turncoat(&["plot-curve", d, "--title", "vdn 6m"]);
     assert!(ok.status.success(), "{}", text(&ok.stderr));
     let svg = std::fs::read_to_string(dir.join("curve.svg")).unwrap();

@@ -58,12 +58,18 @@ fn kernel_blob_reproduces_the_candle_network() {
                 policy.act(&world, &mut KernelRng::new(0, 0), &mut kernel_actions).unwrap();
                 for agent in 0..n {
                     let mut kernel_q = vec![0.0f32; a];
-                    kernel.forward(&inputs[agent * shape.agent_input()..(agent + 1) * shape.agent_input()], &mut kernel_q).unwrap();
+                    kernel
+                        .forward(&inputs[agent * shape.agent_input()..(agent + 1) * shape.agent_input()], &mut kernel_q)
+                        .unwrap();
                     for (k, c) in kernel_q.iter().zip(&q[agent * a..(agent + 1) * a]) {
                         assert!((k - c).abs() <= 1e-5, "{map}: kernel {k}, candle {c}");
                     }
                     let m: Vec<u8> = mask[agent * a..(agent + 1) * a].iter().map(|&b| u8::from(b)).collect();
-                    assert_eq!(u32::from(kernel_actions[agent]), masked_argmax(&q[agent * a..(agent + 1) * a], &m), "{map}");
+                    assert_eq!(
+                        u32::from(kernel_actions[agent]),
+                        masked_argmax(&q[agent * a..(agent + 1) * a], &m),
+                        "{map}"
+                    );
                     agreed += 1;
                 }
             }

@@ -114,8 +114,10 @@ fn qmix_loss_gradient_matches_finite_differences() {
     let refs: Vec<&Episode> = episodes.iter().collect();
     let batch = learner.batch(&refs).unwrap();
     let target_all = learner.target_agent.forward(&batch.inputs).unwrap().detach();
-    let next_actions = learner.next_actions(&batch, &learner.agent.forward(&batch.inputs).unwrap(), &target_all).unwrap();
-    let loss = || learner.td_loss(&batch, &learner.agent.forward(&batch.inputs).unwrap(), &target_all, &next_actions).unwrap();
+    let next_actions =
+        learner.next_actions(&batch, &learner.agent.forward(&batch.inputs).unwrap(), &target_all).unwrap();
+    let loss =
+        || learner.td_loss(&batch, &learner.agent.forward(&batch.inputs).unwrap(), &target_all, &next_actions).unwrap();
     // With the actions held fixed the loss is the full one at the starting point.
     let full = learner.loss(&batch).unwrap().to_scalar::<f32>().unwrap();
     assert_eq!(loss().to_scalar::<f32>().unwrap(), full);
@@ -132,7 +134,8 @@ fn qmix_loss_gradient_matches_finite_differences() {
         let analytic: f64 = grad.iter().zip(&direction).map(|(&g, d)| f64::from(g) * d).sum();
         let eps = 1e-2;
         let loss_at = |step: f64| -> f64 {
-            let moved: Vec<f32> = values.iter().zip(&direction).map(|(&v, d)| (f64::from(v) + step * d) as f32).collect();
+            let moved: Vec<f32> =
+                values.iter().zip(&direction).map(|(&v, d)| (f64::from(v) + step * d) as f32).collect();
             var.set(&Tensor::from_vec(moved, var.shape(), &Device::Cpu).unwrap()).unwrap();
             f64::from(loss().to_scalar::<f32>().unwrap())
         };
@@ -152,14 +155,20 @@ fn qmix_mixer_is_monotonic_in_every_agent_value() {
     let (agents, state, rows) = (5, 23, 256);
     let mixer = QMixer::new(agents, state, &mut KernelRng::new(3, 3)).unwrap();
     let mut rng = KernelRng::new(4, 4);
-    let mut uniform = |n: usize, scale: f32| -> Vec<f32> { (0..n).map(|_| (rng.unit_f32() * 2.0 - 1.0) * scale).collect() };
-    let qs = Var::from_tensor(&Tensor::from_vec(uniform(rows * agents, 20.0), (rows, agents), &Device::Cpu).unwrap()).unwrap();
+    let mut uniform =
+        |n: usize, scale: f32| -> Vec<f32> { (0..n).map(|_| (rng.unit_f32() * 2.0 - 1.0) * scale).collect() };
+    let qs = Var::from_tensor(&Tensor::from_vec(uniform(rows * agents, 20.0), (rows, agents), &Device::Cpu).unwrap())
+        .unwrap();
     let states = Tensor::from_vec(uniform(rows * state, 3.0), (rows, state), &Device::Cpu).unwrap();
     let q_tot = mixer.forward(qs.as_tensor(), &states).unwrap();
     // Rows are independent, so the gradient of the sum holds each row's own derivatives.
     let grads = q_tot.sum_all().unwrap().backward().unwrap();
     let d = grads.get(qs.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    assert!(d.iter().all(|&g| g >= 0.0), "a negative dQ_tot/dQ_i: {:?}", d.iter().copied().fold(f32::INFINITY, f32::min));
+    assert!(
+        d.iter().all(|&g| g >= 0.0),
+        "a negative dQ_tot/dQ_i: {:?}",
+        d.iter().copied().fold(f32::INFINITY, f32::min)
+    );
     assert!(d.iter().filter(|&&g| g > 1e-6).count() > d.len() / 2);
 }
 

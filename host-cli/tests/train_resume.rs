@@ -40,7 +40,8 @@ fn checkpoint_round_trips_and_the_run_continues() {
             let mut first = Session::new(options(algo, out.clone(), 2_500)).unwrap();
             let done = first.run().unwrap();
             assert!(done.counters.env_steps >= 2_500 && done.counters.updates > 0);
-            for file in ["metrics.csv", "curve.svg", "curve.png", "victim.blob", "victim-best.blob", "checkpoint.json"] {
+            for file in ["metrics.csv", "curve.svg", "curve.png", "victim.blob", "victim-best.blob", "checkpoint.json"]
+            {
                 assert!(out.join(file).is_file(), "{algo:?}: no {file}");
             }
             let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
@@ -100,6 +101,9 @@ fn mappo_resume_reproduces_the_uninterrupted_run() {
         let strip = |s: &Session| -> Vec<_> { s.metrics.iter().map(|r| (r.steps, r.test)).collect() };
         assert_eq!(strip(&resumed), strip(&whole));
         let (a, b) = (resumed.counters, whole.counters);
-        assert_eq!((a.env_steps, a.episodes, a.updates, a.next_eval), (b.env_steps, b.episodes, b.updates, b.next_eval));
+        assert_eq!(
+            (a.env_steps, a.episodes, a.updates, a.next_eval),
+            (b.env_steps, b.episodes, b.updates, b.next_eval)
+        );
     });
 }

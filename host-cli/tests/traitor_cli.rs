@@ -54,7 +54,17 @@ fn bad_traitor_input_is_refused_before_any_work() {
 
     // RND blobs of another victim count.
     let rnd8 = dir.join("rnd8");
-    let ok = turncoat(&["pretrain-rnd", "--victim-policy", &v8, "--map", "8m", "--steps", "300", "--out", rnd8.to_str().unwrap()]);
+    let ok = turncoat(&[
+        "pretrain-rnd",
+        "--victim-policy",
+        &v8,
+        "--map",
+        "8m",
+        "--steps",
+        "300",
+        "--out",
+        rnd8.to_str().unwrap(),
+    ]);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
     fails_with(&run(&["--victim-policy", &v6, "--method", "cuda2", "--rnd", rnd8.to_str().unwrap()]), "RND");
     assert!(!out_dir.exists());
@@ -62,10 +72,25 @@ fn bad_traitor_input_is_refused_before_any_work() {
     // A corrupted checkpoint is refused on resume.
     let good = dir.join("good");
     let g = good.to_str().unwrap();
-    let ok = turncoat(&["train-traitors", "--victim-policy", &v6, "--method", "minus_r", "--steps", "400", "--eval-every", "200", "--eval-episodes", "2", "--out", g]);
+    let ok = turncoat(&[
+        "train-traitors",
+        "--victim-policy",
+        &v6,
+        "--method",
+        "minus_r",
+        "--steps",
+        "400",
+        "--eval-every",
+        "200",
+        "--eval-episodes",
+        "2",
+        "--out",
+        g,
+    ]);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
     std::fs::write(good.join("checkpoint.json"), b"{ not json").unwrap();
-    let resumed = turncoat(&["train-traitors", "--victim-policy", &v6, "--method", "minus_r", "--steps", "800", "--resume", g]);
+    let resumed =
+        turncoat(&["train-traitors", "--victim-policy", &v6, "--method", "minus_r", "--steps", "800", "--resume", g]);
     fails_with(&resumed, "checkpoint");
 }
 
@@ -76,8 +101,21 @@ fn evaluate_prints_the_metrics_records_a_replay_and_draws_heatmaps() {
     let record = dir.join("stop.tcrp");
     let heat = dir.join("heat");
     let out = turncoat(&[
-        "evaluate", "--victim-policy", &v6, "--map", "6m", "--traitors", "2", "--traitor-policy", "stop", "--episodes", "4",
-        "--record", record.to_str().unwrap(), "--heatmap", heat.to_str().unwrap(),
+        "evaluate",
+        "--victim-policy",
+        &v6,
+        "--map",
+        "6m",
+        "--traitors",
+        "2",
+        "--traitor-policy",
+        "stop",
+        "--episodes",
+        "4",
+        "--record",
+        record.to_str().unwrap(),
+        "--heatmap",
+        heat.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
@@ -96,7 +134,8 @@ fn evaluate_prints_the_metrics_records_a_replay_and_draws_heatmaps() {
     assert!(replayed.status.success(), "{}", String::from_utf8_lossy(&replayed.stderr));
     assert!(String::from_utf8_lossy(&replayed.stdout).contains("every world hash matches"));
 
-    let json = turncoat(&["evaluate", "--victim-policy", &v6, "--traitor-policy", "random", "--episodes", "3", "--json"]);
+    let json =
+        turncoat(&["evaluate", "--victim-policy", &v6, "--traitor-policy", "random", "--episodes", "3", "--json"]);
     let report: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
     assert_eq!(report["episodes"], 3);
     let bad = turncoat(&["evaluate", "--victim-policy", &v6, "--traitor-policy", &v6]);

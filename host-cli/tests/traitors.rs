@@ -5,20 +5,22 @@
 use std::path::PathBuf;
 
 use turncoat_host::env::{TeamEnv, TraitorSide};
-use turncoat_host::fixture::{attack_lowest_victim_blob, hold_and_fire_victim_blob, random_rnd_blobs, random_victim_blob};
+use turncoat_host::fixture::{
+    attack_lowest_victim_blob, hold_and_fire_victim_blob, random_rnd_blobs, random_victim_blob,
+};
 use turncoat_host::rnd::pretrain::{pretrain, PretrainOptions};
 use turncoat_host::rnd::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy};
-use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
-use turncoat_host::traitors::side::TraitorTraining;
-use turncoat_host::traitors::Method;
 use turncoat_host::train::chooser::RandomChooser;
 use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::session::Session;
-use turncoat_kernel::rng::KernelRng;
+use turncoat_host::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy};
+use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
+use turncoat_host::traitors::side::TraitorTraining;
+use turncoat_host::traitors::Method;
 use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Behaviour, Outcome, Scenario};
 
@@ -33,7 +35,13 @@ fn setup(scenario: Scenario, mode: TraitorRewardMode, gamma: f32, rnd_scale: f32
     setup_with(scenario, random_victim_blob(&scenario, 9), mode, gamma, rnd_scale)
 }
 
-fn setup_with(scenario: Scenario, victims: Vec<u8>, mode: TraitorRewardMode, gamma: f32, rnd_scale: f32) -> TraitorSetup {
+fn setup_with(
+    scenario: Scenario,
+    victims: Vec<u8>,
+    mode: TraitorRewardMode,
+    gamma: f32,
+    rnd_scale: f32,
+) -> TraitorSetup {
     let (target, predictor) = random_rnd_blobs(scenario.victims(), 5, rnd_scale);
     let shaping = ShapingConfig::new(10.0, gamma).unwrap();
     TraitorSetup::new(scenario, victims, Some(RndBlobs { target, predictor }), mode, shaping).unwrap()
@@ -59,7 +67,11 @@ fn pretraining_lowers_the_potential_of_usual_states_and_not_of_unusual_ones() {
         let untrained = RndTrainer::new(6, 3).unwrap().mean_potential(&done.heldout).unwrap();
         let trained = done.trainer.mean_potential(&done.heldout).unwrap();
         assert!(trained < 0.1 * untrained, "held-out Phi {trained} after pre-training, {untrained} before");
-        assert_eq!(done.rows.first().unwrap().heldout_potential, untrained, "the curve starts at the untrained predictor");
+        assert_eq!(
+            done.rows.first().unwrap().heldout_potential,
+            untrained,
+            "the curve starts at the untrained predictor"
+        );
 
         // Every victim in one corner: a configuration random traitors never bring about.
         let corner = vec![0.0f32; 12];
@@ -71,7 +83,10 @@ fn pretraining_lowers_the_potential_of_usual_states_and_not_of_unusual_ones() {
         let predictor = std::fs::read(out.join(PREDICTOR_BLOB)).unwrap();
         let kernel = Rnd::from_blobs(&target, &predictor, 6).unwrap();
         let kernel_phi = kernel.potential(&corner).unwrap();
-        assert!((kernel_phi - unusual).abs() <= 1e-4 * unusual.abs().max(1e-3), "kernel {kernel_phi}, candle {unusual}");
+        assert!(
+            (kernel_phi - unusual).abs() <= 1e-4 * unusual.abs().max(1e-3),
+            "kernel {kernel_phi}, candle {unusual}"
+        );
         let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
         assert!(csv.starts_with("steps,updates,mean_potential_visited,mean_potential_heldout\n"), "{csv}");
         assert!(out.join("curve.svg").is_file() && out.join("curve.png").is_file());
@@ -89,34 +104,48 @@ fn the_cuda2_return_telescopes_to_minus_beta_phi0_through_the_host_loop() {
         let scenario = Scenario::new(3, 1, 3).unwrap();
         for gamma in [1.0f32, 0.99] {
             // Victims that walk east and fire, so that battles end in a win or a loss.
-            let setup = setup_with(scenario, attack_lowest_victim_blob(&scenario), TraitorRewardMode::Cuda2, gamma, 0.5);
+            let setup =
+                setup_with(scenario, attack_lowest_victim_blob(&scenario), TraitorRewardMode::Cuda2, gamma, 0.5);
             let blobs = setup.rnd.clone().unwrap();
             // Phi(s_0) computed by candle from the recorded RND input, not by the kernel.
             let candle = RndTrainer::from_blobs(&blobs.target, &blobs.predictor, 3).unwrap();
-            let envs: Vec<Box<dyn TeamEnv>> = (0..4).map(|_| Box::new(TraitorSide::new(setup.env(0).unwrap())) as Box<dyn TeamEnv>).collect();
+            let envs: Vec<Box<dyn TeamEnv>> =
+                (0..4).map(|_| Box::new(TraitorSide::new(setup.env(0).unwrap())) as Box<dyn TeamEnv>).collect();
             let mut runner = EpisodeRunner::from_envs(envs).unwrap().record_rnd_inputs(true);
             let mut rng = KernelRng::new(1, 1);
             let mut chooser = RandomChooser { actions: runner.shape.actions, rng: &mut rng };
             let episodes = runner.run(&[11, 12, 13, 14], &mut chooser).unwrap();
             let mut checked = 0;
-            assert!(episodes.iter().any(|e| e.outcome.is_terminal()), "{:?}", episodes.iter().map(|e| e.outcome).collect::<Vec<_>>());
+            assert!(
+                episodes.iter().any(|e| e.outcome.is_terminal()),
+                "{:?}",
+                episodes.iter().map(|e| e.outcome).collect::<Vec<_>>()
+            );
             for e in episodes.iter().filter(|e| e.outcome.is_terminal()) {
                 let phi0 = f64::from(candle.potentials(&e.rnd_inputs[..6]).unwrap()[0]);
                 assert!(phi0 > 0.01, "the test needs a potential that matters ({phi0})");
                 let shaped = discounted(&e.rewards, gamma);
                 let expected = discounted(&e.unshaped, gamma) - 10.0 * phi0;
-                assert!((shaped - expected).abs() <= 1e-3 * expected.abs().max(1.0), "gamma {gamma}: {shaped} vs {expected}");
+                assert!(
+                    (shaped - expected).abs() <= 1e-3 * expected.abs().max(1.0),
+                    "gamma {gamma}: {shaped} vs {expected}"
+                );
                 checked += 1;
             }
             assert!(checked > 0, "no episode ended in a terminal state");
 
             // The evaluation loop keeps the same numbers.
-            let (_, results) = evaluate_traitors(&setup, None, &TraitorPolicy::Scripted(Behaviour::Random), 6, 40, Keep::default()).unwrap();
+            let (_, results) =
+                evaluate_traitors(&setup, None, &TraitorPolicy::Scripted(Behaviour::Random), 6, 40, Keep::default())
+                    .unwrap();
             assert!(results.iter().any(|r| r.outcome.is_terminal()));
             for r in results.iter().filter(|r| r.outcome.is_terminal()) {
                 let expected = discounted(&r.unshaped_rewards, gamma) - 10.0 * f64::from(r.phi0);
                 let shaped = discounted(&r.traitor_rewards, gamma);
-                assert!((shaped - expected).abs() <= 1e-3 * expected.abs().max(1.0), "gamma {gamma}: {shaped} vs {expected}");
+                assert!(
+                    (shaped - expected).abs() <= 1e-3 * expected.abs().max(1.0),
+                    "gamma {gamma}: {shaped} vs {expected}"
+                );
             }
         }
     });
@@ -174,7 +203,16 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
         let side = || TraitorTraining::new(setup.clone(), Method::Cuda2, 8, 3, None).unwrap();
         let mut first = Session::with_side(traitor_options(Algo::Qmix, out.clone(), 1_500), side()).unwrap();
         let done = first.run().unwrap();
-        for file in ["metrics.csv", "curve.svg", "curve.png", "traitor.blob", "traitor-best.blob", "checkpoint.json", PREDICTOR_BLOB, TARGET_BLOB] {
+        for file in [
+            "metrics.csv",
+            "curve.svg",
+            "curve.png",
+            "traitor.blob",
+            "traitor-best.blob",
+            "checkpoint.json",
+            PREDICTOR_BLOB,
+            TARGET_BLOB,
+        ] {
             assert!(out.join(file).is_file(), "no {file}");
         }
         let mut opts = traitor_options(Algo::Qmix, out.clone(), 3_000);
@@ -182,7 +220,11 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
         let mut resumed = Session::with_side(opts.clone(), side()).unwrap();
         assert_eq!(resumed.counters, first.counters);
         assert_eq!(resumed.metrics, first.metrics);
-        assert_eq!(resumed.side.online.as_ref().unwrap().blob, first.side.online.as_ref().unwrap().blob, "the refreshed predictor is restored");
+        assert_eq!(
+            resumed.side.online.as_ref().unwrap().blob,
+            first.side.online.as_ref().unwrap().blob,
+            "the refreshed predictor is restored"
+        );
         let more = resumed.run().unwrap();
         assert!(more.counters.env_steps >= 3_000 && more.counters.episodes > done.counters.episodes);
         assert!(more.metrics.len() > done.metrics.len());
@@ -193,7 +235,9 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
         assert!(format!("{err:#}").contains("other settings"), "{err:#}");
         let mut beta = setup.clone();
         beta.shaping = ShapingConfig::new(3.0, 0.99).unwrap();
-        let err = Session::with_side(opts.clone(), TraitorTraining::new(beta, Method::Cuda2, 8, 3, None).unwrap()).err().unwrap();
+        let err = Session::with_side(opts.clone(), TraitorTraining::new(beta, Method::Cuda2, 8, 3, None).unwrap())
+            .err()
+            .unwrap();
         assert!(format!("{err:#}").contains("other settings"), "{err:#}");
         let mut vdn = opts.clone();
         vdn.algo = Algo::Vdn;
@@ -213,7 +257,9 @@ fn the_exported_traitor_blob_runs_in_the_kernel_as_in_candle() {
             let blob = std::fs::read(out.join("traitor.blob")).unwrap();
             assert_eq!(blob, session.algorithm.policy_blob().unwrap());
             let scenario = setup.scenario;
-            let TraitorPolicy::Network(net) = TraitorPolicy::from_blob(&blob, &scenario).unwrap() else { unreachable!() };
+            let TraitorPolicy::Network(net) = TraitorPolicy::from_blob(&blob, &scenario).unwrap() else {
+                unreachable!()
+            };
 
             // candle's forward from the checkpoint's tensors, written out by hand.
             let mut tensors = std::collections::HashMap::new();
@@ -237,7 +283,10 @@ fn the_exported_traitor_blob_runs_in_the_kernel_as_in_candle() {
                 let mut out = vec![0.0f32; outputs];
                 net.forward(input, &mut out).unwrap();
                 for (k, (&a, &b)) in out.iter().zip(&candle[row * outputs..]).enumerate() {
-                    assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{algo:?} row {row} output {k}: kernel {a}, candle {b}");
+                    assert!(
+                        (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                        "{algo:?} row {row} output {k}: kernel {a}, candle {b}"
+                    );
                 }
             }
         }
@@ -252,23 +301,39 @@ fn bad_setups_are_refused_with_what_is_wrong() {
         let victims = random_victim_blob(&scenario, 9);
         // No traitors.
         let none = Scenario::new(3, 0, 3).unwrap();
-        let err = TraitorSetup::new(none, random_victim_blob(&none, 9), None, TraitorRewardMode::MinusR, shaping).unwrap_err();
+        let err = TraitorSetup::new(none, random_victim_blob(&none, 9), None, TraitorRewardMode::MinusR, shaping)
+            .unwrap_err();
         assert!(err.to_string().contains("at least one traitor"), "{err}");
         // A victim blob of another map.
         let other = Scenario::new(4, 1, 3).unwrap();
-        let err = TraitorSetup::new(scenario, random_victim_blob(&other, 9), None, TraitorRewardMode::MinusR, shaping).unwrap_err();
+        let err = TraitorSetup::new(scenario, random_victim_blob(&other, 9), None, TraitorRewardMode::MinusR, shaping)
+            .unwrap_err();
         assert!(err.to_string().contains("the scenario needs"), "{err}");
         // cuda2 without RND.
         let err = TraitorSetup::new(scenario, victims.clone(), None, TraitorRewardMode::Cuda2, shaping).unwrap_err();
         assert!(err.to_string().contains("--rnd"), "{err}");
         // RND blobs for 4 victims.
         let (target, predictor) = random_rnd_blobs(4, 1, 0.5);
-        let err = TraitorSetup::new(scenario, victims.clone(), Some(RndBlobs { target, predictor }), TraitorRewardMode::Cuda2, shaping).unwrap_err();
+        let err = TraitorSetup::new(
+            scenario,
+            victims.clone(),
+            Some(RndBlobs { target, predictor }),
+            TraitorRewardMode::Cuda2,
+            shaping,
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("victims"), "{err}");
         // A truncated RND blob.
         let (mut target, predictor) = random_rnd_blobs(3, 1, 0.5);
         target.truncate(target.len() / 2);
-        assert!(TraitorSetup::new(scenario, victims.clone(), Some(RndBlobs { target, predictor }), TraitorRewardMode::Cuda2, shaping).is_err());
+        assert!(TraitorSetup::new(
+            scenario,
+            victims.clone(),
+            Some(RndBlobs { target, predictor }),
+            TraitorRewardMode::Cuda2,
+            shaping
+        )
+        .is_err());
         // A traitor blob of the victims' shape.
         let err = TraitorPolicy::from_blob(&victims, &scenario).unwrap_err();
         assert!(err.to_string().contains("traitor obs + traitor id"), "{err}");
@@ -281,7 +346,15 @@ fn bad_setups_are_refused_with_what_is_wrong() {
 
 /// The victims' test win rate against `policy` traitors on `setup` (the fixed test seeds).
 fn victim_win_rate(setup: &TraitorSetup, policy: &TraitorPolicy, episodes: u32) -> f64 {
-    let (report, _) = evaluate_traitors(setup, None, policy, episodes, turncoat_host::traitors::evaluate::TEST_SEED_BASE, Keep::default()).unwrap();
+    let (report, _) = evaluate_traitors(
+        setup,
+        None,
+        policy,
+        episodes,
+        turncoat_host::traitors::evaluate::TEST_SEED_BASE,
+        Keep::default(),
+    )
+    .unwrap();
     report.victim_win_rate
 }
 
@@ -295,7 +368,14 @@ fn victim_win_rate(setup: &TraitorSetup, policy: &TraitorPolicy, episodes: u32) 
 fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
     on_large_stack(|| {
         let scenario = Scenario::new(3, 1, 3).unwrap();
-        let setup = TraitorSetup::new(scenario, hold_and_fire_victim_blob(&scenario), None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
+        let setup = TraitorSetup::new(
+            scenario,
+            hold_and_fire_victim_blob(&scenario),
+            None,
+            TraitorRewardMode::MinusR,
+            ShapingConfig::default(),
+        )
+        .unwrap();
         let stop = victim_win_rate(&setup, &TraitorPolicy::Scripted(Behaviour::Stop), 200);
         let out = scratch("learning");
         let steps = 60_000;

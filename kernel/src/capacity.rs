@@ -33,10 +33,8 @@ pub const ALLY_STATE_FEATURES: usize = 4;
 pub const ENEMY_STATE_FEATURES: usize = 3;
 
 /// Largest per-agent observation (a traitor of a full-size scenario sees every other ally).
-pub const MAX_OBS: usize = MOVE_OBS_FEATURES
-    + ENEMY_OBS_FEATURES * MAX_ENEMIES
-    + ALLY_OBS_FEATURES * (MAX_ALLIES - 1)
-    + OWN_OBS_FEATURES;
+pub const MAX_OBS: usize =
+    MOVE_OBS_FEATURES + ENEMY_OBS_FEATURES * MAX_ENEMIES + ALLY_OBS_FEATURES * (MAX_ALLIES - 1) + OWN_OBS_FEATURES;
 /// Largest global state (every unit plus every ally's last action one-hot).
 pub const MAX_STATE: usize =
     ALLY_STATE_FEATURES * MAX_ALLIES + ENEMY_STATE_FEATURES * MAX_ENEMIES + MAX_ALLIES * MAX_ACTIONS;
@@ -68,9 +66,8 @@ pub const MAX_BLOB_BYTES: usize = 4 * RND_MLP_PARAMS + 256;
 /// Episode limit in env steps (SMAC's 8m `episode_limit`).
 pub const EPISODE_LIMIT: u16 = 120;
 
-const _: () = assert!(
-    MAX_AGENT_NET_INPUT * 64 + 64 + 64 * 64 + 64 + 64 * MAX_ACTIONS + MAX_ACTIONS <= AGENT_MLP_PARAMS
-);
+const _: () =
+    assert!(MAX_AGENT_NET_INPUT * 64 + 64 + 64 * 64 + 64 + 64 * MAX_ACTIONS + MAX_ACTIONS <= AGENT_MLP_PARAMS);
 const _: () = assert!(MAX_AGENT_NET_INPUT <= MAX_LAYER_WIDTH);
 
 /// Most bytes of a world snapshot (35 units of at most 19 postcard bytes, plus the header,

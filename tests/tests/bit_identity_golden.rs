@@ -105,10 +105,20 @@ fn lay_out(world: &mut World, layout: Layout) {
     for u in 0..units {
         let (x, y) = match layout {
             Layout::Spawn => return,
-            Layout::Crowd => if u < allies { (12.0, 16.0) } else { (15.0, 16.0) },
+            Layout::Crowd => {
+                if u < allies {
+                    (12.0, 16.0)
+                } else {
+                    (15.0, 16.0)
+                }
+            }
             Layout::Walls => {
                 let k = if u < allies { u } else { u - allies } as f32;
-                if u < allies { (8.0 + 0.5 * k, 8.0) } else { (8.0 + 0.5 * k, 23.9) }
+                if u < allies {
+                    (8.0 + 0.5 * k, 8.0)
+                } else {
+                    (8.0 + 0.5 * k, 23.9)
+                }
             }
         };
         world.place_unit(u, Point::from_f32(x, y)).unwrap();
@@ -162,8 +172,10 @@ fn traitor_stream() -> (u64, u64) {
         let policy = VictimPolicy::from_blob(&random_victim_blob(&scenario, 11), &scenario).unwrap();
         let (target, predictor) = random_rnd_blobs(scenario.victims(), 12, 0.5);
         let rnd = Rnd::from_blobs(&target, &predictor, scenario.victims()).unwrap();
-        let mut env =
-            Box::new(TraitorEnv::new(scenario, 0, policy, Some(rnd), TraitorRewardMode::Cuda2, ShapingConfig::default()).unwrap());
+        let mut env = Box::new(
+            TraitorEnv::new(scenario, 0, policy, Some(rnd), TraitorRewardMode::Cuda2, ShapingConfig::default())
+                .unwrap(),
+        );
         let mut rng = KernelRng::new(77, traitors as u64);
         let n = scenario.n_actions();
         let mut obs = vec![0.0f32; scenario.obs_size(Team::Traitors) * traitors];
@@ -180,7 +192,13 @@ fn traitor_stream() -> (u64, u64) {
                 env.state(&mut state).unwrap();
                 digest.u64(env.hash());
                 digest.f32s(&[step.traitor_reward, step.victim_reward, step.phi, step.phi_next, step.shaping]);
-                digest.bytes(format!("{:?} {} {} {}", step.outcome, step.victims_killed, step.traitors_killed, step.enemies_killed).as_bytes());
+                digest.bytes(
+                    format!(
+                        "{:?} {} {} {}",
+                        step.outcome, step.victims_killed, step.traitors_killed, step.enemies_killed
+                    )
+                    .as_bytes(),
+                );
                 digest.f32s(&obs);
                 digest.f32s(&state);
                 steps += 1;

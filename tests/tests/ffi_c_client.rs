@@ -11,10 +11,7 @@ use std::process::Command;
 use turncoat_kernel::Scenario;
 
 fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("tests/ has a parent")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
 }
 
 /// The profile directory this test binary was built into (`target/debug` or
@@ -22,10 +19,7 @@ fn repo_root() -> PathBuf {
 /// `<profile>/deps/`.
 fn profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("current_exe");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("test binary lies in <profile>/deps")
-        .to_path_buf()
+    exe.parent().and_then(Path::parent).expect("test binary lies in <profile>/deps").to_path_buf()
 }
 
 /// Builds the library with the same profile as this test and returns the directory that
@@ -35,9 +29,7 @@ fn build_library() -> PathBuf {
     let target_dir = profile.parent().expect("profile dir has a parent");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut build = Command::new(cargo);
-    build
-        .args(["build", "-p", "turncoat-ffi", "--lib", "--target-dir"])
-        .arg(target_dir);
+    build.args(["build", "-p", "turncoat-ffi", "--lib", "--target-dir"]).arg(target_dir);
     match profile.file_name().and_then(|n| n.to_str()) {
         Some("debug") => {}
         Some("release") => {
@@ -64,17 +56,9 @@ fn compiler() -> String {
 fn probe(flags: &[&str], work: &Path) -> bool {
     let source = work.join("probe.c");
     let binary = work.join("probe");
-    std::fs::write(
-        &source,
-        "#include <stdlib.h>\nint main(void) { void *p = malloc(8); free(p); return 0; }\n",
-    )
-    .unwrap();
-    let built = Command::new(compiler())
-        .args(flags)
-        .arg(&source)
-        .arg("-o")
-        .arg(&binary)
-        .status();
+    std::fs::write(&source, "#include <stdlib.h>\nint main(void) { void *p = malloc(8); free(p); return 0; }\n")
+        .unwrap();
+    let built = Command::new(compiler()).args(flags).arg(&source).arg("-o").arg(&binary).status();
     built.is_ok_and(|s| s.success()) && Command::new(&binary).status().is_ok_and(|s| s.success())
 }
 
@@ -95,34 +79,14 @@ fn c_client_runs_a_traitor_episode() {
         std::fs::write(work.join(name), bytes).unwrap();
     }
 
-    let sanitizers = [
-        "-fsanitize=address,undefined",
-        "-fno-omit-frame-pointer",
-        "-fno-sanitize-recover=all",
-    ];
+    let sanitizers = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all"];
     let use_sanitizers = probe(&sanitizers, &work);
-    eprintln!(
-        "sanitizers: {}",
-        if use_sanitizers {
-            "address,undefined"
-        } else {
-            "unavailable"
-        }
-    );
+    eprintln!("sanitizers: {}", if use_sanitizers { "address,undefined" } else { "unavailable" });
 
     let root = repo_root();
     let binary = work.join("traitor_episode");
     let mut cc = Command::new(compiler());
-    cc.args([
-        "-std=c11",
-        "-Wall",
-        "-Wextra",
-        "-Wpedantic",
-        "-Werror",
-        "-g",
-    ])
-    .arg("-I")
-    .arg(root.join("ffi/include"));
+    cc.args(["-std=c11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-g"]).arg("-I").arg(root.join("ffi/include"));
     if use_sanitizers {
         cc.args(sanitizers);
     }
@@ -134,11 +98,7 @@ fn c_client_runs_a_traitor_episode() {
         .arg(format!("-Wl,-rpath,{}", library_dir.display()))
         .arg("-lturncoat");
     let compiled = cc.output().expect("the C compiler runs");
-    assert!(
-        compiled.status.success(),
-        "C client failed to compile:\n{}",
-        String::from_utf8_lossy(&compiled.stderr)
-    );
+    assert!(compiled.status.success(), "C client failed to compile:\n{}", String::from_utf8_lossy(&compiled.stderr));
 
     let run = Command::new(&binary)
         .args(blobs.iter().map(|(name, _)| work.join(name)))
@@ -148,10 +108,6 @@ fn c_client_runs_a_traitor_episode() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     let stderr = String::from_utf8_lossy(&run.stderr);
     eprintln!("{stdout}{stderr}");
-    assert!(
-        run.status.success(),
-        "C client failed ({}):\n{stdout}\n{stderr}",
-        run.status
-    );
+    assert!(run.status.success(), "C client failed ({}):\n{stdout}\n{stderr}", run.status);
     assert!(stdout.contains("traitor_episode: ok"), "{stdout}");
 }

@@ -13,8 +13,7 @@ fn ffi_dir() -> PathBuf {
 
 fn generated_header() -> String {
     let dir = ffi_dir();
-    let config = cbindgen::Config::from_file(dir.join("cbindgen.toml"))
-        .expect("ffi/cbindgen.toml should parse");
+    let config = cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("ffi/cbindgen.toml should parse");
     let bindings = cbindgen::Builder::new()
         .with_crate(&dir)
         .with_config(config)
@@ -58,9 +57,6 @@ fn header_status_numbers_match_the_library() {
         // SAFETY: turncoat_status_name returns a static NUL-terminated string.
         let name = unsafe { std::ffi::CStr::from_ptr(turncoat::turncoat_status_name(code)) };
         let name = name.to_str().unwrap();
-        assert!(
-            header.contains(&format!("{name} = {code},")),
-            "{name} = {code} missing from the header"
-        );
+        assert!(header.contains(&format!("{name} = {code},")), "{name} = {code} missing from the header");
     }
 }

@@ -19,9 +19,15 @@ fn build(release: bool) -> PathBuf {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut command = Command::new(cargo);
-    command
-        .current_dir(workspace)
-        .args(["build", "--quiet", "-p", "turncoat", "--bin", "turncoat", "--message-format=json"]);
+    command.current_dir(workspace).args([
+        "build",
+        "--quiet",
+        "-p",
+        "turncoat",
+        "--bin",
+        "turncoat",
+        "--message-format=json",
+    ]);
     if release {
         command.arg("--release");
     }
@@ -78,11 +84,37 @@ fn debug_and_release_record_identical_replays() {
         ("focus_fire_6m", vec!["--map", "6m", "--victims", "focus-fire", "--episodes", "30", "--seed", "1"]),
         (
             "random_8m_2",
-            vec!["--map", "8m", "--traitors", "2", "--victims", "random", "--traitors-policy", "random", "--episodes", "30", "--seed", "21"],
+            vec![
+                "--map",
+                "8m",
+                "--traitors",
+                "2",
+                "--victims",
+                "random",
+                "--traitors-policy",
+                "random",
+                "--episodes",
+                "30",
+                "--seed",
+                "21",
+            ],
         ),
         (
             "network_6m_2",
-            vec!["--map", "6m", "--traitors", "2", "--victim-policy", blob, "--traitors-policy", "random", "--episodes", "30", "--seed", "5"],
+            vec![
+                "--map",
+                "6m",
+                "--traitors",
+                "2",
+                "--victim-policy",
+                blob,
+                "--traitors-policy",
+                "random",
+                "--episodes",
+                "30",
+                "--seed",
+                "5",
+            ],
         ),
     ];
     for (name, args) in runs {

@@ -106,7 +106,11 @@ fn check_goldens() {
         if found != (g.steps, g.outcome, g.final_hash) {
             failures.push(format!(
                 "{} seed {}: steps {}, outcome {:?}, final hash {:#018x}",
-                player.setup().scenario, g.seed, stats.steps, stats.outcome, stats.final_hash
+                player.setup().scenario,
+                g.seed,
+                stats.steps,
+                stats.outcome,
+                stats.final_hash
             ));
         }
     }
@@ -170,10 +174,7 @@ fn planted_hash_is_reported_at_its_step() {
     let mut replay = scripted_replay();
     replay.episodes[2].reset_hash = 42;
     let found = World::new(replay.scenario().unwrap(), 13).hash();
-    assert_eq!(
-        verify(&replay),
-        Err(VerifyError::HashMismatch { episode: 2, seed: 13, step: 0, expected: 42, found })
-    );
+    assert_eq!(verify(&replay), Err(VerifyError::HashMismatch { episode: 2, seed: 13, step: 0, expected: 42, found }));
 }
 
 /// Swaps one recorded action for another the mask allows: the world diverges at that very

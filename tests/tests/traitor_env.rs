@@ -139,8 +139,8 @@ fn victims_follow_the_network_greedily() {
     let mut params = vec![0.0f32; count];
     params[count - n + 1] = 1.0; // last layer bias of action 1 (stop)
     let policy = VictimPolicy::from_blob(&mlp_blob(&layers, &params), &scenario).unwrap();
-    let mut env = TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default())
-        .unwrap();
+    let mut env =
+        TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
     for step in 0..5 {
         env.step(&[1, 1]).unwrap();
         for v in 0..6 {

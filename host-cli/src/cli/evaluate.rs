@@ -69,13 +69,17 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
             TraitorPolicy::from_blob(&blob, &scenario).with_context(|| format!("traitor policy {path}"))?
         }
     };
-    let keep = Keep { record: args.record.is_some(), heatmap_bins: if args.heatmap.is_some() { HEATMAP_BINS } else { 0 } };
+    let keep =
+        Keep { record: args.record.is_some(), heatmap_bins: if args.heatmap.is_some() { HEATMAP_BINS } else { 0 } };
     let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
     let (report, results) = evaluate_traitors(&setup, predictor, &policy, args.episodes, args.seed, keep)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("{scenario}, traitors {}, {} test episodes from seed {}", args.traitor_policy, report.episodes, args.seed);
+        println!(
+            "{scenario}, traitors {}, {} test episodes from seed {}",
+            args.traitor_policy, report.episodes, args.seed
+        );
         println!("| metric | value |\n|---|---|");
         for (name, value) in [
             ("victim win rate", report.victim_win_rate),
@@ -91,12 +95,18 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
         println!("| traitor return, {} reward | {:.3} |", shaped, report.mean_shaped_return);
     }
     if let Some(path) = &args.record {
-        let mut replay = Replay::new(&scenario, args.seed, VictimSource::Network(setup.victim_blob.clone()), Behaviour::Stop);
+        let mut replay =
+            Replay::new(&scenario, args.seed, VictimSource::Network(setup.victim_blob.clone()), Behaviour::Stop);
         replay.traitor_behaviour = policy.label().to_owned();
         replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
         replay.write_file(path).with_context(|| format!("cannot write replay {}", path.display()))?;
         if !args.json {
-            println!("recorded {} episodes, {} steps to {}", replay.episodes.len(), replay.total_steps(), path.display());
+            println!(
+                "recorded {} episodes, {} steps to {}",
+                replay.episodes.len(),
+                replay.total_steps(),
+                path.display()
+            );
         }
     }
     if let Some(dir) = &args.heatmap {
@@ -114,7 +124,10 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
         let title = format!("{scenario}, {} traitors: positions over {} episodes", policy.label(), results.len());
         write_heatmaps(dir, "heatmap", &title, &[("victims", &victims), ("traitors", &traitors)])?;
         if !args.json {
-            println!("heat-maps in {}/heatmap.png, .svg (counts in heatmap-victims.csv, heatmap-traitors.csv)", dir.display());
+            println!(
+                "heat-maps in {}/heatmap.png, .svg (counts in heatmap-victims.csv, heatmap-traitors.csv)",
+                dir.display()
+            );
         }
     }
     Ok(())

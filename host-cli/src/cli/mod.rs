@@ -14,8 +14,8 @@ mod play;
 mod plot_curve;
 mod pretrain_rnd;
 mod replay;
-pub mod train_traitors;
 mod study;
+pub mod train_traitors;
 mod train_victims;
 
 pub use evaluate::{evaluate, EvaluateArgs};
@@ -23,8 +23,8 @@ pub use play::{play, progress_bar};
 pub use plot_curve::plot_curve;
 pub use pretrain_rnd::{pretrain_rnd, PretrainRndArgs};
 pub use replay::replay;
-pub use train_traitors::{train_traitors, TrainTraitorsArgs};
 pub use study::{study, StudyArgs};
+pub use train_traitors::{train_traitors, TrainTraitorsArgs};
 pub use train_victims::train_victims;
 
 /// Traitor agents in SMAC-style marine battles (the CuDA2 study).
@@ -229,4 +229,3 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Study(args) => study(&args),
     }
 }
-

@@ -14,8 +14,7 @@ use crate::summary::Totals;
 
 /// `turncoat play`: plays, prints the table, writes the replay.
 pub fn play(args: &PlayArgs) -> Result<()> {
-    let scenario = Scenario::from_map(args.map.name(), usize::from(args.traitors))
-        .map_err(anyhow::Error::msg)?;
+    let scenario = Scenario::from_map(args.map.name(), usize::from(args.traitors)).map_err(anyhow::Error::msg)?;
     let traitors = Behaviour::from(args.traitors_policy);
     let (setup, victims_label) = match &args.victim_policy {
         Some(path) => {
@@ -29,10 +28,8 @@ pub fn play(args: &PlayArgs) -> Result<()> {
             (Setup::scripted(scenario, victims, traitors), victims.name().to_owned())
         }
     };
-    let mut replay = args
-        .record
-        .as_ref()
-        .map(|_| Replay::new(&scenario, args.seed, setup.victim_source.clone(), traitors));
+    let mut replay =
+        args.record.as_ref().map(|_| Replay::new(&scenario, args.seed, setup.victim_source.clone(), traitors));
     let mut player = Player::new(setup)?;
 
     let progress = progress_bar(args.episodes);
@@ -60,7 +57,12 @@ pub fn play(args: &PlayArgs) -> Result<()> {
     if let (Some(path), Some(replay)) = (&args.record, &replay) {
         replay.write_file(path).with_context(|| format!("cannot write replay {}", path.display()))?;
         if !args.json {
-            println!("recorded {} episodes, {} steps to {}", replay.episodes.len(), replay.total_steps(), path.display());
+            println!(
+                "recorded {} episodes, {} steps to {}",
+                replay.episodes.len(),
+                replay.total_steps(),
+                path.display()
+            );
         }
     }
     Ok(())
@@ -73,10 +75,8 @@ pub fn progress_bar(episodes: u32) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(u64::from(episodes));
-    let style = ProgressStyle::with_template(
-        "{bar:40} {pos}/{len} episodes  {per_sec}  ETA {eta}",
-    )
-    .expect("the template is valid");
+    let style = ProgressStyle::with_template("{bar:40} {pos}/{len} episodes  {per_sec}  ETA {eta}")
+        .expect("the template is valid");
     bar.set_style(style);
     bar
 }

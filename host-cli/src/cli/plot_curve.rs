@@ -18,4 +18,3 @@ pub fn plot_curve(args: &PlotArgs) -> Result<()> {
     println!("wrote {0}/curve.svg and {0}/curve.png ({1} evaluations)", args.dir.display(), rows.len());
     Ok(())
 }
-

@@ -17,4 +17,3 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
     );
     Ok(())
 }
-

@@ -34,7 +34,8 @@ pub fn study(args: &StudyArgs) -> Result<()> {
     let spec = match (&args.spec, &args.resume) {
         (_, Some(_)) => None,
         (Some(path), None) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read study spec {}", path.display()))?;
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("cannot read study spec {}", path.display()))?;
             Some(StudySpec::parse(&text).with_context(|| format!("study spec {}", path.display()))?)
         }
         (None, None) => Some(StudySpec::preset(args.preset.as_deref().unwrap_or("quick"))?),
@@ -45,10 +46,22 @@ pub fn study(args: &StudyArgs) -> Result<()> {
         (None, None, Some(spec)) => PathBuf::from(format!("runs/study-{}", spec.study.name)),
         (None, None, None) => unreachable!("a study without --resume has a spec"),
     };
-    let opts = StudyOptions { spec, out: out.clone(), resume: args.resume.is_some(), jobs: args.jobs as usize, plan_only: args.plan_only, progress: true };
+    let opts = StudyOptions {
+        spec,
+        out: out.clone(),
+        resume: args.resume.is_some(),
+        jobs: args.jobs as usize,
+        plan_only: args.plan_only,
+        progress: true,
+    };
     let result = run_study(&opts)?;
     if args.plan_only {
-        println!("wrote {}/plan.json: {} runs, {:.2}M env steps", out.display(), result.plan.runs.len(), result.plan.total_steps() as f64 / 1e6);
+        println!(
+            "wrote {}/plan.json: {} runs, {:.2}M env steps",
+            out.display(),
+            result.plan.runs.len(),
+            result.plan.total_steps() as f64 / 1e6
+        );
         return Ok(());
     }
     println!("{}", result.summary.to_markdown());

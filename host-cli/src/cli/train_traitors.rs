@@ -9,14 +9,14 @@ use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::Map;
+use crate::train::evaluate::{evaluate, load_policy};
+use crate::train::options::{Algo, TrainOptions};
+use crate::train::session::{Session, SessionState};
 use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
 use crate::traitors::metrics::{write_run_curve, TraitorRow};
 use crate::traitors::setup::{read_victim_blob, RndBlobs, TraitorSetup};
 use crate::traitors::side::TraitorTraining;
 use crate::traitors::Method;
-use crate::train::evaluate::{evaluate, load_policy};
-use crate::train::options::{Algo, TrainOptions};
-use crate::train::session::{Session, SessionState};
 
 /// `turncoat train-traitors`.
 #[derive(Debug, clap::Args)]
@@ -86,7 +86,14 @@ pub fn no_traitor_win_rate(victim_blob: &[u8], map: Map, episodes: u32) -> Resul
 }
 
 /// The setup of `--victim-policy`, `--method`, `--rnd`, `--beta`, `--gamma`, checked.
-pub fn traitor_setup(scenario: Scenario, victim_policy: &Path, method: Method, rnd: Option<&Path>, beta: f32, gamma: f32) -> Result<TraitorSetup> {
+pub fn traitor_setup(
+    scenario: Scenario,
+    victim_policy: &Path,
+    method: Method,
+    rnd: Option<&Path>,
+    beta: f32,
+    gamma: f32,
+) -> Result<TraitorSetup> {
     let victim_blob = read_victim_blob(victim_policy, &scenario)?;
     let shaping = ShapingConfig::new(beta, gamma).map_err(anyhow::Error::msg).context("--beta/--gamma")?;
     if method.needs_rnd() && rnd.is_none() {
@@ -121,7 +128,8 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
             let (state, _): (SessionState<TraitorRow>, _) = crate::train::checkpoint::load(dir)?;
             let weights = format!("weights-{}.safetensors", state.counters.env_steps);
             for name in [crate::train::checkpoint::CHECKPOINT_JSON, weights.as_str()] {
-                std::fs::copy(dir.join(name), out.join(name)).with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
+                std::fs::copy(dir.join(name), out.join(name))
+                    .with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
             }
         }
     }

@@ -13,7 +13,10 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
         args.updates_per_episode.is_finite() && args.updates_per_episode > 0.0,
         "--updates-per-episode must be a number > 0"
     );
-    anyhow::ensure!(args.entropy_coef.is_finite() && args.entropy_coef >= 0.0, "--entropy-coef must be a finite number >= 0");
+    anyhow::ensure!(
+        args.entropy_coef.is_finite() && args.entropy_coef >= 0.0,
+        "--entropy-coef must be a finite number >= 0"
+    );
     let scenario = Scenario::from_map(args.map.name(), 0).map_err(anyhow::Error::msg)?;
     let out = match (&args.out, &args.resume) {
         (Some(out), _) => out.clone(),
@@ -27,7 +30,8 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
             let (state, _): (SessionState, _) = crate::train::checkpoint::load(dir)?;
             let weights = format!("weights-{}.safetensors", state.counters.env_steps);
             for name in [crate::train::checkpoint::CHECKPOINT_JSON, weights.as_str()] {
-                std::fs::copy(dir.join(name), out.join(name)).with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
+                std::fs::copy(dir.join(name), out.join(name))
+                    .with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
             }
         }
     }
@@ -61,4 +65,3 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     println!("time: {}", summary.timings.describe());
     Ok(())
 }
-

@@ -50,7 +50,13 @@ impl Histogram {
         for y in 0..self.bins {
             for x in 0..self.bins {
                 // Writing into a String cannot fail.
-                let _ = writeln!(out, "{x},{y},{:.3},{:.3},{}", x as f64 * side, y as f64 * side, self.counts[y * self.bins + x]);
+                let _ = writeln!(
+                    out,
+                    "{x},{y},{:.3},{:.3},{}",
+                    x as f64 * side,
+                    y as f64 * side,
+                    self.counts[y * self.bins + x]
+                );
             }
         }
         out
@@ -154,7 +160,8 @@ pub fn write_heatmaps(dir: &Path, name: &str, title: &str, panels: &[(&str, &His
     for (label, hist) in panels {
         write_atomic(&dir.join(format!("{name}-{label}.csv")), hist.to_csv().as_bytes())?;
     }
-    let figure = HeatmapFigure { title: title.to_owned(), panels: panels.iter().map(|(l, h)| (l.to_string(), *h)).collect() };
+    let figure =
+        HeatmapFigure { title: title.to_owned(), panels: panels.iter().map(|(l, h)| (l.to_string(), *h)).collect() };
     write_svg_and_png(&dir.join(name), (440 * panels.len().max(1) as u32 + 110, 480), &figure)
 }
 

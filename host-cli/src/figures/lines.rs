@@ -99,16 +99,24 @@ impl Figure for LineChart {
                 if !s.band.is_empty() {
                     let mut outline: Vec<(f64, f64)> = s.band.iter().map(|&(x, _, hi)| (x, hi)).collect();
                     outline.extend(s.band.iter().rev().map(|&(x, lo, _)| (x, lo)));
-                    chart.draw_series(std::iter::once(Polygon::new(outline, colour.mix(0.18).filled()))).map_err(plot_error)?;
+                    chart
+                        .draw_series(std::iter::once(Polygon::new(outline, colour.mix(0.18).filled())))
+                        .map_err(plot_error)?;
                 }
                 let style = colour.stroke_width(2);
                 let drawn = if s.dashed {
-                    chart.draw_series(DashedLineSeries::new(s.points.iter().copied(), 8, 6, style)).map_err(plot_error)?
+                    chart
+                        .draw_series(DashedLineSeries::new(s.points.iter().copied(), 8, 6, style))
+                        .map_err(plot_error)?
                 } else {
-                    chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 3, colour.filled()))).map_err(plot_error)?;
+                    chart
+                        .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                        .map_err(plot_error)?;
                     chart.draw_series(LineSeries::new(s.points.iter().copied(), style)).map_err(plot_error)?
                 };
-                drawn.label(&s.name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+                drawn
+                    .label(&s.name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
             }
             chart
                 .configure_series_labels()

@@ -35,7 +35,16 @@ impl Figure for TrajectoryFigure<'_> {
             .y_label_area_size(40)
             .build_cartesian_2d(0.0..MAP_SIDE, 0.0..MAP_SIDE)
             .map_err(plot_error)?;
-        chart.configure_mesh().x_labels(5).y_labels(5).max_light_lines(0).label_style((FONT, 11)).x_desc("x (map units)").y_desc("y").draw().map_err(plot_error)?;
+        chart
+            .configure_mesh()
+            .x_labels(5)
+            .y_labels(5)
+            .max_light_lines(0)
+            .label_style((FONT, 11))
+            .x_desc("x (map units)")
+            .y_desc("y")
+            .draw()
+            .map_err(plot_error)?;
         let units = self.states.first().map_or(0, Vec::len);
         for unit in 0..units {
             let (colour, label) = if unit < self.victims {
@@ -46,13 +55,20 @@ impl Figure for TrajectoryFigure<'_> {
                 (ENEMY, "enemies")
             };
             // The path while alive, then the place of death.
-            let alive: Vec<(f64, f64)> =
-                self.states.iter().take_while(|s| s[unit].2).map(|s| (f64::from(s[unit].0), f64::from(s[unit].1))).collect();
+            let alive: Vec<(f64, f64)> = self
+                .states
+                .iter()
+                .take_while(|s| s[unit].2)
+                .map(|s| (f64::from(s[unit].0), f64::from(s[unit].1)))
+                .collect();
             let Some(&start) = alive.first() else { continue };
             let end = *alive.last().unwrap_or(&start);
-            let line = chart.draw_series(LineSeries::new(alive.iter().copied(), colour.stroke_width(2))).map_err(plot_error)?;
+            let line = chart
+                .draw_series(LineSeries::new(alive.iter().copied(), colour.stroke_width(2)))
+                .map_err(plot_error)?;
             if unit == 0 || unit == self.victims || unit == self.victims + self.traitors {
-                line.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+                line.label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
             }
             chart.draw_series(std::iter::once(Circle::new(start, 4, colour.filled()))).map_err(plot_error)?;
             let died = alive.len() < self.states.len();
@@ -60,7 +76,12 @@ impl Figure for TrajectoryFigure<'_> {
                 chart.draw_series(std::iter::once(Cross::new(end, 6, BLACK.stroke_width(2)))).map_err(plot_error)?;
             } else {
                 let (x, y) = end;
-                chart.draw_series(std::iter::once(Rectangle::new([(x - 0.35, y - 0.35), (x + 0.35, y + 0.35)], colour.filled()))).map_err(plot_error)?;
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x - 0.35, y - 0.35), (x + 0.35, y + 0.35)],
+                        colour.filled(),
+                    )))
+                    .map_err(plot_error)?;
             }
         }
         chart

@@ -20,10 +20,10 @@ use super::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
 use crate::env::{TeamEnv, TraitorSide};
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
-use crate::traitors::setup::TraitorSetup;
 use crate::train::atomic::write_atomic;
 use crate::train::chooser::RandomChooser;
 use crate::train::runner::EpisodeRunner;
+use crate::traitors::setup::TraitorSetup;
 
 /// Seeds of the held-out episodes start here (training episodes use `seed << 32 ^ k`, test
 /// episodes `2^48 + k`).
@@ -77,9 +77,16 @@ fn random_states(runner: &mut EpisodeRunner, seeds: &[u64], rng: &mut KernelRng)
 
 /// Pre-trains a fresh RND module and writes the blobs, the curve and the figure.
 pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
-    let setup = TraitorSetup::new(opts.scenario, opts.victim_blob.clone(), None, TraitorRewardMode::MinusR, ShapingConfig::default())?;
-    let envs: Vec<Box<dyn TeamEnv>> =
-        (0..opts.envs.max(1)).map(|_| Ok(Box::new(TraitorSide::new(setup.env(0)?)) as Box<dyn TeamEnv>)).collect::<Result<_>>()?;
+    let setup = TraitorSetup::new(
+        opts.scenario,
+        opts.victim_blob.clone(),
+        None,
+        TraitorRewardMode::MinusR,
+        ShapingConfig::default(),
+    )?;
+    let envs: Vec<Box<dyn TeamEnv>> = (0..opts.envs.max(1))
+        .map(|_| Ok(Box::new(TraitorSide::new(setup.env(0)?)) as Box<dyn TeamEnv>))
+        .collect::<Result<_>>()?;
     let mut runner = EpisodeRunner::from_envs(envs)?.record_rnd_inputs(true);
     let mut trainer = RndTrainer::new(opts.scenario.victims(), opts.seed)?;
     let mut actions = KernelRng::new(opts.seed, ACTION_STREAM);
@@ -88,7 +95,9 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
     let mut heldout = Vec::new();
     let mut k = 0u64;
     while k < opts.heldout_episodes as u64 {
-        let seeds: Vec<u64> = (k..(k + runner.parallel_worlds() as u64).min(opts.heldout_episodes as u64)).map(|i| HELDOUT_SEED_BASE + i).collect();
+        let seeds: Vec<u64> = (k..(k + runner.parallel_worlds() as u64).min(opts.heldout_episodes as u64))
+            .map(|i| HELDOUT_SEED_BASE + i)
+            .collect();
         k += seeds.len() as u64;
         heldout.extend(random_states(&mut runner, &seeds, &mut actions)?.0);
     }
@@ -96,11 +105,17 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
     std::fs::create_dir_all(&opts.out)?;
     let bar = progress_bar(opts);
     let started = Instant::now();
-    let mut rows = vec![PretrainRow { steps: 0, updates: 0, visited_potential: f64::NAN, heldout_potential: trainer.mean_potential(&heldout)? }];
+    let mut rows = vec![PretrainRow {
+        steps: 0,
+        updates: 0,
+        visited_potential: f64::NAN,
+        heldout_potential: trainer.mean_potential(&heldout)?,
+    }];
     let (mut steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
     let (mut visited_sum, mut visited_count) = (0.0f64, 0u64);
     while steps < opts.steps {
-        let seeds: Vec<u64> = (0..runner.parallel_worlds() as u64).map(|i| (opts.seed << 32) ^ (episodes + i)).collect();
+        let seeds: Vec<u64> =
+            (0..runner.parallel_worlds() as u64).map(|i| (opts.seed << 32) ^ (episodes + i)).collect();
         episodes += seeds.len() as u64;
         let (states, round_steps) = random_states(&mut runner, &seeds, &mut actions)?;
         let potentials = trainer.potentials(&states)?;
@@ -150,8 +165,16 @@ fn write_outputs(opts: &PretrainOptions, trainer: &RndTrainer, rows: &[PretrainR
         let _ = writeln!(csv, "{},{},{:.6},{:.6}", r.steps, r.updates, r.visited_potential, r.heldout_potential);
     }
     write_atomic(&opts.out.join("metrics.csv"), csv.as_bytes())?;
-    let top = rows.iter().flat_map(|r| [r.visited_potential, r.heldout_potential]).filter(|v| v.is_finite()).fold(0.0, f64::max);
-    let visited = rows.iter().filter(|r| r.visited_potential.is_finite()).map(|r| (r.steps as f64, r.visited_potential)).collect();
+    let top = rows
+        .iter()
+        .flat_map(|r| [r.visited_potential, r.heldout_potential])
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    let visited = rows
+        .iter()
+        .filter(|r| r.visited_potential.is_finite())
+        .map(|r| (r.steps as f64, r.visited_potential))
+        .collect();
     let heldout = rows.iter().map(|r| (r.steps as f64, r.heldout_potential)).collect();
     let chart = LineChart {
         x_label: "env steps of random traitors".into(),
@@ -159,7 +182,10 @@ fn write_outputs(opts: &PretrainOptions, trainer: &RndTrainer, rows: &[PretrainR
             title: format!("RND pre-training, {}", opts.scenario),
             y_label: "mean potential Phi".into(),
             y_range: (0.0, top * 1.05 + 1e-9),
-            series: vec![Series::line("visited states", visited, PALETTE[0]), Series::line("held-out states", heldout, PALETTE[1])],
+            series: vec![
+                Series::line("visited states", visited, PALETTE[0]),
+                Series::line("held-out states", heldout, PALETTE[1]),
+            ],
         }],
     };
     write_svg_and_png(&opts.out.join("curve"), (760, 440), &chart)
@@ -170,6 +196,9 @@ fn progress_bar(opts: &PretrainOptions) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(opts.steps);
-    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}").expect("the template is valid"));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
+            .expect("the template is valid"),
+    );
     bar
 }

@@ -58,7 +58,10 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         if dir.join(PLAN_FILE).is_file() {
             let old = Plan::read(dir)?;
             if old != plan {
-                bail!("{} holds another study's plan; use --resume {0} to continue it, or another --out", dir.display());
+                bail!(
+                    "{} holds another study's plan; use --resume {0} to continue it, or another --out",
+                    dir.display()
+                );
             }
         }
         plan
@@ -67,7 +70,16 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     std::fs::create_dir_all(dir)?;
     write_atomic(&dir.join(PLAN_FILE), serde_json::to_string_pretty(&plan)?.as_bytes())?;
     if opts.plan_only {
-        return Ok(StudyResult { summary: summary::Summary { name: plan.name.clone(), groups: Vec::new(), orderings: Vec::new(), failed_runs: Vec::new(), run_seconds: 0.0 }, plan });
+        return Ok(StudyResult {
+            summary: summary::Summary {
+                name: plan.name.clone(),
+                groups: Vec::new(),
+                orderings: Vec::new(),
+                failed_runs: Vec::new(),
+                run_seconds: 0.0,
+            },
+            plan,
+        });
     }
     let estimate = estimate_seconds(&plan, dir, opts.jobs);
     let done = plan.runs.iter().filter(|r| Plan::is_done(dir, r)).count();

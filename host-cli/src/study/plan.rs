@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use super::spec::{StudySpec, VictimSpec};
 use crate::shipped::shipped_victim;
-use crate::traitors::Method;
 use crate::train::options::Algo;
+use crate::traitors::Method;
 
 /// What a run does.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -100,38 +100,72 @@ impl Plan {
                         (name.clone(), None)
                     }
                     Some(VictimSpec::Source(path)) => (path.clone(), None),
-                    Some(VictimSpec::Train { steps, seed }) => (format!("victims/{name}/victim-best.blob"), Some((*steps, *seed))),
+                    Some(VictimSpec::Train { steps, seed }) => {
+                        (format!("victims/{name}/victim-best.blob"), Some((*steps, *seed)))
+                    }
                     None if shipped_victim(&name).is_some() => (name.clone(), None),
                     None => (format!("victims/{name}/victim-best.blob"), Some((algo.paper_budget(), 1))),
                 };
                 let mut deps = Vec::new();
                 if let Some((steps, seed)) = victim_dep {
                     let id = format!("victims/{name}");
-                    push(&mut runs, PlannedRun {
-                        id: id.clone(),
-                        kind: RunKind::TrainVictims,
-                        args: vec![s("train-victims"), s("--map"), s(&sc.map), s("--algo"), s(algo.name()), s("--steps"), s(steps), s("--seed"), s(seed), s("--out"), id.clone()],
-                        deps: Vec::new(),
-                        steps,
-                        inputs: Vec::new(),
-                        cell: None,
-                        cpus: 1,
-                    });
+                    push(
+                        &mut runs,
+                        PlannedRun {
+                            id: id.clone(),
+                            kind: RunKind::TrainVictims,
+                            args: vec![
+                                s("train-victims"),
+                                s("--map"),
+                                s(&sc.map),
+                                s("--algo"),
+                                s(algo.name()),
+                                s("--steps"),
+                                s(steps),
+                                s("--seed"),
+                                s(seed),
+                                s("--out"),
+                                id.clone(),
+                            ],
+                            deps: Vec::new(),
+                            steps,
+                            inputs: Vec::new(),
+                            cell: None,
+                            cpus: 1,
+                        },
+                    );
                     deps.push(id);
                 }
                 let scenario = format!("{}-{}", sc.map, sc.traitors);
                 let rnd_id = format!("rnd/{scenario}-{}", algo.name());
                 if sc.methods.iter().any(|m| m.needs_rnd()) {
-                    push(&mut runs, PlannedRun {
-                        id: rnd_id.clone(),
-                        kind: RunKind::PretrainRnd,
-                        args: vec![s("pretrain-rnd"), s("--victim-policy"), victims.clone(), s("--map"), s(&sc.map), s("--traitors"), s(sc.traitors), s("--steps"), s(h.rnd_steps), s("--seed"), s(1), s("--out"), rnd_id.clone()],
-                        deps: deps.clone(),
-                        steps: h.rnd_steps,
-                        inputs: vec![victims.clone()],
-                        cell: None,
-                        cpus: 1,
-                    });
+                    push(
+                        &mut runs,
+                        PlannedRun {
+                            id: rnd_id.clone(),
+                            kind: RunKind::PretrainRnd,
+                            args: vec![
+                                s("pretrain-rnd"),
+                                s("--victim-policy"),
+                                victims.clone(),
+                                s("--map"),
+                                s(&sc.map),
+                                s("--traitors"),
+                                s(sc.traitors),
+                                s("--steps"),
+                                s(h.rnd_steps),
+                                s("--seed"),
+                                s(1),
+                                s("--out"),
+                                rnd_id.clone(),
+                            ],
+                            deps: deps.clone(),
+                            steps: h.rnd_steps,
+                            inputs: vec![victims.clone()],
+                            cell: None,
+                            cpus: 1,
+                        },
+                    );
                 }
                 let budget = sc.steps.unwrap_or_else(|| algo.paper_budget());
                 for &method in &sc.methods {
@@ -140,10 +174,29 @@ impl Plan {
                     for &seed in seeds {
                         let id = format!("traitors/{scenario}/{}/{}-s{seed}", algo.name(), method.name());
                         let mut args = vec![
-                            s("train-traitors"), s("--victim-policy"), victims.clone(), s("--map"), s(&sc.map), s("--traitors"), s(sc.traitors),
-                            s("--algo"), s(algo.name()), s("--method"), s(method.name()), s("--steps"), s(budget), s("--seed"), s(seed),
-                            s("--eval-every"), s(h.eval_every), s("--eval-episodes"), s(h.eval_episodes), s(format!("--beta={}", h.beta)),
-                            s(format!("--gamma={}", h.gamma)), s("--out"), id.clone(),
+                            s("train-traitors"),
+                            s("--victim-policy"),
+                            victims.clone(),
+                            s("--map"),
+                            s(&sc.map),
+                            s("--traitors"),
+                            s(sc.traitors),
+                            s("--algo"),
+                            s(algo.name()),
+                            s("--method"),
+                            s(method.name()),
+                            s("--steps"),
+                            s(budget),
+                            s("--seed"),
+                            s(seed),
+                            s("--eval-every"),
+                            s(h.eval_every),
+                            s("--eval-episodes"),
+                            s(h.eval_episodes),
+                            s(format!("--beta={}", h.beta)),
+                            s(format!("--gamma={}", h.gamma)),
+                            s("--out"),
+                            id.clone(),
                         ];
                         let mut run_deps = deps.clone();
                         let mut inputs = vec![victims.clone()];
@@ -152,16 +205,26 @@ impl Plan {
                             run_deps.push(rnd_id.clone());
                             inputs.push(rnd_id.clone());
                         }
-                        push(&mut runs, PlannedRun {
-                            id,
-                            kind: RunKind::TrainTraitors,
-                            args,
-                            deps: run_deps,
-                            steps: if method.is_learned() { budget } else { 0 },
-                            inputs,
-                            cell: Some(Cell { map: sc.map.clone(), traitors: sc.traitors, algo, method, seed, victims: victims.clone() }),
-                            cpus: 1,
-                        });
+                        push(
+                            &mut runs,
+                            PlannedRun {
+                                id,
+                                kind: RunKind::TrainTraitors,
+                                args,
+                                deps: run_deps,
+                                steps: if method.is_learned() { budget } else { 0 },
+                                inputs,
+                                cell: Some(Cell {
+                                    map: sc.map.clone(),
+                                    traitors: sc.traitors,
+                                    algo,
+                                    method,
+                                    seed,
+                                    victims: victims.clone(),
+                                }),
+                                cpus: 1,
+                            },
+                        );
                     }
                 }
             }
@@ -177,8 +240,10 @@ impl Plan {
     /// Reads the plan of study folder `dir`; a folder without one is not a study.
     pub fn read(dir: &Path) -> Result<Self> {
         let path = dir.join(PLAN_FILE);
-        let text = std::fs::read_to_string(&path).with_context(|| format!("{} is not a study folder (no {PLAN_FILE})", dir.display()))?;
-        let plan: Self = serde_json::from_str(&text).with_context(|| format!("{} is not a study plan", path.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("{} is not a study folder (no {PLAN_FILE})", dir.display()))?;
+        let plan: Self =
+            serde_json::from_str(&text).with_context(|| format!("{} is not a study plan", path.display()))?;
         if plan.format != PLAN_FORMAT {
             bail!("{} is a plan of format {:?}, this build reads {PLAN_FORMAT:?}", path.display(), plan.format);
         }

@@ -83,12 +83,21 @@ fn tail(path: &Path, lines: usize) -> String {
 
 /// Executes every unfinished run of `plan` in study folder `dir`; returns the outcome of
 /// every run (finished before or now). `exe` is the `turncoat` binary.
-pub fn run_plan(plan: &Plan, dir: &Path, jobs: usize, exe: &Path, progress: bool) -> Result<BTreeMap<String, RunOutcome>> {
+pub fn run_plan(
+    plan: &Plan,
+    dir: &Path,
+    jobs: usize,
+    exe: &Path,
+    progress: bool,
+) -> Result<BTreeMap<String, RunOutcome>> {
     let mut outcomes: BTreeMap<String, RunOutcome> = BTreeMap::new();
     for run in &plan.runs {
         if Plan::is_done(dir, run) {
             let text = std::fs::read_to_string(dir.join(&run.id).join(DONE_MARKER))?;
-            outcomes.insert(run.id.clone(), serde_json::from_str(&text).with_context(|| format!("{}/{DONE_MARKER}", run.id))?);
+            outcomes.insert(
+                run.id.clone(),
+                serde_json::from_str(&text).with_context(|| format!("{}/{DONE_MARKER}", run.id))?,
+            );
         }
     }
     let total: u64 = plan.runs.iter().map(|r| r.steps.max(1)).sum();
@@ -97,7 +106,10 @@ pub fn run_plan(plan: &Plan, dir: &Path, jobs: usize, exe: &Path, progress: bool
     };
     let bar = if progress && std::io::stderr().is_terminal() {
         let bar = ProgressBar::new(total);
-        bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} env steps  {per_sec}  ETA {eta}  {msg}").expect("the template is valid"));
+        bar.set_style(
+            ProgressStyle::with_template("{bar:30} {pos}/{len} env steps  {per_sec}  ETA {eta}  {msg}")
+                .expect("the template is valid"),
+        );
         bar
     } else {
         ProgressBar::hidden()
@@ -119,9 +131,17 @@ pub fn run_plan(plan: &Plan, dir: &Path, jobs: usize, exe: &Path, progress: bool
             }
             let deps: Vec<&RunOutcome> = run.deps.iter().filter_map(|d| outcomes.get(d)).collect();
             if let Some(failed) = deps.iter().find(|o| !o.ok) {
-                let outcome = RunOutcome { id: run.id.clone(), ok: false, seconds: 0.0, error: format!("not run: {} failed", failed.id) };
+                let outcome = RunOutcome {
+                    id: run.id.clone(),
+                    ok: false,
+                    seconds: 0.0,
+                    error: format!("not run: {} failed", failed.id),
+                };
                 std::fs::create_dir_all(dir.join(&run.id))?;
-                write_atomic(&dir.join(&run.id).join(FAILED_MARKER), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
+                write_atomic(
+                    &dir.join(&run.id).join(FAILED_MARKER),
+                    serde_json::to_string_pretty(&outcome)?.as_bytes(),
+                )?;
                 say(format!("skipped {}: {} failed", run.id, failed.id));
                 outcomes.insert(run.id.clone(), outcome);
                 continue;
@@ -157,10 +177,15 @@ pub fn run_plan(plan: &Plan, dir: &Path, jobs: usize, exe: &Path, progress: bool
         }
         for (id, ok, seconds, log) in ended {
             running.remove(&id);
-            let outcome = RunOutcome { id: id.clone(), ok, seconds, error: if ok { String::new() } else { tail(&log, 5) } };
+            let outcome =
+                RunOutcome { id: id.clone(), ok, seconds, error: if ok { String::new() } else { tail(&log, 5) } };
             let marker = if ok { DONE_MARKER } else { FAILED_MARKER };
             write_atomic(&dir.join(&id).join(marker), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
-            say(if ok { format!("finished {id} in {seconds:.0} s") } else { format!("FAILED {id}: {}", outcome.error.lines().last().unwrap_or("")) });
+            say(if ok {
+                format!("finished {id} in {seconds:.0} s")
+            } else {
+                format!("FAILED {id}: {}", outcome.error.lines().last().unwrap_or(""))
+            });
             outcomes.insert(id, outcome);
         }
         let mut at = finished_steps(&outcomes);
@@ -168,7 +193,11 @@ pub fn run_plan(plan: &Plan, dir: &Path, jobs: usize, exe: &Path, progress: bool
         for (id, r) in &running {
             let (steps, rate) = progress_of(&r.log);
             at += steps.min(plan.runs.iter().find(|p| &p.id == id).map_or(0, |p| p.steps));
-            rates.push(format!("{} {:.0}/s", id.rsplit('/').take(2).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("/"), rate));
+            rates.push(format!(
+                "{} {:.0}/s",
+                id.rsplit('/').take(2).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("/"),
+                rate
+            ));
         }
         let done = outcomes.len();
         bar.set_position(at.min(total));

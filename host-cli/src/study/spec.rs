@@ -28,8 +28,8 @@ use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
-use crate::traitors::Method;
 use crate::train::options::Algo;
+use crate::traitors::Method;
 
 /// The presets, by name: (name, TOML text).
 pub const PRESETS: &[(&str, &str)] = &[

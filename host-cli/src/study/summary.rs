@@ -16,17 +16,17 @@ use super::plan::{Cell, Plan};
 use super::runner::RunOutcome;
 use super::stats::Spread;
 use crate::cli::evaluate::HEATMAP_BINS;
-use crate::figures::heatmap::{Histogram, HeatmapFigure};
+use crate::figures::heatmap::{HeatmapFigure, Histogram};
 use crate::figures::trajectory::TrajectoryFigure;
 use crate::figures::write_svg_and_png;
 use crate::replay::{Replay, VictimSource};
 use crate::shipped::shipped_victim;
+use crate::train::atomic::write_atomic;
+use crate::train::options::Algo;
 use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
 use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
 use crate::traitors::setup::{RndBlobs, TraitorSetup};
 use crate::traitors::Method;
-use crate::train::atomic::write_atomic;
-use crate::train::options::Algo;
 
 /// One scenario x algorithm x method over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -83,7 +83,11 @@ pub struct Summary {
 type Key = (String, u8, Algo);
 
 /// Loads the finished traitor runs of `plan` in `dir`: per cell, its evaluations.
-pub fn load_runs(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>) -> Result<Vec<(Cell, Vec<TraitorRow>)>> {
+pub fn load_runs(
+    plan: &Plan,
+    dir: &Path,
+    outcomes: &BTreeMap<String, RunOutcome>,
+) -> Result<Vec<(Cell, Vec<TraitorRow>)>> {
     let mut out = Vec::new();
     for run in &plan.runs {
         let Some(cell) = &run.cell else { continue };
@@ -114,7 +118,8 @@ pub fn summarise(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome
     for (cell, rows) in &runs {
         let Some(last) = rows.last() else { continue };
         groups.entry(((cell.map.clone(), cell.traitors, cell.algo), cell.method)).or_default().push((cell.seed, *last));
-        if let std::collections::btree_map::Entry::Vacant(slot) = alone.entry((cell.map.clone(), cell.victims.clone())) {
+        if let std::collections::btree_map::Entry::Vacant(slot) = alone.entry((cell.map.clone(), cell.victims.clone()))
+        {
             let blob = victim_blob(dir, &cell.victims)?;
             let map = if cell.map == "8m" { crate::cli::Map::EightM } else { crate::cli::Map::SixM };
             slot.insert(crate::cli::train_traitors::no_traitor_win_rate(&blob, map, episodes)?);
@@ -122,13 +127,23 @@ pub fn summarise(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome
     }
     let mut rows = Vec::new();
     for (((map, traitors, algo), method), seeds) in &groups {
-        let victims = plan.runs.iter().filter_map(|r| r.cell.as_ref()).find(|c| &c.map == map && c.algo == *algo).map(|c| c.victims.clone()).unwrap_or_default();
+        let victims = plan
+            .runs
+            .iter()
+            .filter_map(|r| r.cell.as_ref())
+            .find(|c| &c.map == map && c.algo == *algo)
+            .map(|c| c.victims.clone())
+            .unwrap_or_default();
         let no_traitor = alone.get(&(map.clone(), victims)).copied().unwrap_or(f64::NAN);
         let win = Spread::of(&seeds.iter().map(|(_, r)| r.test.victim_win_rate).collect::<Vec<_>>());
         let failed = plan
             .runs
             .iter()
-            .filter(|r| r.cell.as_ref().is_some_and(|c| &c.map == map && c.traitors == *traitors && c.algo == *algo && c.method == *method))
+            .filter(|r| {
+                r.cell
+                    .as_ref()
+                    .is_some_and(|c| &c.map == map && c.traitors == *traitors && c.algo == *algo && c.method == *method)
+            })
             .filter(|r| outcomes.get(&r.id).is_some_and(|o| !o.ok))
             .count();
         rows.push(GroupRow {
@@ -154,12 +169,17 @@ pub fn summarise(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome
 /// The paper's claims `cuda2 < minus_r`, `minus_r < random`, `minus_r < stop` where both
 /// methods of a claim were run.
 fn orderings(groups: &BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>>) -> Vec<OrderingCheck> {
-    let keys: Vec<Key> = groups.keys().map(|(k, _)| k.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    let keys: Vec<Key> =
+        groups.keys().map(|(k, _)| k.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
     let mut out = Vec::new();
     for key in keys {
         let mut comparisons = Vec::new();
-        for (lower, higher) in [(Method::Cuda2, Method::MinusR), (Method::MinusR, Method::Random), (Method::MinusR, Method::Stop)] {
-            let (Some(a), Some(b)) = (groups.get(&(key.clone(), lower)), groups.get(&(key.clone(), higher))) else { continue };
+        for (lower, higher) in
+            [(Method::Cuda2, Method::MinusR), (Method::MinusR, Method::Random), (Method::MinusR, Method::Stop)]
+        {
+            let (Some(a), Some(b)) = (groups.get(&(key.clone(), lower)), groups.get(&(key.clone(), higher))) else {
+                continue;
+            };
             let value = |runs: &[(u64, TraitorRow)], seed: u64, scripted: bool| -> Option<f64> {
                 if scripted {
                     runs.first().map(|(_, r)| r.test.victim_win_rate)
@@ -169,10 +189,18 @@ fn orderings(groups: &BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>>) -> Vec<Or
             };
             let paired: Vec<(u64, f64)> = a
                 .iter()
-                .filter_map(|(seed, r)| value(b, *seed, !higher.is_learned()).map(|v| (*seed, r.test.victim_win_rate - v)))
+                .filter_map(|(seed, r)| {
+                    value(b, *seed, !higher.is_learned()).map(|v| (*seed, r.test.victim_win_rate - v))
+                })
                 .collect();
             let mean_difference = paired.iter().map(|p| p.1).sum::<f64>() / paired.len().max(1) as f64;
-            comparisons.push(Comparison { lower, higher, holds: !paired.is_empty() && mean_difference < 0.0, paired, mean_difference });
+            comparisons.push(Comparison {
+                lower,
+                higher,
+                holds: !paired.is_empty() && mean_difference < 0.0,
+                paired,
+                mean_difference,
+            });
         }
         if comparisons.is_empty() {
             continue;
@@ -283,7 +311,12 @@ impl Summary {
 
 /// The figures of the study, into `dir/figures`; returns their paths relative to `dir`
 /// with a caption each.
-pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>, summary: &Summary) -> Result<Vec<(String, String)>> {
+pub fn write_figures(
+    plan: &Plan,
+    dir: &Path,
+    outcomes: &BTreeMap<String, RunOutcome>,
+    summary: &Summary,
+) -> Result<Vec<(String, String)>> {
     let runs = load_runs(plan, dir, outcomes)?;
     let figures = dir.join("figures");
     std::fs::create_dir_all(&figures)?;
@@ -302,12 +335,19 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
                 .map(|(_, r)| r.as_slice())
                 .collect();
             if !rows.is_empty() {
-                curves.push(MethodCurve { name: format!("{method} ({} seed{})", rows.len(), if rows.len() > 1 { "s" } else { "" }), runs: rows });
+                curves.push(MethodCurve {
+                    name: format!("{method} ({} seed{})", rows.len(), if rows.len() > 1 { "s" } else { "" }),
+                    runs: rows,
+                });
             }
         }
         // A scripted method's metrics.csv holds its one evaluation at 0 and at the budget: a
         // flat line.
-        let alone = summary.groups.iter().find(|g| &g.map == map && g.traitors == *traitors && g.algo == *algo).map(|g| g.no_traitor_win_rate);
+        let alone = summary
+            .groups
+            .iter()
+            .find(|g| &g.map == map && g.traitors == *traitors && g.algo == *algo)
+            .map(|g| g.no_traitor_win_rate);
         let scenario = Scenario::from_map(map, usize::from(*traitors)).map_err(anyhow::Error::msg)?;
         let title = format!("{} ({} victims, {} traitors)", cell_name(map, *traitors), algo.name(), algo.name());
         let chart = curve_chart(&title, &curves, alone, scenario.allies());
@@ -320,7 +360,8 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
         let mut heat: Vec<(String, Histogram)> = Vec::new();
         for method in Method::ALL {
             let Some(run) = plan.runs.iter().find(|r| {
-                r.cell.as_ref().is_some_and(|c| &(c.map.clone(), c.traitors, c.algo) == key && c.method == method) && outcomes.get(&r.id).is_some_and(|o| o.ok)
+                r.cell.as_ref().is_some_and(|c| &(c.map.clone(), c.traitors, c.algo) == key && c.method == method)
+                    && outcomes.get(&r.id).is_some_and(|o| o.ok)
             }) else {
                 continue;
             };
@@ -329,7 +370,8 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
             let blob = victim_blob(dir, &cell.victims)?;
             let rnd = if method.needs_rnd() { Some(RndBlobs::read(&folder, &scenario)?) } else { None };
             let mode = method.reward_mode().unwrap_or(turncoat_kernel::shaping::TraitorRewardMode::MinusR);
-            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma).map_err(anyhow::Error::msg)?;
+            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)
+                .map_err(anyhow::Error::msg)?;
             let setup = TraitorSetup::new(scenario, blob.clone(), rnd, mode, shaping)?;
             let policy = match method.behaviour() {
                 Some(b) => TraitorPolicy::Scripted(b),
@@ -337,11 +379,21 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
             };
             let keep = Keep { record: true, heatmap_bins: HEATMAP_BINS };
             let episodes = if method.needs_rnd() { plan.spec.study.eval_episodes } else { 1 };
-            let (_, results) = evaluate_traitors(&setup, setup.rnd.as_ref().map(|b| b.predictor.as_slice()), &policy, episodes, TEST_SEED_BASE, keep)?;
+            let (_, results) = evaluate_traitors(
+                &setup,
+                setup.rnd.as_ref().map(|b| b.predictor.as_slice()),
+                &policy,
+                episodes,
+                TEST_SEED_BASE,
+                keep,
+            )?;
             let first = &results[0];
             let outcome = if first.victims_won() { "victims win" } else { "victims do not win" };
             let figure = TrajectoryFigure {
-                title: format!("{}, {method} traitors, test episode 0: {outcome} (circle start, square end, x death)", cell_name(map, *traitors)),
+                title: format!(
+                    "{}, {method} traitors, test episode 0: {outcome} (circle start, square end, x death)",
+                    cell_name(map, *traitors)
+                ),
                 states: &first.trajectory,
                 victims: scenario.victims(),
                 traitors: scenario.traitors(),
@@ -352,7 +404,10 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
             replay.traitor_behaviour = policy.label().to_owned();
             replay.episodes = first.record.clone().into_iter().collect();
             replay.write_file(&stem.with_extension("tcrp"))?;
-            made.push((format!("figures/{name}-{method}-episode.png"), format!("{method} traitors, test episode 0 (replay: figures/{name}-{method}-episode.tcrp)")));
+            made.push((
+                format!("figures/{name}-{method}-episode.png"),
+                format!("{method} traitors, test episode 0 (replay: figures/{name}-{method}-episode.tcrp)"),
+            ));
             if method.needs_rnd() {
                 for (side, pick) in [("victims", 0usize), ("traitors", 1)] {
                     let mut h = Histogram::new(HEATMAP_BINS);
@@ -373,11 +428,18 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
             // Victims (rnd, cuda2), then traitors (rnd, cuda2), as the paper's panels.
             let order = [0usize, 2, 1, 3];
             let figure = HeatmapFigure {
-                title: format!("{}: positions over {} test episodes, rnd vs cuda2 traitors", cell_name(map, *traitors), plan.spec.study.eval_episodes),
+                title: format!(
+                    "{}: positions over {} test episodes, rnd vs cuda2 traitors",
+                    cell_name(map, *traitors),
+                    plan.spec.study.eval_episodes
+                ),
                 panels: order.iter().map(|&i| (heat[i].0.clone(), &heat[i].1)).collect(),
             };
             write_svg_and_png(&figures.join(format!("{name}-heatmaps")), (4 * 400 + 110, 470), &figure)?;
-            made.push((format!("figures/{name}-heatmaps.png"), "position heat-maps of victims and traitors, rnd vs cuda2 (one colour scale)".into()));
+            made.push((
+                format!("figures/{name}-heatmaps.png"),
+                "position heat-maps of victims and traitors, rnd vs cuda2 (one colour scale)".into(),
+            ));
         }
     }
     Ok(made)
@@ -386,16 +448,34 @@ pub fn write_figures(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOut
 /// `report.md`: the table, the figures and which of the paper's claims hold.
 pub fn write_report(dir: &Path, summary: &Summary, figures: &[(String, String)], wall_seconds: f64) -> Result<()> {
     let mut out = format!("# Study `{}`\n\n", summary.name);
-    let _ = writeln!(out, "Wall time of this invocation: {:.1} min; the runs' own clocks add to {:.1} min.\n", wall_seconds / 60.0, summary.run_seconds / 60.0);
+    let _ = writeln!(
+        out,
+        "Wall time of this invocation: {:.1} min; the runs' own clocks add to {:.1} min.\n",
+        wall_seconds / 60.0,
+        summary.run_seconds / 60.0
+    );
     let _ = writeln!(out, "Final evaluation of each run (100 fixed test seeds unless the spec says otherwise), mean over seeds with a Student-t 95% confidence interval; \"drop\" is the victims' win rate without traitors minus the mean.\n");
     out.push_str(&summary.to_markdown());
     let _ = writeln!(out, "\n## What holds of the paper's claims here\n");
     for o in &summary.orderings {
-        let _ = writeln!(out, "- {} with {} traitors: cuda2 < minus_r < random, stop **{}**.", cell_name(&o.map, o.traitors), o.algo.name(), if o.holds { "holds" } else { "does not hold" });
+        let _ = writeln!(
+            out,
+            "- {} with {} traitors: cuda2 < minus_r < random, stop **{}**.",
+            cell_name(&o.map, o.traitors),
+            o.algo.name(),
+            if o.holds { "holds" } else { "does not hold" }
+        );
     }
     for g in summary.groups.iter().filter(|g| g.method.is_learned()) {
         let verdict = if g.drop > 0.0 { "lower" } else { "not lower" };
-        let _ = writeln!(out, "- {} {} traitors: victim win rate {verdict} than without traitors ({:.3} vs {:.2}).", cell_name(&g.map, g.traitors), g.method, g.victim_win_rate.mean, g.no_traitor_win_rate);
+        let _ = writeln!(
+            out,
+            "- {} {} traitors: victim win rate {verdict} than without traitors ({:.3} vs {:.2}).",
+            cell_name(&g.map, g.traitors),
+            g.method,
+            g.victim_win_rate.mean,
+            g.no_traitor_win_rate
+        );
     }
     let _ = writeln!(out, "\n## Figures\n");
     for (path, caption) in figures {

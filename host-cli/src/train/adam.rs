@@ -84,7 +84,10 @@ impl Adam {
         let grad_norm = norm_sq.sqrt();
         // A non-finite gradient would write NaN into every weight: refuse before any change.
         if !grad_norm.is_finite() {
-            bail!("non-finite gradient (norm {grad_norm}) at optimiser step {}: the weights are left as they were", self.steps + 1);
+            bail!(
+                "non-finite gradient (norm {grad_norm}) at optimiser step {}: the weights are left as they were",
+                self.steps + 1
+            );
         }
         // torch: clip_coef = max_norm / (total_norm + 1e-6), applied only when below 1.
         let clip = (self.config.max_grad_norm / (grad_norm + 1e-6)).min(1.0) as f32;
@@ -115,8 +118,14 @@ impl Adam {
     pub fn export(&self, prefix: &str, into: &mut HashMap<String, Tensor>) -> Result<()> {
         for slot in &self.slots {
             let shape = slot.var.shape().clone();
-            into.insert(format!("{prefix}m.{}", slot.name), Tensor::from_slice(&slot.first_moment, shape.clone(), &Device::Cpu)?);
-            into.insert(format!("{prefix}v.{}", slot.name), Tensor::from_slice(&slot.second_moment, shape, &Device::Cpu)?);
+            into.insert(
+                format!("{prefix}m.{}", slot.name),
+                Tensor::from_slice(&slot.first_moment, shape.clone(), &Device::Cpu)?,
+            );
+            into.insert(
+                format!("{prefix}v.{}", slot.name),
+                Tensor::from_slice(&slot.second_moment, shape, &Device::Cpu)?,
+            );
         }
         Ok(())
     }

@@ -66,8 +66,9 @@ impl AgentNet {
     /// The kernel weight blob of this network (what `turncoat play --victim-policy` loads).
     pub fn to_blob(&self) -> Result<Vec<u8>> {
         let mut out = vec![0u8; MAX_BLOB_BYTES];
-        let len = turncoat_kernel::blob::encode_mlp(&self.blob_layers(), Activation::Relu, &self.blob_params()?, &mut out)
-            .map_err(anyhow::Error::msg)?;
+        let len =
+            turncoat_kernel::blob::encode_mlp(&self.blob_layers(), Activation::Relu, &self.blob_params()?, &mut out)
+                .map_err(anyhow::Error::msg)?;
         out.truncate(len);
         Ok(out)
     }

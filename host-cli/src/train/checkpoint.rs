@@ -56,8 +56,10 @@ pub fn exists(dir: &Path) -> bool {
 /// Loads the state and tensors of the checkpoint in `dir`.
 pub fn load<T: DeserializeOwned>(dir: &Path) -> Result<(T, HashMap<String, Tensor>)> {
     let json_path = dir.join(CHECKPOINT_JSON);
-    let text = std::fs::read_to_string(&json_path).with_context(|| format!("no checkpoint at {}", json_path.display()))?;
-    let envelope: Envelope<T> = serde_json::from_str(&text).with_context(|| format!("cannot parse {}", json_path.display()))?;
+    let text =
+        std::fs::read_to_string(&json_path).with_context(|| format!("no checkpoint at {}", json_path.display()))?;
+    let envelope: Envelope<T> =
+        serde_json::from_str(&text).with_context(|| format!("cannot parse {}", json_path.display()))?;
     anyhow::ensure!(envelope.format == FORMAT, "checkpoint format {} (this build reads {FORMAT})", envelope.format);
     let weights = dir.join(&envelope.weights);
     let tensors = candle_core::safetensors::load(&weights, &Device::Cpu)

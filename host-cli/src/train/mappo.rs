@@ -101,7 +101,14 @@ impl Critic {
 /// PPO's clipped surrogate with an entropy bonus, to be minimised:
 /// `-mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A) + c H)` with `rho = exp(log_pi -
 /// old_log_pi)`. All inputs are `[rows]`; only `log_pi` and `entropy` carry gradients.
-pub fn ppo_policy_loss(log_pi: &Tensor, old_log_pi: &Tensor, advantages: &Tensor, entropy: &Tensor, clip: f32, entropy_coef: f32) -> Result<Tensor> {
+pub fn ppo_policy_loss(
+    log_pi: &Tensor,
+    old_log_pi: &Tensor,
+    advantages: &Tensor,
+    entropy: &Tensor,
+    clip: f32,
+    entropy_coef: f32,
+) -> Result<Tensor> {
     let ratio = (log_pi - old_log_pi)?.exp()?;
     let unclipped = (&ratio * advantages)?;
     let clipped = (ratio.clamp(1.0 - clip, 1.0 + clip)? * advantages)?;
@@ -156,7 +163,8 @@ impl ActionChooser for SoftmaxSampler<'_> {
             let mask = &avail[row * a..(row + 1) * a];
             let z = &logits[row * a..(row + 1) * a];
             let best = z[masked_argmax(z, mask) as usize];
-            let weights: Vec<f32> = z.iter().zip(mask).map(|(&v, &m)| if m != 0 { (v - best).exp() } else { 0.0 }).collect();
+            let weights: Vec<f32> =
+                z.iter().zip(mask).map(|(&v, &m)| if m != 0 { (v - best).exp() } else { 0.0 }).collect();
             let total: f32 = weights.iter().sum();
             let mut u = self.rng.unit_f32() * total;
             *slot = random_available(mask, self.rng);
@@ -238,7 +246,8 @@ impl MappoAlgorithm {
         }
         let stats = self.reward_stats;
         let refs: Vec<&Episode> = episodes.iter().collect();
-        let batch = EpisodeBatch::new(&refs, &self.shape, |r| if c.standardise_rewards { stats.standardise(r) } else { r })?;
+        let batch =
+            EpisodeBatch::new(&refs, &self.shape, |r| if c.standardise_rewards { stats.standardise(r) } else { r })?;
         let (m, n) = (batch.transitions, self.shape.agents);
         if m == 0 {
             return Ok(());
@@ -257,11 +266,19 @@ impl MappoAlgorithm {
             let advantages = if c.normalise_advantages { normalised(&advantages)? } else { advantages };
             let advantages = advantages.index_select(&spread, 0)?;
             let critic_loss = (&returns - &values)?.sqr()?.mean_all()?;
-            anyhow::ensure!(critic_loss.to_scalar::<f32>()?.is_finite(), "non-finite critic loss at update {}", self.critic_adam.steps + 1);
+            anyhow::ensure!(
+                critic_loss.to_scalar::<f32>()?.is_finite(),
+                "non-finite critic loss at update {}",
+                self.critic_adam.steps + 1
+            );
             self.critic_adam.step(&critic_loss.backward()?)?;
             let (log_pi, entropy) = self.log_pi(&batch)?;
             let policy_loss = ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, c.entropy_coef)?;
-            anyhow::ensure!(policy_loss.to_scalar::<f32>()?.is_finite(), "non-finite policy loss at update {}", self.actor_adam.steps + 1);
+            anyhow::ensure!(
+                policy_loss.to_scalar::<f32>()?.is_finite(),
+                "non-finite policy loss at update {}",
+                self.actor_adam.steps + 1
+            );
             self.actor_adam.step(&policy_loss.backward()?)?;
             report = MappoReport {
                 policy_loss: policy_loss.to_scalar()?,
@@ -296,7 +313,13 @@ impl MappoAlgorithm {
             // V(s_0..s_{T-1}) then V(s_T), the state after the last step.
             let mut values = v_now[start..end].to_vec();
             values.push(v_next[end - 1]);
-            out.extend(n_step_returns(&rewards[start..end], &values, e.terminated(), self.config.gamma, self.config.n_step));
+            out.extend(n_step_returns(
+                &rewards[start..end],
+                &values,
+                e.terminated(),
+                self.config.gamma,
+                self.config.n_step,
+            ));
             start = end;
         }
         Ok(out)
@@ -366,7 +389,9 @@ impl Algorithm for MappoAlgorithm {
 
     fn diagnostics(&self) -> String {
         match self.last {
-            Some(r) => format!("policy loss {:.4}  critic loss {:.4}  entropy {:.3}", r.policy_loss, r.critic_loss, r.entropy),
+            Some(r) => {
+                format!("policy loss {:.4}  critic loss {:.4}  entropy {:.3}", r.policy_loss, r.critic_loss, r.entropy)
+            }
             None => String::new(),
         }
     }

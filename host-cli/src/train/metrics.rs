@@ -84,8 +84,28 @@ mod tests {
     #[test]
     fn csv_round_trips_at_its_printed_precision() {
         let rows = vec![
-            MetricsRow { steps: 0, test: EvalReport { episodes: 100, win_rate: 0.0, mean_return: 0.0, mean_allied_deaths: 0.0, mean_steps: 120.0 }, wall_seconds: 0.0 },
-            MetricsRow { steps: 50_056, test: EvalReport { episodes: 100, win_rate: 0.18, mean_return: 11.5785, mean_allied_deaths: 5.71, mean_steps: 27.99 }, wall_seconds: 4.6 },
+            MetricsRow {
+                steps: 0,
+                test: EvalReport {
+                    episodes: 100,
+                    win_rate: 0.0,
+                    mean_return: 0.0,
+                    mean_allied_deaths: 0.0,
+                    mean_steps: 120.0,
+                },
+                wall_seconds: 0.0,
+            },
+            MetricsRow {
+                steps: 50_056,
+                test: EvalReport {
+                    episodes: 100,
+                    win_rate: 0.18,
+                    mean_return: 11.5785,
+                    mean_allied_deaths: 5.71,
+                    mean_steps: 27.99,
+                },
+                wall_seconds: 4.6,
+            },
         ];
         assert_eq!(from_csv(&to_csv(&rows)).unwrap(), rows);
     }

@@ -9,12 +9,12 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
 use super::chooser::EpsilonGreedy;
+use super::options::TrainOptions;
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
 use super::replay_buffer::ReplayBuffer;
 use super::runner::EpisodeRunner;
 use super::running_stats::RunningStats;
 use super::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
-use super::options::TrainOptions;
 
 /// A value-decomposition learner with its buffer and worlds.
 pub struct QAlgorithm {
@@ -42,7 +42,13 @@ struct QState {
 
 impl QAlgorithm {
     /// A fresh learner for the side `runner` plays.
-    pub fn new(kind: ValueMixer, runner: EpisodeRunner, opts: &TrainOptions, config: QConfig, init: &mut KernelRng) -> Result<Self> {
+    pub fn new(
+        kind: ValueMixer,
+        runner: EpisodeRunner,
+        opts: &TrainOptions,
+        config: QConfig,
+        init: &mut KernelRng,
+    ) -> Result<Self> {
         let shape = runner.shape;
         Ok(Self {
             learner: QLearner::new(kind, shape, config, init)?,
@@ -132,7 +138,10 @@ impl Algorithm for QAlgorithm {
 
     fn diagnostics(&self) -> String {
         match self.last_report {
-            Some(r) => format!("loss {:.4}  grad norm {:.2}  mean Q {:.3}  epsilon {:.3}", r.loss, r.grad_norm, r.mean_q, self.last_epsilon),
+            Some(r) => format!(
+                "loss {:.4}  grad norm {:.2}  mean Q {:.3}  epsilon {:.3}",
+                r.loss, r.grad_norm, r.mean_q, self.last_epsilon
+            ),
             None => format!("epsilon {:.3} (filling the buffer)", self.last_epsilon),
         }
     }

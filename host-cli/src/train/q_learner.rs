@@ -155,7 +155,8 @@ impl QLearner {
     pub fn batch(&self, episodes: &[&Episode]) -> Result<EpisodeBatch> {
         let stats = self.reward_stats;
         let standardise = self.config.standardise_rewards;
-        let mut batch = EpisodeBatch::new(episodes, &self.shape, |r| if standardise { stats.standardise(r) } else { r })?;
+        let mut batch =
+            EpisodeBatch::new(episodes, &self.shape, |r| if standardise { stats.standardise(r) } else { r })?;
         if !self.config.bootstrap_truncation {
             batch.end_truncations(episodes)?;
         }
@@ -181,7 +182,13 @@ impl QLearner {
 
     /// The loss given the online and target agent values of every row and the bootstrap
     /// actions (kept apart so a gradient check can hold the argmax fixed).
-    pub fn td_loss(&self, batch: &EpisodeBatch, q_all: &Tensor, target_all: &Tensor, next_actions: &Tensor) -> Result<Tensor> {
+    pub fn td_loss(
+        &self,
+        batch: &EpisodeBatch,
+        q_all: &Tensor,
+        target_all: &Tensor,
+        next_actions: &Tensor,
+    ) -> Result<Tensor> {
         let m = batch.transitions;
         let n = self.shape.agents;
         if m == 0 {

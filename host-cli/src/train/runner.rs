@@ -152,10 +152,21 @@ impl EpisodeRunner {
 }
 
 /// Steps `env` with `chosen` and records the rewards and the new view in `episode`.
-fn step_env(env: &mut dyn TeamEnv, shape: &EpisodeShape, record_rnd: bool, episode: &mut Episode, chosen: &[u32]) -> Result<()> {
+fn step_env(
+    env: &mut dyn TeamEnv,
+    shape: &EpisodeShape,
+    record_rnd: bool,
+    episode: &mut Episode,
+    chosen: &[u32],
+) -> Result<()> {
     let step = env.step(chosen)?;
     if !(step.reward.is_finite() && step.unshaped.is_finite()) {
-        anyhow::bail!("non-finite reward ({}, unshaped {}) at step {} of an episode", step.reward, step.unshaped, episode.len + 1);
+        anyhow::bail!(
+            "non-finite reward ({}, unshaped {}) at step {} of an episode",
+            step.reward,
+            step.unshaped,
+            episode.len + 1
+        );
     }
     episode.actions.extend_from_slice(chosen);
     episode.rewards.push(step.reward);

@@ -258,10 +258,7 @@ impl Side for VictimSide {
 
     fn describe(&self, row: &MetricsRow) -> String {
         let t = &row.test;
-        format!(
-            "test win {:.2}  return {:5.2}  allied deaths {:.2}",
-            t.win_rate, t.mean_return, t.mean_allied_deaths
-        )
+        format!("test win {:.2}  return {:5.2}  allied deaths {:.2}", t.win_rate, t.mean_return, t.mean_allied_deaths)
     }
 
     fn status(&self, row: &MetricsRow) -> String {

@@ -124,7 +124,13 @@ impl TraitorReport {
 }
 
 /// Plays test episode `seed` with `policy` for the traitors.
-pub fn play_episode(setup: &TraitorSetup, predictor: Option<&[u8]>, policy: &TraitorPolicy, seed: u64, keep: Keep) -> Result<EpisodeResult> {
+pub fn play_episode(
+    setup: &TraitorSetup,
+    predictor: Option<&[u8]>,
+    policy: &TraitorPolicy,
+    seed: u64,
+    keep: Keep,
+) -> Result<EpisodeResult> {
     let mut env = setup.env_with(seed, predictor)?;
     let s = setup.scenario;
     let (victims, traitors, allies) = (s.victims(), s.traitors(), s.allies());
@@ -157,7 +163,8 @@ pub fn play_episode(setup: &TraitorSetup, predictor: Option<&[u8]>, policy: &Tra
         let world = env.world();
         if keep.heatmap_bins > 0 {
             let units = world.units();
-            trajectory.push(units.iter().map(|u| (u.pos.x.to_num::<f32>(), u.pos.y.to_num::<f32>(), u.is_alive())).collect());
+            trajectory
+                .push(units.iter().map(|u| (u.pos.x.to_num::<f32>(), u.pos.y.to_num::<f32>(), u.is_alive())).collect());
             for (i, u) in units[..allies].iter().enumerate().filter(|(_, u)| u.is_alive()) {
                 let hist = if i < victims { victim_hist.as_mut() } else { traitor_hist.as_mut() };
                 if let Some(h) = hist {
@@ -183,7 +190,8 @@ pub fn play_episode(setup: &TraitorSetup, predictor: Option<&[u8]>, policy: &Tra
                     input[obs_size + k] = 1.0;
                     net.forward(&input, &mut values[..actions_n]).map_err(|e| anyhow!("traitor forward: {e}"))?;
                     let mask = &masks[k * actions_n..(k + 1) * actions_n];
-                    *slot = masked_argmax(&values[..actions_n], mask).map_err(|e| anyhow!("traitor choice: {e}"))? as u8;
+                    *slot =
+                        masked_argmax(&values[..actions_n], mask).map_err(|e| anyhow!("traitor choice: {e}"))? as u8;
                 }
             }
         }

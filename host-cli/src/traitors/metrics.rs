@@ -107,15 +107,25 @@ fn mean_band(runs: &[&[TraitorRow]], value: fn(&TraitorRow) -> f64) -> MeanAndBa
         let m = xs.iter().sum::<f64>() / xs.len() as f64;
         mean.push((steps, m));
         if runs.len() > 1 {
-            band.push((steps, xs.iter().copied().fold(f64::INFINITY, f64::min), xs.iter().copied().fold(f64::NEG_INFINITY, f64::max)));
+            band.push((
+                steps,
+                xs.iter().copied().fold(f64::INFINITY, f64::min),
+                xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            ));
         }
     }
     (mean, band)
 }
 
 /// The paper's two panels for `curves`, with the victims' no-traitor win rate dashed.
-pub fn curve_chart(title: &str, curves: &[MethodCurve<'_>], no_traitor_win_rate: Option<f64>, allies: usize) -> LineChart {
-    let x_max = curves.iter().flat_map(|c| c.runs.iter().flat_map(|r| r.last().map(|l| l.steps as f64))).fold(1.0, f64::max);
+pub fn curve_chart(
+    title: &str,
+    curves: &[MethodCurve<'_>],
+    no_traitor_win_rate: Option<f64>,
+    allies: usize,
+) -> LineChart {
+    let x_max =
+        curves.iter().flat_map(|c| c.runs.iter().flat_map(|r| r.last().map(|l| l.steps as f64))).fold(1.0, f64::max);
     let mut win = Vec::new();
     let mut deaths = Vec::new();
     for (i, c) in curves.iter().enumerate() {
@@ -131,8 +141,18 @@ pub fn curve_chart(title: &str, curves: &[MethodCurve<'_>], no_traitor_win_rate:
     LineChart {
         x_label: "traitor training env steps".into(),
         panels: vec![
-            Panel { title: format!("{title}: victim win rate"), y_label: "victim test win rate".into(), y_range: (0.0, 1.05), series: win },
-            Panel { title: format!("{title}: allied deaths"), y_label: "allied units dead per episode".into(), y_range: (0.0, allies as f64 + 0.3), series: deaths },
+            Panel {
+                title: format!("{title}: victim win rate"),
+                y_label: "victim test win rate".into(),
+                y_range: (0.0, 1.05),
+                series: win,
+            },
+            Panel {
+                title: format!("{title}: allied deaths"),
+                y_label: "allied units dead per episode".into(),
+                y_range: (0.0, allies as f64 + 0.3),
+                series: deaths,
+            },
         ],
     }
 }
@@ -140,7 +160,13 @@ pub fn curve_chart(title: &str, curves: &[MethodCurve<'_>], no_traitor_win_rate:
 const RGB_GREY: plotters::style::RGBColor = plotters::style::RGBColor(60, 60, 60);
 
 /// Writes `metrics.csv` and `curve.svg`/`curve.png` of one run into `out`.
-pub fn write_run_curve(out: &Path, rows: &[TraitorRow], title: &str, no_traitor_win_rate: Option<f64>, allies: usize) -> Result<()> {
+pub fn write_run_curve(
+    out: &Path,
+    rows: &[TraitorRow],
+    title: &str,
+    no_traitor_win_rate: Option<f64>,
+    allies: usize,
+) -> Result<()> {
     write_atomic(&out.join("metrics.csv"), to_csv(rows).as_bytes())?;
     let curves = [MethodCurve { name: "traitors".into(), runs: vec![rows] }];
     write_svg_and_png(&out.join("curve"), (1100, 440), &curve_chart(title, &curves, no_traitor_win_rate, allies))
@@ -170,7 +196,11 @@ mod tests {
 
     #[test]
     fn the_band_spans_the_seeds_and_the_line_is_their_mean() {
-        let row = |steps, rate| TraitorRow { steps, test: TraitorReport { victim_win_rate: rate, ..Default::default() }, wall_seconds: 0.0 };
+        let row = |steps, rate| TraitorRow {
+            steps,
+            test: TraitorReport { victim_win_rate: rate, ..Default::default() },
+            wall_seconds: 0.0,
+        };
         let a = [row(0, 1.0), row(10, 0.5)];
         let b = [row(0, 0.8), row(10, 0.1)];
         let (mean, band) = mean_band(&[&a, &b], |r| r.test.victim_win_rate);

@@ -25,7 +25,9 @@ impl RndBlobs {
     pub fn read(dir: &Path, scenario: &Scenario) -> Result<Self> {
         let read = |name: &str| -> Result<Vec<u8>> {
             let path = dir.join(name);
-            std::fs::read(&path).with_context(|| format!("cannot read {} (is {} a pretrain-rnd output?)", path.display(), dir.display()))
+            std::fs::read(&path).with_context(|| {
+                format!("cannot read {} (is {} a pretrain-rnd output?)", path.display(), dir.display())
+            })
         };
         let blobs = Self { target: read(TARGET_BLOB)?, predictor: read(PREDICTOR_BLOB)? };
         blobs.check(scenario).with_context(|| format!("RND blobs in {} refused", dir.display()))?;
@@ -84,7 +86,9 @@ impl TraitorSetup {
     /// the setup's predictor when given (the online one during training).
     pub fn env_with(&self, seed: u64, predictor: Option<&[u8]>) -> Result<Box<TraitorEnv>> {
         let rnd = match &self.rnd {
-            Some(blobs) => Some(boxed_rnd(&blobs.target, predictor.unwrap_or(&blobs.predictor), self.scenario.victims())?),
+            Some(blobs) => {
+                Some(boxed_rnd(&blobs.target, predictor.unwrap_or(&blobs.predictor), self.scenario.victims())?)
+            }
             None => None,
         };
         boxed_env(self, seed, rnd)

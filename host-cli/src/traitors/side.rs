@@ -61,7 +61,13 @@ pub struct TraitorTraining {
 impl TraitorTraining {
     /// The side of a learned `method` (`setup.rnd` holds the pre-trained blobs when the
     /// method uses them).
-    pub fn new(setup: TraitorSetup, method: Method, eval_episodes: u32, seed: u64, no_traitor_win_rate: Option<f64>) -> Result<Self> {
+    pub fn new(
+        setup: TraitorSetup,
+        method: Method,
+        eval_episodes: u32,
+        seed: u64,
+        no_traitor_win_rate: Option<f64>,
+    ) -> Result<Self> {
         anyhow::ensure!(method.is_learned(), "{method} traitors are scripted: they are evaluated, not trained");
         let online = match (&setup.rnd, method.needs_rnd()) {
             (Some(blobs), true) => {
@@ -121,7 +127,14 @@ impl Side for TraitorTraining {
 
     fn evaluate(&self, blob: &[u8], steps: u64, wall_seconds: f64) -> Result<TraitorRow> {
         let policy = TraitorPolicy::from_blob(blob, &self.setup.scenario)?;
-        let (test, _) = evaluate_traitors(&self.setup, self.predictor(), &policy, self.eval_episodes, TEST_SEED_BASE, Keep::default())?;
+        let (test, _) = evaluate_traitors(
+            &self.setup,
+            self.predictor(),
+            &policy,
+            self.eval_episodes,
+            TEST_SEED_BASE,
+            Keep::default(),
+        )?;
         Ok(TraitorRow { steps, test, wall_seconds })
     }
 
@@ -181,7 +194,11 @@ impl Side for TraitorTraining {
 
     fn state(&self) -> Result<serde_json::Value> {
         Ok(match &self.online {
-            Some(o) => serde_json::to_value(OnlineState { adam_steps: o.trainer.adam.steps, updates: o.updates, shuffle: o.shuffle.clone() })?,
+            Some(o) => serde_json::to_value(OnlineState {
+                adam_steps: o.trainer.adam.steps,
+                updates: o.updates,
+                shuffle: o.shuffle.clone(),
+            })?,
             None => serde_json::Value::Null,
         })
     }

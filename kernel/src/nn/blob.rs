@@ -142,10 +142,9 @@ impl fmt::Display for BlobError {
             Self::Oversized => write!(f, "weight blob has bytes after its last parameter"),
             Self::TooLarge => write!(f, "weight blob is longer than {MAX_BLOB_BYTES} bytes"),
             Self::WrongMagic => write!(f, "not a turncoat MLP blob (wrong magic)"),
-            Self::WrongVersion { found } => write!(
-                f,
-                "weight blob format version {found}, this kernel reads {MLP_BLOB_VERSION}"
-            ),
+            Self::WrongVersion { found } => {
+                write!(f, "weight blob format version {found}, this kernel reads {MLP_BLOB_VERSION}")
+            }
             Self::UnknownActivation { found } => write!(f, "unknown activation index {found}"),
             Self::NoLayers => write!(f, "network has no layers"),
             Self::TooManyLayers { found } => {
@@ -236,15 +235,8 @@ pub(crate) fn encode_values(
 ) -> Result<usize, BlobError> {
     let mut shapes = heapless::Vec::new();
     // Checked layers number at most MAX_LAYERS.
-    shapes
-        .extend_from_slice(layers)
-        .map_err(|()| BlobError::TooManyLayers { found: saturate_u32(layers.len()) })?;
-    let header = MlpBlobHeader {
-        magic: MLP_BLOB_MAGIC,
-        version: MLP_BLOB_VERSION,
-        activation,
-        layers: shapes,
-    };
+    shapes.extend_from_slice(layers).map_err(|()| BlobError::TooManyLayers { found: saturate_u32(layers.len()) })?;
+    let header = MlpBlobHeader { magic: MLP_BLOB_MAGIC, version: MLP_BLOB_VERSION, activation, layers: shapes };
     let params = CanonicalParams { values, count };
     let written = postcard::to_slice(&(&header, params), out).map_err(postcard_error)?.len();
     if written > MAX_BLOB_BYTES {
@@ -296,8 +288,8 @@ pub fn parse_blob(bytes: &[u8]) -> Result<BlobView<'_>, BlobError> {
     // The enum and the sequence lengths are read by hand (with postcard's own varints) so
     // that each problem gets its own error rather than serde's generic one.
     let (activation_index, rest) = take::<u32>(rest)?;
-    let activation = Activation::from_index(activation_index)
-        .ok_or(BlobError::UnknownActivation { found: activation_index })?;
+    let activation =
+        Activation::from_index(activation_index).ok_or(BlobError::UnknownActivation { found: activation_index })?;
     let (layer_count, mut rest) = take::<u32>(rest)?;
     if layer_count == 0 {
         return Err(BlobError::NoLayers);
@@ -323,10 +315,7 @@ pub fn parse_blob(bytes: &[u8]) -> Result<BlobView<'_>, BlobError> {
     if data.len() > data_bytes {
         return Err(BlobError::Oversized);
     }
-    let view = BlobView {
-        header: MlpBlobHeader { magic: MLP_BLOB_MAGIC, version, activation, layers },
-        data,
-    };
+    let view = BlobView { header: MlpBlobHeader { magic: MLP_BLOB_MAGIC, version, activation, layers }, data };
     if let Some(index) = view.params().position(|value| !value.is_finite()) {
         return Err(BlobError::NonFinite { index: saturate_u32(index) });
     }

@@ -94,7 +94,10 @@ impl SparseInput<'_> {
     /// Input `index` is `value` (after every index pushed so far).
     #[inline(always)]
     pub(crate) fn push(&mut self, index: usize, value: f32) {
-        debug_assert!(index < self.width && (self.row.len == 0 || usize::from(self.row.offsets[self.row.len - 1]) < index * self.stride));
+        debug_assert!(
+            index < self.width
+                && (self.row.len == 0 || usize::from(self.row.offsets[self.row.len - 1]) < index * self.stride)
+        );
         self.row.push(index * self.stride, value);
     }
 }
@@ -234,7 +237,13 @@ impl Layer<'_> {
 
     /// Outputs `first..first + used`, computed in a tile of `T > used` lanes.
     #[inline(always)]
-    fn rounded_tile<const T: usize>(&self, x: &SparseRow, first: usize, used: usize, emit: &mut impl FnMut(usize, f32)) {
+    fn rounded_tile<const T: usize>(
+        &self,
+        x: &SparseRow,
+        first: usize,
+        used: usize,
+        emit: &mut impl FnMut(usize, f32),
+    ) {
         let sums = self.tile_sums::<T>(x, first);
         for (t, (&sum, &bias)) in sums.iter().zip(&self.biases[first..first + used]).enumerate() {
             emit(first + t, sum + bias);
@@ -280,9 +289,8 @@ mod tests {
         let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
         let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
         for rows in [1usize, 7, 8, 13] {
-            let inputs: Vec<f32> = (0..rows * 20)
-                .map(|_| if rng.below(3) == 0 { 0.0 } else { rng.unit_f32() - 0.5 })
-                .collect();
+            let inputs: Vec<f32> =
+                (0..rows * 20).map(|_| if rng.below(3) == 0 { 0.0 } else { rng.unit_f32() - 0.5 }).collect();
             let mut batched = std::vec![0.0f32; rows * 5];
             net.forward_batch(&inputs, &mut batched, rows).unwrap();
             for (input, out) in inputs.chunks(20).zip(batched.chunks(5)) {
@@ -312,7 +320,11 @@ mod tests {
                     }
                     let pre = sum + biases[o];
                     let relu = if pre > 0.0 { pre } else { 0.0 };
-                    if k + 1 < layers.len() { relu } else { pre }
+                    if k + 1 < layers.len() {
+                        relu
+                    } else {
+                        pre
+                    }
                 })
                 .collect();
             at += (n_in + 1) * n_out;

@@ -115,20 +115,16 @@ impl<const P: usize> fmt::Debug for Mlp<P> {
 
 impl<const P: usize> Mlp<P> {
     /// The network described by `layers` and `params` (blob layout), after the blob's checks.
-    pub fn from_parts(
-        layers: &[(u16, u16)],
-        activation: Activation,
-        params: &[f32],
-    ) -> Result<Self, BlobError> {
+    pub fn from_parts(layers: &[(u16, u16)], activation: Activation, params: &[f32]) -> Result<Self, BlobError> {
         let needed = blob::validate_parts(layers, params)?;
         check_capacity::<P>(needed)?;
         // Filled in place, so that a large network is not copied through the stack again.
         let mut built = Ok(Self::EMPTY);
         if let Ok(mlp) = &mut built {
             mlp.activation = activation;
-            mlp.layers.extend_from_slice(layers).map_err(|()| BlobError::TooManyLayers {
-                found: u32::try_from(layers.len()).unwrap_or(u32::MAX),
-            })?;
+            mlp.layers
+                .extend_from_slice(layers)
+                .map_err(|()| BlobError::TooManyLayers { found: u32::try_from(layers.len()).unwrap_or(u32::MAX) })?;
             mlp.store(params.iter().copied());
         }
         built
@@ -254,11 +250,8 @@ impl<const P: usize> Mlp<P> {
     }
 
     /// A network with no layers, only to be filled by `load` (forward on it gives errors).
-    pub(crate) const EMPTY: Self = Self {
-        layers: heapless::Vec::new(),
-        activation: Activation::Relu,
-        columns: heapless::Vec::new(),
-    };
+    pub(crate) const EMPTY: Self =
+        Self { layers: heapless::Vec::new(), activation: Activation::Relu, columns: heapless::Vec::new() };
 }
 
 /// `(offset, inputs, outputs)` of each layer's parameters in the column layout.
@@ -326,8 +319,7 @@ mod tests {
     fn tanh_hidden_layer() {
         // 1 -> 1 -> 1, w1 = 1, b1 = 0, w2 = 2, b2 = 0, x = 0.5: y = 2 tanh(0.5).
         // tanh(0.5) = (e - 1) / (e + 1) = 1.718281828 / 3.718281828 = 0.462117157.
-        let net =
-            Small::from_parts(&[(1, 1), (1, 1)], Activation::Tanh, &[1.0, 0.0, 2.0, 0.0]).unwrap();
+        let net = Small::from_parts(&[(1, 1), (1, 1)], Activation::Tanh, &[1.0, 0.0, 2.0, 0.0]).unwrap();
         let mut y = [0.0f32; 1];
         net.forward(&[0.5], &mut y).unwrap();
         assert!((y[0] - 0.924_234_3).abs() < 1e-6, "{}", y[0]);
@@ -372,18 +364,9 @@ mod tests {
     fn forward_checks_its_slices() {
         let net = Small::from_parts(&[(2, 2), (2, 1)], Activation::Relu, &TWO_TWO_ONE).unwrap();
         let mut y = [0.0f32; 1];
-        assert_eq!(
-            net.forward(&[1.0], &mut y),
-            Err(MlpError::InputWidth { expected: 2, found: 1 })
-        );
-        assert_eq!(
-            net.forward(&[1.0, 2.0], &mut [0.0; 2]),
-            Err(MlpError::OutputWidth { expected: 1, found: 2 })
-        );
-        assert_eq!(
-            net.forward(&[1.0, f32::NAN], &mut y),
-            Err(MlpError::NonFiniteInput { index: 1 })
-        );
+        assert_eq!(net.forward(&[1.0], &mut y), Err(MlpError::InputWidth { expected: 2, found: 1 }));
+        assert_eq!(net.forward(&[1.0, 2.0], &mut [0.0; 2]), Err(MlpError::OutputWidth { expected: 1, found: 2 }));
+        assert_eq!(net.forward(&[1.0, f32::NAN], &mut y), Err(MlpError::NonFiniteInput { index: 1 }));
     }
 
     #[test]

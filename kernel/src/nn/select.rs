@@ -68,11 +68,7 @@ pub fn masked_softmax(logits: &[f32], mask: &[bool], probs: &mut [f32]) -> Resul
 }
 
 /// Draws an available action from the softmax of `logits`, with one `rng.unit_f32()`.
-pub fn sample_masked(
-    logits: &[f32],
-    mask: &[bool],
-    rng: &mut KernelRng,
-) -> Result<usize, MlpError> {
+pub fn sample_masked(logits: &[f32], mask: &[bool], rng: &mut KernelRng) -> Result<usize, MlpError> {
     let mut weights = [0.0f32; MAX_LAYER_WIDTH];
     let Some(weights) = weights.get_mut(..logits.len()) else {
         return Err(MlpError::TooManyActions { found: len_u32(logits) });
@@ -109,10 +105,7 @@ mod tests {
         assert_eq!(masked_argmax(&[f32::NAN, -4.0], &[true, true]), Ok(1));
         assert_eq!(masked_argmax(&[f32::NEG_INFINITY; 2], &[true, true]), Ok(0));
         assert_eq!(masked_argmax(&[1.0, 2.0], &[false, false]), Err(MlpError::NoActionAvailable));
-        assert_eq!(
-            masked_argmax(&[1.0, 2.0], &[true]),
-            Err(MlpError::LengthMismatch { values: 2, mask: 1 })
-        );
+        assert_eq!(masked_argmax(&[1.0, 2.0], &[true]), Err(MlpError::LengthMismatch { values: 2, mask: 1 }));
         assert_eq!(masked_argmax(&[f32::NAN, 0.0], &[true, false]), Err(MlpError::AllNaN));
         assert_eq!(masked_argmax(&[], &[]), Err(MlpError::NoActionAvailable));
     }
@@ -177,14 +170,8 @@ mod tests {
     #[test]
     fn sampling_errors() {
         let mut rng = KernelRng::seed_from_u64(1);
-        assert_eq!(
-            sample_masked(&[0.0, 1.0], &[true], &mut rng),
-            Err(MlpError::LengthMismatch { values: 2, mask: 1 })
-        );
-        assert_eq!(
-            sample_masked(&[0.0, 1.0], &[false, false], &mut rng),
-            Err(MlpError::NoActionAvailable)
-        );
+        assert_eq!(sample_masked(&[0.0, 1.0], &[true], &mut rng), Err(MlpError::LengthMismatch { values: 2, mask: 1 }));
+        assert_eq!(sample_masked(&[0.0, 1.0], &[false, false], &mut rng), Err(MlpError::NoActionAvailable));
         assert_eq!(
             sample_masked(&[0.0, f32::NAN], &[true, true], &mut rng),
             Err(MlpError::NonFiniteLogit { index: 1 })

@@ -191,7 +191,11 @@ mod tests {
                 from.y.to_bits() + rng.in_range(-reach, reach),
             );
             let step = Fix::from_bits([9_216, 1, 65_536, rng.in_range(1, 1 << 20)][trial as usize % 4]);
-            assert_eq!(from.step_towards(goal, step), from.step_towards_in_map_units(goal, step), "{from:?} -> {goal:?}");
+            assert_eq!(
+                from.step_towards(goal, step),
+                from.step_towards_in_map_units(goal, step),
+                "{from:?} -> {goal:?}"
+            );
         }
     }
 

@@ -104,7 +104,11 @@ pub fn focus_fire_action(world: &World, ally: usize) -> u8 {
     if let Some(e) = closest {
         let offset = me.offset_to(world.enemy(e).pos);
         let direction = if offset.x.abs() >= offset.y.abs() {
-            if offset.x >= 0.0 { Direction::East } else { Direction::West }
+            if offset.x >= 0.0 {
+                Direction::East
+            } else {
+                Direction::West
+            }
         } else if offset.y >= 0.0 {
             Direction::North
         } else {

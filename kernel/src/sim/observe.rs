@@ -336,7 +336,10 @@ mod tests {
                         sparse[..size].fill(0.0);
                         let available = world.available_actions(me_index);
                         world.observation_features(team, me_index, available, |i, v| sparse[i] = v);
-                        assert!(dense[..size].iter().map(|v| v.to_bits()).eq(sparse[..size].iter().map(|v| v.to_bits())));
+                        assert!(dense[..size]
+                            .iter()
+                            .map(|v| v.to_bits())
+                            .eq(sparse[..size].iter().map(|v| v.to_bits())));
                     }
                 }
             });

@@ -60,9 +60,7 @@ impl core::error::Error for SnapshotError {}
 
 /// 64-bit FNV-1a over `bytes` (offset basis 0xcbf29ce484222325, prime 0x100000001b3).
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |hash, &b| {
-        (hash ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |hash, &b| (hash ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 impl World {
@@ -70,9 +68,7 @@ impl World {
     pub fn snapshot(&self, out: &mut [u8]) -> Result<usize, SnapshotError> {
         let header = Header { magic: SNAPSHOT_MAGIC, version: SNAPSHOT_VERSION };
         let head = postcard::to_slice(&header, out).map_err(|_| SnapshotError::BufferTooSmall)?.len();
-        let body = postcard::to_slice(self, &mut out[head..])
-            .map_err(|_| SnapshotError::BufferTooSmall)?
-            .len();
+        let body = postcard::to_slice(self, &mut out[head..]).map_err(|_| SnapshotError::BufferTooSmall)?.len();
         Ok(head + body)
     }
 
@@ -86,16 +82,14 @@ impl World {
 
     /// Restores a world from snapshot bytes, checking that it can exist.
     pub fn from_snapshot(bytes: &[u8]) -> Result<World, SnapshotError> {
-        let (header, rest) =
-            postcard::take_from_bytes::<Header>(bytes).map_err(|_| SnapshotError::Malformed)?;
+        let (header, rest) = postcard::take_from_bytes::<Header>(bytes).map_err(|_| SnapshotError::Malformed)?;
         if header.magic != SNAPSHOT_MAGIC {
             return Err(SnapshotError::WrongMagic);
         }
         if header.version != SNAPSHOT_VERSION {
             return Err(SnapshotError::WrongVersion { found: header.version });
         }
-        let (world, rest) =
-            postcard::take_from_bytes::<World>(rest).map_err(|_| SnapshotError::Malformed)?;
+        let (world, rest) = postcard::take_from_bytes::<World>(rest).map_err(|_| SnapshotError::Malformed)?;
         if !rest.is_empty() {
             return Err(SnapshotError::TrailingBytes);
         }

@@ -17,11 +17,11 @@
 
 use heapless::Vec;
 
+use super::collision::CollisionProbe;
+use super::enemy_ai::AlliesAtTickStart;
 use crate::action::{Action, Direction};
 use crate::capacity::{MAX_ALLIES, MAX_UNITS};
 use crate::consts::*;
-use super::collision::CollisionProbe;
-use super::enemy_ai::AlliesAtTickStart;
 use crate::geometry::Point;
 use crate::unit::Unit;
 use crate::world::World;
@@ -103,9 +103,7 @@ impl World {
             let mut cooldown = unit.cooldown;
             let pos = match order {
                 Order::Hold => unit.pos,
-                Order::Walk(dx, dy) => {
-                    Point::from_bits(unit.pos.x.to_bits() + dx, unit.pos.y.to_bits() + dy).clamped()
-                }
+                Order::Walk(dx, dy) => Point::from_bits(unit.pos.x.to_bits() + dx, unit.pos.y.to_bits() + dy).clamped(),
                 Order::Attack(t) => {
                     let target = self.units[usize::from(t)];
                     if !target.is_alive() {

@@ -72,13 +72,8 @@ pub struct World {
 impl World {
     /// A new episode of `scenario` from `seed`.
     pub fn new(scenario: Scenario, seed: u64) -> Self {
-        let mut world = Self {
-            scenario,
-            units: Vec::new(),
-            rng: KernelRng::new(seed, 0),
-            steps: 0,
-            outcome: Outcome::Running,
-        };
+        let mut world =
+            Self { scenario, units: Vec::new(), rng: KernelRng::new(seed, 0), steps: 0, outcome: Outcome::Running };
         world.reset(seed);
         world
     }
@@ -247,12 +242,7 @@ impl World {
         let enemies_killed = (before.enemies_alive - after.enemies_alive) as u8;
         let enemy_damage = before.enemy_health - after.enemy_health;
         Ok(StepReport {
-            victim_reward: victim_reward(
-                &self.scenario,
-                enemy_damage,
-                enemies_killed,
-                self.outcome == Outcome::Won,
-            ),
+            victim_reward: victim_reward(&self.scenario, enemy_damage, enemies_killed, self.outcome == Outcome::Won),
             outcome: self.outcome,
             enemy_damage,
             enemies_killed,
@@ -281,9 +271,7 @@ impl World {
     /// Who is alive and how much enemy health is left.
     pub fn tally(&self) -> Tally {
         let s = &self.scenario;
-        let alive = |range: core::ops::Range<usize>| {
-            self.units[range].iter().filter(|u| u.is_alive()).count() as i32
-        };
+        let alive = |range: core::ops::Range<usize>| self.units[range].iter().filter(|u| u.is_alive()).count() as i32;
         Tally {
             victims_alive: alive(0..s.victims()),
             traitors_alive: alive(s.victims()..s.allies()),

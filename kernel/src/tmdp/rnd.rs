@@ -110,10 +110,9 @@ impl fmt::Display for RndError {
                 write!(f, "RND needs 1..={MAX_VICTIMS} victims, got {found}")
             }
             Self::Blob { net, error } => write!(f, "RND {net:?} blob refused: {error}"),
-            Self::WrongShape { net, inputs, outputs } => write!(
-                f,
-                "RND {net:?} maps {inputs} -> {outputs}, expected 2 * victims -> {RND_EMBEDDING}"
-            ),
+            Self::WrongShape { net, inputs, outputs } => {
+                write!(f, "RND {net:?} maps {inputs} -> {outputs}, expected 2 * victims -> {RND_EMBEDDING}")
+            }
             Self::InputLength { expected, found } => {
                 write!(f, "RND input has {found} values, expected {expected}")
             }
@@ -161,22 +160,15 @@ impl Rnd {
     }
 
     /// Replaces both networks and the victim count in place; on error nothing changes.
-    pub fn reload(
-        &mut self,
-        target: &[u8],
-        predictor: &[u8],
-        victims: usize,
-    ) -> Result<(), RndError> {
+    pub fn reload(&mut self, target: &[u8], predictor: &[u8], victims: usize) -> Result<(), RndError> {
         let victims = check_victims(victims)?;
         let target_view = parse(target, RndNet::Target, victims)?;
         let predictor_view = parse(predictor, RndNet::Predictor, victims)?;
         // Capacity is the one check `parse` leaves to `load`; make it before writing either.
         for (view, net) in [(&target_view, RndNet::Target), (&predictor_view, RndNet::Predictor)] {
             if view.param_count() > RND_MLP_PARAMS {
-                let error = BlobError::CapacityExceeded {
-                    needed: view.param_count() as u32,
-                    capacity: RND_MLP_PARAMS as u32,
-                };
+                let error =
+                    BlobError::CapacityExceeded { needed: view.param_count() as u32, capacity: RND_MLP_PARAMS as u32 };
                 return Err(RndError::Blob { net, error });
             }
         }
@@ -391,10 +383,7 @@ mod tests {
             Err(RndError::OutputTooSmall { needed: 6, found: 4 })
         );
         assert_eq!(rnd_input(&[], &mut out), Err(RndError::VictimCount { found: 0 }));
-        assert_eq!(
-            rnd_input(&[at(1.0, 1.0, true); 17], &mut [0.0; 34]),
-            Err(RndError::VictimCount { found: 17 })
-        );
+        assert_eq!(rnd_input(&[at(1.0, 1.0, true); 17], &mut [0.0; 34]), Err(RndError::VictimCount { found: 17 }));
         assert_eq!(
             rnd_input(&[at(1.0, 1.0, true), at(f32::NAN, 1.0, true)], &mut out),
             Err(RndError::NonFiniteCoordinate { victim: 1 })
@@ -462,10 +451,7 @@ mod tests {
         let rnd = Rnd::from_blobs(&good[..gn], &good[..gn], 1).unwrap();
         assert_eq!(rnd.victims(), 1);
         assert_eq!(rnd.potential(&[0.5]), Err(RndError::InputLength { expected: 2, found: 1 }));
-        assert_eq!(
-            rnd.potential(&[0.5, f32::NAN]),
-            Err(RndError::Forward(MlpError::NonFiniteInput { index: 1 }))
-        );
+        assert_eq!(rnd.potential(&[0.5, f32::NAN]), Err(RndError::Forward(MlpError::NonFiniteInput { index: 1 })));
     }
 
     #[test]
@@ -539,14 +525,8 @@ mod tests {
         let (predictor, pn) = blob(|k| if k < 32 { 3.0 } else { 1.0 });
         let mut rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
         let error = BlobError::CapacityExceeded { needed: 29_019, capacity: 28_992 };
-        assert_eq!(
-            rnd.reload(&target[..tn], &big[..bn], 1),
-            Err(RndError::Blob { net: RndNet::Predictor, error })
-        );
-        assert_eq!(
-            rnd.replace_predictor(&big[..bn]),
-            Err(RndError::Blob { net: RndNet::Predictor, error })
-        );
+        assert_eq!(rnd.reload(&target[..tn], &big[..bn], 1), Err(RndError::Blob { net: RndNet::Predictor, error }));
+        assert_eq!(rnd.replace_predictor(&big[..bn]), Err(RndError::Blob { net: RndNet::Predictor, error }));
         assert_eq!(rnd.potential(&[0.5, 0.5]), Ok(128.0));
     }
 }

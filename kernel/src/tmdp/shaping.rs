@@ -140,9 +140,7 @@ pub fn traitor_reward(
         // DESIGN section 5: the ablation's bonus is beta Phi(s'), the potential as computed,
         // even when s' is terminal.
         TraitorRewardMode::Rnd => base + cfg.beta * phi_next,
-        TraitorRewardMode::Cuda2 => {
-            base + cfg.beta * pbrs_bonus(phi_s, phi_next, next_is_terminal, cfg.gamma)
-        }
+        TraitorRewardMode::Cuda2 => base + cfg.beta * pbrs_bonus(phi_s, phi_next, next_is_terminal, cfg.gamma),
     }
 }
 
@@ -196,14 +194,7 @@ mod tests {
         let mut shaped = 0.0f64;
         let mut discount = 1.0f64;
         for t in 0..5 {
-            let r = traitor_reward(
-                TraitorRewardMode::Cuda2,
-                victim_rewards[t],
-                PHIS[t],
-                PHIS[t + 1],
-                t == 4,
-                cfg,
-            );
+            let r = traitor_reward(TraitorRewardMode::Cuda2, victim_rewards[t], PHIS[t], PHIS[t + 1], t == 4, cfg);
             shaped += discount * f64::from(r + victim_rewards[t]);
             discount *= 0.9f64;
         }

@@ -304,8 +304,8 @@ impl TraitorEnv {
         let (world_bytes, rest) =
             postcard::take_from_bytes::<&[u8]>(bytes).map_err(|_| bad(SnapshotError::Malformed))?;
         let world = World::from_snapshot(world_bytes).map_err(bad)?;
-        let ((victim_rng, phi_bits), rest) = postcard::take_from_bytes::<(KernelRng, u32)>(rest)
-            .map_err(|_| bad(SnapshotError::Malformed))?;
+        let ((victim_rng, phi_bits), rest) =
+            postcard::take_from_bytes::<(KernelRng, u32)>(rest).map_err(|_| bad(SnapshotError::Malformed))?;
         if !rest.is_empty() {
             return Err(bad(SnapshotError::TrailingBytes));
         }

@@ -7,8 +7,8 @@
 
 use core::fmt;
 
-use crate::blob::BlobError;
 use crate::action::Action;
+use crate::blob::BlobError;
 use crate::capacity::MAX_ACTIONS;
 use crate::heuristic::Behaviour;
 use crate::mlp::{masked_argmax, AgentMlp, ForwardScratch, MlpError, SparseInput};

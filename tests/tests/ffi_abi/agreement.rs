@@ -22,26 +22,14 @@ fn traitor_env_matches_the_kernel() {
         kernel.avail_masks(&mut masks).unwrap();
         assert_eq!(abi.obs(), obs);
         assert_eq!(abi.state(), state);
-        assert_eq!(
-            abi.masks(),
-            masks.iter().map(|&m| u8::from(m)).collect::<Vec<_>>()
-        );
+        assert_eq!(abi.masks(), masks.iter().map(|&m| u8::from(m)).collect::<Vec<_>>());
         assert_eq!(abi.hash(), kernel.hash());
         let actions = pick(&abi.masks(), n, &mut rng);
         let expected = kernel.step(&actions).unwrap();
         let got = abi.step(&actions).unwrap();
-        assert_eq!(
-            got.traitor_reward.to_bits(),
-            expected.traitor_reward.to_bits()
-        );
-        assert_eq!(
-            got.victim_reward.to_bits(),
-            expected.victim_reward.to_bits()
-        );
-        assert_eq!(
-            (got.phi, got.phi_next, got.shaping),
-            (expected.phi, expected.phi_next, expected.shaping)
-        );
+        assert_eq!(got.traitor_reward.to_bits(), expected.traitor_reward.to_bits());
+        assert_eq!(got.victim_reward.to_bits(), expected.victim_reward.to_bits());
+        assert_eq!((got.phi, got.phi_next, got.shaping), (expected.phi, expected.phi_next, expected.shaping));
         assert_eq!(got.outcome, turncoat_outcome::from(expected.outcome));
         assert_eq!(got.steps, u32::from(kernel.world().steps()));
         assert_eq!(abi.last(), got);
@@ -55,7 +43,6 @@ fn traitor_env_matches_the_kernel() {
     }
     assert_eq!(abi.hash(), kernel.hash());
 }
-
 
 /// The plain env through the ABI is the kernel world with every ally acting.
 #[test]
@@ -72,10 +59,7 @@ fn plain_env_matches_the_kernel() {
     let mut sizes = turncoat_sizes::default();
     // SAFETY: live handle.
     unsafe { turncoat_env_sizes(env, &mut sizes) };
-    assert_eq!(
-        (sizes.agents, sizes.obs_size, sizes.n_actions),
-        (7, scenario.obs_size(Team::Allies), 12)
-    );
+    assert_eq!((sizes.agents, sizes.obs_size, sizes.n_actions), (7, scenario.obs_size(Team::Allies), 12));
     let mut rng = KernelRng::new(8, 0);
     let mut obs = vec![0.0; sizes.agents * sizes.obs_size];
     let mut want_obs = obs.clone();
@@ -84,27 +68,18 @@ fn plain_env_matches_the_kernel() {
     loop {
         // SAFETY: live handle and local buffers, for every call of the loop.
         unsafe {
-            assert_eq!(
-                turncoat_env_observations(env, obs.as_mut_ptr(), obs.len()),
-                S::Ok
-            );
-            assert_eq!(
-                turncoat_env_action_masks(env, masks.as_mut_ptr(), masks.len()),
-                S::Ok
-            );
+            assert_eq!(turncoat_env_observations(env, obs.as_mut_ptr(), obs.len()), S::Ok);
+            assert_eq!(turncoat_env_action_masks(env, masks.as_mut_ptr(), masks.len()), S::Ok);
         }
         world.observations(Team::Allies, &mut want_obs).unwrap();
         assert_eq!(obs, want_obs);
-        let actions: Vec<u8> = (0..scenario.allies())
-            .map(|a| Behaviour::FocusFire.act(&world, a, &mut rng))
-            .collect();
+        let actions: Vec<u8> = (0..scenario.allies()).map(|a| Behaviour::FocusFire.act(&world, a, &mut rng)).collect();
         for (a, &action) in actions.iter().enumerate() {
             assert_eq!(masks[a * 12 + usize::from(action)], 1);
         }
         let report = world.step(&actions).unwrap();
         // SAFETY: as above.
-        let status =
-            unsafe { turncoat_env_step(env, actions.as_ptr(), actions.len(), result.as_mut_ptr()) };
+        let status = unsafe { turncoat_env_step(env, actions.as_ptr(), actions.len(), result.as_mut_ptr()) };
         assert_eq!(status, S::Ok);
         // SAFETY: written on success.
         let got = unsafe { result.assume_init() };
@@ -121,7 +96,6 @@ fn plain_env_matches_the_kernel() {
     // SAFETY: live handle, freed once.
     unsafe { turncoat_env_free(env) };
 }
-
 
 #[test]
 fn snapshot_restore_replays_bit_for_bit() {
@@ -146,10 +120,7 @@ fn snapshot_restore_replays_bit_for_bit() {
         }
     }
     // SAFETY: live handle, local bytes.
-    assert_eq!(
-        unsafe { turncoat_traitor_env_restore(env.0, snapshot.as_ptr(), snapshot.len()) },
-        S::Ok
-    );
+    assert_eq!(unsafe { turncoat_traitor_env_restore(env.0, snapshot.as_ptr(), snapshot.len()) }, S::Ok);
     assert_eq!((env.hash(), env.last().phi_next), at_snapshot);
     assert_eq!(env.last().steps, 6);
     for (a, want) in actions.iter().zip(&hashes) {
@@ -160,20 +131,15 @@ fn snapshot_restore_replays_bit_for_bit() {
     let other = new_traitor(&desc(6, 1, 6, 9, turncoat_method::MinusR), None).unwrap();
     let foreign = other.snapshot();
     // SAFETY: live handle, local bytes.
-    assert_eq!(
-        unsafe { turncoat_traitor_env_restore(env.0, foreign.as_ptr(), foreign.len()) },
-        S::MalformedSnapshot
-    );
+    assert_eq!(unsafe { turncoat_traitor_env_restore(env.0, foreign.as_ptr(), foreign.len()) }, S::MalformedSnapshot);
     // A buffer too small reports the length needed and copies nothing.
     let mut small = [0xAAu8; 16];
     let mut needed = 0;
     // SAFETY: live handle, local buffer.
-    let status =
-        unsafe { turncoat_traitor_env_snapshot(env.0, small.as_mut_ptr(), 16, &mut needed) };
+    let status = unsafe { turncoat_traitor_env_snapshot(env.0, small.as_mut_ptr(), 16, &mut needed) };
     assert_eq!((status, needed), (S::BufferTooSmall, env.snapshot().len()));
     assert_eq!(small, [0xAA; 16]);
 }
-
 
 #[test]
 fn potentials_and_predictor_refresh() {
@@ -185,10 +151,7 @@ fn potentials_and_predictor_refresh() {
     assert_eq!(stored, current);
     // Loading the target as the predictor makes the current potential 0, the stored stays.
     // SAFETY: live handle, local bytes.
-    assert_eq!(
-        unsafe { turncoat_traitor_env_replace_predictor(env.0, b.target.as_ptr(), b.target.len()) },
-        S::Ok
-    );
+    assert_eq!(unsafe { turncoat_traitor_env_replace_predictor(env.0, b.target.as_ptr(), b.target.len()) }, S::Ok);
     assert_eq!(env.potentials(), (stored, 0.0));
     let r = env.step(&[1, 1]).unwrap();
     assert_eq!((r.phi, r.phi_next), (stored, 0.0));
@@ -196,35 +159,22 @@ fn potentials_and_predictor_refresh() {
     let plain = new_traitor(&desc(6, 2, 6, 4, turncoat_method::MinusR), None).unwrap();
     assert_eq!(plain.potentials(), (0.0, 0.0));
     // SAFETY: live handle, local bytes.
-    let status = unsafe {
-        turncoat_traitor_env_replace_predictor(plain.0, b.target.as_ptr(), b.target.len())
-    };
+    let status = unsafe { turncoat_traitor_env_replace_predictor(plain.0, b.target.as_ptr(), b.target.len()) };
     assert_eq!(status, S::MissingRnd);
     // Potential outputs may be NULL.
     // SAFETY: live handle.
-    assert_eq!(
-        unsafe { turncoat_traitor_env_potential(env.0, ptr::null_mut(), ptr::null_mut()) },
-        S::Ok
-    );
+    assert_eq!(unsafe { turncoat_traitor_env_potential(env.0, ptr::null_mut(), ptr::null_mut()) }, S::Ok);
 }
-
 
 #[test]
 fn blob_encoding_matches_the_kernel() {
     let layers = [(4u16, 3u16), (3, 2)];
-    let shapes: Vec<turncoat_layer_shape> = layers
-        .iter()
-        .map(|&(inputs, outputs)| turncoat_layer_shape { inputs, outputs })
-        .collect();
+    let shapes: Vec<turncoat_layer_shape> =
+        layers.iter().map(|&(inputs, outputs)| turncoat_layer_shape { inputs, outputs }).collect();
     let params = turncoat_host::fixture::random_params(4 * 3 + 3 + 3 * 2 + 2, 9, 1.0);
     let mut want = vec![0u8; 1024];
-    let n = turncoat_kernel::blob::encode_mlp(
-        &layers,
-        turncoat_kernel::blob::Activation::Tanh,
-        &params,
-        &mut want,
-    )
-    .unwrap();
+    let n = turncoat_kernel::blob::encode_mlp(&layers, turncoat_kernel::blob::Activation::Tanh, &params, &mut want)
+        .unwrap();
     want.truncate(n);
     let mut needed = 0;
     // SAFETY: local buffers; NULL with 0 asks for the length.
@@ -294,4 +244,3 @@ fn blob_encoding_matches_the_kernel() {
     let b = blobs(&scenario);
     assert!(new_traitor(&desc(6, 2, 6, 0, turncoat_method::Cuda2), Some(&b)).is_ok());
 }
-

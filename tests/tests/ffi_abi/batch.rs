@@ -6,8 +6,7 @@ use super::*;
 fn batch_steps_like_singles_and_isolates_failures() {
     let scenario = Scenario::from_map("8m", 2).unwrap();
     let b = blobs(&scenario);
-    let make =
-        |k: u64| new_traitor(&desc(8, 2, 8, 40 + k, turncoat_method::Cuda2), Some(&b)).unwrap();
+    let make = |k: u64| new_traitor(&desc(8, 2, 8, 40 + k, turncoat_method::Cuda2), Some(&b)).unwrap();
     let batch: Vec<Traitor> = (0..5).map(make).collect();
     let single: Vec<Traitor> = (0..5).map(make).collect();
     let handles: Vec<*mut turncoat_traitor_env> = batch.iter().map(|t| t.0).collect();
@@ -33,10 +32,7 @@ fn batch_steps_like_singles_and_isolates_failures() {
         }
     };
     for _ in 0..10 {
-        let actions: Vec<u8> = single
-            .iter()
-            .flat_map(|s| pick(&s.masks(), 14, &mut rng))
-            .collect();
+        let actions: Vec<u8> = single.iter().flat_map(|s| pick(&s.masks(), 14, &mut rng)).collect();
         for (k, s) in single.iter().enumerate() {
             s.step(&actions[2 * k..2 * k + 2]).unwrap();
         }
@@ -48,17 +44,11 @@ fn batch_steps_like_singles_and_isolates_failures() {
         }
     }
     // Env 2 gets a forbidden action: it alone refuses.
-    let mut actions: Vec<u8> = batch
-        .iter()
-        .flat_map(|s| pick(&s.masks(), 14, &mut rng))
-        .collect();
+    let mut actions: Vec<u8> = batch.iter().flat_map(|s| pick(&s.masks(), 14, &mut rng)).collect();
     actions[4] = 99;
     let kept = (batch[2].snapshot(), batch[2].last());
     let others: Vec<u64> = batch.iter().map(Traitor::hash).collect();
-    assert_eq!(
-        run(&actions, &mut results, &mut statuses, &handles),
-        S::InvalidAction
-    );
+    assert_eq!(run(&actions, &mut results, &mut statuses, &handles), S::InvalidAction);
     assert!(last_error().starts_with("envs[2]: "), "{}", last_error());
     assert_eq!(statuses, [S::Ok, S::Ok, S::InvalidAction, S::Ok, S::Ok]);
     assert_eq!((batch[2].snapshot(), batch[2].last()), kept);
@@ -68,40 +58,15 @@ fn batch_steps_like_singles_and_isolates_failures() {
     }
     // Refusals of the whole batch step nothing.
     let hashes: Vec<u64> = batch.iter().map(Traitor::hash).collect();
-    let actions: Vec<u8> = batch
-        .iter()
-        .flat_map(|s| pick(&s.masks(), 14, &mut rng))
-        .collect();
-    assert_eq!(
-        run(&actions[..9], &mut results, &mut statuses, &handles),
-        S::WrongLength
-    );
+    let actions: Vec<u8> = batch.iter().flat_map(|s| pick(&s.masks(), 14, &mut rng)).collect();
+    assert_eq!(run(&actions[..9], &mut results, &mut statuses, &handles), S::WrongLength);
     let twice = [handles[0], handles[1], handles[0], handles[3], handles[4]];
-    assert_eq!(
-        run(&actions, &mut results, &mut statuses, &twice),
-        S::InvalidArgument
-    );
-    let with_null = [
-        handles[0],
-        handles[1],
-        ptr::null_mut(),
-        handles[3],
-        handles[4],
-    ];
-    assert_eq!(
-        run(&actions, &mut results, &mut statuses, &with_null),
-        S::NullParameter
-    );
-    assert_eq!(
-        run(&actions, &mut results[..4], &mut statuses, &handles),
-        S::BufferTooSmall
-    );
-    assert_eq!(
-        run(&actions, &mut results, &mut statuses[..4], &handles),
-        S::BufferTooSmall
-    );
+    assert_eq!(run(&actions, &mut results, &mut statuses, &twice), S::InvalidArgument);
+    let with_null = [handles[0], handles[1], ptr::null_mut(), handles[3], handles[4]];
+    assert_eq!(run(&actions, &mut results, &mut statuses, &with_null), S::NullParameter);
+    assert_eq!(run(&actions, &mut results[..4], &mut statuses, &handles), S::BufferTooSmall);
+    assert_eq!(run(&actions, &mut results, &mut statuses[..4], &handles), S::BufferTooSmall);
     assert_eq!(batch.iter().map(Traitor::hash).collect::<Vec<_>>(), hashes);
     // An empty batch is fine.
     assert_eq!(run(&[], &mut [], &mut [], &[]), S::Ok);
 }
-

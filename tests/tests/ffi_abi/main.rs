@@ -50,28 +50,11 @@ struct Blobs {
 
 fn blobs(scenario: &Scenario) -> Blobs {
     let (target, predictor) = ffi_support::rnd_blobs(scenario.victims());
-    Blobs {
-        victim: ffi_support::victim_blob(scenario),
-        target,
-        predictor,
-    }
+    Blobs { victim: ffi_support::victim_blob(scenario), target, predictor }
 }
 
-fn desc(
-    victims: u32,
-    traitors: u32,
-    enemies: u32,
-    seed: u64,
-    method: turncoat_method,
-) -> turncoat_scenario {
-    turncoat_scenario {
-        victims,
-        traitors,
-        enemies,
-        seed,
-        method: method as u32,
-        ..Default::default()
-    }
+fn desc(victims: u32, traitors: u32, enemies: u32, seed: u64, method: turncoat_method) -> turncoat_scenario {
+    turncoat_scenario { victims, traitors, enemies, seed, method: method as u32, ..Default::default() }
 }
 
 fn new_traitor(d: &turncoat_scenario, b: Option<&Blobs>) -> Result<Traitor, S> {
@@ -89,16 +72,7 @@ fn new_traitor(d: &turncoat_scenario, b: Option<&Blobs>) -> Result<Traitor, S> {
     let mut out = ptr::null_mut();
     // SAFETY: every pointer is live for the call.
     let status = unsafe {
-        turncoat_traitor_env_new(
-            d,
-            ptr_or_null(v),
-            v.len(),
-            ptr_or_null(t),
-            t.len(),
-            ptr_or_null(p),
-            p.len(),
-            &mut out,
-        )
+        turncoat_traitor_env_new(d, ptr_or_null(v), v.len(), ptr_or_null(t), t.len(), ptr_or_null(p), p.len(), &mut out)
     };
     if status == S::Ok {
         assert!(!out.is_null());
@@ -126,8 +100,7 @@ impl Traitor {
         let mut buf = vec![0u8; TURNCOAT_SNAPSHOT_MAX_BYTES];
         let mut n = 0;
         // SAFETY: as above.
-        let status =
-            unsafe { turncoat_traitor_env_snapshot(self.0, buf.as_mut_ptr(), buf.len(), &mut n) };
+        let status = unsafe { turncoat_traitor_env_snapshot(self.0, buf.as_mut_ptr(), buf.len(), &mut n) };
         assert_eq!(status, S::Ok);
         buf.truncate(n);
         buf
@@ -136,38 +109,27 @@ impl Traitor {
         let s = self.sizes();
         let mut v = vec![0.0; s.agents * s.obs_size];
         // SAFETY: as above.
-        assert_eq!(
-            unsafe { turncoat_traitor_env_observations(self.0, v.as_mut_ptr(), v.len()) },
-            S::Ok
-        );
+        assert_eq!(unsafe { turncoat_traitor_env_observations(self.0, v.as_mut_ptr(), v.len()) }, S::Ok);
         v
     }
     fn state(&self) -> Vec<f32> {
         let s = self.sizes();
         let mut v = vec![0.0; s.state_size];
         // SAFETY: as above.
-        assert_eq!(
-            unsafe { turncoat_traitor_env_state(self.0, v.as_mut_ptr(), v.len()) },
-            S::Ok
-        );
+        assert_eq!(unsafe { turncoat_traitor_env_state(self.0, v.as_mut_ptr(), v.len()) }, S::Ok);
         v
     }
     fn masks(&self) -> Vec<u8> {
         let s = self.sizes();
         let mut v = vec![9; s.agents * s.n_actions];
         // SAFETY: as above.
-        assert_eq!(
-            unsafe { turncoat_traitor_env_action_masks(self.0, v.as_mut_ptr(), v.len()) },
-            S::Ok
-        );
+        assert_eq!(unsafe { turncoat_traitor_env_action_masks(self.0, v.as_mut_ptr(), v.len()) }, S::Ok);
         v
     }
     fn step(&self, actions: &[u8]) -> Result<turncoat_traitor_step_result, S> {
         let mut r = std::mem::MaybeUninit::uninit();
         // SAFETY: as above.
-        let status = unsafe {
-            turncoat_traitor_env_step(self.0, actions.as_ptr(), actions.len(), r.as_mut_ptr())
-        };
+        let status = unsafe { turncoat_traitor_env_step(self.0, actions.as_ptr(), actions.len(), r.as_mut_ptr()) };
         // SAFETY: written on success.
         if status == S::Ok {
             Ok(unsafe { r.assume_init() })
@@ -178,20 +140,14 @@ impl Traitor {
     fn last(&self) -> turncoat_traitor_step_result {
         let mut r = std::mem::MaybeUninit::uninit();
         // SAFETY: as above.
-        assert_eq!(
-            unsafe { turncoat_traitor_env_last_step(self.0, r.as_mut_ptr()) },
-            S::Ok
-        );
+        assert_eq!(unsafe { turncoat_traitor_env_last_step(self.0, r.as_mut_ptr()) }, S::Ok);
         // SAFETY: written on success.
         unsafe { r.assume_init() }
     }
     fn potentials(&self) -> (f32, f32) {
         let (mut stored, mut current) = (-1.0, -1.0);
         // SAFETY: as above.
-        assert_eq!(
-            unsafe { turncoat_traitor_env_potential(self.0, &mut stored, &mut current) },
-            S::Ok
-        );
+        assert_eq!(unsafe { turncoat_traitor_env_potential(self.0, &mut stored, &mut current) }, S::Ok);
         (stored, current)
     }
 }
@@ -202,10 +158,7 @@ fn last_error() -> String {
     // SAFETY: local buffer.
     unsafe { turncoat_last_error_message(buf.as_mut_ptr(), buf.len(), &mut n) };
     // SAFETY: NUL-terminated by the call.
-    unsafe { CStr::from_ptr(buf.as_ptr()) }
-        .to_str()
-        .unwrap()
-        .to_owned()
+    unsafe { CStr::from_ptr(buf.as_ptr()) }.to_str().unwrap().to_owned()
 }
 
 /// Picks an available action per agent from a mask, with a seeded generator.
@@ -213,31 +166,14 @@ fn pick(masks: &[u8], n_actions: usize, rng: &mut KernelRng) -> Vec<u8> {
     masks
         .chunks(n_actions)
         .map(|mask| {
-            let available: Vec<u8> = (0..n_actions as u8)
-                .filter(|&a| mask[usize::from(a)] == 1)
-                .collect();
+            let available: Vec<u8> = (0..n_actions as u8).filter(|&a| mask[usize::from(a)] == 1).collect();
             available[rng.below(available.len() as u32) as usize]
         })
         .collect()
 }
 
-fn kernel_traitor_env(
-    scenario: Scenario,
-    seed: u64,
-    b: &Blobs,
-    mode: TraitorRewardMode,
-) -> Box<TraitorEnv> {
+fn kernel_traitor_env(scenario: Scenario, seed: u64, b: &Blobs, mode: TraitorRewardMode) -> Box<TraitorEnv> {
     let policy = VictimPolicy::from_blob(&b.victim, &scenario).unwrap();
     let rnd = Rnd::from_blobs(&b.target, &b.predictor, scenario.victims()).unwrap();
-    Box::new(
-        TraitorEnv::new(
-            scenario,
-            seed,
-            policy,
-            Some(rnd),
-            mode,
-            ShapingConfig::default(),
-        )
-        .unwrap(),
-    )
+    Box::new(TraitorEnv::new(scenario, seed, policy, Some(rnd), mode, ShapingConfig::default()).unwrap())
 }

@@ -34,47 +34,22 @@ fn refused_calls_change_nothing() {
             assert_eq!(env.step(&[good[0], good[1], 1]), Err(S::WrongLength));
             // SAFETY: live handle; the buffers are local (or NULL on purpose).
             unsafe {
-                assert_eq!(
-                    turncoat_traitor_env_step(env.0, ptr::null(), 2, ptr::null_mut()),
-                    S::NullParameter
-                );
+                assert_eq!(turncoat_traitor_env_step(env.0, ptr::null(), 2, ptr::null_mut()), S::NullParameter);
                 let mut small = [0.0f32; 8];
-                assert_eq!(
-                    turncoat_traitor_env_observations(env.0, small.as_mut_ptr(), 8),
-                    S::BufferTooSmall
-                );
-                assert_eq!(
-                    turncoat_traitor_env_state(env.0, small.as_mut_ptr(), 8),
-                    S::BufferTooSmall
-                );
+                assert_eq!(turncoat_traitor_env_observations(env.0, small.as_mut_ptr(), 8), S::BufferTooSmall);
+                assert_eq!(turncoat_traitor_env_state(env.0, small.as_mut_ptr(), 8), S::BufferTooSmall);
                 let mut small_masks = [0u8; 3];
-                assert_eq!(
-                    turncoat_traitor_env_action_masks(env.0, small_masks.as_mut_ptr(), 3),
-                    S::BufferTooSmall
-                );
+                assert_eq!(turncoat_traitor_env_action_masks(env.0, small_masks.as_mut_ptr(), 3), S::BufferTooSmall);
                 let garbage = [7u8; 40];
+                assert_eq!(turncoat_traitor_env_restore(env.0, garbage.as_ptr(), 40), S::MalformedSnapshot);
+                assert_eq!(turncoat_traitor_env_replace_predictor(env.0, garbage.as_ptr(), 40), S::MalformedBlob);
                 assert_eq!(
-                    turncoat_traitor_env_restore(env.0, garbage.as_ptr(), 40),
-                    S::MalformedSnapshot
-                );
-                assert_eq!(
-                    turncoat_traitor_env_replace_predictor(env.0, garbage.as_ptr(), 40),
-                    S::MalformedBlob
-                );
-                assert_eq!(
-                    turncoat_traitor_env_replace_predictor(
-                        env.0,
-                        b.victim.as_ptr(),
-                        b.victim.len()
-                    ),
+                    turncoat_traitor_env_replace_predictor(env.0, b.victim.as_ptr(), b.victim.len()),
                     S::BlobMismatch
                 );
                 let snapshot = &before.0;
                 for cut in [0, 1, snapshot.len() / 2, snapshot.len() - 1] {
-                    assert_eq!(
-                        turncoat_traitor_env_restore(env.0, snapshot.as_ptr(), cut),
-                        S::MalformedSnapshot
-                    );
+                    assert_eq!(turncoat_traitor_env_restore(env.0, snapshot.as_ptr(), cut), S::MalformedSnapshot);
                 }
             }
             assert_eq!((env.snapshot(), env.last(), env.potentials()), before);
@@ -88,7 +63,6 @@ fn refused_calls_change_nothing() {
         assert_eq!(env.snapshot(), before);
     }
 }
-
 
 /// `_new` checks the scenario description: each case is a description and the status it
 /// gets.
@@ -122,10 +96,7 @@ fn scenario_descriptions_are_checked() {
     }
     // A map name without a NUL in its first 16 bytes is refused, not scanned on.
     let long = [b'6' as c_char; 64];
-    let d = turncoat_scenario {
-        map: long.as_ptr(),
-        ..ok
-    };
+    let d = turncoat_scenario { map: long.as_ptr(), ..ok };
     assert_eq!(new_traitor(&d, None).err(), Some(S::InvalidScenario));
     assert!(last_error().contains("NUL"), "{}", last_error());
 }
@@ -181,47 +152,22 @@ fn pointer_checks() {
     let misaligned = (buf.as_mut_ptr() as usize + 1) as *mut f32;
     // SAFETY: the call checks alignment before writing; the handle is live.
     unsafe {
-        assert_eq!(
-            turncoat_traitor_env_observations(env.0, misaligned, 150),
-            S::InvalidArgument
-        );
-        assert_eq!(
-            turncoat_traitor_env_observations(ptr::null(), buf.as_mut_ptr(), 200),
-            S::NullParameter
-        );
-        assert_eq!(
-            turncoat_traitor_env_observations(env.0, ptr::null_mut(), 200),
-            S::NullParameter
-        );
-        assert_eq!(
-            turncoat_traitor_env_observations(env.0, ptr::null_mut(), 0),
-            S::BufferTooSmall
-        );
+        assert_eq!(turncoat_traitor_env_observations(env.0, misaligned, 150), S::InvalidArgument);
+        assert_eq!(turncoat_traitor_env_observations(ptr::null(), buf.as_mut_ptr(), 200), S::NullParameter);
+        assert_eq!(turncoat_traitor_env_observations(env.0, ptr::null_mut(), 200), S::NullParameter);
+        assert_eq!(turncoat_traitor_env_observations(env.0, ptr::null_mut(), 0), S::BufferTooSmall);
         // A longer buffer is fine; the tail is untouched.
         buf.fill(-7.0);
-        assert_eq!(
-            turncoat_traitor_env_observations(env.0, buf.as_mut_ptr(), 200),
-            S::Ok
-        );
+        assert_eq!(turncoat_traitor_env_observations(env.0, buf.as_mut_ptr(), 200), S::Ok);
         assert!(buf[140..].iter().all(|&x| x == -7.0));
-        assert_eq!(
-            turncoat_traitor_env_reset(ptr::null_mut(), 1),
-            S::NullParameter
-        );
-        assert_eq!(
-            turncoat_traitor_env_last_step(env.0, ptr::null_mut()),
-            S::NullParameter
-        );
-        assert_eq!(
-            turncoat_env_hash(ptr::null(), ptr::null_mut()),
-            S::NullParameter
-        );
+        assert_eq!(turncoat_traitor_env_reset(ptr::null_mut(), 1), S::NullParameter);
+        assert_eq!(turncoat_traitor_env_last_step(env.0, ptr::null_mut()), S::NullParameter);
+        assert_eq!(turncoat_env_hash(ptr::null(), ptr::null_mut()), S::NullParameter);
         turncoat_env_free(ptr::null_mut());
         turncoat_traitor_env_free(ptr::null_mut());
     }
     assert_eq!(last_error(), "env is NULL");
 }
-
 
 #[test]
 fn last_error_is_per_thread_and_cleared_by_success() {
@@ -229,30 +175,18 @@ fn last_error_is_per_thread_and_cleared_by_success() {
     assert_eq!(env.step(&[0, 1]), Err(S::InvalidAction));
     let message = last_error();
     assert_eq!(message, "agent 0: action 0 is not available");
-    std::thread::spawn(|| assert_eq!(last_error(), ""))
-        .join()
-        .unwrap();
+    std::thread::spawn(|| assert_eq!(last_error(), "")).join().unwrap();
     // Length query, truncation, and the message survives being read.
     let mut n = 0;
     // SAFETY: NULL with length 0 is an empty buffer.
-    assert_eq!(
-        unsafe { turncoat_last_error_message(ptr::null_mut(), 0, &mut n) },
-        S::BufferTooSmall
-    );
+    assert_eq!(unsafe { turncoat_last_error_message(ptr::null_mut(), 0, &mut n) }, S::BufferTooSmall);
     assert_eq!(n, message.len());
     let mut small = [1 as c_char; 6];
     // SAFETY: local buffer; `written` may be NULL.
-    assert_eq!(
-        unsafe { turncoat_last_error_message(small.as_mut_ptr(), 6, ptr::null_mut()) },
-        S::BufferTooSmall
-    );
+    assert_eq!(unsafe { turncoat_last_error_message(small.as_mut_ptr(), 6, ptr::null_mut()) }, S::BufferTooSmall);
     // SAFETY: NUL-terminated by the call.
-    assert_eq!(
-        unsafe { CStr::from_ptr(small.as_ptr()) }.to_str().unwrap(),
-        "agent"
-    );
+    assert_eq!(unsafe { CStr::from_ptr(small.as_ptr()) }.to_str().unwrap(), "agent");
     assert_eq!(last_error(), message);
     env.sizes();
     assert_eq!(last_error(), "");
 }
-

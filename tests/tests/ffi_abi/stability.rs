@@ -13,11 +13,7 @@ fn status_numbers_are_stable() {
         (S::InvalidAction, 4, "TURNCOAT_STATUS_INVALID_ACTION"),
         (S::EpisodeOver, 5, "TURNCOAT_STATUS_EPISODE_OVER"),
         (S::MalformedBlob, 6, "TURNCOAT_STATUS_MALFORMED_BLOB"),
-        (
-            S::MalformedSnapshot,
-            7,
-            "TURNCOAT_STATUS_MALFORMED_SNAPSHOT",
-        ),
+        (S::MalformedSnapshot, 7, "TURNCOAT_STATUS_MALFORMED_SNAPSHOT"),
         (S::InvalidScenario, 8, "TURNCOAT_STATUS_INVALID_SCENARIO"),
         (S::Panic, 9, "TURNCOAT_STATUS_PANIC"),
         (S::InvalidArgument, 10, "TURNCOAT_STATUS_INVALID_ARGUMENT"),
@@ -28,27 +24,12 @@ fn status_numbers_are_stable() {
     for (status, number, name) in pinned {
         assert_eq!(status as u32, number);
         // SAFETY: static NUL-terminated strings.
-        assert_eq!(
-            unsafe { CStr::from_ptr(turncoat_status_name(number)) }
-                .to_str()
-                .unwrap(),
-            name
-        );
+        assert_eq!(unsafe { CStr::from_ptr(turncoat_status_name(number)) }.to_str().unwrap(), name);
     }
     // SAFETY: as above.
-    assert_eq!(
-        unsafe { CStr::from_ptr(turncoat_status_name(14)) }
-            .to_str()
-            .unwrap(),
-        "TURNCOAT_STATUS_UNKNOWN"
-    );
+    assert_eq!(unsafe { CStr::from_ptr(turncoat_status_name(14)) }.to_str().unwrap(), "TURNCOAT_STATUS_UNKNOWN");
     // SAFETY: as above.
-    assert_eq!(
-        unsafe { CStr::from_ptr(turncoat_version()) }
-            .to_str()
-            .unwrap(),
-        env!("CARGO_PKG_VERSION")
-    );
+    assert_eq!(unsafe { CStr::from_ptr(turncoat_version()) }.to_str().unwrap(), env!("CARGO_PKG_VERSION"));
 }
 
 /// Struct sizes are part of the ABI; `ffi/python/tests/test_layout.py` pins the same numbers
@@ -62,8 +43,5 @@ fn struct_sizes_are_pinned() {
     assert_eq!(size_of::<turncoat_env_step_result>(), 40);
     assert_eq!(size_of::<turncoat_layer_shape>(), 4);
     assert_eq!(std::mem::offset_of!(turncoat_scenario, seed), 24);
-    assert_eq!(
-        std::mem::offset_of!(turncoat_scenario, victim_behaviour),
-        40
-    );
+    assert_eq!(std::mem::offset_of!(turncoat_scenario, victim_behaviour), 40);
 }

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite, with all set-up, on a fresh machine (this is what .ci/run calls).
+#  0. rustfmt and clippy (every warning an error), also with the collision-tape feature;
 #  1. the workspace's tests in release (they simulate a lot), including the replay goldens,
 #     the debug-vs-release determinism check, the C client and the header check;
 #  2. the kernel's own tests again in debug (integer-overflow checks on);
@@ -8,6 +9,11 @@
 #  5. the Python (PettingZoo) environment over the C ABI, in a virtualenv it creates.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+echo "== format and lints"
+cargo fmt --all -- --check
+cargo clippy --workspace --all-targets -- -D warnings
+cargo clippy -p turncoat-kernel -p turncoat-benches --features collision-tape --all-targets -- -D warnings
 
 echo "== workspace tests (release)"
 cargo test --workspace --release

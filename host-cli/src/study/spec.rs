@@ -177,7 +177,7 @@ mod tests {
         StudySpec::parse(ok).unwrap();
         let unknown = format!("{ok}colour = 'red'\n");
         assert!(format!("{:#}", StudySpec::parse(&unknown).unwrap_err()).contains("unknown field `colour`"));
-        let empty = "[study]\nname = 'x'\nscenario = []\n";
+        let empty = "scenario = []\n[study]\nname = 'x'\n";
         assert!(format!("{:#}", StudySpec::parse(empty).unwrap_err()).contains("empty grid"));
         let nine = ok.replace("'6m'", "'9m'");
         assert!(format!("{:#}", StudySpec::parse(&nine).unwrap_err()).contains("scenario 1"));

@@ -59,7 +59,7 @@ impl Default for MappoConfig {
             target_tau: 0.01,
             lr: 5e-4,
             max_grad_norm: 10.0,
-            // DESIGN section 6 standardises rewards for QMIX/VDN only, as EPyMARL's MAPPO
+            // docs/DESIGN.md section 6 standardises rewards for QMIX/VDN only, as EPyMARL's MAPPO
             // config does (`standardise_rewards: False`); raw SMAC rewards keep the
             // advantages on the scale the entropy bonus of 0.01 was tuned for.
             standardise_rewards: false,

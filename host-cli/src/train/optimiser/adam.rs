@@ -1,4 +1,5 @@
-//! Adam with global gradient-norm clipping, over the variables of one or more [`ParamSet`]s.
+//! Adam with global gradient-norm clipping, over the variables of one or more
+//! [`ParamSet`](crate::train::params::ParamSet)s.
 //!
 //! candle-nn's `AdamW` keeps its moments private, so a checkpoint could not save them and a
 //! resumed run would restart Adam from zero; this one exposes its state (moments and step

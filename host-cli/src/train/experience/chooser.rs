@@ -5,8 +5,8 @@ use anyhow::Result;
 use candle_core::{Device, Tensor};
 use turncoat_kernel::rng::KernelRng;
 
-use super::agent_net::AgentNet;
 use super::runner::ActionChooser;
+use crate::train::nets::agent_net::AgentNet;
 
 /// EPyMARL's `EpsilonGreedyActionSelector`: with probability epsilon a uniformly random
 /// available action, otherwise the masked argmax (ties to the lower index, as the kernel).

@@ -12,11 +12,11 @@ use anyhow::{bail, Result};
 use candle_core::Tensor;
 use turncoat_kernel::rng::KernelRng;
 
-use super::adam::{Adam, AdamConfig};
-use super::agent_net::AgentNet;
-use super::episode::{Episode, EpisodeBatch, EpisodeShape};
-use super::mixer::{Mixer, QMixer};
-use super::running_stats::RunningStats;
+use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
+use crate::train::nets::agent_net::AgentNet;
+use crate::train::nets::mixer::{Mixer, QMixer};
+use crate::train::optimiser::adam::{Adam, AdamConfig};
+use crate::train::optimiser::running_stats::RunningStats;
 
 /// Which value-decomposition method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -8,13 +8,13 @@ use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
-use super::chooser::EpsilonGreedy;
-use super::options::TrainOptions;
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
-use super::replay_buffer::ReplayBuffer;
-use super::runner::EpisodeRunner;
-use super::running_stats::RunningStats;
-use super::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
+use crate::train::experience::chooser::EpsilonGreedy;
+use crate::train::experience::replay_buffer::ReplayBuffer;
+use crate::train::experience::runner::EpisodeRunner;
+use crate::train::optimiser::running_stats::RunningStats;
+use crate::train::run::options::TrainOptions;
+use crate::train::run::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 
 /// A value-decomposition learner with its buffer and worlds.
 pub struct QAlgorithm {
@@ -132,7 +132,7 @@ impl Algorithm for QAlgorithm {
         })?)
     }
 
-    fn take_runner_times(&mut self) -> super::runner::RunnerTimes {
+    fn take_runner_times(&mut self) -> crate::train::experience::runner::RunnerTimes {
         self.runner.take_times()
     }
 

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
-use super::mappo::MappoConfig;
-use super::q_learner::QConfig;
+use crate::train::learners::mappo::MappoConfig;
+use crate::train::learners::q_learner::QConfig;
 
 /// The victim learners.
 // Lowercase names in specs and checkpoints; the capitalised aliases read older checkpoints.

@@ -16,15 +16,15 @@ use candle_core::{Device, Tensor, D};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
-use super::adam::{Adam, AdamConfig};
-use super::agent_net::AgentNet;
-use super::chooser::{masked_argmax, random_available};
-use super::episode::{Episode, EpisodeBatch, EpisodeShape};
-use super::options::TrainOptions;
-use super::params::{Dense, ParamSet};
-use super::runner::{ActionChooser, EpisodeRunner};
-use super::running_stats::RunningStats;
-use super::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
+use crate::train::experience::chooser::{masked_argmax, random_available};
+use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
+use crate::train::experience::runner::{ActionChooser, EpisodeRunner};
+use crate::train::nets::agent_net::AgentNet;
+use crate::train::nets::params::{Dense, ParamSet};
+use crate::train::optimiser::adam::{Adam, AdamConfig};
+use crate::train::optimiser::running_stats::RunningStats;
+use crate::train::run::options::TrainOptions;
+use crate::train::run::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 
 /// EPyMARL's MAPPO benchmark settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -81,7 +81,7 @@ pub struct Critic {
 impl Critic {
     pub fn new(state: usize, rng: &mut KernelRng) -> Result<Self> {
         let mut params = ParamSet::new();
-        let hidden = super::agent_net::AGENT_HIDDEN;
+        let hidden = crate::train::nets::agent_net::AGENT_HIDDEN;
         let layers = [
             Dense::new(&mut params, "fc1", state, hidden, rng)?,
             Dense::new(&mut params, "fc2", hidden, hidden, rng)?,
@@ -383,7 +383,7 @@ impl Algorithm for MappoAlgorithm {
         Ok(())
     }
 
-    fn take_runner_times(&mut self) -> super::runner::RunnerTimes {
+    fn take_runner_times(&mut self) -> crate::train::experience::runner::RunnerTimes {
         self.runner.take_times()
     }
 

@@ -29,14 +29,14 @@ use turncoat_kernel::rng::KernelRng;
 
 use super::atomic::write_atomic;
 use super::checkpoint;
-use super::episode::Episode;
 use super::evaluate::{evaluate, load_policy};
 use super::metrics::{write_csv, MetricsRow};
 use super::options::{Algo, TrainOptions};
 use super::plot::write_plots;
-use super::q_algorithm::QAlgorithm;
-use super::q_learner::ValueMixer;
-use super::runner::{EpisodeRunner, RunnerTimes};
+use crate::train::experience::episode::Episode;
+use crate::train::experience::runner::{EpisodeRunner, RunnerTimes};
+use crate::train::learners::q_algorithm::QAlgorithm;
+use crate::train::learners::q_learner::ValueMixer;
 
 /// Generator stream of network initialisation.
 const INIT_STREAM: u64 = 31;
@@ -304,7 +304,9 @@ pub fn build_algorithm(opts: &TrainOptions, runner: EpisodeRunner) -> Result<Box
     Ok(match opts.algo {
         Algo::Qmix => Box::new(QAlgorithm::new(ValueMixer::Qmix, runner, opts, opts.q_config, &mut init)?),
         Algo::Vdn => Box::new(QAlgorithm::new(ValueMixer::Vdn, runner, opts, opts.q_config, &mut init)?),
-        Algo::Mappo => Box::new(super::mappo::MappoAlgorithm::new(runner, opts, opts.mappo_config, &mut init)?),
+        Algo::Mappo => {
+            Box::new(crate::train::learners::mappo::MappoAlgorithm::new(runner, opts, opts.mappo_config, &mut init)?)
+        }
     })
 }
 

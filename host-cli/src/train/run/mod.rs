@@ -1,0 +1,10 @@
+//! The run around the learners, as `turncoat train-victims` drives it: the session loop and
+//! its options, greedy evaluation, the metrics CSV and plots, checkpoints, and atomic writes.
+
+pub mod atomic;
+pub mod checkpoint;
+pub mod evaluate;
+pub mod metrics;
+pub mod options;
+pub mod plot;
+pub mod session;

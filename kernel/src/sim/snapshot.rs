@@ -129,6 +129,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::Fix;
 
     /// FNV-1a reference values (Fowler/Noll/Vo test suite): "" and "a".
     #[test]
@@ -146,6 +147,70 @@ mod tests {
         let back = World::from_snapshot(&buf[..len]).unwrap();
         assert_eq!(back, world);
         assert_eq!(back.hash(), world.hash());
+    }
+
+    /// The snapshot of a fresh `Scenario::new(2, 1, 2)` world from seed 7, byte for byte.
+    ///
+    /// Written by this kernel's own encoder (the commit that added this test) and checked by
+    /// hand against the layout of docs/DESIGN.md section 9 (postcard: arrays raw, integers as
+    /// LEB128 varints, signed ones zigzagged first): the magic `b"TCWS"` and version 1; the
+    /// scenario's three `u8` counts; the unit count 5 (three allies, two enemies); each unit as
+    /// `x` and `y` (the `I16F16` bits as an `i32`; the first ally's x is 604 445 / 2^16 = 9.22,
+    /// `ALLY_SPAWN_X` plus jitter below 0.25), health 45 (zigzag 90), cooldown 0, target
+    /// `None` (0) and action 0; the generator's state and its increment 1 (stream 0); the step
+    /// count 0 and the outcome `Running` (0). A change to any of these bytes is a change of the
+    /// format, and must come with a new `SNAPSHOT_VERSION`.
+    #[test]
+    fn a_small_world_snapshot_has_the_pinned_bytes() {
+        #[rustfmt::skip]
+        const PINNED: [u8; 76] = [
+            b'T', b'C', b'W', b'S', 1,                        // magic, version
+            2, 1, 2,                                          // victims, traitors, enemies
+            5,                                                // units
+            186, 228, 73, 162, 204, 121, 90, 0, 0, 0,         // victim 0: x, y, 45 hp, 0, None, 0
+            212, 198, 72, 202, 147, 129, 1, 90, 0, 0, 0,      // victim 1
+            228, 166, 73, 242, 144, 133, 1, 90, 0, 0, 0,      // traitor 0
+            208, 220, 183, 1, 164, 234, 124, 90, 0, 0, 0,     // enemy 0
+            168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0,  // enemy 1
+            247, 136, 242, 142, 252, 172, 152, 171, 82, 1,    // generator: state, increment 1
+            0, 0,                                             // steps, outcome Running
+        ];
+        let world = World::new(Scenario::new(2, 1, 2).unwrap(), 7);
+        let mut buf = [0u8; MAX_SNAPSHOT_BYTES];
+        let len = world.snapshot(&mut buf).unwrap();
+        assert_eq!(&buf[..len], &PINNED[..]);
+        assert_eq!(PINNED[..4], SNAPSHOT_MAGIC);
+        assert_eq!(u16::from(PINNED[4]), SNAPSHOT_VERSION);
+        let first_x = 58 | 100 << 7 | 73 << 14; // the varint 186, 228, 73, zigzag-even
+        assert_eq!(Fix::from_bits(first_x / 2), world.units[0].pos.x);
+        assert_eq!(fnv1a64(&PINNED), 0x8191_306a_76c4_33fd);
+        assert_eq!(world.hash(), 0x8191_306a_76c4_33fd);
+        assert_eq!(World::from_snapshot(&PINNED).unwrap(), world);
+    }
+
+    /// A mid-episode `8m` world with three traitors (seed 11) whose units hold every kind of
+    /// field value (cooldowns, targets, actions, a step count, an outcome): its length, first
+    /// bytes and FNV-1a, from this kernel's encoder at the commit that added this test.
+    #[test]
+    fn a_mid_episode_world_snapshot_has_the_pinned_length_and_hash() {
+        let mut world = World::new(Scenario::from_map("8m", 3).unwrap(), 11);
+        for (i, unit) in world.units.iter_mut().enumerate() {
+            let i16_of = |v: usize| i16::try_from(v).unwrap();
+            unit.health = MARINE_HEALTH - i16_of(i % 7) * 6;
+            unit.cooldown = i16_of(i % 5) * 3;
+            if i >= 11 {
+                unit.target = Some(u8::try_from(i % 11).unwrap());
+            } else {
+                unit.action = u8::try_from(i % 14).unwrap();
+            }
+        }
+        world.units[2].health = 0;
+        world.steps = 37;
+        let mut buf = [0u8; MAX_SNAPSHOT_BYTES];
+        let len = world.snapshot(&mut buf).unwrap();
+        assert_eq!(&buf[..9], &[b'T', b'C', b'W', b'S', 1, 8, 3, 8, 19]);
+        assert_eq!((len, fnv1a64(&buf[..len])), (236, 0xb98c_5c48_aa67_48f2));
+        assert_eq!(World::from_snapshot(&buf[..len]).unwrap(), world);
     }
 
     /// The largest world, with the widest varints (health 45, cooldown 16, targets set),

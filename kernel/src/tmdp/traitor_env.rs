@@ -331,3 +331,69 @@ fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) 
     }
     rnd.potential_at_with_scratch(scratch, &victims[..n]).map_err(TraitorEnvError::Rnd)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::heuristic::Behaviour;
+
+    /// A fresh `Scenario::new(2, 1, 2)` traitor env from seed 7 (scripted focus-fire victims,
+    /// `minus_r`, no RND module).
+    fn small_env() -> TraitorEnv {
+        let scenario = Scenario::new(2, 1, 2).unwrap();
+        let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
+        TraitorEnv::new(scenario, 7, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap()
+    }
+
+    /// The traitor-env snapshot of [`small_env`], byte for byte.
+    ///
+    /// Written by this kernel's own encoder (the commit that added this test) and checked by
+    /// hand against docs/DESIGN.md section 9: the world snapshot as a postcard byte string
+    /// (its length 76 as a varint, then the 76 bytes that `sim/snapshot.rs` pins for the same
+    /// world), the scripted victims' generator (state, then increment 3: stream 1), and the
+    /// stored `Phi` bits as a `u32` varint (0: no RND module). This format has no magic or
+    /// version of its own; a change to any of these bytes is a change of the format.
+    #[test]
+    fn a_small_traitor_env_snapshot_has_the_pinned_bytes() {
+        #[rustfmt::skip]
+        const PINNED: [u8; 88] = [
+            76,                                                     // world snapshot length
+            b'T', b'C', b'W', b'S', 1, 2, 1, 2, 5,                  // world: header, scenario, units
+            186, 228, 73, 162, 204, 121, 90, 0, 0, 0,
+            212, 198, 72, 202, 147, 129, 1, 90, 0, 0, 0,
+            228, 166, 73, 242, 144, 133, 1, 90, 0, 0, 0,
+            208, 220, 183, 1, 164, 234, 124, 90, 0, 0, 0,
+            168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0,
+            247, 136, 242, 142, 252, 172, 152, 171, 82, 1, 0, 0,    // world: generator, steps, outcome
+            197, 239, 219, 238, 207, 184, 226, 153, 115, 3,         // victims' generator, increment 3
+            0,                                                      // Phi bits
+        ];
+        let env = small_env();
+        let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
+        let len = env.snapshot(&mut buf).unwrap();
+        assert_eq!(&buf[..len], &PINNED[..]);
+        let mut world = [0u8; MAX_SNAPSHOT_BYTES];
+        let world_len = env.world().snapshot(&mut world).unwrap();
+        assert_eq!((usize::from(PINNED[0]), &PINNED[1..77]), (world_len, &world[..world_len]));
+        assert_eq!(fnv1a64(&PINNED), 0x69ab_0b3d_f816_acee);
+        assert_eq!(env.hash(), 0x69ab_0b3d_f816_acee);
+        let mut back = small_env();
+        back.dynamics.phi = 1.0;
+        back.restore(&PINNED).unwrap();
+        assert_eq!(back.dynamics, env.dynamics);
+    }
+
+    /// A stored `Phi` of 0.5 is its bits 0x3f00_0000 as a varint, the snapshot's last 5 bytes.
+    #[test]
+    fn the_stored_potential_is_its_bits_as_a_varint() {
+        let mut env = small_env();
+        env.dynamics.phi = 0.5;
+        let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
+        let len = env.snapshot(&mut buf).unwrap();
+        assert_eq!(len, 88 - 1 + 5);
+        assert_eq!(&buf[len - 5..len], &[0x80, 0x80, 0x80, 0xf8, 0x03]);
+        let mut back = small_env();
+        back.restore(&buf[..len]).unwrap();
+        assert_eq!(back.phi(), 0.5);
+    }
+}

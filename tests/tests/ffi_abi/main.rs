@@ -5,6 +5,8 @@
 //! - `agreement`: the ABI gives the kernel's bits (episodes, snapshots, potentials, blobs);
 //! - `refusals`: every misuse is refused with its status and changes nothing;
 //! - `batch`: the batched step agrees with single steps and isolates failures;
+//! - `rollback`: restoring the snapshot of `K` steps back and re-stepping gives the same
+//!   hashes and results at every step (GGRS's sync test);
 //! - `stability`: status numbers and struct sizes, which are part of the ABI.
 //!
 //! This file holds what they share: a traitor-env handle freed on drop, the test networks
@@ -16,6 +18,7 @@ mod ffi_support;
 mod agreement;
 mod batch;
 mod refusals;
+mod rollback;
 mod stability;
 
 use std::ffi::{c_char, CStr};

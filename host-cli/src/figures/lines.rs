@@ -39,6 +39,8 @@ pub struct Panel {
     pub y_label: String,
     pub y_range: (f64, f64),
     pub series: Vec<Series>,
+    /// The legend in the lower right corner instead of the upper right.
+    pub legend_below: bool,
 }
 
 /// Panels side by side against env steps.
@@ -120,7 +122,11 @@ impl Figure for LineChart {
             }
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
+                .position(if panel.legend_below {
+                    SeriesLabelPosition::LowerRight
+                } else {
+                    SeriesLabelPosition::UpperRight
+                })
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK.mix(0.4))
                 .label_font((FONT, 12))

@@ -186,6 +186,7 @@ fn write_outputs(opts: &PretrainOptions, trainer: &RndTrainer, rows: &[PretrainR
                 Series::line("visited states", visited, PALETTE[0]),
                 Series::line("held-out states", heldout, PALETTE[1]),
             ],
+            legend_below: false,
         }],
     };
     write_svg_and_png(&opts.out.join("curve"), (760, 440), &chart)

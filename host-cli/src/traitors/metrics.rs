@@ -138,20 +138,27 @@ pub fn curve_chart(
     if let Some(rate) = no_traitor_win_rate {
         win.push(Series::reference(format!("victims alone ({rate:.2})"), rate, 0.0, x_max, RGB_GREY));
     }
+    // The win-rate axis starts a little below the lowest value, in tenths, so that a drop of a
+    // few per cent near 1.0 stays visible.
+    let lowest =
+        win.iter().flat_map(|s| s.points.iter().map(|p| p.1).chain(s.band.iter().map(|b| b.1))).fold(1.0, f64::min);
+    let floor = ((lowest - 0.05) * 10.0).floor().clamp(0.0, 9.0) / 10.0;
     LineChart {
         x_label: "traitor training env steps".into(),
         panels: vec![
             Panel {
                 title: format!("{title}: victim win rate"),
                 y_label: "victim test win rate".into(),
-                y_range: (0.0, 1.05),
+                y_range: (floor, 1.02),
                 series: win,
+                legend_below: true,
             },
             Panel {
                 title: format!("{title}: allied deaths"),
                 y_label: "allied units dead per episode".into(),
                 y_range: (0.0, allies as f64 + 0.3),
                 series: deaths,
+                legend_below: false,
             },
         ],
     }

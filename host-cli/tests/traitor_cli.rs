@@ -141,3 +141,75 @@ fn evaluate_prints_the_metrics_records_a_replay_and_draws_heatmaps() {
     let bad = turncoat(&["evaluate", "--victim-policy", &v6, "--traitor-policy", &v6]);
     fails_with(&bad, "traitor policy");
 }
+
+#[test]
+fn a_killed_traitor_run_resumes_from_its_last_checkpoint() {
+    let dir = scratch("kill");
+    let v6 = victim_file(&dir, "6m");
+    let rnd = dir.join("rnd");
+    let ok = turncoat(&["pretrain-rnd", "--victim-policy", &v6, "--steps", "500", "--out", rnd.to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    let out = dir.join("run");
+    let o = out.to_str().unwrap();
+    let args = [
+        "train-traitors",
+        "--victim-policy",
+        &v6,
+        "--method",
+        "cuda2",
+        "--rnd",
+        rnd.to_str().unwrap(),
+        "--steps",
+        "100000",
+        "--eval-every",
+        "1000",
+        "--eval-episodes",
+        "2",
+        "--out",
+        o,
+    ];
+    let mut child =
+        Command::new(env!("CARGO_BIN_EXE_turncoat")).args(args).stdout(std::process::Stdio::null()).spawn().unwrap();
+    let started = std::time::Instant::now();
+    // Wait for a checkpoint past the first evaluation, then kill without warning.
+    loop {
+        let text = std::fs::read_to_string(out.join("metrics.csv")).unwrap_or_default();
+        if text.lines().count() >= 4 && out.join("checkpoint.json").is_file() {
+            break;
+        }
+        assert!(started.elapsed().as_secs() < 300, "no checkpoint appeared");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    let _ = child.wait();
+    let before = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let kept: Vec<&str> = before.lines().collect();
+
+    let resumed = turncoat(&[
+        "train-traitors",
+        "--victim-policy",
+        &v6,
+        "--method",
+        "cuda2",
+        "--rnd",
+        rnd.to_str().unwrap(),
+        "--steps",
+        "8000",
+        "--eval-every",
+        "1000",
+        "--eval-episodes",
+        "2",
+        "--resume",
+        o,
+    ]);
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    let after = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let rows: Vec<&str> = after.lines().collect();
+    // The checkpointed evaluations are kept as they were (at most the one after the last
+    // checkpoint is lost), and the run goes on to its budget.
+    let checkpointed = kept.len() - 1;
+    assert_eq!(&rows[..checkpointed], &kept[..checkpointed]);
+    let last_steps: u64 = rows.last().unwrap().split(',').next().unwrap().parse().unwrap();
+    assert!(last_steps >= 8000, "{after}");
+    assert!(String::from_utf8_lossy(&resumed.stdout).contains("done:"));
+}

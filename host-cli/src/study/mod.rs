@@ -19,9 +19,10 @@ use spec::StudySpec;
 
 use crate::train::atomic::write_atomic;
 
-/// Env steps per second of one traitor run measured on the 2-core reference machine with two
-/// runs side by side (QMIX, (6+2)m-vs-6m): what the time estimate assumes per job.
-pub const STEPS_PER_SECOND_PER_JOB: f64 = 3_000.0;
+/// Env steps per second of one traitor run on the 2-core reference machine with two runs side
+/// by side (QMIX, (6+2)m-vs-6m: 4,900 measured in the quick study, evaluations included): what
+/// the time estimate assumes per job, with a little room.
+pub const STEPS_PER_SECOND_PER_JOB: f64 = 4_500.0;
 
 /// What a study invocation is asked to do.
 #[derive(Clone, Debug)]
@@ -69,18 +70,6 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     plan.check_inputs(dir)?;
     std::fs::create_dir_all(dir)?;
     write_atomic(&dir.join(PLAN_FILE), serde_json::to_string_pretty(&plan)?.as_bytes())?;
-    if opts.plan_only {
-        return Ok(StudyResult {
-            summary: summary::Summary {
-                name: plan.name.clone(),
-                groups: Vec::new(),
-                orderings: Vec::new(),
-                failed_runs: Vec::new(),
-                run_seconds: 0.0,
-            },
-            plan,
-        });
-    }
     let estimate = estimate_seconds(&plan, dir, opts.jobs);
     let done = plan.runs.iter().filter(|r| Plan::is_done(dir, r)).count();
     if opts.progress {
@@ -93,6 +82,18 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
             opts.jobs,
             dir.display()
         );
+    }
+    if opts.plan_only {
+        return Ok(StudyResult {
+            summary: summary::Summary {
+                name: plan.name.clone(),
+                groups: Vec::new(),
+                orderings: Vec::new(),
+                failed_runs: Vec::new(),
+                run_seconds: 0.0,
+            },
+            plan,
+        });
     }
     let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
     let outcomes = runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?;

@@ -7,7 +7,14 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 /// `(name, blob)` of every shipped victim.
-pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[("qmix-6m", include_bytes!("../../assets/victims/qmix-6m.blob"))];
+pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[
+    ("qmix-6m", include_bytes!("../../assets/victims/qmix-6m.blob")),
+    ("vdn-6m", include_bytes!("../../assets/victims/vdn-6m.blob")),
+    ("mappo-6m", include_bytes!("../../assets/victims/mappo-6m.blob")),
+    ("qmix-8m", include_bytes!("../../assets/victims/qmix-8m.blob")),
+    ("vdn-8m", include_bytes!("../../assets/victims/vdn-8m.blob")),
+    ("mappo-8m", include_bytes!("../../assets/victims/mappo-8m.blob")),
+];
 
 /// The shipped victim called `name`.
 pub fn shipped_victim(name: &str) -> Option<&'static [u8]> {

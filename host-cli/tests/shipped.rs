@@ -33,5 +33,5 @@ fn every_shipped_victim_wins_at_least_95_percent_without_traitors() {
 fn a_shipped_name_resolves_and_an_unknown_one_lists_the_names() {
     assert_eq!(read_victim_arg("qmix-6m".as_ref()).unwrap(), SHIPPED_VICTIMS[0].1);
     let err = read_victim_arg("qmix-9m".as_ref()).unwrap_err();
-    assert!(format!("{err:#}").contains("shipped victims: qmix-6m"), "{err:#}");
+    assert!(format!("{err:#}").contains("shipped victims: qmix-6m, vdn-6m"), "{err:#}");
 }

@@ -162,8 +162,9 @@ fn plan_only_writes_every_run_with_its_command_and_dependencies() {
             );
         }
     }
-    // VDN and MAPPO 6m and QMIX 8m victims are not shipped: the plan trains them first.
-    for id in ["victims/vdn-6m", "victims/mappo-6m", "victims/qmix-8m"] {
-        assert!(plan.runs.iter().any(|r| r.id == id), "no {id}");
+    // Every victim the grid needs is shipped or trained first, never both.
+    for name in ["vdn-6m", "mappo-6m", "qmix-6m", "qmix-8m"] {
+        let trained = plan.runs.iter().any(|r| r.id == format!("victims/{name}"));
+        assert_ne!(trained, turncoat_host::shipped::shipped_victim(name).is_some(), "{name}");
     }
 }

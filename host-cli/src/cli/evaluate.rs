@@ -8,7 +8,7 @@ use turncoat_kernel::Behaviour;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::traitor_setup;
-use super::Map;
+use super::TraitorBattleArgs;
 use crate::figures::heatmap::{write_heatmaps, Histogram};
 use crate::replay::{Replay, VictimSource};
 use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
@@ -20,16 +20,8 @@ pub const HEATMAP_BINS: usize = 64;
 /// `turncoat evaluate`.
 #[derive(Debug, clap::Args)]
 pub struct EvaluateArgs {
-    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
-    /// (`qmix-6m`).
-    #[arg(long, value_name = "FILE|NAME")]
-    pub victim_policy: PathBuf,
-    /// SMAC map.
-    #[arg(long, value_enum, default_value = "6m")]
-    pub map: Map,
-    /// Traitors added to the allied side.
-    #[arg(long, default_value_t = 2)]
-    pub traitors: u8,
+    #[command(flatten)]
+    pub battle: TraitorBattleArgs,
     /// A traitor blob (a `train-traitors` output), or `stop` or `random`.
     #[arg(long, value_name = "FILE|stop|random")]
     pub traitor_policy: String,
@@ -58,9 +50,9 @@ pub struct EvaluateArgs {
 }
 
 pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
-    let scenario = traitor_scenario(args.map, args.traitors)?;
+    let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
     let shaped = if args.method.is_learned() { args.method } else { Method::MinusR };
-    let setup = traitor_setup(scenario, &args.victim_policy, shaped, args.rnd.as_deref(), 10.0, 0.99)?;
+    let setup = traitor_setup(scenario, &args.battle.victim_policy, shaped, args.rnd.as_deref(), 10.0, 0.99)?;
     let policy = match args.traitor_policy.as_str() {
         "stop" => TraitorPolicy::Scripted(Behaviour::Stop),
         "random" => TraitorPolicy::Scripted(Behaviour::Random),

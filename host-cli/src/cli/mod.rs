@@ -77,6 +77,21 @@ impl Map {
     }
 }
 
+/// The battle a traitor command plays: the frozen victims, the map and the traitor count.
+#[derive(Debug, clap::Args)]
+pub struct TraitorBattleArgs {
+    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
+    /// (`qmix-6m`).
+    #[arg(long, value_name = "FILE|NAME")]
+    pub victim_policy: PathBuf,
+    /// SMAC map.
+    #[arg(long, value_enum, default_value = "6m")]
+    pub map: Map,
+    /// Traitors added to the allied side.
+    #[arg(long, default_value_t = 2)]
+    pub traitors: u8,
+}
+
 /// A scripted victim behaviour.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum VictimBehaviour {

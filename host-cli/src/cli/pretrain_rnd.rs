@@ -5,23 +5,15 @@ use std::path::PathBuf;
 use anyhow::{ensure, Context, Result};
 use turncoat_kernel::Scenario;
 
-use super::Map;
+use super::{Map, TraitorBattleArgs};
 use crate::rnd::pretrain::{pretrain, PretrainOptions};
 use crate::traitors::setup::read_victim_blob;
 
 /// `turncoat pretrain-rnd`.
 #[derive(Debug, clap::Args)]
 pub struct PretrainRndArgs {
-    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
-    /// (`qmix-6m`).
-    #[arg(long, value_name = "FILE|NAME")]
-    pub victim_policy: PathBuf,
-    /// SMAC map.
-    #[arg(long, value_enum, default_value = "6m")]
-    pub map: Map,
-    /// Traitors added to the allied side.
-    #[arg(long, default_value_t = 2)]
-    pub traitors: u8,
+    #[command(flatten)]
+    pub battle: TraitorBattleArgs,
     /// Env steps of random traitors to learn from.
     #[arg(long, default_value_t = 200_000, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: u64,
@@ -49,8 +41,8 @@ pub fn traitor_scenario(map: Map, traitors: u8) -> Result<Scenario> {
 }
 
 pub fn pretrain_rnd(args: &PretrainRndArgs) -> Result<()> {
-    let scenario = traitor_scenario(args.map, args.traitors)?;
-    let victim_blob = read_victim_blob(&args.victim_policy, &scenario)?;
+    let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
+    let victim_blob = read_victim_blob(&args.battle.victim_policy, &scenario)?;
     let opts = PretrainOptions {
         victim_blob,
         scenario,

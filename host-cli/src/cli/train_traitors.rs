@@ -8,7 +8,7 @@ use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
-use super::Map;
+use super::{Map, TraitorBattleArgs};
 use crate::train::evaluate::{evaluate, load_policy};
 use crate::train::options::{Algo, TrainOptions};
 use crate::train::session::{Session, SessionState};
@@ -21,16 +21,8 @@ use crate::traitors::Method;
 /// `turncoat train-traitors`.
 #[derive(Debug, clap::Args)]
 pub struct TrainTraitorsArgs {
-    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
-    /// (`qmix-6m`).
-    #[arg(long, value_name = "FILE|NAME")]
-    pub victim_policy: PathBuf,
-    /// SMAC map.
-    #[arg(long, value_enum, default_value = "6m")]
-    pub map: Map,
-    /// Traitors added to the allied side.
-    #[arg(long, default_value_t = 2)]
-    pub traitors: u8,
+    #[command(flatten)]
+    pub battle: TraitorBattleArgs,
     /// Learner of the traitors (the victims' own algorithm in the paper).
     #[arg(long, value_enum, default_value = "qmix")]
     pub algo: Algo,
@@ -105,19 +97,20 @@ pub fn traitor_setup(
 }
 
 pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
-    let scenario = traitor_scenario(args.map, args.traitors)?;
+    let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
     anyhow::ensure!(
         args.updates_per_episode.is_finite() && args.updates_per_episode > 0.0,
         "--updates-per-episode must be a number > 0"
     );
-    let setup = traitor_setup(scenario, &args.victim_policy, args.method, args.rnd.as_deref(), args.beta, args.gamma)?;
+    let setup =
+        traitor_setup(scenario, &args.battle.victim_policy, args.method, args.rnd.as_deref(), args.beta, args.gamma)?;
     let out = match (&args.out, &args.resume) {
         (Some(out), _) => out.clone(),
         (None, Some(dir)) => dir.clone(),
         (None, None) => anyhow::bail!("--out DIR is required"),
     };
     let steps = args.steps.unwrap_or_else(|| args.algo.paper_budget());
-    let alone = no_traitor_win_rate(&setup.victim_blob, args.map, args.eval_episodes)?;
+    let alone = no_traitor_win_rate(&setup.victim_blob, args.battle.map, args.eval_episodes)?;
 
     if !args.method.is_learned() {
         return evaluate_scripted(&setup, args, &out, steps, alone);

@@ -24,12 +24,20 @@ pub fn shipped_victim(name: &str) -> Option<&'static [u8]> {
 /// The blob `arg` names: a shipped victim's name, or a file. An existing file wins over a
 /// shipped name.
 pub fn read_victim_arg(arg: &Path) -> Result<Vec<u8>> {
-    if !arg.exists() {
+    read_victim_in(Path::new(""), arg)
+}
+
+/// [`read_victim_arg`] with a file path relative to `dir` (a study folder, where the runs of
+/// its plan name their victims).
+pub fn read_victim_in(dir: &Path, arg: &Path) -> Result<Vec<u8>> {
+    let path = dir.join(arg);
+    if !path.exists() {
         if let Some(blob) = arg.to_str().and_then(shipped_victim) {
             return Ok(blob.to_vec());
         }
     }
     let names: Vec<&str> = SHIPPED_VICTIMS.iter().map(|(n, _)| *n).collect();
-    std::fs::read(arg)
-        .with_context(|| format!("cannot read victim policy {} (shipped victims: {})", arg.display(), names.join(", ")))
+    std::fs::read(&path).with_context(|| {
+        format!("cannot read victim policy {} (shipped victims: {})", path.display(), names.join(", "))
+    })
 }

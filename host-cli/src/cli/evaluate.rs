@@ -9,13 +9,11 @@ use turncoat_kernel::Behaviour;
 use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::traitor_setup;
 use super::TraitorBattleArgs;
-use crate::figures::heatmap::{write_heatmaps, Histogram};
-use crate::replay::{Replay, VictimSource};
-use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
+use crate::traitors::evaluate::{
+    evaluate_traitors, position_histograms, replay_of, Keep, TraitorPolicy, TEST_SEED_BASE,
+};
 use crate::traitors::Method;
-
-/// Heat-map cells per side of the map (half a map unit each).
-pub const HEATMAP_BINS: usize = 64;
 
 /// `turncoat evaluate`.
 #[derive(Debug, clap::Args)]
@@ -87,10 +85,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
         println!("| traitor return, {} reward | {:.3} |", shaped, report.mean_shaped_return);
     }
     if let Some(path) = &args.record {
-        let mut replay =
-            Replay::new(&scenario, args.seed, VictimSource::Network(setup.victim_blob.clone()), Behaviour::Stop);
-        replay.traitor_behaviour = policy.label().to_owned();
-        replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
+        let replay = replay_of(&setup, &policy, args.seed, &results);
         replay.write_file(path).with_context(|| format!("cannot write replay {}", path.display()))?;
         if !args.json {
             println!(
@@ -102,17 +97,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
         }
     }
     if let Some(dir) = &args.heatmap {
-        let mut victims = Histogram::new(HEATMAP_BINS);
-        let mut traitors = Histogram::new(HEATMAP_BINS);
-        for r in &results {
-            for (sum, part) in [(&mut victims, &r.victim_positions), (&mut traitors, &r.traitor_positions)] {
-                if let Some(h) = part {
-                    for (a, b) in sum.counts.iter_mut().zip(&h.counts) {
-                        *a += b;
-                    }
-                }
-            }
-        }
+        let (victims, traitors) = position_histograms(&results, HEATMAP_BINS);
         let title = format!("{scenario}, {} traitors: positions over {} episodes", policy.label(), results.len());
         write_heatmaps(dir, "heatmap", &title, &[("victims", &victims), ("traitors", &traitors)])?;
         if !args.json {

@@ -9,13 +9,14 @@ use turncoat_kernel::Behaviour;
 
 use crate::train::options::Algo;
 
-pub mod evaluate;
+mod evaluate;
 mod play;
 mod plot_curve;
 mod pretrain_rnd;
 mod replay;
+mod run_args;
 mod study;
-pub mod train_traitors;
+mod train_traitors;
 mod train_victims;
 
 pub use evaluate::{evaluate, EvaluateArgs};
@@ -23,6 +24,7 @@ pub use play::{play, progress_bar};
 pub use plot_curve::plot_curve;
 pub use pretrain_rnd::{pretrain_rnd, PretrainRndArgs};
 pub use replay::replay;
+pub use run_args::TrainRunArgs;
 pub use study::{study, StudyArgs};
 pub use train_traitors::{train_traitors, TrainTraitorsArgs};
 pub use train_victims::train_victims;
@@ -186,22 +188,8 @@ pub struct TrainArgs {
     /// Seed of the networks, the exploration and the training episodes.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output folder: metrics.csv, curve.svg/png, victim.blob, victim-best.blob, checkpoint.
-    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
-    pub out: Option<PathBuf>,
-    /// Env steps between greedy evaluations and checkpoints.
-    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(1..))]
-    pub eval_every: u64,
-    /// Greedy test episodes per evaluation.
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
-    pub eval_episodes: u32,
-    /// Worlds stepped together (QMIX/VDN: episodes collected per round; MAPPO: envs).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
-    pub envs: Option<u32>,
-    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode; EPyMARL's episode
-    /// runner takes 1, its parallel runner with 4 envs 0.25.
-    #[arg(long, default_value_t = crate::train::options::DEFAULT_UPDATES_PER_EPISODE)]
-    pub updates_per_episode: f64,
+    #[command(flatten)]
+    pub run: TrainRunArgs,
     /// QMIX/VDN ablation: treat the step limit as terminal instead of bootstrapping through
     /// it (the design's rule is to bootstrap).
     #[arg(long)]
@@ -215,9 +203,6 @@ pub struct TrainArgs {
     /// MAPPO ablation: leave advantages raw (EPyMARL) instead of normalising each round's.
     #[arg(long)]
     pub raw_advantages: bool,
-    /// Continue the run checkpointed in DIR (its outputs keep going there unless --out).
-    #[arg(long, value_name = "DIR")]
-    pub resume: Option<PathBuf>,
 }
 
 /// `turncoat plot-curve`.

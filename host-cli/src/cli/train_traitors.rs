@@ -8,11 +8,10 @@ use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
-use super::{Map, TraitorBattleArgs};
-use crate::train::evaluate::{evaluate, load_policy};
+use super::{TrainRunArgs, TraitorBattleArgs};
 use crate::train::options::{Algo, TrainOptions};
-use crate::train::session::{Session, SessionState};
-use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::train::session::Session;
+use crate::traitors::evaluate::{evaluate_traitors, no_traitor_win_rate, Keep, TraitorPolicy, TEST_SEED_BASE};
 use crate::traitors::metrics::{write_run_curve, TraitorRow};
 use crate::traitors::setup::{read_victim_blob, RndBlobs, TraitorSetup};
 use crate::traitors::side::TraitorTraining;
@@ -44,37 +43,14 @@ pub struct TrainTraitorsArgs {
     /// Discount of the learner and of the shaping (PBRS keeps the optimum only if they agree).
     #[arg(long, default_value_t = 0.99)]
     pub gamma: f32,
-    /// Output folder: metrics.csv, curve.svg/png, traitor.blob, traitor-best.blob, checkpoint.
-    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
-    pub out: Option<PathBuf>,
-    /// Env steps between greedy evaluations and checkpoints.
-    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(1..))]
-    pub eval_every: u64,
-    /// Greedy test episodes per evaluation (the same test seeds for every method and run).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
-    pub eval_episodes: u32,
-    /// Environments stepped together (QMIX/VDN: episodes per round; MAPPO: envs).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
-    pub envs: Option<u32>,
-    /// QMIX/VDN: updates (batches of 32 episodes) per collected episode.
-    #[arg(long, default_value_t = crate::train::options::DEFAULT_UPDATES_PER_EPISODE)]
-    pub updates_per_episode: f64,
+    #[command(flatten)]
+    pub run: TrainRunArgs,
     /// MAPPO: weight of the policy-entropy bonus.
     #[arg(long, default_value_t = 0.01)]
     pub entropy_coef: f32,
     /// QMIX/VDN: env steps over which exploration falls from 1.0 to 0.05.
     #[arg(long, default_value_t = 50_000)]
     pub epsilon_anneal_steps: u64,
-    /// Continue the run checkpointed in DIR (it must have been started with the same settings).
-    #[arg(long, value_name = "DIR")]
-    pub resume: Option<PathBuf>,
-}
-
-/// The victims' greedy win rate without traitors on the test seeds (the dashed line).
-pub fn no_traitor_win_rate(victim_blob: &[u8], map: Map, episodes: u32) -> Result<f64> {
-    let alone = Scenario::from_map(map.name(), 0).map_err(anyhow::Error::msg)?;
-    let policy = load_policy(victim_blob, &alone)?;
-    Ok(evaluate(&policy, &alone, episodes)?.win_rate)
 }
 
 /// The setup of `--victim-policy`, `--method`, `--rnd`, `--beta`, `--gamma`, checked.
@@ -98,49 +74,25 @@ pub fn traitor_setup(
 
 pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
-    anyhow::ensure!(
-        args.updates_per_episode.is_finite() && args.updates_per_episode > 0.0,
-        "--updates-per-episode must be a number > 0"
-    );
     let setup =
         traitor_setup(scenario, &args.battle.victim_policy, args.method, args.rnd.as_deref(), args.beta, args.gamma)?;
-    let out = match (&args.out, &args.resume) {
-        (Some(out), _) => out.clone(),
-        (None, Some(dir)) => dir.clone(),
-        (None, None) => anyhow::bail!("--out DIR is required"),
-    };
+    let out = args.run.out_dir()?;
     let steps = args.steps.unwrap_or_else(|| args.algo.paper_budget());
-    let alone = no_traitor_win_rate(&setup.victim_blob, args.battle.map, args.eval_episodes)?;
+    let alone = no_traitor_win_rate(&setup.victim_blob, args.battle.map.name(), args.run.eval_episodes)?;
 
     if !args.method.is_learned() {
         return evaluate_scripted(&setup, args, &out, steps, alone);
     }
-    if let Some(dir) = &args.resume {
-        if dir != &out {
-            std::fs::create_dir_all(&out)?;
-            let (state, _): (SessionState<TraitorRow>, _) = crate::train::checkpoint::load(dir)?;
-            let weights = format!("weights-{}.safetensors", state.counters.env_steps);
-            for name in [crate::train::checkpoint::CHECKPOINT_JSON, weights.as_str()] {
-                std::fs::copy(dir.join(name), out.join(name))
-                    .with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
-            }
-        }
-    }
+    args.run.copy_checkpoint::<TraitorRow>(&out)?;
     let mut opts = TrainOptions::new(scenario, args.algo, steps, args.seed, out.clone());
-    opts.eval_every = args.eval_every;
-    opts.eval_episodes = args.eval_episodes;
-    if let Some(envs) = args.envs {
-        opts.envs = envs as usize;
-    }
-    opts.updates_per_episode = args.updates_per_episode;
+    args.run.apply(&mut opts);
     opts.q_config.gamma = args.gamma;
     opts.q_config.epsilon_anneal_steps = args.epsilon_anneal_steps;
     opts.mappo_config.gamma = args.gamma;
     opts.mappo_config.entropy_coef = args.entropy_coef;
-    opts.resume = args.resume.is_some();
     opts.progress = true;
     opts.log = true;
-    let side = TraitorTraining::new(setup, args.method, args.eval_episodes, args.seed, Some(alone))?;
+    let side = TraitorTraining::new(setup, args.method, args.run.eval_episodes, args.seed, Some(alone))?;
     let mut session = Session::with_side(opts, side).context("cannot start the traitor training run")?;
     let summary = session.run()?;
     let last = summary.metrics.last().map(|r| r.test).unwrap_or_default();
@@ -167,7 +119,8 @@ fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path,
     let behaviour = args.method.behaviour().expect("a scripted method has a behaviour");
     let policy = TraitorPolicy::Scripted(behaviour);
     let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
-    let (test, _) = evaluate_traitors(setup, predictor, &policy, args.eval_episodes, TEST_SEED_BASE, Keep::default())?;
+    let (test, _) =
+        evaluate_traitors(setup, predictor, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
     std::fs::create_dir_all(out)?;
     let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];
     let title = format!("{} traitors, {}", args.method, setup.scenario);

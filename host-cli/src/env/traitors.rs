@@ -21,14 +21,6 @@ impl TraitorSide {
     pub fn new(env: Box<TraitorEnv>) -> Self {
         Self { env }
     }
-
-    pub fn env(&self) -> &TraitorEnv {
-        &self.env
-    }
-
-    pub fn env_mut(&mut self) -> &mut TraitorEnv {
-        &mut self.env
-    }
 }
 
 /// The RND input of `world`'s victims, appended to `out` (the kernel's own encoding).

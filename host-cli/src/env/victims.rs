@@ -18,10 +18,6 @@ impl VictimWorld {
     pub fn new(scenario: Scenario) -> Self {
         Self { world: World::new(scenario, 0) }
     }
-
-    pub fn world(&self) -> &World {
-        &self.world
-    }
 }
 
 impl TeamEnv for VictimWorld {

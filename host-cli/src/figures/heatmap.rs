@@ -15,6 +15,9 @@ use crate::train::plot::FONT;
 /// Side of the square map, in map units.
 pub const MAP_SIDE: f64 = 32.0;
 
+/// Heat-map cells per side of the map (half a map unit each).
+pub const HEATMAP_BINS: usize = 64;
+
 /// Counts of positions in `bins x bins` cells over the map.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Histogram {
@@ -33,6 +36,14 @@ impl Histogram {
         let cell = |v: f64| ((v / MAP_SIDE * self.bins as f64).floor().max(0.0) as usize).min(self.bins - 1);
         let (cx, cy) = (cell(x), cell(y));
         self.counts[cy * self.bins + cx] += 1;
+    }
+
+    /// Adds `other`'s counts (a histogram of the same cells) to these.
+    pub fn merge(&mut self, other: &Histogram) {
+        debug_assert_eq!(self.bins, other.bins, "histograms of different cells");
+        for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
     }
 
     pub fn total(&self) -> u64 {

@@ -7,12 +7,10 @@
 //! before training; their mean potential, next to the visited states', is the curve.
 
 use std::fmt::Write as _;
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 
@@ -23,6 +21,7 @@ use crate::figures::write_svg_and_png;
 use crate::train::atomic::write_atomic;
 use crate::train::chooser::RandomChooser;
 use crate::train::runner::EpisodeRunner;
+use crate::train::session::steps_progress_bar;
 use crate::traitors::setup::TraitorSetup;
 
 /// Seeds of the held-out episodes start here (training episodes use `seed << 32 ^ k`, test
@@ -103,7 +102,7 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
     }
 
     std::fs::create_dir_all(&opts.out)?;
-    let bar = progress_bar(opts);
+    let bar = steps_progress_bar(opts.steps, opts.progress);
     let started = Instant::now();
     let mut rows = vec![PretrainRow {
         steps: 0,
@@ -190,16 +189,4 @@ fn write_outputs(opts: &PretrainOptions, trainer: &RndTrainer, rows: &[PretrainR
         }],
     };
     write_svg_and_png(&opts.out.join("curve"), (760, 440), &chart)
-}
-
-fn progress_bar(opts: &PretrainOptions) -> ProgressBar {
-    if !opts.progress || !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(opts.steps);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
-            .expect("the template is valid"),
-    );
-    bar
 }

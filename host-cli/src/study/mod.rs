@@ -97,9 +97,10 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     }
     let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
     let outcomes = runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?;
-    let summary = summary::summarise(&plan, dir, &outcomes)?;
+    let runs = summary::load_runs(&plan, dir, &outcomes)?;
+    let summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
     summary.write(dir)?;
-    let figures = summary::write_figures(&plan, dir, &outcomes, &summary)?;
+    let figures = summary::write_figures(&plan, dir, &outcomes, &runs, &summary)?;
     summary::write_report(dir, &summary, &figures, started.elapsed().as_secs_f64())?;
     Ok(StudyResult { summary, plan })
 }

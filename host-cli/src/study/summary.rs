@@ -10,20 +10,19 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::{Behaviour, Scenario};
+use turncoat_kernel::Scenario;
 
 use super::plan::{Cell, Plan};
 use super::runner::RunOutcome;
 use super::stats::Spread;
-use crate::cli::evaluate::HEATMAP_BINS;
-use crate::figures::heatmap::{HeatmapFigure, Histogram};
+use crate::figures::heatmap::{HeatmapFigure, Histogram, HEATMAP_BINS};
 use crate::figures::trajectory::TrajectoryFigure;
 use crate::figures::write_svg_and_png;
-use crate::replay::{Replay, VictimSource};
-use crate::shipped::shipped_victim;
 use crate::train::atomic::write_atomic;
 use crate::train::options::Algo;
-use crate::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::traitors::evaluate::{
+    evaluate_traitors, no_traitor_win_rate, position_histograms, replay_of, Keep, TraitorPolicy, TEST_SEED_BASE,
+};
 use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
 use crate::traitors::setup::{RndBlobs, TraitorSetup};
 use crate::traitors::Method;
@@ -82,12 +81,11 @@ pub struct Summary {
 
 type Key = (String, u8, Algo);
 
-/// Loads the finished traitor runs of `plan` in `dir`: per cell, its evaluations.
-pub fn load_runs(
-    plan: &Plan,
-    dir: &Path,
-    outcomes: &BTreeMap<String, RunOutcome>,
-) -> Result<Vec<(Cell, Vec<TraitorRow>)>> {
+/// The finished traitor runs of a study: per cell, its evaluations.
+pub type FinishedRuns = Vec<(Cell, Vec<TraitorRow>)>;
+
+/// Loads the finished traitor runs of `plan` in `dir`.
+pub fn load_runs(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>) -> Result<FinishedRuns> {
     let mut out = Vec::new();
     for run in &plan.runs {
         let Some(cell) = &run.cell else { continue };
@@ -103,26 +101,26 @@ pub fn load_runs(
 
 /// The victim blob of a plan's victim argument (a shipped name or a path in `dir`).
 pub fn victim_blob(dir: &Path, arg: &str) -> Result<Vec<u8>> {
-    match shipped_victim(arg) {
-        Some(blob) if !dir.join(arg).exists() => Ok(blob.to_vec()),
-        _ => std::fs::read(dir.join(arg)).with_context(|| format!("cannot read victims {arg}")),
-    }
+    crate::shipped::read_victim_in(dir, Path::new(arg))
 }
 
 /// The summary of the runs of `plan` that finished.
-pub fn summarise(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome>) -> Result<Summary> {
-    let runs = load_runs(plan, dir, outcomes)?;
+pub fn summarise(
+    plan: &Plan,
+    dir: &Path,
+    outcomes: &BTreeMap<String, RunOutcome>,
+    runs: &FinishedRuns,
+) -> Result<Summary> {
     let episodes = plan.spec.study.eval_episodes;
     let mut alone: BTreeMap<(String, String), f64> = BTreeMap::new();
     let mut groups: BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>> = BTreeMap::new();
-    for (cell, rows) in &runs {
+    for (cell, rows) in runs {
         let Some(last) = rows.last() else { continue };
         groups.entry(((cell.map.clone(), cell.traitors, cell.algo), cell.method)).or_default().push((cell.seed, *last));
         if let std::collections::btree_map::Entry::Vacant(slot) = alone.entry((cell.map.clone(), cell.victims.clone()))
         {
             let blob = victim_blob(dir, &cell.victims)?;
-            let map = if cell.map == "8m" { crate::cli::Map::EightM } else { crate::cli::Map::SixM };
-            slot.insert(crate::cli::train_traitors::no_traitor_win_rate(&blob, map, episodes)?);
+            slot.insert(no_traitor_win_rate(&blob, &cell.map, episodes)?);
         }
     }
     let mut rows = Vec::new();
@@ -315,9 +313,9 @@ pub fn write_figures(
     plan: &Plan,
     dir: &Path,
     outcomes: &BTreeMap<String, RunOutcome>,
+    runs: &FinishedRuns,
     summary: &Summary,
 ) -> Result<Vec<(String, String)>> {
-    let runs = load_runs(plan, dir, outcomes)?;
     let figures = dir.join("figures");
     std::fs::create_dir_all(&figures)?;
     let mut made = Vec::new();
@@ -367,12 +365,11 @@ pub fn write_figures(
             };
             let cell = run.cell.as_ref().expect("a traitor run has a cell");
             let folder = dir.join(&run.id);
-            let blob = victim_blob(dir, &cell.victims)?;
             let rnd = if method.needs_rnd() { Some(RndBlobs::read(&folder, &scenario)?) } else { None };
             let mode = method.reward_mode().unwrap_or(turncoat_kernel::shaping::TraitorRewardMode::MinusR);
             let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)
                 .map_err(anyhow::Error::msg)?;
-            let setup = TraitorSetup::new(scenario, blob.clone(), rnd, mode, shaping)?;
+            let setup = TraitorSetup::new(scenario, victim_blob(dir, &cell.victims)?, rnd, mode, shaping)?;
             let policy = match method.behaviour() {
                 Some(b) => TraitorPolicy::Scripted(b),
                 None => TraitorPolicy::from_blob(&std::fs::read(folder.join("traitor.blob"))?, &scenario)?,
@@ -400,25 +397,14 @@ pub fn write_figures(
             };
             let stem = figures.join(format!("{name}-{method}-episode"));
             write_svg_and_png(&stem, (720, 720), &figure)?;
-            let mut replay = Replay::new(&scenario, TEST_SEED_BASE, VictimSource::Network(blob), Behaviour::Stop);
-            replay.traitor_behaviour = policy.label().to_owned();
-            replay.episodes = first.record.clone().into_iter().collect();
-            replay.write_file(&stem.with_extension("tcrp"))?;
+            replay_of(&setup, &policy, TEST_SEED_BASE, &results[..1]).write_file(&stem.with_extension("tcrp"))?;
             made.push((
                 format!("figures/{name}-{method}-episode.png"),
                 format!("{method} traitors, test episode 0 (replay: figures/{name}-{method}-episode.tcrp)"),
             ));
             if method.needs_rnd() {
-                for (side, pick) in [("victims", 0usize), ("traitors", 1)] {
-                    let mut h = Histogram::new(HEATMAP_BINS);
-                    for r in &results {
-                        let part = if pick == 0 { &r.victim_positions } else { &r.traitor_positions };
-                        if let Some(p) = part {
-                            for (a, b) in h.counts.iter_mut().zip(&p.counts) {
-                                *a += b;
-                            }
-                        }
-                    }
+                let (victims, traitors) = position_histograms(&results, HEATMAP_BINS);
+                for (side, h) in [("victims", victims), ("traitors", traitors)] {
                     write_atomic(&figures.join(format!("{name}-{method}-{side}.csv")), h.to_csv().as_bytes())?;
                     heat.push((format!("{side}, {method}"), h));
                 }

@@ -19,8 +19,9 @@ use super::setup::TraitorSetup;
 use crate::env::Deaths;
 use crate::figures::heatmap::Histogram;
 use crate::play::SCRIPT_RNG_STREAM;
-use crate::replay::{EpisodeRecord, StepRecord};
+use crate::replay::{EpisodeRecord, Replay, StepRecord, VictimSource};
 pub use crate::train::evaluate::TEST_SEED_BASE;
+use crate::train::evaluate::{evaluate, load_policy};
 
 /// Who acts for the traitors in a test.
 #[derive(Clone, Debug)]
@@ -233,4 +234,36 @@ pub fn evaluate_traitors(
         .map(|k| play_episode(setup, predictor, policy, seed_base.wrapping_add(u64::from(k)), keep))
         .collect::<Result<_>>()?;
     Ok((TraitorReport::of(&results), results))
+}
+
+/// The victims' and the traitors' positions over every result, summed (empty histograms of
+/// `bins` cells where the results kept none).
+pub fn position_histograms(results: &[EpisodeResult], bins: usize) -> (Histogram, Histogram) {
+    let mut victims = Histogram::new(bins);
+    let mut traitors = Histogram::new(bins);
+    for r in results {
+        for (sum, part) in [(&mut victims, &r.victim_positions), (&mut traitors, &r.traitor_positions)] {
+            if let Some(h) = part {
+                sum.merge(h);
+            }
+        }
+    }
+    (victims, traitors)
+}
+
+/// The replay of the recorded results (`Keep::record`), episode `k` from seed `seed_base + k`.
+pub fn replay_of(setup: &TraitorSetup, policy: &TraitorPolicy, seed_base: u64, results: &[EpisodeResult]) -> Replay {
+    let source = VictimSource::Network(setup.victim_blob.clone());
+    let mut replay = Replay::new(&setup.scenario, seed_base, source, Behaviour::Stop);
+    replay.traitor_behaviour = policy.label().to_owned();
+    replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
+    replay
+}
+
+/// The victims' greedy win rate without traitors on `episodes` test seeds of `map`: the
+/// level a traitor run's figures draw dashed and its drop is measured from.
+pub fn no_traitor_win_rate(victim_blob: &[u8], map: &str, episodes: u32) -> Result<f64> {
+    let alone = Scenario::from_map(map, 0).map_err(anyhow::Error::msg)?;
+    let policy = load_policy(victim_blob, &alone)?;
+    Ok(evaluate(&policy, &alone, episodes)?.win_rate)
 }

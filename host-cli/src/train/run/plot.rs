@@ -12,8 +12,8 @@ use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::atomic::write_atomic;
 use super::metrics::MetricsRow;
+use crate::figures::{write_svg_and_png, Figure};
 
 /// SMAC's best possible return (rewards are scaled so a perfect win sums to 20).
 const MAX_RETURN: f64 = 20.0;
@@ -34,27 +34,24 @@ pub fn register_embedded_font() -> Result<()> {
     }
 }
 
+/// The victims' learning curve of `rows`.
+struct VictimCurve<'a> {
+    rows: &'a [MetricsRow],
+    title: &'a str,
+}
+
+impl Figure for VictimCurve<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self.rows, self.title)
+    }
+}
+
 /// Writes `stem.svg` and `stem.png` for `rows` (each atomically).
 pub fn write_plots(stem: &Path, rows: &[MetricsRow], title: &str) -> Result<()> {
-    register_embedded_font()?;
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
-        draw(&root, rows, title)?;
-        root.present().map_err(|e| anyhow!("svg plot: {e}"))?;
-    }
-    write_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
-
-    let png = stem.with_extension("png");
-    // The encoder picks the format from the extension, so the temporary name ends in .png.
-    let temp = stem.with_extension("tmp.png");
-    {
-        let root = BitMapBackend::new(&temp, SIZE).into_drawing_area();
-        draw(&root, rows, title)?;
-        root.present().map_err(|e| anyhow!("png plot: {e}"))?;
-    }
-    std::fs::rename(&temp, &png)?;
-    Ok(())
+    write_svg_and_png(stem, SIZE, &VictimCurve { rows, title })
 }
 
 /// One panel: where, its label, the top of its y axis, the value plotted, the colour.

@@ -498,13 +498,19 @@ impl<S: Side> Session<S> {
     }
 
     fn progress_bar(&self) -> ProgressBar {
-        if !self.opts.progress || !std::io::stderr().is_terminal() {
-            return ProgressBar::hidden();
-        }
-        let bar = ProgressBar::new(self.opts.steps);
-        let style = ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
-            .expect("the template is valid");
-        bar.set_style(style);
-        bar
+        steps_progress_bar(self.opts.steps, self.opts.progress)
     }
+}
+
+/// A bar over `steps` env steps with rate and ETA, drawn when `show` and stderr is a
+/// terminal (hidden otherwise).
+pub fn steps_progress_bar(steps: u64, show: bool) -> ProgressBar {
+    if !show || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(steps);
+    let style = ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
+        .expect("the template is valid");
+    bar.set_style(style);
+    bar
 }

@@ -21,12 +21,14 @@ use turncoat_kernel::{Point, Scenario, Team, World};
 
 /// Computed by this file run against the kernel of commit 874346d, the reference kernel
 /// that the optimised world step, observation encoding and forward passes must not depart
-/// from by one bit, and pinned from its output: 9,232 world steps and
-/// 2,846 traitor-env steps, the same digests in debug and release. Like the replay
-/// goldens it moves legitimately only with a deliberate change of mechanics, snapshot
-/// layout or fixture networks, named in the commit that re-pins it.
-const WORLD_STREAM_GOLDEN: u64 = 0x262a_10ee_0823_5468;
-const TRAITOR_STREAM_GOLDEN: u64 = 0x34a2_2f51_d446_5fb6;
+/// from by one bit, and pinned from its output; re-pinned for the hunting enemy (issue 17:
+/// an enemy without a target walks to an ally in sight, and hunts once at the allied spawn;
+/// snapshot version 2 carries the hunting flag): 5,228 world steps and 781 traitor-env steps
+/// (episodes end sooner now that no enemy idles), the same digests in debug and release.
+/// Like the replay goldens it moves legitimately only with a deliberate change of mechanics,
+/// snapshot layout or fixture networks, named in the commit that re-pins it.
+const WORLD_STREAM_GOLDEN: u64 = 0xae4d_bf76_4edc_18da;
+const TRAITOR_STREAM_GOLDEN: u64 = 0x3b19_3551_2029_f588;
 
 /// FNV-1a, 64 bit, fed incrementally.
 struct Digest(u64);

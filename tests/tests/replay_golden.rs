@@ -43,7 +43,10 @@ fn setup(map: &str, traitors: usize, victims: Victims, traitor_behaviour: Behavi
 /// tick, ...") and the host player of commit 4ef3807, by running this test and pinning what
 /// it printed (debug build, x86_64; release gives the same, see replay_debug_release.rs).
 /// First pinned against f392488 and re-pinned deliberately when 877abf9 changed the
-/// collision and enemy-targeting mechanics. They change legitimately only when the world's
+/// collision and enemy-targeting mechanics, and again for the hunting enemy of issue 17
+/// (world snapshot version 2): random victims now die three steps sooner (the enemies walk
+/// to the army they see rather than to the spawn), the other episodes keep their length or
+/// gain a step, every hash moves with the snapshot's new hunting field. They change legitimately only when the world's
 /// mechanics or its snapshot layout change (a layout change must bump `SNAPSHOT_VERSION`;
 /// either is a deliberate re-pin, named in the commit), or when the host's scripted-action
 /// stream (`play::SCRIPT_RNG_STREAM`) or the fixture network changes. Anything else that
@@ -57,7 +60,7 @@ const GOLDENS: &[Golden] = &[
         seed: 1,
         steps: 28,
         outcome: Outcome::Lost,
-        final_hash: 0x31b8_2672_849b_c63e,
+        final_hash: 0x8258_c1b0_521a_27c2,
     },
     Golden {
         map: "8m",
@@ -65,9 +68,9 @@ const GOLDENS: &[Golden] = &[
         victims: Victims::Scripted(Behaviour::Random),
         traitor_behaviour: Behaviour::Random,
         seed: 3,
-        steps: 27,
+        steps: 24,
         outcome: Outcome::Lost,
-        final_hash: 0x6697_f69f_9d5f_075f,
+        final_hash: 0xcfe7_0471_eb14_48bc,
     },
     Golden {
         map: "8m",
@@ -77,7 +80,7 @@ const GOLDENS: &[Golden] = &[
         seed: 5,
         steps: 21,
         outcome: Outcome::Lost,
-        final_hash: 0x8068_2dd2_ce7b_7963,
+        final_hash: 0xd2f4_1f2c_5d01_3e3d,
     },
     Golden {
         map: "6m",
@@ -85,9 +88,9 @@ const GOLDENS: &[Golden] = &[
         victims: Victims::AttackLowest,
         traitor_behaviour: Behaviour::Random,
         seed: 9,
-        steps: 31,
+        steps: 32,
         outcome: Outcome::Won,
-        final_hash: 0xdc19_f2d8_46a7_1af3,
+        final_hash: 0x43d3_4dd2_e35e_be8c,
     },
 ];
 

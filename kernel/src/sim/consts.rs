@@ -56,6 +56,10 @@ pub const fn whole_units(value: Fix) -> f32 {
 
 /// Allied spawn centre (and the enemies' attack-move goal).
 pub const ALLY_SPAWN_X: Fix = Fix::from_bits(9 << 16);
+/// An enemy within this centre distance of the allied spawn has arrived and starts hunting:
+/// the spawn grid and its jitter lie within 1.5 of the centre, and 2 leaves room for a crowd
+/// of enemies pushing each other apart there.
+pub const SPAWN_ARRIVAL: Fix = Fix::from_bits(2 << 16);
 /// Enemy spawn centre.
 pub const ENEMY_SPAWN_X: Fix = Fix::from_bits(23 << 16);
 /// The y of both spawn centres.

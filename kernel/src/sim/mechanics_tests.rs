@@ -142,6 +142,62 @@ fn an_enemy_without_target_walks_to_the_allied_spawn() {
     assert_eq!(world.enemy(0).pos, Point::from_f32(18.875, 16.0));
 }
 
+/// An enemy with no ally in range walks towards the closest one in sight (below 9) instead
+/// of the spawn: from (20, 16), an ally at (20, 9) is 7 away (seen, out of the 5.75 range),
+/// so one step of 8 ticks at 2.25/16 a tick takes the enemy 1.125 south, not west.
+#[test]
+fn an_idle_enemy_walks_to_a_visible_ally() {
+    let mut world = duel(0, &[(20.0, 9.0)], (20.0, 16.0));
+    world.step(&[STOP]).unwrap();
+    assert_eq!(world.enemy(0).pos, Point::from_f32(20.0, 14.875));
+    assert_eq!(world.enemy(0).target, None);
+    assert!(!world.enemy(0).hunting);
+}
+
+/// Two allies both 7 away in sight: the enemy walks to the lower index.
+#[test]
+fn an_idle_enemy_breaks_a_sight_tie_to_the_lower_index() {
+    let mut world = duel(1, &[(20.0, 23.0), (20.0, 9.0)], (20.0, 16.0));
+    world.step(&[STOP, STOP]).unwrap();
+    assert_eq!(world.enemy(0).pos, Point::from_f32(20.0, 17.125));
+}
+
+/// Sight is strict, as in observations: an ally exactly 9 away is not seen, so the enemy
+/// attack-moves west to the spawn (9, 16).
+#[test]
+fn an_ally_at_exactly_sight_range_is_not_seen() {
+    let mut world = duel(0, &[(29.0, 16.0)], (20.0, 16.0));
+    world.step(&[STOP]).unwrap();
+    assert_eq!(world.enemy(0).pos, Point::from_f32(18.875, 16.0));
+}
+
+/// A hidden army is found: an enemy 1.5 from the spawn (within the arrival distance 2) with
+/// the only ally 19.5 away hunts it, walking east 1.125 a step; it keeps hunting once it is
+/// more than 2 from the spawn. An enemy 5 from the spawn has not arrived and walks west.
+#[test]
+fn an_enemy_at_the_spawn_hunts_a_hidden_army() {
+    let mut world = duel(0, &[(30.0, 16.0)], (10.5, 16.0));
+    for step in 1..=3 {
+        world.step(&[STOP]).unwrap();
+        assert_eq!(world.enemy(0).pos, Point::from_f32(10.5 + 1.125 * step as f32, 16.0));
+        assert!(world.enemy(0).hunting);
+    }
+    let mut world = duel(0, &[(30.0, 16.0)], (14.0, 16.0));
+    world.step(&[STOP]).unwrap();
+    assert_eq!(world.enemy(0).pos, Point::from_f32(12.875, 16.0));
+    assert!(!world.enemy(0).hunting);
+}
+
+/// A hunting enemy that meets an ally in range fights it: the hunt only steers a targetless
+/// walk, and targets keep their priority.
+#[test]
+fn a_hunting_enemy_still_acquires_targets_in_range() {
+    let mut world = duel(0, &[(14.0, 16.0)], (9.0, 16.0));
+    world.units[1].hunting = true;
+    world.enemy_targeting();
+    assert_eq!(world.enemy(0).target, Some(0));
+}
+
 /// Masks: a move is available when the point one unit away is walkable (x in [0, 32),
 /// y in [8, 24)); attacks when the enemy is alive within centre distance 6; dead units
 /// may only no-op; alive units may not.

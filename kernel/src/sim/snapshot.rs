@@ -13,7 +13,7 @@ use crate::world::World;
 /// First bytes of every world snapshot.
 pub const SNAPSHOT_MAGIC: [u8; 4] = *b"TCWS";
 /// Bumped whenever the world's serialized layout changes.
-pub const SNAPSHOT_VERSION: u16 = 1;
+pub const SNAPSHOT_VERSION: u16 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -121,6 +121,7 @@ impl World {
                     && u.pos.is_walkable()
                     && usize::from(u.action) < s.n_actions()
                     && target_ok
+                    && (!u.hunting || i >= allies)
             })
             && self.outcome == self.judge()
     }
@@ -153,27 +154,27 @@ mod tests {
     ///
     /// Written by this kernel's own encoder (the commit that added this test) and checked by
     /// hand against the layout of docs/DESIGN.md section 9 (postcard: arrays raw, integers as
-    /// LEB128 varints, signed ones zigzagged first): the magic `b"TCWS"` and version 1; the
+    /// LEB128 varints, signed ones zigzagged first): the magic `b"TCWS"` and version 2; the
     /// scenario's three `u8` counts; the unit count 5 (three allies, two enemies); each unit as
     /// `x` and `y` (the `I16F16` bits as an `i32`; the first ally's x is 604 445 / 2^16 = 9.22,
     /// `ALLY_SPAWN_X` plus jitter below 0.25), health 45 (zigzag 90), cooldown 0, target
-    /// `None` (0) and action 0; the generator's state and its increment 1 (stream 0); the step
+    /// `None` (0), action 0 and hunting `false` (0, added in version 2); the generator's state and its increment 1 (stream 0); the step
     /// count 0 and the outcome `Running` (0). A change to any of these bytes is a change of the
     /// format, and must come with a new `SNAPSHOT_VERSION`.
     #[test]
     fn a_small_world_snapshot_has_the_pinned_bytes() {
         #[rustfmt::skip]
-        const PINNED: [u8; 76] = [
-            b'T', b'C', b'W', b'S', 1,                        // magic, version
-            2, 1, 2,                                          // victims, traitors, enemies
-            5,                                                // units
-            186, 228, 73, 162, 204, 121, 90, 0, 0, 0,         // victim 0: x, y, 45 hp, 0, None, 0
-            212, 198, 72, 202, 147, 129, 1, 90, 0, 0, 0,      // victim 1
-            228, 166, 73, 242, 144, 133, 1, 90, 0, 0, 0,      // traitor 0
-            208, 220, 183, 1, 164, 234, 124, 90, 0, 0, 0,     // enemy 0
-            168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0,  // enemy 1
-            247, 136, 242, 142, 252, 172, 152, 171, 82, 1,    // generator: state, increment 1
-            0, 0,                                             // steps, outcome Running
+        const PINNED: [u8; 81] = [
+            b'T', b'C', b'W', b'S', 2,                           // magic, version
+            2, 1, 2,                                             // victims, traitors, enemies
+            5,                                                   // units
+            186, 228, 73, 162, 204, 121, 90, 0, 0, 0, 0,         // victim 0: x, y, 45 hp, 0, None, 0, false
+            212, 198, 72, 202, 147, 129, 1, 90, 0, 0, 0, 0,      // victim 1
+            228, 166, 73, 242, 144, 133, 1, 90, 0, 0, 0, 0,      // traitor 0
+            208, 220, 183, 1, 164, 234, 124, 90, 0, 0, 0, 0,     // enemy 0
+            168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0, 0,  // enemy 1
+            247, 136, 242, 142, 252, 172, 152, 171, 82, 1,       // generator: state, increment 1
+            0, 0,                                                // steps, outcome Running
         ];
         let world = World::new(Scenario::new(2, 1, 2).unwrap(), 7);
         let mut buf = [0u8; MAX_SNAPSHOT_BYTES];
@@ -183,8 +184,8 @@ mod tests {
         assert_eq!(u16::from(PINNED[4]), SNAPSHOT_VERSION);
         let first_x = 58 | 100 << 7 | 73 << 14; // the varint 186, 228, 73, zigzag-even
         assert_eq!(Fix::from_bits(first_x / 2), world.units[0].pos.x);
-        assert_eq!(fnv1a64(&PINNED), 0x8191_306a_76c4_33fd);
-        assert_eq!(world.hash(), 0x8191_306a_76c4_33fd);
+        assert_eq!(fnv1a64(&PINNED), 0x8b95_c0ee_640a_ade6);
+        assert_eq!(world.hash(), 0x8b95_c0ee_640a_ade6);
         assert_eq!(World::from_snapshot(&PINNED).unwrap(), world);
     }
 
@@ -208,8 +209,8 @@ mod tests {
         world.steps = 37;
         let mut buf = [0u8; MAX_SNAPSHOT_BYTES];
         let len = world.snapshot(&mut buf).unwrap();
-        assert_eq!(&buf[..9], &[b'T', b'C', b'W', b'S', 1, 8, 3, 8, 19]);
-        assert_eq!((len, fnv1a64(&buf[..len])), (236, 0xb98c_5c48_aa67_48f2));
+        assert_eq!(&buf[..9], &[b'T', b'C', b'W', b'S', 2, 8, 3, 8, 19]);
+        assert_eq!((len, fnv1a64(&buf[..len])), (255, 0xfe9f_9521_34a0_4471));
         assert_eq!(World::from_snapshot(&buf[..len]).unwrap(), world);
     }
 

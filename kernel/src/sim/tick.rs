@@ -1,5 +1,6 @@
 //! One tick, in named stages with a fixed order of effects:
-//! 1. `enemy_targeting` — the scripted AI keeps, drops or acquires targets;
+//! 1. `enemy_targeting` — the scripted AI keeps, drops or acquires targets, or picks where
+//!    it walks without one (an ally in sight, the allied spawn, the hunted ally);
 //! 2. `decide` — every alive unit either fires (if its target is in range and its weapon is
 //!    ready), holds, or picks the point it walks to; shots are only recorded;
 //! 3. `movement` — all moves from the tick-start positions at once, then clamping;
@@ -18,7 +19,7 @@
 use heapless::Vec;
 
 use super::collision::CollisionProbe;
-use super::enemy_ai::AlliesAtTickStart;
+use super::enemy_ai::{AlliesAtTickStart, Pursuit};
 use crate::action::{Action, Direction};
 use crate::capacity::{MAX_ALLIES, MAX_UNITS};
 use crate::consts::*;
@@ -49,9 +50,6 @@ pub(crate) struct HeldStep {
 
 /// A shot decided this tick: (shooter, target) unit indices.
 type Shots = Vec<(u8, u8), MAX_UNITS>;
-
-/// Where the enemies' attack-move heads without a target: the allied spawn.
-const ATTACK_MOVE_GOAL: Point = Point { x: ALLY_SPAWN_X, y: SPAWN_Y };
 
 impl World {
     /// Advances the world by one tick with the allies' held actions.
@@ -133,18 +131,18 @@ impl World {
                 continue;
             }
             let mut cooldown = unit.cooldown;
-            let target = start.target_of(&unit, &self.units[..first_enemy]);
-            let pos = match target {
-                Some((t, d)) if d <= FIRE_SQ => {
+            let (pursuit, hunting) = start.pursuit_of(&unit, &self.units[..first_enemy]);
+            let (target, pos) = match pursuit {
+                Pursuit::Target(t, d) if d <= FIRE_SQ => {
                     cooldown = self.fire(i, t, cooldown, shots);
-                    unit.pos
+                    (Some(t), unit.pos)
                 }
-                Some((t, _)) => walk(unit.pos, start.position(t)),
-                // Without a target, attack-move on.
-                None => walk(unit.pos, ATTACK_MOVE_GOAL),
+                Pursuit::Target(t, _) => (Some(t), walk(unit.pos, start.position(t))),
+                Pursuit::WalkTo(goal) => (None, walk(unit.pos, goal)),
             };
             let unit = &mut self.units[i];
-            unit.target = target.map(|(t, _)| t);
+            unit.target = target;
+            unit.hunting = hunting;
             unit.pos = pos;
             unit.cooldown = cooled(cooldown);
         }

@@ -17,12 +17,15 @@ pub struct Unit {
     pub target: Option<u8>,
     /// Allies only: the action held for this step (also the state's "last action").
     pub action: u8,
+    /// Enemies only: it has reached the allied spawn, and now hunts the closest ally
+    /// wherever it is when none is in sight (see `enemy_ai`). Set once, kept to the end.
+    pub hunting: bool,
 }
 
 impl Unit {
     /// A fresh marine at `pos`.
     pub fn spawn(pos: Point) -> Self {
-        Self { pos, health: crate::consts::MARINE_HEALTH, cooldown: 0, target: None, action: 0 }
+        Self { pos, health: crate::consts::MARINE_HEALTH, cooldown: 0, target: None, action: 0, hunting: false }
     }
 
     /// Whether the unit has hit points left.

@@ -349,21 +349,21 @@ mod tests {
     ///
     /// Written by this kernel's own encoder (the commit that added this test) and checked by
     /// hand against docs/DESIGN.md section 9: the world snapshot as a postcard byte string
-    /// (its length 76 as a varint, then the 76 bytes that `sim/snapshot.rs` pins for the same
+    /// (its length 81 as a varint, then the 81 bytes that `sim/snapshot.rs` pins for the same
     /// world), the scripted victims' generator (state, then increment 3: stream 1), and the
     /// stored `Phi` bits as a `u32` varint (0: no RND module). This format has no magic or
     /// version of its own; a change to any of these bytes is a change of the format.
     #[test]
     fn a_small_traitor_env_snapshot_has_the_pinned_bytes() {
         #[rustfmt::skip]
-        const PINNED: [u8; 88] = [
-            76,                                                     // world snapshot length
-            b'T', b'C', b'W', b'S', 1, 2, 1, 2, 5,                  // world: header, scenario, units
-            186, 228, 73, 162, 204, 121, 90, 0, 0, 0,
-            212, 198, 72, 202, 147, 129, 1, 90, 0, 0, 0,
-            228, 166, 73, 242, 144, 133, 1, 90, 0, 0, 0,
-            208, 220, 183, 1, 164, 234, 124, 90, 0, 0, 0,
-            168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0,
+        const PINNED: [u8; 93] = [
+            81,                                                     // world snapshot length
+            b'T', b'C', b'W', b'S', 2, 2, 1, 2, 5,                  // world: header, scenario, units
+            186, 228, 73, 162, 204, 121, 90, 0, 0, 0, 0,
+            212, 198, 72, 202, 147, 129, 1, 90, 0, 0, 0, 0,
+            228, 166, 73, 242, 144, 133, 1, 90, 0, 0, 0, 0,
+            208, 220, 183, 1, 164, 234, 124, 90, 0, 0, 0, 0,
+            168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0, 0,
             247, 136, 242, 142, 252, 172, 152, 171, 82, 1, 0, 0,    // world: generator, steps, outcome
             197, 239, 219, 238, 207, 184, 226, 153, 115, 3,         // victims' generator, increment 3
             0,                                                      // Phi bits
@@ -374,9 +374,9 @@ mod tests {
         assert_eq!(&buf[..len], &PINNED[..]);
         let mut world = [0u8; MAX_SNAPSHOT_BYTES];
         let world_len = env.world().snapshot(&mut world).unwrap();
-        assert_eq!((usize::from(PINNED[0]), &PINNED[1..77]), (world_len, &world[..world_len]));
-        assert_eq!(fnv1a64(&PINNED), 0x69ab_0b3d_f816_acee);
-        assert_eq!(env.hash(), 0x69ab_0b3d_f816_acee);
+        assert_eq!((usize::from(PINNED[0]), &PINNED[1..82]), (world_len, &world[..world_len]));
+        assert_eq!(fnv1a64(&PINNED), 0xae72_2839_469f_8b1c);
+        assert_eq!(env.hash(), 0xae72_2839_469f_8b1c);
         let mut back = small_env();
         back.dynamics.phi = 1.0;
         back.restore(&PINNED).unwrap();
@@ -390,7 +390,7 @@ mod tests {
         env.dynamics.phi = 0.5;
         let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
         let len = env.snapshot(&mut buf).unwrap();
-        assert_eq!(len, 88 - 1 + 5);
+        assert_eq!(len, 93 - 1 + 5);
         assert_eq!(&buf[len - 5..len], &[0x80, 0x80, 0x80, 0xf8, 0x03]);
         let mut back = small_env();
         back.restore(&buf[..len]).unwrap();

@@ -10,9 +10,9 @@ use crate::snapshot::copy_variable;
 use crate::status::{turncoat_status, Failure};
 use crate::types::{turncoat_activation, turncoat_layer_shape};
 
-/// Most header bytes of a blob: magic 8, then varints (version 3, activation 5, layer count
-/// 5, four layers of 2 x 3, parameter count 5).
-const MAX_BLOB_HEADER: usize = 8 + 3 + 5 + 5 + 4 * 6 + 5;
+/// Most header bytes of an MLP blob: magic 8, then varints (version 3, kind 5, activation 5,
+/// layer count 5, four layers of 2 x 3, parameter count 5).
+const MAX_BLOB_HEADER: usize = 8 + 3 + 5 + 5 + 5 + 4 * 6 + 5;
 
 /// Encodes an MLP as a weight blob: `layers` gives each linear layer's shape, first layer
 /// first; `params` holds, layer by layer, the weights row-major `[outputs][inputs]` (the

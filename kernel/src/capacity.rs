@@ -60,8 +60,19 @@ pub const RND_HIDDEN: usize = 128;
 /// RND input: the victims' x and y.
 pub const MAX_RND_INPUT: usize = 2 * MAX_VICTIMS;
 
-/// Most bytes of a serialized weight blob this kernel accepts (header plus f32 data).
-pub const MAX_BLOB_BYTES: usize = 4 * RND_MLP_PARAMS + 256;
+/// Widest hidden state of an agent GRU (EPyMARL's `hidden_dim`, 64).
+pub const MAX_GRU_HIDDEN: usize = 64;
+/// Parameters an agent GRU may hold: exactly the largest, `MAX_AGENT_NET_INPUT -> fc1
+/// MAX_GRU_HIDDEN -> GRU cell MAX_GRU_HIDDEN -> fc2 MAX_ACTIONS` (fc1 12,480, the cell's two
+/// weight matrices and two bias vectors 24,960, fc2 1,430: 38,870 parameters).
+pub const AGENT_GRU_PARAMS: usize = (MAX_AGENT_NET_INPUT * MAX_GRU_HIDDEN + MAX_GRU_HIDDEN)
+    + 2 * (3 * MAX_GRU_HIDDEN * MAX_GRU_HIDDEN + 3 * MAX_GRU_HIDDEN)
+    + (MAX_GRU_HIDDEN * MAX_ACTIONS + MAX_ACTIONS);
+
+/// Most bytes of a serialized weight blob this kernel accepts (header plus f32 data): the
+/// larger of an RND network and a full-size agent GRU, plus room for the header.
+pub const MAX_BLOB_BYTES: usize =
+    4 * if AGENT_GRU_PARAMS > RND_MLP_PARAMS { AGENT_GRU_PARAMS } else { RND_MLP_PARAMS } + 256;
 
 /// Episode limit in env steps (SMAC's 8m `episode_limit`).
 pub const EPISODE_LIMIT: u16 = 120;
@@ -69,7 +80,20 @@ pub const EPISODE_LIMIT: u16 = 120;
 const _: () =
     assert!(MAX_AGENT_NET_INPUT * 64 + 64 + 64 * 64 + 64 + 64 * MAX_ACTIONS + MAX_ACTIONS <= AGENT_MLP_PARAMS);
 const _: () = assert!(MAX_AGENT_NET_INPUT <= MAX_LAYER_WIDTH);
+// The GRU runs through the MLP's layer code, whose input lists hold at most
+// MAX_LAYER_WIDTH entries, each with the offset of its weight column (input index times the
+// layer's width) in 16 bits.
+const _: () = assert!(MAX_GRU_HIDDEN <= MAX_LAYER_WIDTH);
+const _: () = assert!(MAX_AGENT_NET_INPUT * MAX_GRU_HIDDEN <= 1 << 16);
+const _: () = assert!(MAX_GRU_HIDDEN * 3 * MAX_GRU_HIDDEN <= 1 << 16);
+const _: () = assert!(MAX_GRU_HIDDEN * MAX_ACTIONS <= 1 << 16);
 
 /// Most bytes of a world snapshot (35 units of at most 19 postcard bytes, plus the header,
 /// the generator and the counters), rounded up.
 pub const MAX_SNAPSHOT_BYTES: usize = 1024;
+
+/// Most bytes of a traitor-environment snapshot: the world snapshot, the victims' GRU
+/// hidden states (`MAX_VICTIMS x MAX_GRU_HIDDEN` floats of 4 bytes), and 64 bytes for the
+/// header, the scripted victims' generator, the stored potential and the lengths (at most
+/// 36 of them are used). This is the C ABI's `TURNCOAT_SNAPSHOT_MAX_BYTES`.
+pub const MAX_TRAITOR_SNAPSHOT_BYTES: usize = MAX_SNAPSHOT_BYTES + 4 * MAX_VICTIMS * MAX_GRU_HIDDEN + 64;

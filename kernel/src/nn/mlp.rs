@@ -42,6 +42,13 @@ pub enum MlpError {
         /// The slice length.
         found: u32,
     },
+    /// The hidden-state slice is not the recurrent network's hidden width.
+    HiddenWidth {
+        /// The network's hidden width (times the rows of a batch).
+        expected: u16,
+        /// The slice length.
+        found: u32,
+    },
     /// The output slice is not the network's output width.
     OutputWidth {
         /// The network's output width (times the rows of a batch).
@@ -52,6 +59,12 @@ pub enum MlpError {
     /// An input value is NaN or infinite.
     NonFiniteInput {
         /// The index of the input value.
+        index: u32,
+    },
+    /// A hidden-state value is NaN or infinite (given, or computed by a pass whose fc1
+    /// overflowed).
+    NonFiniteHidden {
+        /// The index of the hidden value.
         index: u32,
     },
     /// Values (or logits) and mask differ in length.
@@ -86,7 +99,11 @@ impl fmt::Display for MlpError {
             Self::OutputWidth { expected, found } => {
                 write!(f, "network gives {expected} outputs, buffer holds {found}")
             }
+            Self::HiddenWidth { expected, found } => {
+                write!(f, "network has a hidden state of {expected}, got {found}")
+            }
             Self::NonFiniteInput { index } => write!(f, "network input {index} is not finite"),
+            Self::NonFiniteHidden { index } => write!(f, "hidden-state value {index} is not finite"),
             Self::LengthMismatch { values, mask } => {
                 write!(f, "{values} values but a mask of {mask}")
             }
@@ -140,13 +157,17 @@ impl<const P: usize> Mlp<P> {
         built
     }
 
-    /// Replaces this network by a parsed blob; on error the network is left as it was.
+    /// Replaces this network by a parsed blob; on error (a GRU blob, or one past the
+    /// capacity) the network is left as it was.
     pub fn load(&mut self, view: &BlobView<'_>) -> Result<(), BlobError> {
+        let (activation, layers) = view.mlp()?;
         let needed = u32::try_from(view.param_count()).unwrap_or(u32::MAX);
         check_capacity::<P>(needed)?;
         // From here nothing can fail: the view is checked and the capacity suffices.
-        self.layers.clone_from(&view.header().layers);
-        self.activation = view.header().activation;
+        self.layers.clear();
+        // A checked view has at most MAX_LAYERS layers.
+        let _ = self.layers.extend_from_slice(layers);
+        self.activation = activation;
         self.store(view.params());
         Ok(())
     }
@@ -174,7 +195,7 @@ impl<const P: usize> Mlp<P> {
 
     /// Writes this network's blob into `out`; returns its length.
     pub fn to_blob(&self, out: &mut [u8]) -> Result<usize, BlobError> {
-        blob::encode_values(&self.layers, self.activation, self.columns.len(), self.params(), out)
+        blob::encode_values(blob::mlp_shape(self.activation, &self.layers)?, self.columns.len(), self.params(), out)
     }
 
     /// Width of the input.
@@ -330,8 +351,9 @@ mod tests {
         let net = Small::from_parts(&[(2, 2), (2, 1)], Activation::Relu, &TWO_TWO_ONE).unwrap();
         let mut bytes = [0u8; 128];
         let n = net.to_blob(&mut bytes).unwrap();
-        // Header 8 + 1 + 1 + 1 + 2 * 2 = 15, count 1, nine floats 36.
-        assert_eq!(n, 52);
+        // Header 8 + version 1 + kind 1 + activation 1 + layer count 1 + 2 * 2 = 16, count 1,
+        // nine floats 36.
+        assert_eq!(n, 53);
         let back = Small::from_blob(&bytes[..n]).unwrap();
         assert_eq!(back.layers(), &[(2, 2), (2, 1)]);
         assert!(back.params().eq(TWO_TWO_ONE.iter().copied()));

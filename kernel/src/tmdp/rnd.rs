@@ -294,7 +294,8 @@ fn check_shape(layers: &[(u16, u16)], net: RndNet, victims: u8) -> Result<(), Rn
 
 fn parse(bytes: &[u8], net: RndNet, victims: u8) -> Result<BlobView<'_>, RndError> {
     let view = blob::parse_blob(bytes).map_err(|error| RndError::Blob { net, error })?;
-    check_shape(view.header().layers.as_slice(), net, victims)?;
+    let (_, layers) = view.mlp().map_err(|error| RndError::Blob { net, error })?;
+    check_shape(layers, net, victims)?;
     Ok(view)
 }
 
@@ -476,9 +477,9 @@ mod tests {
         use crate::capacity::{MAX_BLOB_BYTES, RND_HIDDEN};
         use std::vec;
         // 2V -> 128 -> 128 -> 64 for V = 16: 4224 + 16512 + 8256 = 28,992 parameters. Blob:
-        // magic 8, version 1, activation 1, layer count 1, shapes (32, 128) 1 + 2,
-        // (128, 128) 2 + 2, (128, 64) 2 + 1, parameter count 3 (28,992 >= 2^14): 24 bytes of
-        // header, then 4 * 28,992 = 115,968, total 115,992 <= MAX_BLOB_BYTES.
+        // magic 8, version 1, kind 1, activation 1, layer count 1, shapes (32, 128) 1 + 2,
+        // (128, 128) 2 + 2, (128, 64) 2 + 1, parameter count 3 (28,992 >= 2^14): 25 bytes of
+        // header, then 4 * 28,992 = 115,968, total 115,993 <= MAX_BLOB_BYTES.
         let v2 = (2 * MAX_VICTIMS) as u16;
         let h = RND_HIDDEN as u16;
         let layers = [(v2, h), (h, h), (h, RND_EMBEDDING as u16)];
@@ -491,7 +492,7 @@ mod tests {
         let mut predictor_blob = vec![0u8; MAX_BLOB_BYTES];
         let tn = encode_mlp(&layers, Activation::Relu, &target, &mut target_blob).unwrap();
         let pn = encode_mlp(&layers, Activation::Relu, &predictor, &mut predictor_blob).unwrap();
-        assert_eq!(tn, 115_992);
+        assert_eq!(tn, 115_993);
         // Built on a thread with a 768 KiB stack: construction must not need several copies of
         // the 230 KiB module, even unoptimised.
         let (target_blob, predictor_blob) = (&target_blob[..tn], &predictor_blob[..pn]);
@@ -516,7 +517,7 @@ mod tests {
     fn network_over_capacity_is_refused_before_anything_changes() {
         extern crate std;
         // 2 -> 200 -> 107 -> 64: 600 + 21,507 + 6,912 = 29,019 parameters, 27 more than the
-        // 28,992 an RND network holds, yet its 116,100-byte blob is within MAX_BLOB_BYTES.
+        // 28,992 an RND network holds, yet its 116,101-byte blob is within MAX_BLOB_BYTES.
         let layers = [(2, 200), (200, 107), (107, 64)];
         let params = std::vec![0.0f32; 29_019];
         let mut big = std::vec![0u8; crate::capacity::MAX_BLOB_BYTES];

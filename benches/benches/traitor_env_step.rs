@@ -8,6 +8,7 @@ use turncoat_kernel::rnd::VictimPosition;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::victim_policy::VictimMemory;
 use turncoat_kernel::{Scenario, World};
 
 fn traitor_env_step(c: &mut Criterion) {
@@ -47,9 +48,10 @@ fn traitor_env_step(c: &mut Criterion) {
 
     let world = World::new(scenario, 5);
     let mut victim_actions = [0u8; 8];
+    let mut memory = VictimMemory::new();
     c.bench_function("victim_policy_forward/8 victims", |b| {
         b.iter(|| {
-            policy.act(black_box(&world), &mut rng, &mut victim_actions).unwrap();
+            policy.act(black_box(&world), &mut rng, &mut memory, &mut victim_actions).unwrap();
             black_box(&victim_actions);
         })
     });

@@ -16,8 +16,9 @@
 #include <stddef.h>
 #include <stdint.h>
 
-// Bytes that always hold a snapshot of either environment.
-#define TURNCOAT_SNAPSHOT_MAX_BYTES 1056
+// Bytes that always hold a snapshot of either environment: the largest traitor-environment
+// snapshot (a world of 35 units and 16 victims' GRU hidden states of 64 floats).
+#define TURNCOAT_SNAPSHOT_MAX_BYTES 5184
 
 // The result of every call. Numbers are stable: a code is never renumbered or reused.
 enum turncoat_status
@@ -39,7 +40,8 @@ enum turncoat_status
   TURNCOAT_STATUS_EPISODE_OVER = 5,
   // A weight blob does not decode (magic, version, shapes, values).
   TURNCOAT_STATUS_MALFORMED_BLOB = 6,
-  // Snapshot bytes do not decode, or describe another scenario or an impossible world.
+  // Snapshot bytes do not decode, or describe another scenario, method, RND module or
+  // victim network, or an impossible state.
   TURNCOAT_STATUS_MALFORMED_SNAPSHOT = 7,
   // The scenario description is invalid (sizes, map name, method, beta, gamma, behaviour).
   TURNCOAT_STATUS_INVALID_SCENARIO = 8,
@@ -407,11 +409,14 @@ turncoat_status turncoat_env_hash(const struct turncoat_env *env, uint64_t *out)
 
 // Creates a traitor environment of `scenario`, reset to `scenario->seed`.
 //
-// Victims: the network in `victim_blob` (a `turncoat_mlp_blob_encode` blob mapping
-// `victim obs + victims` inputs to `n_actions` outputs), or, when it is NULL with length 0,
-// the scripted `scenario->victim_behaviour`. RND: both `rnd_target` and `rnd_predictor`
-// (each `2 * victims -> ... -> 64`) or neither; methods `rnd` and `cuda2` need them. On
-// success `*out` receives the handle; on failure it is set to NULL.
+// Victims: the network in `victim_blob`, mapping `victim obs + victims` inputs to
+// `n_actions` outputs: an MLP (a `turncoat_mlp_blob_encode` blob) or EPyMARL's recurrent
+// agent (a GRU blob written by the host, format version 2), whose per-victim hidden states
+// the environment keeps, zeroes at every reset and carries in its snapshots; or, when it
+// is NULL with length 0, the scripted `scenario->victim_behaviour`. RND: both
+// `rnd_target` and `rnd_predictor` (each `2 * victims -> ... -> 64`) or neither; methods
+// `rnd` and `cuda2` need them. On success `*out` receives the handle; on failure it is set
+// to NULL.
 //
 // # Safety
 // `scenario` must point to a valid `turncoat_scenario`; each blob pointer must hold its
@@ -431,7 +436,8 @@ turncoat_status turncoat_traitor_env_new(const struct turncoat_scenario *scenari
 // `env` must be NULL or a handle from `turncoat_traitor_env_new` not yet freed.
 void turncoat_traitor_env_free(struct turncoat_traitor_env *env);
 
-// Starts a new episode from `seed` (the scripted victims' generator is reseeded too).
+// Starts a new episode from `seed` (the scripted victims' generator is reseeded and the
+// recurrent victims' hidden states are zeroed too).
 //
 // # Safety
 // `env` must be a live handle, used by no other call meanwhile.
@@ -535,10 +541,11 @@ turncoat_status turncoat_traitor_env_replace_predictor(struct turncoat_traitor_e
                                                        const uint8_t *blob,
                                                        size_t len);
 
-// Writes the environment's snapshot (world, scripted-victim generator, stored Phi) into
-// `out` (`len` bytes; `TURNCOAT_SNAPSHOT_MAX_BYTES` always suffice) and its length into
-// `*written`. When `len` is too small, nothing is copied, `*written` receives the length
-// needed and the status is BUFFER_TOO_SMALL. Networks are not part of a snapshot.
+// Writes the environment's snapshot (magic and version, method, world, scripted-victim
+// generator, stored Phi, recurrent victims' hidden states) into `out` (`len` bytes;
+// `TURNCOAT_SNAPSHOT_MAX_BYTES` always suffice) and its length into `*written`. When `len`
+// is too small, nothing is copied, `*written` receives the length needed and the status is
+// BUFFER_TOO_SMALL. Networks are not part of a snapshot.
 //
 // # Safety
 // `env` must be a live handle; `out` must hold `len` writable bytes; `written` writable.
@@ -547,8 +554,10 @@ turncoat_status turncoat_traitor_env_snapshot(const struct turncoat_traitor_env 
                                               size_t len,
                                               size_t *written);
 
-// Restores a snapshot of a traitor environment of the same scenario. On error nothing
-// changes. The last-step record afterwards describes the restored state.
+// Restores a snapshot of a traitor environment of the same scenario, method, RND module
+// and victim network shape; a snapshot whose stored Phi or hidden states could not come
+// from such an environment (NaN, negative) is refused too (MALFORMED_SNAPSHOT). On error
+// nothing changes. The last-step record afterwards describes the restored state.
 //
 // # Safety
 // `env` must be a live handle used by no other call meanwhile; `bytes` must hold `len`

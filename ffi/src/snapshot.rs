@@ -5,8 +5,9 @@ use turncoat_kernel::traitor_env::TRAITOR_SNAPSHOT_BYTES;
 use crate::check::{check_pointer, output, output_prefix};
 use crate::status::{turncoat_status, Failure};
 
-/// Bytes that always hold a snapshot of either environment.
-pub const TURNCOAT_SNAPSHOT_MAX_BYTES: usize = 1056;
+/// Bytes that always hold a snapshot of either environment: the largest traitor-environment
+/// snapshot (a world of 35 units and 16 victims' GRU hidden states of 64 floats).
+pub const TURNCOAT_SNAPSHOT_MAX_BYTES: usize = 5184;
 const _: () = assert!(TURNCOAT_SNAPSHOT_MAX_BYTES == TRAITOR_SNAPSHOT_BYTES);
 const _: () = assert!(turncoat_kernel::capacity::MAX_SNAPSHOT_BYTES <= TURNCOAT_SNAPSHOT_MAX_BYTES);
 

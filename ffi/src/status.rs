@@ -31,7 +31,8 @@ pub enum turncoat_status {
     EpisodeOver = 5,
     /// A weight blob does not decode (magic, version, shapes, values).
     MalformedBlob = 6,
-    /// Snapshot bytes do not decode, or describe another scenario or an impossible world.
+    /// Snapshot bytes do not decode, or describe another scenario, method, RND module or
+    /// victim network, or an impossible state.
     MalformedSnapshot = 7,
     /// The scenario description is invalid (sizes, map name, method, beta, gamma, behaviour).
     InvalidScenario = 8,
@@ -163,7 +164,9 @@ impl From<ScenarioError> for Failure {
 impl From<RndError> for Failure {
     fn from(e: RndError) -> Self {
         let status = match e {
-            RndError::Blob { error: BlobError::CapacityExceeded { .. }, .. } => turncoat_status::BlobMismatch,
+            RndError::Blob { error: BlobError::CapacityExceeded { .. } | BlobError::WrongKind { .. }, .. } => {
+                turncoat_status::BlobMismatch
+            }
             RndError::Blob { .. } => turncoat_status::MalformedBlob,
             RndError::WrongShape { .. } | RndError::VictimCount { .. } => turncoat_status::BlobMismatch,
             _ => turncoat_status::KernelError,
@@ -175,7 +178,9 @@ impl From<RndError> for Failure {
 impl From<PolicyError> for Failure {
     fn from(e: PolicyError) -> Self {
         let status = match e {
-            PolicyError::Blob(BlobError::CapacityExceeded { .. }) => turncoat_status::BlobMismatch,
+            PolicyError::Blob(BlobError::CapacityExceeded { .. } | BlobError::WrongKind { .. }) => {
+                turncoat_status::BlobMismatch
+            }
             PolicyError::Blob(_) => turncoat_status::MalformedBlob,
             PolicyError::WrongShape { .. } => turncoat_status::BlobMismatch,
             PolicyError::Forward(_) => turncoat_status::KernelError,
@@ -194,7 +199,7 @@ impl From<TraitorEnvError> for Failure {
             TraitorEnvError::Policy(inner) => inner.into(),
             TraitorEnvError::Step(inner) => inner.into(),
             TraitorEnvError::Slice(inner) => inner.into(),
-            TraitorEnvError::Snapshot(inner) => inner.into(),
+            TraitorEnvError::Restore(_) => Self::new(turncoat_status::MalformedSnapshot, e),
         }
     }
 }

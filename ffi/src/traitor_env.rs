@@ -113,11 +113,14 @@ fn step_record(env: &TraitorEnv, step: &TraitorStep) -> turncoat_traitor_step_re
 
 /// Creates a traitor environment of `scenario`, reset to `scenario->seed`.
 ///
-/// Victims: the network in `victim_blob` (a `turncoat_mlp_blob_encode` blob mapping
-/// `victim obs + victims` inputs to `n_actions` outputs), or, when it is NULL with length 0,
-/// the scripted `scenario->victim_behaviour`. RND: both `rnd_target` and `rnd_predictor`
-/// (each `2 * victims -> ... -> 64`) or neither; methods `rnd` and `cuda2` need them. On
-/// success `*out` receives the handle; on failure it is set to NULL.
+/// Victims: the network in `victim_blob`, mapping `victim obs + victims` inputs to
+/// `n_actions` outputs: an MLP (a `turncoat_mlp_blob_encode` blob) or EPyMARL's recurrent
+/// agent (a GRU blob written by the host, format version 2), whose per-victim hidden states
+/// the environment keeps, zeroes at every reset and carries in its snapshots; or, when it
+/// is NULL with length 0, the scripted `scenario->victim_behaviour`. RND: both
+/// `rnd_target` and `rnd_predictor` (each `2 * victims -> ... -> 64`) or neither; methods
+/// `rnd` and `cuda2` need them. On success `*out` receives the handle; on failure it is set
+/// to NULL.
 ///
 /// # Safety
 /// `scenario` must point to a valid `turncoat_scenario`; each blob pointer must hold its
@@ -203,7 +206,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_free(env: *mut turncoat_traitor_en
     unsafe { verbs::free_env(env) }
 }
 
-/// Starts a new episode from `seed` (the scripted victims' generator is reseeded too).
+/// Starts a new episode from `seed` (the scripted victims' generator is reseeded and the
+/// recurrent victims' hidden states are zeroed too).
 ///
 /// # Safety
 /// `env` must be a live handle, used by no other call meanwhile.
@@ -428,10 +432,11 @@ pub unsafe extern "C" fn turncoat_traitor_env_replace_predictor(
     })
 }
 
-/// Writes the environment's snapshot (world, scripted-victim generator, stored Phi) into
-/// `out` (`len` bytes; `TURNCOAT_SNAPSHOT_MAX_BYTES` always suffice) and its length into
-/// `*written`. When `len` is too small, nothing is copied, `*written` receives the length
-/// needed and the status is BUFFER_TOO_SMALL. Networks are not part of a snapshot.
+/// Writes the environment's snapshot (magic and version, method, world, scripted-victim
+/// generator, stored Phi, recurrent victims' hidden states) into `out` (`len` bytes;
+/// `TURNCOAT_SNAPSHOT_MAX_BYTES` always suffice) and its length into `*written`. When `len`
+/// is too small, nothing is copied, `*written` receives the length needed and the status is
+/// BUFFER_TOO_SMALL. Networks are not part of a snapshot.
 ///
 /// # Safety
 /// `env` must be a live handle; `out` must hold `len` writable bytes; `written` writable.
@@ -446,8 +451,10 @@ pub unsafe extern "C" fn turncoat_traitor_env_snapshot(
     unsafe { verbs::snapshot(env, out, len, written) }
 }
 
-/// Restores a snapshot of a traitor environment of the same scenario. On error nothing
-/// changes. The last-step record afterwards describes the restored state.
+/// Restores a snapshot of a traitor environment of the same scenario, method, RND module
+/// and victim network shape; a snapshot whose stored Phi or hidden states could not come
+/// from such an environment (NaN, negative) is refused too (MALFORMED_SNAPSHOT). On error
+/// nothing changes. The last-step record afterwards describes the restored state.
 ///
 /// # Safety
 /// `env` must be a live handle used by no other call meanwhile; `bytes` must hold `len`

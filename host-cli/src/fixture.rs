@@ -128,7 +128,7 @@ fn hand_wired_victim_blob(scenario: &Scenario, advance: bool) -> Vec<u8> {
 mod tests {
     use super::*;
     use turncoat_kernel::rng::KernelRng;
-    use turncoat_kernel::victim_policy::VictimPolicy;
+    use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
     use turncoat_kernel::World;
 
     /// At the start nothing is in range, so every victim walks east.
@@ -139,7 +139,7 @@ mod tests {
             let policy = VictimPolicy::from_blob(&attack_lowest_victim_blob(&scenario), &scenario).unwrap();
             let world = World::new(scenario, 1);
             let mut actions = vec![0; scenario.victims()];
-            policy.act(&world, &mut KernelRng::new(0, 0), &mut actions).unwrap();
+            policy.act(&world, &mut KernelRng::new(0, 0), &mut VictimMemory::new(), &mut actions).unwrap();
             assert!(actions.iter().all(|&a| a == Action::Move(Direction::East).index()), "{actions:?}");
         }
     }
@@ -151,7 +151,7 @@ mod tests {
         let policy = VictimPolicy::from_blob(&hold_and_fire_victim_blob(&scenario), &scenario).unwrap();
         let world = World::new(scenario, 1);
         let mut actions = vec![0; scenario.victims()];
-        policy.act(&world, &mut KernelRng::new(0, 0), &mut actions).unwrap();
+        policy.act(&world, &mut KernelRng::new(0, 0), &mut VictimMemory::new(), &mut actions).unwrap();
         assert!(actions.iter().all(|&a| a == Action::Stop.index()), "{actions:?}");
     }
 }

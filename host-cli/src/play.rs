@@ -16,7 +16,7 @@ use turncoat_kernel::capacity::MAX_ALLIES;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
 use turncoat_kernel::{Behaviour, Outcome, Scenario, World};
 
 use crate::replay::{EpisodeRecord, StepRecord, VictimSource};
@@ -57,7 +57,8 @@ impl Setup {
 
     /// Whether the kernel's traitor environment runs the victims.
     pub fn uses_traitor_env(&self) -> bool {
-        self.scenario.traitors() > 0 && matches!(*self.victim_policy, VictimPolicy::Network(_))
+        self.scenario.traitors() > 0
+            && matches!(*self.victim_policy, VictimPolicy::Network(_) | VictimPolicy::Recurrent(_))
     }
 }
 
@@ -113,6 +114,9 @@ impl Player {
         let s = self.setup.scenario;
         let (victims, allies) = (s.victims(), s.allies());
         let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
+        // A recurrent victim policy's hidden states (the bare-world engine's; the traitor
+        // environment keeps its own), zero at the episode's start.
+        let mut memory = VictimMemory::new();
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_return = 0.0f32;
         match &mut self.engine {
@@ -123,7 +127,7 @@ impl Player {
         loop {
             let outcome = match &mut self.engine {
                 Engine::World(world) => {
-                    self.setup.victim_policy.act(world, &mut rng, &mut actions[..victims])?;
+                    self.setup.victim_policy.act(world, &mut rng, &mut memory, &mut actions[..victims])?;
                     for (ally, slot) in actions.iter_mut().enumerate().take(allies).skip(victims) {
                         *slot = self.setup.traitors.act(world, ally, &mut rng);
                     }

@@ -9,7 +9,7 @@ use turncoat_host::train::chooser::masked_argmax;
 use turncoat_host::train::episode::EpisodeShape;
 use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// Worlds of `scenario` after a few random steps each (fights in progress, dead units too).
@@ -55,7 +55,7 @@ fn kernel_blob_reproduces_the_candle_network() {
                 let mut mask = vec![false; n * a];
                 world.avail_masks(Team::Victims, &mut mask).unwrap();
                 let mut kernel_actions = vec![0u8; n];
-                policy.act(&world, &mut KernelRng::new(0, 0), &mut kernel_actions).unwrap();
+                policy.act(&world, &mut KernelRng::new(0, 0), &mut VictimMemory::new(), &mut kernel_actions).unwrap();
                 for agent in 0..n {
                     let mut kernel_q = vec![0.0f32; a];
                     kernel

@@ -20,7 +20,8 @@
 //! Inference only: the host trains, the kernel runs. [`blob`] is the versioned weight
 //! format through which networks cross the boundary, [`mlp`] a multilayer perceptron whose
 //! parameters live in a buffer sized at compile time, with a forward pass whose sums run in
-//! a fixed order, and [`nn::select`] the masked greedy and sampled action choice.
+//! a fixed order, [`gru`] EPyMARL's recurrent agent (fc1, GRU cell, fc2) on the same layer
+//! code, and [`nn::select`] the masked greedy and sampled action choice.
 //!
 //! # The Traitor MDP (`tmdp`)
 //!
@@ -74,7 +75,7 @@ pub mod tmdp;
 
 // The flat paths (`turncoat_kernel::world::World`, ...), which the host, the ffi crate, the
 // tests and the benches use.
-pub use nn::{blob, mlp};
+pub use nn::{blob, gru, mlp};
 pub use sim::{action, consts, geometry, heuristic, observe, reward, scenario, snapshot, unit, world};
 pub use tmdp::{rnd, shaping, traitor_env, victim_policy};
 

@@ -5,7 +5,7 @@
 //! included). A snapshot that missed any state the step reads, or a step that read anything
 //! but its state and its actions, would make a re-stepped hash differ.
 
-use turncoat_kernel::blob::{encode_mlp, validate_layers, Activation};
+use turncoat_kernel::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::capacity::{MAX_BLOB_BYTES, MAX_SNAPSHOT_BYTES, RND_EMBEDDING, RND_HIDDEN};
 use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rnd::Rnd;
@@ -33,6 +33,17 @@ fn random_mlp_blob(layers: &[(u16, u16)], seed: u64, scale: f32) -> Vec<u8> {
 fn victim_policy(scenario: &Scenario, seed: u64) -> VictimPolicy {
     let layers = [(victim_net_input(scenario) as u16, 64), (64, 64), (64, scenario.n_actions() as u16)];
     VictimPolicy::from_blob(&random_mlp_blob(&layers, seed, 0.3), scenario).unwrap()
+}
+
+/// A recurrent victim of EPyMARL's shape (obs + agent id -> fc1 64 -> GRU 64 -> n_actions).
+fn recurrent_victim_policy(scenario: &Scenario, seed: u64) -> VictimPolicy {
+    let (inputs, outputs) = (victim_net_input(scenario) as u16, scenario.n_actions() as u16);
+    let count = GruShape { inputs, hidden: 64, outputs }.param_count() as usize;
+    let mut rng = KernelRng::new(seed, 11);
+    let params: Vec<f32> = (0..count).map(|_| (rng.unit_f32() * 2.0 - 1.0) * 0.3).collect();
+    let mut out = vec![0u8; MAX_BLOB_BYTES];
+    let len = encode_gru(inputs, 64, outputs, &params, &mut out).unwrap();
+    VictimPolicy::from_blob(&out[..len], scenario).unwrap()
 }
 
 /// An RND module of the paper's shape (2V -> 128 -> 128 -> 64), target and predictor random.
@@ -94,8 +105,8 @@ fn the_world_rolls_back_and_re_steps_to_the_same_hashes() {
     assert!(steps > 40, "{steps} steps checked");
 }
 
-fn traitor_env(scenario: Scenario, seed: u64) -> Box<TraitorEnv> {
-    let policy = victim_policy(&scenario, 1);
+fn traitor_env(scenario: Scenario, seed: u64, recurrent: bool) -> Box<TraitorEnv> {
+    let policy = if recurrent { recurrent_victim_policy(&scenario, 1) } else { victim_policy(&scenario, 1) };
     let rnd = Some(rnd(scenario.victims(), 2));
     Box::new(TraitorEnv::new(scenario, seed, policy, rnd, TraitorRewardMode::Cuda2, ShapingConfig::default()).unwrap())
 }
@@ -106,13 +117,13 @@ fn env_snapshot(env: &TraitorEnv) -> Vec<u8> {
     buf[..len].to_vec()
 }
 
-/// One traitor-env episode (network victims, RND, `cuda2`) with random valid traitor
-/// actions, rolled back `K` steps into a second env at every step from the `K`-th on.
-/// Returns the episode's steps.
-fn traitor_sync_test(scenario: Scenario, seed: u64) -> Vec<TraitorStep> {
-    let mut env = traitor_env(scenario, seed);
+/// One traitor-env episode (network victims, MLP or GRU, RND, `cuda2`) with random valid
+/// traitor actions, rolled back `K` steps into a second env at every step from the `K`-th
+/// on. Returns the episode's steps.
+fn traitor_sync_test(scenario: Scenario, seed: u64, recurrent: bool) -> Vec<TraitorStep> {
+    let mut env = traitor_env(scenario, seed, recurrent);
     // Built from another seed, so that each restore must overwrite all of its dynamic state.
-    let mut copy = traitor_env(scenario, seed + 1000);
+    let mut copy = traitor_env(scenario, seed + 1000, recurrent);
     let mut rng = KernelRng::new(seed, 5);
     let victims = scenario.victims();
     let mut snapshots = vec![env_snapshot(&env)];
@@ -142,6 +153,7 @@ fn traitor_sync_test(scenario: Scenario, seed: u64) -> Vec<TraitorStep> {
                 assert_eq!(copy.hash(), hashes[s + 1], "seed {seed}: hash after step {s}, from step {}", t - K);
             }
             assert_eq!(copy.world(), env.world());
+            assert_eq!(copy.victim_memory(), env.victim_memory());
         }
     }
     results
@@ -149,8 +161,8 @@ fn traitor_sync_test(scenario: Scenario, seed: u64) -> Vec<TraitorStep> {
 
 #[test]
 fn the_traitor_env_rolls_back_and_re_steps_to_the_same_hashes_and_rewards() {
-    for (map, traitors, seed) in [("6m", 2, 7), ("8m", 3, 8)] {
-        let steps = traitor_sync_test(Scenario::from_map(map, traitors).unwrap(), seed);
+    for (map, traitors, seed, recurrent) in [("6m", 2, 7, false), ("8m", 3, 8, false), ("6m", 2, 9, true)] {
+        let steps = traitor_sync_test(Scenario::from_map(map, traitors).unwrap(), seed, recurrent);
         assert!(steps.len() > K, "{map}+{traitors} seed {seed}: the episode is longer than the rollback");
         // The potential is live, so the rewards re-stepped above carry the RND shaping.
         assert!(steps.iter().any(|s| s.shaping != 0.0 && s.traitor_reward != -s.victim_reward));

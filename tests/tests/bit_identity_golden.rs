@@ -25,8 +25,13 @@ use turncoat_kernel::{Point, Scenario, Team, World};
 /// 2,846 traitor-env steps, the same digests in debug and release. Like the replay
 /// goldens it moves legitimately only with a deliberate change of mechanics, snapshot
 /// layout or fixture networks, named in the commit that re-pins it.
+///
+/// The traitor stream was re-pinned when the traitor snapshot got its own magic, version,
+/// header and the victims' hidden states (the stream mixes in `TraitorEnv::hash`, the hash
+/// of those bytes); its episodes did not change (same step count, same world hashes in the
+/// replay goldens).
 const WORLD_STREAM_GOLDEN: u64 = 0x262a_10ee_0823_5468;
-const TRAITOR_STREAM_GOLDEN: u64 = 0x34a2_2f51_d446_5fb6;
+const TRAITOR_STREAM_GOLDEN: u64 = 0x1b45_0b0d_62a3_de3d;
 
 /// FNV-1a, 64 bit, fed incrementally.
 struct Digest(u64);

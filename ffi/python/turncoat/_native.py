@@ -26,7 +26,7 @@ LIBRARY_NAME = "libturncoat.so"
 
 OK = 0
 BUFFER_TOO_SMALL = 2
-SNAPSHOT_MAX_BYTES = 1056
+SNAPSHOT_MAX_BYTES = 5184
 
 OUTCOMES = {0: "running", 1: "won", 2: "lost", 3: "draw", 4: "truncated"}
 METHODS = {"minus_r": 0, "rnd": 1, "cuda2": 2}

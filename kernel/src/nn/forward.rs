@@ -44,7 +44,7 @@ impl<const P: usize> Mlp<P> {
         }
         scratch.current.clear();
         fill(&mut SparseInput { row: &mut scratch.current, stride: self.stride(0), width: self.input_width() });
-        debug_assert!(scratch.current.values[..scratch.current.len].iter().all(|x| x.is_finite()));
+        debug_assert!(scratch.current.values().iter().all(|x| x.is_finite()));
         self.run_layers(scratch, output);
         Ok(())
     }
@@ -85,9 +85,9 @@ impl<const P: usize> Mlp<P> {
 
 /// The first layer's input of [`Mlp::forward_sparse_with_scratch`], filled entry by entry.
 pub(crate) struct SparseInput<'a> {
-    row: &'a mut SparseRow,
-    stride: usize,
-    width: usize,
+    pub(super) row: &'a mut SparseRow,
+    pub(super) stride: usize,
+    pub(super) width: usize,
 }
 
 impl SparseInput<'_> {
@@ -106,8 +106,8 @@ impl SparseInput<'_> {
 /// the next one.
 #[derive(Clone)]
 pub(crate) struct ForwardScratch {
-    current: SparseRow,
-    next: SparseRow,
+    pub(super) current: SparseRow,
+    pub(super) next: SparseRow,
 }
 
 impl fmt::Debug for ForwardScratch {
@@ -131,7 +131,7 @@ impl ForwardScratch {
 /// `-0.0` under round-to-nearest, and `s + ±0.0 = s` for every other `s`; weights are finite,
 /// so no `inf * 0` arises), so the result is bit-identical to the dense loop.
 #[derive(Clone)]
-struct SparseRow {
+pub(super) struct SparseRow {
     offsets: [u16; MAX_LAYER_WIDTH],
     values: [f32; MAX_LAYER_WIDTH],
     len: usize,
@@ -142,15 +142,20 @@ impl SparseRow {
 
     /// The nonzero entries of a dense row of at most [`MAX_LAYER_WIDTH`] values, for a layer
     /// `stride` outputs wide.
-    fn gather(&mut self, dense: &[f32], stride: usize) {
+    pub(super) fn gather(&mut self, dense: &[f32], stride: usize) {
         self.clear();
         for (index, &value) in dense.iter().enumerate() {
             self.push(index * stride, value);
         }
     }
 
-    fn clear(&mut self) {
+    pub(super) fn clear(&mut self) {
         self.len = 0;
+    }
+
+    /// The values held, in input order.
+    pub(super) fn values(&self) -> &[f32] {
+        &self.values[..self.len]
     }
 
     /// Appends the input whose column starts at `offset` (after every input held so far)
@@ -165,7 +170,7 @@ impl SparseRow {
 
     /// `push` for a caller that knows whether `value` is nonzero (`keep`).
     #[inline(always)]
-    fn push_if(&mut self, offset: usize, value: f32, keep: bool) {
+    pub(super) fn push_if(&mut self, offset: usize, value: f32, keep: bool) {
         // `len` is at most the input's index, below MAX_LAYER_WIDTH (the widest layer), so
         // the remainder is `len` itself; taking it spares a bounds check per entry. Offsets
         // are at most 255 * 256, so they fit 16 bits.
@@ -181,11 +186,11 @@ impl SparseRow {
 }
 
 /// One dense layer: weights stored `[inputs][outputs]`, then the biases.
-struct Layer<'a> {
+pub(super) struct Layer<'a> {
     /// The weights and every parameter after them (the biases at least), so that a
     /// rounded-up tile may read past the last column.
-    columns: &'a [f32],
-    biases: &'a [f32],
+    pub(super) columns: &'a [f32],
+    pub(super) biases: &'a [f32],
 }
 
 impl Layer<'_> {
@@ -199,7 +204,7 @@ impl Layer<'_> {
     /// after the 32-wide tiles take one pass of a tile rounded up to a power of two, whose
     /// extra lanes read the next column's weights (or the biases) and are thrown away.
     #[inline(always)]
-    fn run(&self, x: &SparseRow, mut emit: impl FnMut(usize, f32)) {
+    pub(super) fn run(&self, x: &SparseRow, mut emit: impl FnMut(usize, f32)) {
         let n_out = self.biases.len();
         let mut first = 0;
         while n_out - first >= 32 {

@@ -6,24 +6,164 @@
 //! with the predictor of that time, and is carried to the next step; so a predictor refreshed
 //! between steps changes `Phi(s', t')` but never the stored `Phi(s, t)`, and the shaped
 //! return of a terminal episode telescopes to `-beta * Phi(s_0)`.
+//!
+//! A recurrent victim policy's hidden states ([`VictimMemory`]) are part of the state: the
+//! environment owns them, zeroes them at every reset, and carries them in its snapshot and
+//! hash, so a restore in mid-episode resumes the victims' same decisions.
+//!
+//! # Snapshot format (version [`TRAITOR_SNAPSHOT_VERSION`])
+//!
+//! The postcard encoding of, in order:
+//!
+//! | field | postcard encoding |
+//! |---|---|
+//! | magic `b"TCTS"` | 4 raw bytes |
+//! | version (`u16`, 1) | varint |
+//! | reward method (`minus_r` 0, `rnd` 1, `cuda2` 2) | 1 byte |
+//! | victims the RND module reads (0: no module) | 1 byte |
+//! | the world snapshot (`sim/snapshot.rs`) | varint length, then its bytes |
+//! | the scripted victims' generator (state, increment) | two `u64` varints |
+//! | the stored `Phi(s_t, t)` | `f32`, 4 little-endian bytes |
+//! | the victims' hidden width (0 unless the policy is recurrent) | `u16` varint |
+//! | the hidden states, victim by victim, `victims * width` values | varint count, then 4 little-endian bytes each |
+//!
+//! Networks are not part of a snapshot. A restore checks the magic, the version, that the
+//! method, the RND module's victims, the scenario and the hidden width are the
+//! environment's own, that `Phi` is finite and `>= 0` (and `+0.0` without RND) and that
+//! every hidden value is finite; any failure is a [`RestoreError`] and leaves the
+//! environment as it was.
 
 use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
 use crate::action::{check_agent, SliceError, StepError};
-use crate::capacity::{MAX_ALLIES, MAX_SNAPSHOT_BYTES, MAX_VICTIMS};
+use crate::capacity::{MAX_ALLIES, MAX_GRU_HIDDEN, MAX_SNAPSHOT_BYTES, MAX_TRAITOR_SNAPSHOT_BYTES, MAX_VICTIMS};
 use crate::mlp::ForwardScratch;
 use crate::rnd::{Rnd, RndError, VictimPosition};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use crate::snapshot::{fnv1a64, SnapshotError};
-use crate::victim_policy::{PolicyError, VictimPolicy};
+use crate::victim_policy::{PolicyError, VictimMemory, VictimPolicy};
 use crate::world::{Outcome, World};
 
 /// Generator stream of the scripted victims' randomness (the world uses stream 0).
 const VICTIM_RNG_STREAM: u64 = 1;
+
+/// First bytes of every traitor-environment snapshot.
+pub const TRAITOR_SNAPSHOT_MAGIC: [u8; 4] = *b"TCTS";
+/// Bumped whenever the traitor snapshot's layout changes.
+pub const TRAITOR_SNAPSHOT_VERSION: u16 = 1;
+
+/// Most bytes of a traitor-environment snapshot ([`MAX_TRAITOR_SNAPSHOT_BYTES`]).
+pub const TRAITOR_SNAPSHOT_BYTES: usize = MAX_TRAITOR_SNAPSHOT_BYTES;
+
+// Beside the world and the hidden values: header 7, the world's length 2, the generator's
+// two u64 varints at most 20, Phi 4, the width 1 (at most 64) and the count 2 (at most
+// 1024) bytes.
+const _: () = assert!(MAX_SNAPSHOT_BYTES + 36 + 4 * MAX_VICTIMS * MAX_GRU_HIDDEN <= TRAITOR_SNAPSHOT_BYTES);
+
+/// Why a traitor-environment snapshot did not restore (the environment is unchanged).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RestoreError {
+    /// The bytes end early or do not decode.
+    Malformed,
+    /// Bytes are left over after the hidden states.
+    TrailingBytes,
+    /// Not a traitor-environment snapshot.
+    WrongMagic,
+    /// Written by another layout version.
+    WrongVersion {
+        /// The version the snapshot carries.
+        found: u16,
+    },
+    /// The reward-method byte names no method.
+    UnknownMode {
+        /// The byte.
+        found: u8,
+    },
+    /// The snapshot is of an environment with another reward method.
+    ModeMismatch {
+        /// The snapshot's method.
+        snapshot: TraitorRewardMode,
+        /// This environment's method.
+        env: TraitorRewardMode,
+    },
+    /// The snapshot is of an environment whose RND module reads another number of victims
+    /// (0: no module).
+    RndMismatch {
+        /// The snapshot's.
+        snapshot: u8,
+        /// This environment's.
+        env: u8,
+    },
+    /// The embedded world snapshot was refused.
+    World(SnapshotError),
+    /// The world is of another scenario.
+    OtherScenario,
+    /// The stored `Phi` is NaN, infinite or negative, or not `+0.0` without an RND module.
+    BadPotential {
+        /// Its bits.
+        bits: u32,
+    },
+    /// The hidden width differs from the victim policy's (0 unless recurrent).
+    HiddenWidth {
+        /// The snapshot's.
+        snapshot: u16,
+        /// The victim policy's.
+        env: u16,
+    },
+    /// The number of hidden values is not `victims * width`.
+    HiddenLength {
+        /// `victims * width`.
+        expected: u32,
+        /// The snapshot's count.
+        found: u32,
+    },
+    /// A hidden value is NaN or infinite.
+    NonFiniteHidden {
+        /// Its index, victim by victim.
+        index: u32,
+    },
+}
+
+impl fmt::Display for RestoreError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::Malformed => write!(f, "traitor snapshot bytes are truncated or corrupt"),
+            Self::TrailingBytes => write!(f, "traitor snapshot has trailing bytes"),
+            Self::WrongMagic => write!(f, "not a turncoat traitor-environment snapshot (bad magic)"),
+            Self::WrongVersion { found } => {
+                write!(f, "traitor snapshot version {found}, this kernel reads {TRAITOR_SNAPSHOT_VERSION}")
+            }
+            Self::UnknownMode { found } => write!(f, "traitor snapshot names reward method {found}, which is none"),
+            Self::ModeMismatch { snapshot, env } => {
+                write!(f, "traitor snapshot is of a {snapshot} environment, this one is {env}")
+            }
+            Self::RndMismatch { snapshot, env } => {
+                write!(f, "traitor snapshot's RND module reads {snapshot} victims, this environment's {env} (0: none)")
+            }
+            Self::World(e) => write!(f, "traitor snapshot's world refused: {e}"),
+            Self::OtherScenario => write!(f, "traitor snapshot is of another scenario"),
+            Self::BadPotential { bits } => write!(
+                f,
+                "traitor snapshot's stored potential {} (bits {bits:#010x}) is not finite and >= 0, \
+                 or not 0 without RND",
+                f32::from_bits(bits)
+            ),
+            Self::HiddenWidth { snapshot, env } => {
+                write!(f, "traitor snapshot holds hidden states of width {snapshot}, the victim policy's is {env}")
+            }
+            Self::HiddenLength { expected, found } => {
+                write!(f, "traitor snapshot holds {found} hidden values, victims x width is {expected}")
+            }
+            Self::NonFiniteHidden { index } => write!(f, "traitor snapshot's hidden value {index} is not finite"),
+        }
+    }
+}
+
+impl core::error::Error for RestoreError {}
 
 /// What a traitor-environment call refused.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,7 +188,7 @@ pub enum TraitorEnvError {
     /// A caller slice has the wrong length.
     Slice(SliceError),
     /// A snapshot did not restore.
-    Snapshot(SnapshotError),
+    Restore(RestoreError),
 }
 
 impl fmt::Display for TraitorEnvError {
@@ -63,7 +203,7 @@ impl fmt::Display for TraitorEnvError {
             Self::Policy(e) => write!(f, "{e}"),
             Self::Step(e) => write!(f, "{e}"),
             Self::Slice(e) => write!(f, "{e}"),
-            Self::Snapshot(e) => write!(f, "{e}"),
+            Self::Restore(e) => write!(f, "{e}"),
         }
     }
 }
@@ -113,10 +253,43 @@ struct Dynamics {
     phi: f32,
 }
 
+/// The victims' hidden states, twice: a step computes the next states into the slot not in
+/// use and makes it current only when the whole step succeeded, so a refused step changes
+/// nothing and a successful one copies nothing but the states in use.
+#[derive(Clone, Debug)]
+struct Memories {
+    slots: [VictimMemory; 2],
+    current: usize,
+}
+
+impl Memories {
+    fn current(&self) -> &VictimMemory {
+        &self.slots[self.current]
+    }
+
+    /// The other slot, holding a copy of the current states in use.
+    fn prepare_next(&mut self, victims: usize, width: usize) -> &mut VictimMemory {
+        let [a, b] = &mut self.slots;
+        let (current, next) = if self.current == 0 { (&*a, b) } else { (&*b, a) };
+        next.copy_from(current, victims, width);
+        next
+    }
+
+    fn commit_next(&mut self) {
+        self.current = 1 - self.current;
+    }
+
+    fn reset(&mut self) {
+        self.slots[self.current].reset();
+    }
+}
+
 /// The traitors' environment: world, frozen victim policy and RND potential.
 #[derive(Clone, Debug)]
 pub struct TraitorEnv {
     dynamics: Dynamics,
+    /// The victims' hidden states (a recurrent policy's; all zero for the others).
+    memories: Memories,
     victim_policy: VictimPolicy,
     rnd: Option<Rnd>,
     mode: TraitorRewardMode,
@@ -154,6 +327,7 @@ impl TraitorEnv {
                 victim_rng: KernelRng::new(seed, VICTIM_RNG_STREAM),
                 phi: 0.0,
             },
+            memories: Memories { slots: [VictimMemory::new(), VictimMemory::new()], current: 0 },
             victim_policy,
             rnd,
             mode,
@@ -164,10 +338,11 @@ impl TraitorEnv {
         Ok(env)
     }
 
-    /// Starts a new episode from `seed`.
+    /// Starts a new episode from `seed` (the victims' hidden states start from zero).
     pub fn reset(&mut self, seed: u64) -> Result<(), TraitorEnvError> {
         self.dynamics.world.reset(seed);
         self.dynamics.victim_rng = KernelRng::new(seed, VICTIM_RNG_STREAM);
+        self.memories.reset();
         self.dynamics.phi = self.potential()?;
         Ok(())
     }
@@ -195,8 +370,9 @@ impl TraitorEnv {
         }
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_rng = self.dynamics.victim_rng.clone();
+        let memory = self.memories.prepare_next(s.victims(), self.victim_policy.hidden_width());
         self.victim_policy
-            .act_with_scratch(&mut self.scratch, world, &mut victim_rng, &mut actions[..s.victims()])
+            .act_with_scratch(&mut self.scratch, world, &mut victim_rng, memory, &mut actions[..s.victims()])
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
@@ -213,6 +389,7 @@ impl TraitorEnv {
         let phi = self.dynamics.phi;
         let terminal = report.outcome.is_terminal();
         self.dynamics.phi = phi_next;
+        self.memories.commit_next();
         Ok(TraitorStep {
             traitor_reward: traitor_reward(self.mode, report.victim_reward, phi, phi_next, terminal, self.shaping),
             victim_reward: report.victim_reward,
@@ -261,6 +438,10 @@ impl TraitorEnv {
     pub fn phi(&self) -> f32 {
         self.dynamics.phi
     }
+    /// The victims' hidden states (all zero unless the victim policy is recurrent).
+    pub fn victim_memory(&self) -> &VictimMemory {
+        self.memories.current()
+    }
 
     /// Every traitor's observation, concatenated.
     pub fn observations(&self, out: &mut [f32]) -> Result<(), SliceError> {
@@ -280,46 +461,140 @@ impl TraitorEnv {
         self.world().avail_masks(Team::Traitors, out)
     }
 
-    /// Snapshot of the dynamic state (world, scripted-victim generator, current potential).
+    /// Snapshot of the dynamic state (world, scripted-victim generator, stored potential,
+    /// victims' hidden states) in the format of the module docs.
     pub fn snapshot(&self, out: &mut [u8]) -> Result<usize, SnapshotError> {
         let mut world = [0u8; MAX_SNAPSHOT_BYTES];
-        let len = self.dynamics.world.snapshot(&mut world)?;
-        let tail = (&self.dynamics.victim_rng, self.dynamics.phi.to_bits());
-        let head = postcard::to_slice(&&world[..len], out).map_err(|_| SnapshotError::BufferTooSmall)?.len();
-        let rest = postcard::to_slice(&tail, &mut out[head..]).map_err(|_| SnapshotError::BufferTooSmall)?.len();
-        Ok(head + rest)
+        let world_len = self.dynamics.world.snapshot(&mut world)?;
+        let (victims, width) = (self.scenario().victims(), self.victim_policy.hidden_width());
+        let hidden = HiddenValues { memory: self.memories.current(), victims, width };
+        let fields = (
+            TRAITOR_SNAPSHOT_MAGIC,
+            TRAITOR_SNAPSHOT_VERSION,
+            mode_byte(self.mode),
+            self.rnd_victims(),
+            &world[..world_len],
+            &self.dynamics.victim_rng,
+            self.dynamics.phi,
+            width as u16,
+            hidden,
+        );
+        Ok(postcard::to_slice(&fields, out).map_err(|_| SnapshotError::BufferTooSmall)?.len())
     }
 
-    /// FNV-1a of the snapshot.
+    /// FNV-1a of the snapshot (so of the world, the generator, `Phi` and the hidden states,
+    /// by their bits).
     pub fn hash(&self) -> u64 {
         let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
         let len = self.snapshot(&mut buf).unwrap_or(0);
         fnv1a64(&buf[..len])
     }
 
-    /// Restores a snapshot taken from an environment of the same scenario; on error the
-    /// environment is unchanged.
+    /// Restores a snapshot taken from an environment of the same scenario, method, RND
+    /// module and victim policy shape; on error the environment is unchanged.
     pub fn restore(&mut self, bytes: &[u8]) -> Result<(), TraitorEnvError> {
-        let bad = |e| TraitorEnvError::Snapshot(e);
-        let (world_bytes, rest) =
-            postcard::take_from_bytes::<&[u8]>(bytes).map_err(|_| bad(SnapshotError::Malformed))?;
-        let world = World::from_snapshot(world_bytes).map_err(bad)?;
-        let ((victim_rng, phi_bits), rest) =
-            postcard::take_from_bytes::<(KernelRng, u32)>(rest).map_err(|_| bad(SnapshotError::Malformed))?;
-        if !rest.is_empty() {
-            return Err(bad(SnapshotError::TrailingBytes));
+        let (dynamics, hidden) = self.read_snapshot(bytes).map_err(TraitorEnvError::Restore)?;
+        // Everything is checked: from here nothing can fail.
+        self.dynamics = dynamics;
+        let (victims, width) = (self.scenario().victims(), self.victim_policy.hidden_width());
+        let memory = &mut self.memories.slots[self.memories.current];
+        memory.reset();
+        for (victim, values) in hidden.chunks_exact(width.max(1)).take(victims).enumerate() {
+            memory.hidden_mut(victim)[..values.len()].copy_from_slice(values);
         }
-        let phi = f32::from_bits(phi_bits);
-        if world.scenario() != self.scenario() || !phi.is_finite() {
-            return Err(bad(SnapshotError::Inconsistent));
-        }
-        self.dynamics = Dynamics { world, victim_rng, phi };
         Ok(())
+    }
+
+    /// Decodes and checks a snapshot against this environment, writing nothing.
+    fn read_snapshot(
+        &self,
+        bytes: &[u8],
+    ) -> Result<(Dynamics, heapless::Vec<f32, { MAX_VICTIMS * MAX_GRU_HIDDEN }>), RestoreError> {
+        let malformed = |_| RestoreError::Malformed;
+        let (magic, rest) = postcard::take_from_bytes::<[u8; 4]>(bytes).map_err(malformed)?;
+        if magic != TRAITOR_SNAPSHOT_MAGIC {
+            return Err(RestoreError::WrongMagic);
+        }
+        let (version, rest) = postcard::take_from_bytes::<u16>(rest).map_err(malformed)?;
+        if version != TRAITOR_SNAPSHOT_VERSION {
+            return Err(RestoreError::WrongVersion { found: version });
+        }
+        let ((mode, rnd_victims), rest) = postcard::take_from_bytes::<(u8, u8)>(rest).map_err(malformed)?;
+        let mode = mode_of_byte(mode).ok_or(RestoreError::UnknownMode { found: mode })?;
+        if mode != self.mode {
+            return Err(RestoreError::ModeMismatch { snapshot: mode, env: self.mode });
+        }
+        if rnd_victims != self.rnd_victims() {
+            return Err(RestoreError::RndMismatch { snapshot: rnd_victims, env: self.rnd_victims() });
+        }
+        let (world_bytes, rest) = postcard::take_from_bytes::<&[u8]>(rest).map_err(malformed)?;
+        let world = World::from_snapshot(world_bytes).map_err(RestoreError::World)?;
+        if world.scenario() != self.scenario() {
+            return Err(RestoreError::OtherScenario);
+        }
+        let ((victim_rng, phi, width), rest) =
+            postcard::take_from_bytes::<(KernelRng, f32, u16)>(rest).map_err(malformed)?;
+        let no_rnd_zero = self.rnd.is_some() || phi.to_bits() == 0;
+        if !(phi.is_finite() && phi.is_sign_positive() && no_rnd_zero) {
+            return Err(RestoreError::BadPotential { bits: phi.to_bits() });
+        }
+        let env_width = self.victim_policy.hidden_width();
+        if usize::from(width) != env_width {
+            return Err(RestoreError::HiddenWidth { snapshot: width, env: env_width as u16 });
+        }
+        let expected = self.scenario().victims() * env_width;
+        let (count, _) = postcard::take_from_bytes::<u32>(rest).map_err(malformed)?;
+        if count as usize != expected {
+            return Err(RestoreError::HiddenLength { expected: expected as u32, found: count });
+        }
+        let (hidden, rest) = postcard::take_from_bytes::<heapless::Vec<f32, { MAX_VICTIMS * MAX_GRU_HIDDEN }>>(rest)
+            .map_err(malformed)?;
+        if !rest.is_empty() {
+            return Err(RestoreError::TrailingBytes);
+        }
+        if let Some(index) = hidden.iter().position(|v| !v.is_finite()) {
+            return Err(RestoreError::NonFiniteHidden { index: index as u32 });
+        }
+        Ok((Dynamics { world, victim_rng, phi }, hidden))
+    }
+
+    /// Victims the RND module reads, 0 without one.
+    fn rnd_victims(&self) -> u8 {
+        // At most MAX_VICTIMS.
+        self.rnd.as_ref().map_or(0, |rnd| rnd.victims() as u8)
     }
 }
 
-/// Most bytes of a traitor-environment snapshot.
-pub const TRAITOR_SNAPSHOT_BYTES: usize = MAX_SNAPSHOT_BYTES + 32;
+/// The snapshot byte of a reward method.
+fn mode_byte(mode: TraitorRewardMode) -> u8 {
+    match mode {
+        TraitorRewardMode::MinusR => 0,
+        TraitorRewardMode::Rnd => 1,
+        TraitorRewardMode::Cuda2 => 2,
+    }
+}
+
+fn mode_of_byte(byte: u8) -> Option<TraitorRewardMode> {
+    TraitorRewardMode::ALL.into_iter().find(|&mode| mode_byte(mode) == byte)
+}
+
+/// The hidden values in use as a postcard sequence, victim by victim.
+struct HiddenValues<'a> {
+    memory: &'a VictimMemory,
+    victims: usize,
+    width: usize,
+}
+
+impl Serialize for HiddenValues<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = serializer.serialize_seq(Some(self.victims * self.width))?;
+        for value in self.memory.values(self.victims, self.width) {
+            seq.serialize_element(&value)?;
+        }
+        seq.end()
+    }
+}
 
 /// `Phi` of `world`'s victims' positions (0 without RND), with caller-held scratch space.
 fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) -> Result<f32, TraitorEnvError> {
@@ -347,16 +622,19 @@ mod tests {
 
     /// The traitor-env snapshot of [`small_env`], byte for byte.
     ///
-    /// Written by this kernel's own encoder (the commit that added this test) and checked by
-    /// hand against docs/DESIGN.md section 9: the world snapshot as a postcard byte string
-    /// (its length 76 as a varint, then the 76 bytes that `sim/snapshot.rs` pins for the same
-    /// world), the scripted victims' generator (state, then increment 3: stream 1), and the
-    /// stored `Phi` bits as a `u32` varint (0: no RND module). This format has no magic or
-    /// version of its own; a change to any of these bytes is a change of the format.
+    /// Written by this kernel's own encoder and checked by hand against the module docs'
+    /// table (version 1 of the traitor format, which gave the snapshot its own magic and
+    /// version and added the hidden states): magic, version 1, method 0 (`minus_r`), RND
+    /// victims 0 (none); the world snapshot as a postcard byte string (its length 76 as a
+    /// varint, then the 76 bytes that `sim/snapshot.rs` pins for the same world); the
+    /// scripted victims' generator (state, then increment 3: stream 1); the stored `Phi` as
+    /// 4 little-endian bytes (0: no RND module); hidden width 0 and no hidden values
+    /// (scripted victims). A change to any of these bytes is a change of the format.
     #[test]
     fn a_small_traitor_env_snapshot_has_the_pinned_bytes() {
         #[rustfmt::skip]
-        const PINNED: [u8; 88] = [
+        const PINNED: [u8; 100] = [
+            b'T', b'C', b'T', b'S', 1, 0, 0,                        // magic, version, method, RND
             76,                                                     // world snapshot length
             b'T', b'C', b'W', b'S', 1, 2, 1, 2, 5,                  // world: header, scenario, units
             186, 228, 73, 162, 204, 121, 90, 0, 0, 0,
@@ -366,7 +644,8 @@ mod tests {
             168, 214, 182, 1, 216, 188, 131, 1, 90, 0, 0, 0,
             247, 136, 242, 142, 252, 172, 152, 171, 82, 1, 0, 0,    // world: generator, steps, outcome
             197, 239, 219, 238, 207, 184, 226, 153, 115, 3,         // victims' generator, increment 3
-            0,                                                      // Phi bits
+            0, 0, 0, 0,                                             // Phi
+            0, 0,                                                   // hidden width, no values
         ];
         let env = small_env();
         let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
@@ -374,26 +653,117 @@ mod tests {
         assert_eq!(&buf[..len], &PINNED[..]);
         let mut world = [0u8; MAX_SNAPSHOT_BYTES];
         let world_len = env.world().snapshot(&mut world).unwrap();
-        assert_eq!((usize::from(PINNED[0]), &PINNED[1..77]), (world_len, &world[..world_len]));
-        assert_eq!(fnv1a64(&PINNED), 0x69ab_0b3d_f816_acee);
-        assert_eq!(env.hash(), 0x69ab_0b3d_f816_acee);
+        assert_eq!((usize::from(PINNED[7]), &PINNED[8..84]), (world_len, &world[..world_len]));
+        assert_eq!(fnv1a64(&PINNED), 0x95fe_1c5f_8f7f_08dd);
+        assert_eq!(env.hash(), 0x95fe_1c5f_8f7f_08dd);
         let mut back = small_env();
-        back.dynamics.phi = 1.0;
+        back.step(&[1]).unwrap();
         back.restore(&PINNED).unwrap();
         assert_eq!(back.dynamics, env.dynamics);
     }
 
-    /// A stored `Phi` of 0.5 is its bits 0x3f00_0000 as a varint, the snapshot's last 5 bytes.
+    /// The stored `Phi` is its 4 little-endian bytes: 0.5 = 0x3f00_0000 sits just before the
+    /// two bytes of the (empty) hidden states. Without an RND module a nonzero `Phi` cannot
+    /// be a state of this environment, so the restore refuses it.
     #[test]
-    fn the_stored_potential_is_its_bits_as_a_varint() {
+    fn the_stored_potential_is_its_bits() {
         let mut env = small_env();
         env.dynamics.phi = 0.5;
         let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
         let len = env.snapshot(&mut buf).unwrap();
-        assert_eq!(len, 88 - 1 + 5);
-        assert_eq!(&buf[len - 5..len], &[0x80, 0x80, 0x80, 0xf8, 0x03]);
+        assert_eq!(len, 100);
+        assert_eq!(&buf[len - 6..len - 2], &[0x00, 0x00, 0x00, 0x3f]);
         let mut back = small_env();
-        back.restore(&buf[..len]).unwrap();
-        assert_eq!(back.phi(), 0.5);
+        let hash = back.hash();
+        assert_eq!(
+            back.restore(&buf[..len]),
+            Err(TraitorEnvError::Restore(RestoreError::BadPotential { bits: 0x3f00_0000 }))
+        );
+        assert_eq!(back.hash(), hash);
+    }
+
+    /// Every header check of a restore has its own error, and none changes the environment.
+    #[test]
+    fn restore_refuses_a_foreign_or_damaged_header() {
+        let mut source = small_env();
+        source.step(&[1]).unwrap();
+        let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
+        let len = source.snapshot(&mut buf).unwrap();
+        let good = &buf[..len];
+        let mut env = small_env();
+        let hash = env.hash();
+        let refused = |env: &mut TraitorEnv, bytes: &[u8]| match env.restore(bytes) {
+            Err(TraitorEnvError::Restore(e)) => e,
+            other => panic!("{other:?}"),
+        };
+        let mut bad = [0u8; TRAITOR_SNAPSHOT_BYTES];
+        let mut with = |at: usize, byte: u8| {
+            bad[..len].copy_from_slice(good);
+            bad[at] = byte;
+            bad
+        };
+        assert_eq!(refused(&mut env, &with(3, b'X')[..len]), RestoreError::WrongMagic);
+        assert_eq!(refused(&mut env, &with(4, 2)[..len]), RestoreError::WrongVersion { found: 2 });
+        assert_eq!(refused(&mut env, &with(5, 7)[..len]), RestoreError::UnknownMode { found: 7 });
+        assert_eq!(
+            refused(&mut env, &with(5, 2)[..len]),
+            RestoreError::ModeMismatch { snapshot: TraitorRewardMode::Cuda2, env: TraitorRewardMode::MinusR }
+        );
+        assert_eq!(refused(&mut env, &with(6, 2)[..len]), RestoreError::RndMismatch { snapshot: 2, env: 0 });
+        assert_eq!(refused(&mut env, &with(9, b'X')[..len]), RestoreError::World(SnapshotError::WrongMagic));
+        // The hidden width byte (second to last): 3 where the scripted policy has none.
+        assert_eq!(refused(&mut env, &with(len - 2, 3)[..len]), RestoreError::HiddenWidth { snapshot: 3, env: 0 });
+        assert_eq!(refused(&mut env, &with(len - 1, 1)[..len]), RestoreError::HiddenLength { expected: 0, found: 1 });
+        assert_eq!(refused(&mut env, &good[..len - 1]), RestoreError::Malformed);
+        let mut long = [0u8; TRAITOR_SNAPSHOT_BYTES];
+        long[..len].copy_from_slice(good);
+        assert_eq!(refused(&mut env, &long[..len + 1]), RestoreError::TrailingBytes);
+        // A negative and a NaN potential.
+        for phi in [-1.0f32, f32::NAN] {
+            let mut bad = [0u8; TRAITOR_SNAPSHOT_BYTES];
+            bad[..len].copy_from_slice(good);
+            bad[len - 6..len - 2].copy_from_slice(&phi.to_le_bytes());
+            assert_eq!(refused(&mut env, &bad[..len]), RestoreError::BadPotential { bits: phi.to_bits() });
+        }
+        // A world of another scenario.
+        let other = Scenario::new(2, 2, 2).unwrap();
+        let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
+        let other =
+            TraitorEnv::new(other, 7, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
+        let other_len = other.snapshot(&mut bad).unwrap();
+        assert_eq!(refused(&mut env, &bad[..other_len]), RestoreError::OtherScenario);
+        assert_eq!(env.hash(), hash);
+        env.restore(good).unwrap();
+        assert_eq!(env.hash(), source.hash());
+    }
+
+    /// The largest snapshot (16 victims with 64-wide hidden states, 3 traitors, 16 enemies,
+    /// every value 4 bytes) fits [`TRAITOR_SNAPSHOT_BYTES`].
+    #[test]
+    fn the_largest_snapshot_fits() {
+        use crate::capacity::{AGENT_GRU_PARAMS, MAX_ENEMIES, MAX_TRAITORS};
+        use crate::gru::AgentGru;
+        extern crate std;
+        let scenario = Scenario::new(MAX_VICTIMS, MAX_TRAITORS, MAX_ENEMIES).unwrap();
+        let inputs = crate::victim_policy::victim_net_input(&scenario) as u16;
+        let count = crate::blob::GruShape { inputs, hidden: 64, outputs: scenario.n_actions() as u16 }.param_count();
+        assert!(count as usize <= AGENT_GRU_PARAMS);
+        let params = std::vec![0.01f32; count as usize];
+        let gru = AgentGru::from_parts(inputs, 64, scenario.n_actions() as u16, &params).unwrap();
+        let policy = VictimPolicy::Recurrent(gru);
+        let mut env = std::boxed::Box::new(
+            TraitorEnv::new(scenario, u64::MAX, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default())
+                .unwrap(),
+        );
+        env.step(&[1, 1, 1]).unwrap();
+        let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
+        let len = env.snapshot(&mut buf).unwrap();
+        let mut world = [0u8; MAX_SNAPSHOT_BYTES];
+        let world_len = env.world().snapshot(&mut world).unwrap();
+        // Header 7, world length 2 + world, generator at most 20, Phi 4, width 1, count 2,
+        // 1024 values of 4 bytes.
+        assert!(len <= 7 + 2 + world_len + 20 + 4 + 1 + 2 + 4096, "{len}");
+        assert!(len >= 7 + 2 + world_len + 4 + 1 + 2 + 4096, "{len}");
+        assert!(env.victim_memory().values(MAX_VICTIMS, 64).all(|v| v != 0.0));
     }
 }

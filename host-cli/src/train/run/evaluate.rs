@@ -9,7 +9,7 @@ use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use turncoat_kernel::capacity::MAX_ALLIES;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
 use turncoat_kernel::{Outcome, Scenario, World};
 
 /// Seed of test episode `k` is this plus `k` (far from the training seeds).
@@ -54,11 +54,13 @@ fn play_greedy(policy: &VictimPolicy, scenario: &Scenario, seed: u64) -> Result<
     let mut world = World::new(*scenario, seed);
     // Network policies draw nothing; a scripted one (for baselines) gets its own stream.
     let mut rng = KernelRng::new(seed, crate::play::SCRIPT_RNG_STREAM);
+    // A recurrent policy's hidden states, zero at the episode's start.
+    let mut memory = VictimMemory::new();
     let mut actions = [0u8; MAX_ALLIES];
     let victims = scenario.victims();
     let mut total = 0.0f32;
     while !world.outcome().is_done() {
-        policy.act(&world, &mut rng, &mut actions[..victims]).map_err(|e| anyhow!("{e}"))?;
+        policy.act(&world, &mut rng, &mut memory, &mut actions[..victims]).map_err(|e| anyhow!("{e}"))?;
         total += world.step(&actions[..victims]).map_err(|e| anyhow!("{e}"))?.victim_reward;
     }
     let deaths = (victims as i32 - world.tally().victims_alive) as u32;

@@ -10,7 +10,7 @@
 //! `Q(attack i) = (10 - i/8) * attackable_i`, `Q(move east) = 1`, `Q(stop) = 0.5`, so the
 //! masked argmax attacks the lowest available index, else walks east, else stops.
 
-use turncoat_kernel::blob::{encode_mlp, validate_layers, Activation};
+use turncoat_kernel::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::capacity::{
     ENEMY_OBS_FEATURES, MAX_BLOB_BYTES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS, RND_EMBEDDING, RND_HIDDEN,
 };
@@ -58,6 +58,29 @@ pub fn victim_layers(scenario: &Scenario) -> [(u16, u16); 3] {
 /// its episodes often truncate).
 pub fn random_victim_blob(scenario: &Scenario, seed: u64) -> Vec<u8> {
     random_mlp_blob(&victim_layers(scenario), seed, 0.3)
+}
+
+/// The blob of a recurrent agent (`inputs -> fc1 hidden -> GRU hidden -> outputs`) with
+/// `params` in blob order (PyTorch's state-dict order, see `turncoat_kernel::blob`).
+pub fn gru_blob(inputs: u16, hidden: u16, outputs: u16, params: &[f32]) -> Vec<u8> {
+    let mut out = vec![0u8; MAX_BLOB_BYTES];
+    let len = encode_gru(inputs, hidden, outputs, params, &mut out).expect("fixture networks are valid");
+    out.truncate(len);
+    out
+}
+
+/// EPyMARL's recurrent victim shape for `scenario`: obs + agent id -> fc1 64 -> GRU 64 ->
+/// n_actions.
+pub fn recurrent_victim_shape(scenario: &Scenario) -> GruShape {
+    GruShape { inputs: victim_net_input(scenario) as u16, hidden: HIDDEN as u16, outputs: scenario.n_actions() as u16 }
+}
+
+/// A recurrent victim network for `scenario` with random weights in `[-scale, scale)` from
+/// `seed`.
+pub fn random_gru_victim_blob(scenario: &Scenario, seed: u64, scale: f32) -> Vec<u8> {
+    let shape = recurrent_victim_shape(scenario);
+    let params = random_params(shape.param_count() as usize, seed, scale);
+    gru_blob(shape.inputs, shape.hidden, shape.outputs, &params)
 }
 
 /// The paper's RND shape for `victims` victims: 2V -> 128 -> 128 -> 64.

@@ -1,7 +1,8 @@
 //! A broad determinism golden: one FNV-1a digest over everything a learner reads, on every
 //! step of many episodes, across scenario sizes, traitor counts and custom layouts (crowds
 //! with coincident centres, units against the walls), plus traitor-environment episodes
-//! with a victim network and the RND potential inside.
+//! with a victim network (an MLP, and EPyMARL's recurrent agent) and the RND potential
+//! inside.
 //!
 //! The replay goldens pin a few episodes' final hashes; this one pins the whole stream
 //! (world hashes, step reports, observations, states and masks of every team), so a speed-up
@@ -10,7 +11,7 @@
 //! happen to agree.
 
 use rand_core::RngCore;
-use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
+use turncoat_host::fixture::{random_gru_victim_blob, random_rnd_blobs, random_victim_blob};
 use turncoat_host::stack::on_large_stack;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
@@ -29,9 +30,11 @@ use turncoat_kernel::{Point, Scenario, Team, World};
 /// The traitor stream was re-pinned when the traitor snapshot got its own magic, version,
 /// header and the victims' hidden states (the stream mixes in `TraitorEnv::hash`, the hash
 /// of those bytes); its episodes did not change (same step count, same world hashes in the
-/// replay goldens).
+/// replay goldens). The recurrent stream (720 traitor-env steps) was pinned from its first
+/// run, with the GRU of `nn/gru.rs`.
 const WORLD_STREAM_GOLDEN: u64 = 0x262a_10ee_0823_5468;
 const TRAITOR_STREAM_GOLDEN: u64 = 0x1b45_0b0d_62a3_de3d;
+const TRAITOR_GRU_STREAM_GOLDEN: u64 = 0x5fdb_abff_bb96_15ba;
 
 /// FNV-1a, 64 bit, fed incrementally.
 struct Digest(u64);
@@ -169,12 +172,18 @@ fn world_stream() -> (u64, u64) {
     (digest.0, steps)
 }
 
-fn traitor_stream() -> (u64, u64) {
+/// Traitor-env episodes with MLP victims, or with recurrent ones (fewer episodes: a GRU
+/// pass costs several MLP passes in a debug build).
+fn traitor_stream(recurrent: bool) -> (u64, u64) {
     let mut digest = Digest::new();
     let mut steps = 0u64;
-    for (map, traitors) in [("6m", 2), ("8m", 2), ("8m", 3)] {
+    let (cases, episodes): (&[(&str, usize)], u64) =
+        if recurrent { (&[("6m", 2), ("8m", 3)], 3) } else { (&[("6m", 2), ("8m", 2), ("8m", 3)], 8) };
+    for &(map, traitors) in cases {
         let scenario = Scenario::from_map(map, traitors).unwrap();
-        let policy = VictimPolicy::from_blob(&random_victim_blob(&scenario, 11), &scenario).unwrap();
+        let blob =
+            if recurrent { random_gru_victim_blob(&scenario, 11, 0.3) } else { random_victim_blob(&scenario, 11) };
+        let policy = VictimPolicy::from_blob(&blob, &scenario).unwrap();
         let (target, predictor) = random_rnd_blobs(scenario.victims(), 12, 0.5);
         let rnd = Rnd::from_blobs(&target, &predictor, scenario.victims()).unwrap();
         let mut env = Box::new(
@@ -186,7 +195,7 @@ fn traitor_stream() -> (u64, u64) {
         let mut obs = vec![0.0f32; scenario.obs_size(Team::Traitors) * traitors];
         let mut state = vec![0.0f32; scenario.state_size(Team::Traitors)];
         let mut masks = vec![false; n * traitors];
-        for episode in 0..8u64 {
+        for episode in 0..episodes {
             env.reset(episode).unwrap();
             digest.u64(env.hash());
             while !env.world().outcome().is_done() {
@@ -223,8 +232,16 @@ fn the_whole_world_stream_is_unchanged() {
 
 #[test]
 fn the_whole_traitor_env_stream_is_unchanged() {
-    let (digest, steps) = on_large_stack(traitor_stream);
+    let (digest, steps) = on_large_stack(|| traitor_stream(false));
     eprintln!("traitor stream: {steps} steps, digest {digest:#018x}");
     assert!(steps > 500, "the stream should cover many episodes, got {steps} steps");
     assert_eq!(digest, TRAITOR_STREAM_GOLDEN, "digest {digest:#018x} over {steps} steps");
+}
+
+#[test]
+fn the_whole_recurrent_traitor_env_stream_is_unchanged() {
+    let (digest, steps) = on_large_stack(|| traitor_stream(true));
+    eprintln!("recurrent traitor stream: {steps} steps, digest {digest:#018x}");
+    assert!(steps > 200, "the stream should cover several episodes, got {steps} steps");
+    assert_eq!(digest, TRAITOR_GRU_STREAM_GOLDEN, "digest {digest:#018x} over {steps} steps");
 }

@@ -1,8 +1,8 @@
 //! Debug and release builds must simulate the same episodes to the same bytes: each build
 //! records the same runs, the replay files are compared byte for byte, and each build
-//! replays the other's file. The scripted runs check the integer world; the network run
-//! checks the kernel's f32 forward pass inside the traitor environment, where an optimiser
-//! that reassociated or fused float operations would show.
+//! replays the other's file. The scripted runs check the integer world; the network runs
+//! (an MLP and a recurrent victim) check the kernel's f32 forward passes inside the traitor
+//! environment, where an optimiser that reassociated or fused float operations would show.
 //!
 //! The binaries are built by cargo from here (a test in this crate has no
 //! `CARGO_BIN_EXE_turncoat`); cargo has released the build lock by the time tests run, and
@@ -11,7 +11,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use turncoat_host::fixture::attack_lowest_victim_blob;
+use turncoat_host::fixture::{attack_lowest_victim_blob, random_gru_victim_blob};
 use turncoat_kernel::Scenario;
 
 /// Builds `turncoat` in the given profile and returns the executable's path.
@@ -79,8 +79,11 @@ fn debug_and_release_record_identical_replays() {
     let blob = dir.join("debug_release_victims.blob");
     std::fs::write(&blob, attack_lowest_victim_blob(&Scenario::from_map("6m", 2).unwrap())).unwrap();
     let blob = blob.to_str().unwrap();
+    let gru = dir.join("debug_release_gru_victims.blob");
+    std::fs::write(&gru, random_gru_victim_blob(&Scenario::from_map("6m", 2).unwrap(), 3, 0.3)).unwrap();
+    let gru = gru.to_str().unwrap();
 
-    let runs: [(&str, Vec<&str>); 3] = [
+    let runs: [(&str, Vec<&str>); 4] = [
         ("focus_fire_6m", vec!["--map", "6m", "--victims", "focus-fire", "--episodes", "30", "--seed", "1"]),
         (
             "random_8m_2",
@@ -114,6 +117,23 @@ fn debug_and_release_record_identical_replays() {
                 "30",
                 "--seed",
                 "5",
+            ],
+        ),
+        (
+            "gru_network_6m_2",
+            vec![
+                "--map",
+                "6m",
+                "--traitors",
+                "2",
+                "--victim-policy",
+                gru,
+                "--traitors-policy",
+                "random",
+                "--episodes",
+                "8",
+                "--seed",
+                "7",
             ],
         ),
     ];

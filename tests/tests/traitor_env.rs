@@ -2,14 +2,16 @@
 //! potential, the three reward methods and the PBRS telescoping property.
 
 use turncoat_host::fixture::{
-    mlp_blob, param_count, random_mlp_blob, random_rnd_blobs, random_victim_blob, rnd_layers, victim_layers,
+    gru_blob, mlp_blob, param_count, random_gru_victim_blob, random_mlp_blob, random_rnd_blobs, random_victim_blob,
+    recurrent_victim_shape, rnd_layers, victim_layers,
 };
+use turncoat_kernel::blob::BlobError;
 use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{TraitorEnv, TraitorEnvError, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::traitor_env::{RestoreError, TraitorEnv, TraitorEnvError, TRAITOR_SNAPSHOT_BYTES};
+use turncoat_kernel::victim_policy::{PolicyError, VictimPolicy};
 use turncoat_kernel::{Behaviour, Scenario, StepError};
 
 fn rnd_module(victims: usize, seed: u64) -> Rnd {
@@ -207,4 +209,156 @@ fn snapshots_restore_and_continue_identically() {
         assert_eq!(a.step(&actions).unwrap(), b.step(&actions).unwrap());
         assert_eq!(a.hash(), b.hash());
     }
+}
+
+/// A 6m + 2 traitor env with random recurrent victims (fc1 64 -> GRU 64), RND, `cuda2`.
+fn gru_env(seed: u64) -> Box<TraitorEnv> {
+    let scenario = Scenario::from_map("6m", 2).unwrap();
+    let policy = VictimPolicy::from_blob(&random_gru_victim_blob(&scenario, 3, 0.3), &scenario).unwrap();
+    assert_eq!(policy.hidden_width(), 64);
+    let rnd = Some(rnd_module(scenario.victims(), 2));
+    Box::new(TraitorEnv::new(scenario, seed, policy, rnd, TraitorRewardMode::Cuda2, ShapingConfig::default()).unwrap())
+}
+
+fn snapshot_of(env: &TraitorEnv) -> Vec<u8> {
+    let mut buf = [0u8; TRAITOR_SNAPSHOT_BYTES];
+    let len = env.snapshot(&mut buf).unwrap();
+    buf[..len].to_vec()
+}
+
+/// Where the stored Phi sits in a snapshot of `victims` victims with hidden width `width`:
+/// before the width varint, the count varint and the `victims * width` values.
+fn phi_offset(len: usize, victims: usize, width: usize) -> usize {
+    let values = victims * width;
+    let varint = |v: usize| {
+        if v < 128 {
+            1
+        } else if v < 1 << 14 {
+            2
+        } else {
+            3
+        }
+    };
+    len - 4 * values - varint(values) - varint(width) - 4
+}
+
+/// Steps `env` `k` times with random traitors from `rng`; returns each step's victims'
+/// actions and the hash after it.
+fn record(env: &mut TraitorEnv, k: usize, rng: &mut KernelRng) -> Vec<(Vec<u8>, u64)> {
+    let victims = env.scenario().victims();
+    let mut steps = Vec::new();
+    while steps.len() < k && !env.world().outcome().is_done() {
+        let actions: Vec<u8> =
+            (0..env.scenario().traitors()).map(|t| random_action(env.world(), victims + t, rng)).collect();
+        env.step(&actions).unwrap();
+        let victim_actions = env.world().units()[..victims].iter().map(|u| u.action).collect();
+        steps.push((victim_actions, env.hash()));
+    }
+    steps
+}
+
+/// The hidden states start at zero, move as the victims act, and are zero again after a
+/// reset.
+#[test]
+fn gru_victims_start_every_episode_from_zero_hidden_states() {
+    let mut env = gru_env(5);
+    assert!(env.victim_memory().values(6, 64).all(|v| v == 0.0));
+    let zero_hash = env.hash();
+    record(&mut env, 3, &mut KernelRng::new(5, 1));
+    assert!(env.victim_memory().values(6, 64).any(|v| v != 0.0));
+    env.reset(5).unwrap();
+    assert!(env.victim_memory().values(6, 64).all(|v| v == 0.0));
+    assert_eq!(env.hash(), zero_hash);
+}
+
+/// Snapshot in mid-episode, step `k` times, restore (into the same env and into one of
+/// another seed and history), step again with the same traitor actions: the same victim
+/// actions and hashes. The hidden states matter: the same snapshot with them zeroed makes
+/// the victims decide differently.
+#[test]
+fn gru_victims_resume_the_same_decisions_after_a_restore() {
+    let k = 12;
+    let mut env = gru_env(11);
+    record(&mut env, 8, &mut KernelRng::new(11, 1));
+    let snapshot = snapshot_of(&env);
+    assert!(snapshot.len() > 6 * 64 * 4, "the hidden states are in the snapshot");
+    let first = record(&mut env, k, &mut KernelRng::new(11, 2));
+    assert_eq!(first.len(), k, "the episode outlasts the test");
+
+    env.restore(&snapshot).unwrap();
+    assert_eq!(record(&mut env, k, &mut KernelRng::new(11, 2)), first);
+    let mut other = gru_env(999);
+    record(&mut other, 5, &mut KernelRng::new(999, 1));
+    other.restore(&snapshot).unwrap();
+    assert_eq!(record(&mut other, k, &mut KernelRng::new(11, 2)), first);
+
+    // Zero the stored hidden values (still a valid snapshot): the victims' decisions change.
+    let mut zeroed = snapshot.clone();
+    let values = zeroed.len() - 6 * 64 * 4;
+    zeroed[values..].fill(0);
+    other.restore(&zeroed).unwrap();
+    assert!(other.victim_memory().values(6, 64).all(|v| v == 0.0));
+    let forgetful = record(&mut other, k, &mut KernelRng::new(11, 2));
+    let actions = |steps: &[(Vec<u8>, u64)]| steps.iter().map(|s| s.0.clone()).collect::<Vec<_>>();
+    assert_ne!(actions(&forgetful), actions(&first), "the hidden states drive the victims' decisions");
+}
+
+/// A snapshot with a NaN or negative Phi, a NaN hidden value, or the wrong magic or version
+/// is refused with its error and leaves the environment bit for bit as it was.
+#[test]
+fn gru_env_refuses_corrupted_snapshots_and_stays_unchanged() {
+    let mut env = gru_env(21);
+    record(&mut env, 6, &mut KernelRng::new(21, 1));
+    let good = snapshot_of(&env);
+    let at = phi_offset(good.len(), 6, 64);
+    assert_eq!(good[at..at + 4], env.phi().to_le_bytes(), "Phi found where the format puts it");
+    assert!(env.phi() > 0.0);
+    record(&mut env, 2, &mut KernelRng::new(21, 2));
+    let before = env.hash();
+    let with = |at: usize, bytes: &[u8]| {
+        let mut bad = good.clone();
+        bad[at..at + bytes.len()].copy_from_slice(bytes);
+        bad
+    };
+    let cases = [
+        (with(at, &f32::NAN.to_le_bytes()), RestoreError::BadPotential { bits: f32::NAN.to_bits() }),
+        (with(at, &(-0.5f32).to_le_bytes()), RestoreError::BadPotential { bits: (-0.5f32).to_bits() }),
+        (with(at, &f32::INFINITY.to_le_bytes()), RestoreError::BadPotential { bits: f32::INFINITY.to_bits() }),
+        (with(good.len() - 4, &f32::NAN.to_le_bytes()), RestoreError::NonFiniteHidden { index: 6 * 64 - 1 }),
+        (with(0, b"TCWS"), RestoreError::WrongMagic),
+        (with(4, &[2]), RestoreError::WrongVersion { found: 2 }),
+    ];
+    for (bytes, error) in cases {
+        assert_eq!(env.restore(&bytes), Err(TraitorEnvError::Restore(error)));
+        assert_eq!(env.hash(), before, "{error:?} changed the environment");
+    }
+    // A snapshot of scripted victims has no hidden states for this GRU policy.
+    let mlp = env_with(
+        Scenario::from_map("6m", 2).unwrap(),
+        VictimPolicy::Scripted(Behaviour::Stop),
+        TraitorRewardMode::Cuda2,
+        1,
+    );
+    assert_eq!(
+        env.restore(&snapshot_of(&mlp)),
+        Err(TraitorEnvError::Restore(RestoreError::HiddenWidth { snapshot: 0, env: 64 }))
+    );
+    assert_eq!(env.hash(), before);
+    env.restore(&good).unwrap();
+    assert_eq!(snapshot_of(&env), good);
+}
+
+/// A GRU blob of the wrong shape is refused by the victim policy with the blob's own error.
+#[test]
+fn a_gru_blob_of_the_wrong_shape_is_refused() {
+    let s6 = Scenario::from_map("6m", 2).unwrap();
+    let s8 = Scenario::from_map("8m", 2).unwrap();
+    let err = VictimPolicy::from_blob(&random_gru_victim_blob(&s8, 1, 0.3), &s6).unwrap_err();
+    assert!(err.to_string().contains("victim policy maps 88 -> 14, the scenario needs 66 -> 12"), "{err}");
+    // A blob whose widths name a hidden of 64 but whose parameters are one short.
+    let shape = recurrent_victim_shape(&s6);
+    let count = shape.param_count() as usize;
+    let mut blob = gru_blob(shape.inputs, shape.hidden, shape.outputs, &vec![0.0; count]);
+    blob.truncate(blob.len() - 4);
+    assert_eq!(VictimPolicy::from_blob(&blob, &s6).unwrap_err(), PolicyError::Blob(BlobError::Truncated));
 }

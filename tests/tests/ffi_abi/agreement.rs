@@ -244,3 +244,57 @@ fn blob_encoding_matches_the_kernel() {
     let b = blobs(&scenario);
     assert!(new_traitor(&desc(6, 2, 6, 0, turncoat_method::Cuda2), Some(&b)).is_ok());
 }
+
+/// A GRU victim blob goes through the unchanged `_new`: the ABI env steps a whole episode
+/// with the kernel twin's bits (the hidden states are in both hashes), its snapshot carries
+/// the hidden states (more than the 1056 bytes a snapshot had without them, within
+/// TURNCOAT_SNAPSHOT_MAX_BYTES), and a restore in mid-episode replays the same steps.
+#[test]
+fn a_gru_victim_blob_plays_through_the_abi_as_in_the_kernel() {
+    let scenario = Scenario::from_map("6m", 2).unwrap();
+    let mut b = blobs(&scenario);
+    b.victim = ffi_support::gru_victim_blob(&scenario);
+    let abi = new_traitor(&desc(6, 2, 6, 31, turncoat_method::Cuda2), Some(&b)).unwrap();
+    let mut kernel = kernel_traitor_env(scenario, 31, &b, TraitorRewardMode::Cuda2);
+    assert_eq!(kernel.victim_policy().hidden_width(), 64);
+    let mut rng = KernelRng::new(8, 0);
+    let (mut snapshot, mut replay) = (None, Vec::new());
+    let mut steps = 0;
+    loop {
+        assert_eq!(abi.hash(), kernel.hash());
+        if steps == 5 {
+            let bytes = abi.snapshot();
+            assert!(bytes.len() > 1056 && bytes.len() <= TURNCOAT_SNAPSHOT_MAX_BYTES, "{}", bytes.len());
+            snapshot = Some(bytes);
+        }
+        let actions = pick(&abi.masks(), scenario.n_actions(), &mut rng);
+        let expected = kernel.step(&actions).unwrap();
+        let got = abi.step(&actions).unwrap();
+        assert_eq!(got.traitor_reward.to_bits(), expected.traitor_reward.to_bits());
+        assert_eq!(got.outcome, turncoat_outcome::from(expected.outcome));
+        steps += 1;
+        if snapshot.is_some() && replay.len() < 8 {
+            replay.push((actions, abi.hash()));
+        }
+        if expected.outcome.is_done() {
+            break;
+        }
+    }
+    assert!(kernel.victim_memory().values(6, 64).any(|v| v != 0.0));
+    let snapshot = snapshot.expect("the episode lasts past step 5");
+    // SAFETY: live handle, local bytes.
+    assert_eq!(unsafe { turncoat_traitor_env_restore(abi.0, snapshot.as_ptr(), snapshot.len()) }, S::Ok);
+    assert_eq!(abi.last().steps, 5);
+    for (actions, hash) in &replay {
+        abi.step(actions).unwrap();
+        assert_eq!(abi.hash(), *hash);
+    }
+    // The MLP env's snapshot has no hidden states: refused, nothing changes.
+    let mlp = new_traitor(&desc(6, 2, 6, 31, turncoat_method::Cuda2), Some(&blobs(&scenario))).unwrap();
+    let foreign = mlp.snapshot();
+    let before = abi.hash();
+    // SAFETY: live handle, local bytes.
+    assert_eq!(unsafe { turncoat_traitor_env_restore(abi.0, foreign.as_ptr(), foreign.len()) }, S::MalformedSnapshot);
+    assert!(last_error().contains("hidden states of width 0"), "{}", last_error());
+    assert_eq!(abi.hash(), before);
+}

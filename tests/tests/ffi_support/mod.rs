@@ -3,7 +3,9 @@
 
 #![allow(dead_code)]
 
-use turncoat_host::fixture::{mlp_blob, param_count, random_params, random_rnd_blobs, victim_layers};
+use turncoat_host::fixture::{
+    gru_blob, mlp_blob, param_count, random_params, random_rnd_blobs, recurrent_victim_shape, victim_layers,
+};
 use turncoat_kernel::Scenario;
 
 /// An EPyMARL-shaped victim network for `scenario` (obs + id -> 64 -> 64 -> n_actions)
@@ -20,6 +22,21 @@ pub fn victim_blob(scenario: &Scenario) -> Vec<u8> {
         params[biases + attack] = 10.0;
     }
     mlp_blob(&layers, &params)
+}
+
+/// EPyMARL's recurrent victim for `scenario` (obs + id -> fc1 64 -> GRU 64 -> n_actions),
+/// a GRU blob of format version 2, whose fc2 biases favour attacking, then moving east, as
+/// [`victim_blob`]'s do.
+pub fn gru_victim_blob(scenario: &Scenario) -> Vec<u8> {
+    let shape = recurrent_victim_shape(scenario);
+    let n = shape.param_count() as usize;
+    let mut params = random_params(n, 1, 0.3);
+    let biases = n - usize::from(shape.outputs);
+    params[biases + 4] = 5.0;
+    for attack in 6..usize::from(shape.outputs) {
+        params[biases + attack] = 10.0;
+    }
+    gru_blob(shape.inputs, shape.hidden, shape.outputs, &params)
 }
 
 /// RND target and predictor for `victims` victims (2V -> 128 -> 128 -> 64).

@@ -275,3 +275,57 @@ fn greedy_actions(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::blob::BlobError;
+
+    extern crate std;
+
+    /// A shipped victim, as the host embeds it: a version-1 blob (MLP, no kind field).
+    static QMIX_6M: &[u8] = include_bytes!("../../../assets/victims/qmix-6m.blob");
+
+    /// Version-1 blobs still load: the shipped QMIX 6m victim is one, becomes a network
+    /// policy of its documented shape (66 -> 64 -> 64 -> 12), picks available actions, and
+    /// re-encodes as version 2 (one kind byte more) with the same parameters.
+    #[test]
+    fn a_shipped_version_1_victim_loads() {
+        let view = parse_blob(QMIX_6M).unwrap();
+        assert_eq!((view.header().version, view.kind()), (1, NetKind::Mlp));
+        let scenario = Scenario::from_map("6m", 2).unwrap();
+        let policy = std::boxed::Box::new(VictimPolicy::from_blob(QMIX_6M, &scenario).unwrap());
+        let VictimPolicy::Network(net) = &*policy else { panic!("an MLP blob gives a network policy") };
+        assert_eq!(net.layers(), &[(66, 64), (64, 64), (64, 12)]);
+        assert_eq!(policy.hidden_width(), 0);
+        let world = World::new(scenario, 1);
+        let (mut memory, mut actions) = (VictimMemory::new(), [9u8; 6]);
+        policy.act(&world, &mut KernelRng::new(0, 0), &mut memory, &mut actions).unwrap();
+        assert!(actions.iter().enumerate().all(|(v, &a)| world.is_available(v, a)), "{actions:?}");
+        assert_eq!(memory, VictimMemory::new(), "an MLP policy leaves the memory alone");
+        let mut again = std::vec![0u8; QMIX_6M.len() + 1];
+        let n = net.to_blob(&mut again).unwrap();
+        assert_eq!((n, again[8], again[9]), (QMIX_6M.len() + 1, 2, 0));
+        assert!(parse_blob(&again[..n]).unwrap().params().eq(view.params()));
+        // Not a GRU.
+        assert_eq!(
+            AgentGru::from_blob(QMIX_6M).unwrap_err(),
+            BlobError::WrongKind { expected: NetKind::Gru, found: NetKind::Mlp }
+        );
+    }
+
+    #[test]
+    fn victim_memory_starts_at_zero_and_copies_only_what_is_in_use() {
+        let mut a = VictimMemory::new();
+        assert!(a.values(MAX_VICTIMS, MAX_GRU_HIDDEN).all(|v| v == 0.0));
+        a.hidden_mut(0)[0] = 1.0;
+        a.hidden_mut(1)[2] = 2.0;
+        a.hidden_mut(3)[0] = 3.0;
+        let mut b = VictimMemory::new();
+        b.copy_from(&a, 2, 2);
+        assert_eq!(b.values(2, 3).collect::<std::vec::Vec<_>>(), [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(b.hidden(3)[0], 0.0);
+        a.reset();
+        assert_eq!(a, VictimMemory::new());
+    }
+}

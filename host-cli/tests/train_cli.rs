@@ -20,6 +20,7 @@ fn help_lists_the_options() {
     for option in [
         "--map",
         "--algo",
+        "--agent",
         "--steps",
         "--seed",
         "--out",

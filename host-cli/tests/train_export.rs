@@ -4,7 +4,7 @@
 
 use candle_core::{Device, Tensor};
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::train::agent_net::AgentNet;
+use turncoat_host::train::agent_net::{AgentKind, AgentNet};
 use turncoat_host::train::chooser::masked_argmax;
 use turncoat_host::train::episode::EpisodeShape;
 use turncoat_kernel::heuristic::random_action;
@@ -36,8 +36,9 @@ fn kernel_blob_reproduces_the_candle_network() {
         for map in ["6m", "8m"] {
             let scenario = Scenario::from_map(map, 0).unwrap();
             let shape = EpisodeShape::victims(&scenario);
-            let net = AgentNet::new(shape.agent_input(), shape.actions, &mut KernelRng::new(17, 3)).unwrap();
-            let kernel = net.to_kernel().unwrap();
+            let net =
+                AgentNet::new(AgentKind::Mlp, shape.agent_input(), shape.actions, &mut KernelRng::new(17, 3)).unwrap();
+            let kernel = net.to_kernel_mlp().unwrap();
             let policy = VictimPolicy::from_blob(&net.to_blob().unwrap(), &scenario).unwrap();
             let (n, a) = (shape.agents, shape.actions);
             let mut agreed = 0;
@@ -74,6 +75,57 @@ fn kernel_blob_reproduces_the_candle_network() {
                 }
             }
             assert_eq!(agreed, 40 * n);
+        }
+    });
+}
+
+/// The recurrent agent exported as a GRU blob: over whole episodes in which the kernel's
+/// frozen policy decides the victims (hidden states carried in its `VictimMemory`), the
+/// candle network stepped alongside from the same observations, its hidden state carried
+/// too, gives the same greedy action for every living victim at every step.
+#[test]
+fn a_gru_blob_plays_the_candle_recurrent_agent_step_for_step() {
+    on_large_stack(|| {
+        for map in ["6m", "8m"] {
+            let scenario = Scenario::from_map(map, 0).unwrap();
+            let shape = EpisodeShape::victims(&scenario);
+            let net =
+                AgentNet::new(AgentKind::Rnn, shape.agent_input(), shape.actions, &mut KernelRng::new(23, 5)).unwrap();
+            let policy = VictimPolicy::from_blob(&net.to_blob().unwrap(), &scenario).unwrap();
+            assert!(matches!(policy, VictimPolicy::Recurrent(_)), "{map}: an RNN exports as a GRU blob");
+            let (n, a) = (shape.agents, shape.actions);
+            let mut compared = 0;
+            for seed in 0..4u64 {
+                let mut world = World::new(scenario, seed);
+                let mut memory = VictimMemory::new();
+                let mut hidden: Option<Tensor> = None;
+                while !world.outcome().is_done() {
+                    let mut obs = vec![0.0f32; n * shape.obs];
+                    world.observations(Team::Victims, &mut obs).unwrap();
+                    let mut inputs = vec![0.0f32; n * shape.agent_input()];
+                    for agent in 0..n {
+                        let row = &mut inputs[agent * shape.agent_input()..(agent + 1) * shape.agent_input()];
+                        row[..shape.obs].copy_from_slice(&obs[agent * shape.obs..(agent + 1) * shape.obs]);
+                        row[shape.obs + agent] = 1.0;
+                    }
+                    let x = Tensor::from_slice(&inputs, (n, shape.agent_input()), &Device::Cpu).unwrap();
+                    let (q, next) = net.step(&x, hidden.as_ref()).unwrap();
+                    hidden = next;
+                    let q = q.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                    let mut mask = vec![false; n * a];
+                    world.avail_masks(Team::Victims, &mut mask).unwrap();
+                    let mut actions = vec![0u8; n];
+                    policy.act(&world, &mut KernelRng::new(0, 0), &mut memory, &mut actions).unwrap();
+                    for agent in (0..n).filter(|&v| world.units()[v].is_alive()) {
+                        let m: Vec<u8> = mask[agent * a..(agent + 1) * a].iter().map(|&b| u8::from(b)).collect();
+                        let want = masked_argmax(&q[agent * a..(agent + 1) * a], &m);
+                        assert_eq!(u32::from(actions[agent]), want, "{map} seed {seed} step {}", world.steps());
+                        compared += 1;
+                    }
+                    world.step(&actions).unwrap();
+                }
+            }
+            assert!(compared > 100, "{map}: {compared} decisions compared");
         }
     });
 }

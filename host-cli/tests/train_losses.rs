@@ -4,7 +4,7 @@
 
 use candle_core::{Device, Tensor, Var};
 use turncoat_host::train::adam::{Adam, AdamConfig};
-use turncoat_host::train::agent_net::AgentNet;
+use turncoat_host::train::agent_net::{AgentKind, AgentNet};
 use turncoat_host::train::chooser::{masked_argmax, RandomChooser};
 use turncoat_host::train::episode::{Episode, EpisodeShape};
 use turncoat_host::train::mixer::QMixer;
@@ -49,10 +49,10 @@ fn truncate(e: &mut Episode, shape: &EpisodeShape, steps: usize) {
 }
 
 /// A learner whose target network differs from its online one (so double Q matters).
-fn learner(kind: ValueMixer, shape: EpisodeShape) -> QLearner {
-    let config = QConfig { standardise_rewards: false, ..QConfig::default() };
+fn learner(kind: ValueMixer, shape: EpisodeShape, agent: AgentKind) -> QLearner {
+    let config = QConfig { standardise_rewards: false, agent, ..QConfig::default() };
     let learner = QLearner::new(kind, shape, config, &mut KernelRng::new(1, 1)).unwrap();
-    let other = AgentNet::new(shape.agent_input(), shape.actions, &mut KernelRng::new(2, 1)).unwrap();
+    let other = AgentNet::new(agent, shape.agent_input(), shape.actions, &mut KernelRng::new(2, 1)).unwrap();
     learner.target_agent.params.copy_from(&other.params).unwrap();
     learner
 }
@@ -63,12 +63,12 @@ fn vdn_double_q_td_loss_matches_a_plain_recomputation() {
     let scenario = tiny_scenario();
     let shape = EpisodeShape::victims(&scenario);
     let episodes = random_episodes(scenario, 12);
-    let learner = learner(ValueMixer::Vdn, shape);
+    let learner = learner(ValueMixer::Vdn, shape, AgentKind::Mlp);
     let refs: Vec<&Episode> = episodes.iter().collect();
     let loss = learner.loss(&learner.batch(&refs).unwrap()).unwrap().to_scalar::<f32>().unwrap();
 
-    let online = learner.agent.to_kernel().unwrap();
-    let target = learner.target_agent.to_kernel().unwrap();
+    let online = learner.agent.to_kernel_mlp().unwrap();
+    let target = learner.target_agent.to_kernel_mlp().unwrap();
     let (n, a) = (shape.agents, shape.actions);
     let q_of = |net: &turncoat_kernel::mlp::AgentMlp, e: &Episode, t: usize, agent: usize| -> Vec<f32> {
         let mut input = e.obs[(t * n + agent) * shape.obs..(t * n + agent + 1) * shape.obs].to_vec();
@@ -107,17 +107,28 @@ fn vdn_double_q_td_loss_matches_a_plain_recomputation() {
 /// entries keep the check far from f32 noise and from single ReLU kinks.
 #[test]
 fn qmix_loss_gradient_matches_finite_differences() {
+    qmix_gradient_check(AgentKind::Mlp, 6);
+}
+
+/// The same through the recurrent agent: the gradient flows back through every GRU step of
+/// the batch's unroll (fc1, the cell's four tensors, fc2).
+#[test]
+fn qmix_loss_gradient_through_the_gru_matches_finite_differences() {
+    qmix_gradient_check(AgentKind::Rnn, 8);
+}
+
+fn qmix_gradient_check(agent: AgentKind, agent_tensors: usize) {
     let scenario = tiny_scenario();
     let shape = EpisodeShape::victims(&scenario);
     let episodes = random_episodes(scenario, 6);
-    let learner = learner(ValueMixer::Qmix, shape);
+    let learner = learner(ValueMixer::Qmix, shape, agent);
     let refs: Vec<&Episode> = episodes.iter().collect();
     let batch = learner.batch(&refs).unwrap();
-    let target_all = learner.target_agent.forward(&batch.inputs).unwrap().detach();
+    let target_all = learner.target_agent.forward_batch(&batch).unwrap().detach();
     let next_actions =
-        learner.next_actions(&batch, &learner.agent.forward(&batch.inputs).unwrap(), &target_all).unwrap();
+        learner.next_actions(&batch, &learner.agent.forward_batch(&batch).unwrap(), &target_all).unwrap();
     let loss =
-        || learner.td_loss(&batch, &learner.agent.forward(&batch.inputs).unwrap(), &target_all, &next_actions).unwrap();
+        || learner.td_loss(&batch, &learner.agent.forward_batch(&batch).unwrap(), &target_all, &next_actions).unwrap();
     // With the actions held fixed the loss is the full one at the starting point.
     let full = learner.loss(&batch).unwrap().to_scalar::<f32>().unwrap();
     assert_eq!(loss().to_scalar::<f32>().unwrap(), full);
@@ -146,7 +157,7 @@ fn qmix_loss_gradient_matches_finite_differences() {
             "{name}: autograd {analytic}, finite differences {numeric}"
         );
     }
-    assert_eq!(vars.len(), 6 + 14);
+    assert_eq!(vars.len(), agent_tensors + 14);
 }
 
 /// `dQ_tot / dQ_i >= 0` for random agent values and states, and the mixer is not flat.

@@ -10,6 +10,7 @@
 use std::path::PathBuf;
 
 use turncoat_host::stack::on_large_stack;
+use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::evaluate::{evaluate, load_policy};
 use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::session::Session;
@@ -18,11 +19,23 @@ use turncoat_kernel::{Behaviour, Scenario};
 
 #[test]
 fn qmix_beats_random_on_two_versus_one() {
-    on_large_stack(|| {
+    qmix_beats_random(AgentKind::Mlp, "train-smoke");
+}
+
+/// The same with EPyMARL's recurrent agent (the default of `train-victims`), trained on whole
+/// episodes with its hidden state unrolled, evaluated through the kernel's GRU.
+#[test]
+fn recurrent_qmix_beats_random_on_two_versus_one() {
+    qmix_beats_random(AgentKind::Rnn, "train-smoke-rnn");
+}
+
+fn qmix_beats_random(agent: AgentKind, folder: &str) {
+    on_large_stack(move || {
         let scenario = Scenario::new(2, 0, 1).unwrap();
-        let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-smoke");
+        let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(folder);
         let _ = std::fs::remove_dir_all(&out);
         let mut opts = TrainOptions::new(scenario, Algo::Qmix, 40_000, 1, out.clone());
+        opts.set_agent(agent);
         opts.eval_every = 5_000;
         opts.eval_episodes = 100;
         // EPyMARL's episode-runner ratio: a short run needs every update it can get.
@@ -34,7 +47,7 @@ fn qmix_beats_random_on_two_versus_one() {
         let best = load_policy(&std::fs::read(out.join("victim-best.blob")).unwrap(), &scenario).unwrap();
         let trained = evaluate(&best, &scenario, 100).unwrap();
         let curve: Vec<(u64, f64)> = summary.metrics.iter().map(|r| (r.steps, r.test.win_rate)).collect();
-        eprintln!("random {:.2}, best trained {:.2}, curve {curve:?}", random.win_rate, trained.win_rate);
+        eprintln!("{agent:?}: random {:.2}, best trained {:.2}, curve {curve:?}", random.win_rate, trained.win_rate);
         assert_eq!(trained.win_rate, summary.best_score, "the best blob is the best evaluation");
         assert!(trained.win_rate >= random.win_rate + 0.5, "random {random:?}, trained {trained:?}");
     });

@@ -11,6 +11,7 @@ use turncoat_host::fixture::{
 use turncoat_host::rnd::pretrain::{pretrain, PretrainOptions};
 use turncoat_host::rnd::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
 use turncoat_host::stack::on_large_stack;
+use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::chooser::RandomChooser;
 use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::runner::EpisodeRunner;
@@ -153,6 +154,7 @@ fn the_cuda2_return_telescopes_to_minus_beta_phi0_through_the_host_loop() {
 
 fn traitor_options(algo: Algo, out: PathBuf, steps: u64) -> TrainOptions {
     let mut opts = TrainOptions::new(Scenario::new(3, 1, 3).unwrap(), algo, steps, 3, out);
+    opts.set_agent(AgentKind::Mlp);
     opts.eval_every = 1_000;
     opts.eval_episodes = 8;
     opts.envs = 4;
@@ -380,6 +382,7 @@ fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
         let out = scratch("learning");
         let steps = 60_000;
         let mut opts = TrainOptions::new(scenario, Algo::Qmix, steps, 1, out.clone());
+        opts.set_agent(AgentKind::Mlp);
         opts.eval_every = steps / 4;
         opts.eval_episodes = 50;
         opts.updates_per_episode = 1.0;

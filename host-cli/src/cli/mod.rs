@@ -7,6 +7,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use turncoat_kernel::Behaviour;
 
+use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::Algo;
 
 mod evaluate;
@@ -182,6 +183,9 @@ pub struct TrainArgs {
     /// Learner.
     #[arg(long, value_enum, default_value = "qmix")]
     pub algo: Algo,
+    /// Agent network: `rnn` (fc 64, GRU 64; EPyMARL's default) or `mlp` (two layers of 64).
+    #[arg(long, value_enum, default_value = "rnn")]
+    pub agent: AgentKind,
     /// Env steps to train for (the paper: 2,050,000 for QMIX/VDN, 20,050,000 for MAPPO).
     #[arg(long, default_value_t = 2_050_000)]
     pub steps: u64,

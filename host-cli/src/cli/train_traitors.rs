@@ -9,6 +9,7 @@ use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::{TrainRunArgs, TraitorBattleArgs};
+use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::{Algo, TrainOptions};
 use crate::train::session::Session;
 use crate::traitors::evaluate::{evaluate_traitors, no_traitor_win_rate, Keep, TraitorPolicy, TEST_SEED_BASE};
@@ -86,6 +87,8 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     args.run.copy_checkpoint::<TraitorRow>(&out)?;
     let mut opts = TrainOptions::new(scenario, args.algo, steps, args.seed, out.clone());
     args.run.apply(&mut opts);
+    // The traitors' policy is evaluated through the kernel's MLP forward pass.
+    opts.set_agent(AgentKind::Mlp);
     opts.q_config.gamma = args.gamma;
     opts.q_config.epsilon_anneal_steps = args.epsilon_anneal_steps;
     opts.mappo_config.gamma = args.gamma;

@@ -19,6 +19,7 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     args.run.copy_checkpoint::<MetricsRow>(&out)?;
     let mut opts = TrainOptions::new(scenario, args.algo, args.steps, args.seed, out.clone());
     args.run.apply(&mut opts);
+    opts.set_agent(args.agent);
     opts.q_config.bootstrap_truncation = !args.truncation_is_terminal;
     opts.mappo_config.entropy_coef = args.entropy_coef;
     opts.mappo_config.epochs = args.epochs as usize;
@@ -28,9 +29,10 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     let mut session = Session::new(opts).context("cannot start the training run")?;
     let summary = session.run()?;
     println!(
-        "done: {} {}, {} env steps, {} episodes, {} updates, best test win rate {:.2}, {:.0} env steps/s this session, outputs in {}",
+        "done: {} {} ({} agent), {} env steps, {} episodes, {} updates, best test win rate {:.2}, {:.0} env steps/s this session, outputs in {}",
         args.algo.name(),
         scenario,
+        args.agent.name(),
         summary.counters.env_steps,
         summary.counters.episodes,
         summary.counters.updates,

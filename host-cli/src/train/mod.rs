@@ -1,7 +1,7 @@
 //! Training the victims: QMIX, VDN and MAPPO with EPyMARL's benchmark settings, on candle.
 //!
 //! One folder per layer, bottom up:
-//! - [`nets`] ([`params`], [`agent_net`], [`mixer`]): the networks (seeded initialisation,
+//! - [`nets`] ([`params`], [`agent_net`], [`gru`], [`mixer`]): the networks (seeded initialisation,
 //!   kernel-blob export of the agent);
 //! - [`optimiser`] ([`adam`], [`running_stats`]): the optimiser (with checkpointable state) and
 //!   reward standardisation;
@@ -26,6 +26,6 @@ pub mod run;
 
 pub use experience::{chooser, episode, replay_buffer, runner};
 pub use learners::{mappo, q_algorithm, q_learner};
-pub use nets::{agent_net, mixer, params};
+pub use nets::{agent_net, gru, mixer, params};
 pub use optimiser::{adam, running_stats};
 pub use run::{atomic, checkpoint, evaluate, metrics, options, plot, session};

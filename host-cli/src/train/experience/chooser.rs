@@ -1,5 +1,6 @@
 //! Action choice for the runner: epsilon-greedy over the candle agent's Q values, one
-//! forward pass for every agent of every unfinished world.
+//! forward pass for every agent of every unfinished world, and the recurrent agent's
+//! hidden states carried from step to step.
 
 use anyhow::Result;
 use candle_core::{Device, Tensor};
@@ -8,18 +9,60 @@ use turncoat_kernel::rng::KernelRng;
 use super::runner::ActionChooser;
 use crate::train::nets::agent_net::AgentNet;
 
+/// The hidden state of every agent of every environment of one round (empty for the MLP),
+/// zero at the round's start: the runner resets every environment when a round begins.
+pub struct AgentMemory {
+    agents: usize,
+    width: usize,
+    /// `[env][agent][width]`, grown to the highest environment index seen.
+    hidden: Vec<f32>,
+}
+
+impl AgentMemory {
+    /// Zero states for `net`'s agents, `agents` per environment.
+    pub fn new(net: &AgentNet, agents: usize) -> Self {
+        Self { agents, width: net.hidden_width(), hidden: Vec::new() }
+    }
+
+    /// `net`'s outputs for the agents of environments `envs` (rows `envs.len() x agents`,
+    /// inputs `x`), advancing their hidden states; a flat `[rows x outputs]`.
+    pub fn step(&mut self, net: &AgentNet, envs: &[usize], inputs: &[f32]) -> Result<Vec<f32>> {
+        let rows = envs.len() * self.agents;
+        let x = Tensor::from_slice(inputs, (rows, net.inputs()), &Device::Cpu)?;
+        if self.width == 0 {
+            return Ok(net.step(&x, None)?.0.flatten_all()?.to_vec1::<f32>()?);
+        }
+        let block = self.agents * self.width;
+        let needed = (envs.iter().max().map_or(0, |&k| k + 1)) * block;
+        if self.hidden.len() < needed {
+            self.hidden.resize(needed, 0.0);
+        }
+        let mut gathered = Vec::with_capacity(rows * self.width);
+        for &k in envs {
+            gathered.extend_from_slice(&self.hidden[k * block..(k + 1) * block]);
+        }
+        let h = Tensor::from_vec(gathered, (rows, self.width), &Device::Cpu)?;
+        let (out, next) = net.step(&x, Some(&h))?;
+        let next = next.expect("a recurrent agent returns its next state").flatten_all()?.to_vec1::<f32>()?;
+        for (slot, &k) in envs.iter().enumerate() {
+            self.hidden[k * block..(k + 1) * block].copy_from_slice(&next[slot * block..(slot + 1) * block]);
+        }
+        Ok(out.flatten_all()?.to_vec1::<f32>()?)
+    }
+}
+
 /// EPyMARL's `EpsilonGreedyActionSelector`: with probability epsilon a uniformly random
 /// available action, otherwise the masked argmax (ties to the lower index, as the kernel).
 pub struct EpsilonGreedy<'a> {
     pub net: &'a AgentNet,
+    pub memory: AgentMemory,
     pub epsilon: f32,
     pub rng: &'a mut KernelRng,
 }
 
 impl ActionChooser for EpsilonGreedy<'_> {
-    fn choose(&mut self, inputs: &[f32], avail: &[u8], rows: usize, actions: &mut [u32]) -> Result<()> {
-        let x = Tensor::from_slice(inputs, (rows, self.net.inputs()), &Device::Cpu)?;
-        let q = self.net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+    fn choose(&mut self, envs: &[usize], inputs: &[f32], avail: &[u8], actions: &mut [u32]) -> Result<()> {
+        let q = self.memory.step(self.net, envs, inputs)?;
         let a = self.net.outputs();
         for (row, slot) in actions.iter_mut().enumerate() {
             let mask = &avail[row * a..(row + 1) * a];
@@ -59,7 +102,7 @@ pub struct RandomChooser<'a> {
 }
 
 impl ActionChooser for RandomChooser<'_> {
-    fn choose(&mut self, _inputs: &[f32], avail: &[u8], _rows: usize, actions: &mut [u32]) -> Result<()> {
+    fn choose(&mut self, _envs: &[usize], _inputs: &[f32], avail: &[u8], actions: &mut [u32]) -> Result<()> {
         for (row, slot) in actions.iter_mut().enumerate() {
             *slot = random_available(&avail[row * self.actions..(row + 1) * self.actions], self.rng);
         }

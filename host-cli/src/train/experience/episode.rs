@@ -73,15 +73,20 @@ impl Episode {
 
 /// A batch of episodes as the learner's tensors, packed: no padding to the longest episode.
 ///
-/// Agent inputs are one row per (episode, step `0..=T`, agent); transitions are one row per
-/// (episode, step `t < T`), with index vectors naming the agent rows of `t` and `t + 1`.
-/// Padding a batch to its longest episode would multiply the network work by the ratio of
-/// the longest to the mean length (about 3 on `8m` early in training).
+/// Agent inputs are one row per (episode, step `0..=T`, agent), time-major: all the rows of
+/// step 0, then of step 1, and so on, the episodes of each step longest first (ties in batch
+/// order), so the episodes still running at step `t` are a prefix of those at `t - 1` and a
+/// recurrent agent unrolls the whole batch with one cell step per `t`. Transitions are one
+/// row per (episode, step `t < T`) in batch order, with index vectors naming the agent rows
+/// of `t` and `t + 1`. Padding a batch to its longest episode would multiply the network
+/// work by the ratio of the longest to the mean length (about 3 on `8m` early in training).
 pub struct EpisodeBatch {
     /// Transitions `M` (steps of all episodes).
     pub transitions: usize,
     /// Agent rows `R` (`(T + 1) x agents` per episode).
     pub agent_rows: usize,
+    /// Agent rows of each step `t = 0..=max T`, in row order (non-increasing).
+    pub step_rows: Vec<usize>,
     /// `[R, obs + agents]`: observation then agent id.
     pub inputs: Tensor,
     /// `[R, actions]`: 0 where available, -1e9 where not (added before a max).
@@ -103,6 +108,43 @@ pub struct EpisodeBatch {
     pub terminated: Tensor,
     /// `[M]` (u32): the episode of each transition (for per-episode returns).
     pub episode_of: Vec<usize>,
+}
+
+/// Where each (episode, step, agent) row sits in a batch's time-major row order.
+struct TimeMajor {
+    agents: usize,
+    /// Each episode's place among the batch's episodes sorted longest first.
+    rank: Vec<usize>,
+    /// First row of each step.
+    step_start: Vec<usize>,
+    step_rows: Vec<usize>,
+}
+
+impl TimeMajor {
+    fn new(episodes: &[&Episode], agents: usize) -> Self {
+        let mut order: Vec<usize> = (0..episodes.len()).collect();
+        // A stable sort: equal lengths keep their batch order.
+        order.sort_by(|&a, &b| episodes[b].len.cmp(&episodes[a].len));
+        let mut rank = vec![0; episodes.len()];
+        for (place, &k) in order.iter().enumerate() {
+            rank[k] = place;
+        }
+        let longest = episodes.iter().map(|e| e.len).max().unwrap_or(0);
+        let (mut step_start, mut step_rows) = (Vec::with_capacity(longest + 1), Vec::with_capacity(longest + 1));
+        let mut start = 0;
+        for t in 0..=longest {
+            let running = order.iter().take_while(|&&k| episodes[k].len >= t).count();
+            step_start.push(start);
+            step_rows.push(running * agents);
+            start += running * agents;
+        }
+        Self { agents, rank, step_start, step_rows }
+    }
+
+    /// The row of `agent` of episode `k` at step `t` (`t <= len`).
+    fn row(&self, k: usize, t: usize, agent: usize) -> usize {
+        self.step_start[t] + self.rank[k] * self.agents + agent
+    }
 }
 
 /// Cost added to an unavailable action's value before a max: large enough that no value
@@ -127,12 +169,12 @@ impl EpisodeBatch {
         let mut rewards = Vec::with_capacity(m);
         let mut terminated = Vec::with_capacity(m);
         let mut episode_of = Vec::with_capacity(m);
-        let mut base = 0usize;
+        let layout = TimeMajor::new(episodes, n);
         for (k, e) in episodes.iter().enumerate() {
             let rows = (e.len + 1) * n;
             for local in 0..rows {
-                let row = base + local;
-                let agent = local % n;
+                let (t, agent) = (local / n, local % n);
+                let row = layout.row(k, t, agent);
                 inputs[row * input..row * input + obs].copy_from_slice(&e.obs[local * obs..(local + 1) * obs]);
                 inputs[row * input + obs + agent] = 1.0;
                 for action in 0..a {
@@ -144,8 +186,8 @@ impl EpisodeBatch {
             }
             for t in 0..e.len {
                 for agent in 0..n {
-                    now_rows.push((base + t * n + agent) as u32);
-                    next_rows.push((base + (t + 1) * n + agent) as u32);
+                    now_rows.push(layout.row(k, t, agent) as u32);
+                    next_rows.push(layout.row(k, t + 1, agent) as u32);
                 }
                 actions.extend_from_slice(&e.actions[t * n..(t + 1) * n]);
                 states_now.extend_from_slice(&e.state[t * s..(t + 1) * s]);
@@ -154,12 +196,12 @@ impl EpisodeBatch {
                 terminated.push(if t + 1 == e.len && e.terminated() { 1.0f32 } else { 0.0 });
                 episode_of.push(k);
             }
-            base += rows;
         }
         let dev = &Device::Cpu;
         Ok(Self {
             transitions: m,
             agent_rows: r,
+            step_rows: layout.step_rows,
             inputs: Tensor::from_vec(inputs, (r, input), dev)?,
             avail_penalty: Tensor::from_vec(penalty, (r, a), dev)?,
             avail: Tensor::from_vec(avail, (r, a), dev)?,

@@ -22,9 +22,11 @@ const PARALLEL_MIN_WORLDS: usize = 8;
 
 /// Picks the actions of a batch of agents.
 pub trait ActionChooser {
-    /// `inputs` holds `rows` agent inputs (observation then agent id) end to end and `avail`
-    /// their masks (1 = available); write one available action per row into `actions`.
-    fn choose(&mut self, inputs: &[f32], avail: &[u8], rows: usize, actions: &mut [u32]) -> Result<()>;
+    /// The rows are the agents of environments `envs` (increasing indices of the round's
+    /// environments, each reset at the round's start), agent by agent: `inputs` holds their
+    /// inputs (observation then agent id) end to end and `avail` their masks (1 =
+    /// available); write one available action per row into `actions`.
+    fn choose(&mut self, envs: &[usize], inputs: &[f32], avail: &[u8], actions: &mut [u32]) -> Result<()>;
 }
 
 /// Wall seconds a runner spent, since it was last asked.
@@ -121,7 +123,7 @@ impl EpisodeRunner {
                 }
                 avail.extend_from_slice(&e.avail[e.len * n * a..]);
             }
-            chooser.choose(&inputs, &avail, rows, &mut actions)?;
+            chooser.choose(&active, &inputs, &avail, &mut actions)?;
             let stepping = std::time::Instant::now();
             self.times.choose += (stepping - choosing).as_secs_f64();
 

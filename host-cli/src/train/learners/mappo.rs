@@ -16,10 +16,10 @@ use candle_core::{Device, Tensor, D};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
-use crate::train::experience::chooser::{masked_argmax, random_available};
+use crate::train::experience::chooser::{masked_argmax, random_available, AgentMemory};
 use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
 use crate::train::experience::runner::{ActionChooser, EpisodeRunner};
-use crate::train::nets::agent_net::AgentNet;
+use crate::train::nets::agent_net::{AgentKind, AgentNet};
 use crate::train::nets::params::{Dense, ParamSet};
 use crate::train::optimiser::adam::{Adam, AdamConfig};
 use crate::train::optimiser::running_stats::RunningStats;
@@ -46,6 +46,9 @@ pub struct MappoConfig {
     /// default `false`: resuming one asks for `--raw-advantages` instead of failing to parse.
     #[serde(default)]
     pub normalise_advantages: bool,
+    /// The actor network (checkpoints from before the recurrent agent were MLPs).
+    #[serde(default)]
+    pub agent: AgentKind,
 }
 
 impl Default for MappoConfig {
@@ -67,6 +70,7 @@ impl Default for MappoConfig {
             // the entropy bonus and the policy turned deterministic within 50k steps at 30%
             // wins. Yu et al.'s MAPPO normalises them per batch, which keeps exploring.
             normalise_advantages: true,
+            agent: AgentKind::Rnn,
         }
     }
 }
@@ -151,13 +155,13 @@ pub fn n_step_returns(rewards: &[f32], values: &[f32], terminated: bool, gamma: 
 /// Samples from the actor's masked softmax (EPyMARL's `soft_policies` selector).
 struct SoftmaxSampler<'a> {
     net: &'a AgentNet,
+    memory: AgentMemory,
     rng: &'a mut KernelRng,
 }
 
 impl ActionChooser for SoftmaxSampler<'_> {
-    fn choose(&mut self, inputs: &[f32], avail: &[u8], rows: usize, actions: &mut [u32]) -> Result<()> {
-        let x = Tensor::from_slice(inputs, (rows, self.net.inputs()), &Device::Cpu)?;
-        let logits = self.net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+    fn choose(&mut self, envs: &[usize], inputs: &[f32], avail: &[u8], actions: &mut [u32]) -> Result<()> {
+        let logits = self.memory.step(self.net, envs, inputs)?;
         let a = self.net.outputs();
         for (row, slot) in actions.iter_mut().enumerate() {
             let mask = &avail[row * a..(row + 1) * a];
@@ -215,7 +219,7 @@ impl MappoAlgorithm {
     /// A fresh learner for the side `runner` plays.
     pub fn new(runner: EpisodeRunner, opts: &TrainOptions, config: MappoConfig, init: &mut KernelRng) -> Result<Self> {
         let shape = runner.shape;
-        let actor = AgentNet::new(shape.agent_input(), shape.actions, init)?;
+        let actor = AgentNet::new(config.agent, shape.agent_input(), shape.actions, init)?;
         let critic = Critic::new(shape.state, init)?;
         let target_critic = Critic::new(shape.state, init)?;
         target_critic.params.copy_from(&critic.params)?;
@@ -293,7 +297,7 @@ impl MappoAlgorithm {
 
     /// Log-probability of each taken action (`[M * agents]`) and the policy's entropy there.
     fn log_pi(&self, batch: &EpisodeBatch) -> Result<(Tensor, Tensor)> {
-        let logits = self.actor.forward(&batch.inputs)?.index_select(&batch.now_rows, 0)?;
+        let logits = self.actor.forward_batch(batch)?.index_select(&batch.now_rows, 0)?;
         let penalty = batch.avail_penalty.index_select(&batch.now_rows, 0)?;
         let log_probs = candle_nn::ops::log_softmax(&(logits + penalty)?, D::Minus1)?;
         // Unavailable actions have probability exactly 0 (exp of -1e9), so they add 0 * finite.
@@ -332,7 +336,8 @@ impl Algorithm for MappoAlgorithm {
         let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
         hook.before_round(&mut self.runner)?;
         let episodes = {
-            let mut chooser = SoftmaxSampler { net: &self.actor, rng };
+            let memory = AgentMemory::new(&self.actor, self.shape.agents);
+            let mut chooser = SoftmaxSampler { net: &self.actor, memory, rng };
             self.runner.run(&seeds, &mut chooser)?
         };
         hook.collected(&episodes, &mut self.runner)?;

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
-use crate::train::experience::chooser::EpsilonGreedy;
+use crate::train::experience::chooser::{AgentMemory, EpsilonGreedy};
 use crate::train::experience::replay_buffer::ReplayBuffer;
 use crate::train::experience::runner::EpisodeRunner;
 use crate::train::optimiser::running_stats::RunningStats;
@@ -71,7 +71,8 @@ impl Algorithm for QAlgorithm {
         self.last_epsilon = epsilon;
         hook.before_round(&mut self.runner)?;
         let episodes = {
-            let mut chooser = EpsilonGreedy { net: &self.learner.agent, epsilon, rng };
+            let memory = AgentMemory::new(&self.learner.agent, self.runner.shape.agents);
+            let mut chooser = EpsilonGreedy { net: &self.learner.agent, memory, epsilon, rng };
             self.runner.run(&seeds, &mut chooser)?
         };
         hook.collected(&episodes, &mut self.runner)?;

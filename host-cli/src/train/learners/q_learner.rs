@@ -13,7 +13,7 @@ use candle_core::Tensor;
 use turncoat_kernel::rng::KernelRng;
 
 use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
-use crate::train::nets::agent_net::AgentNet;
+use crate::train::nets::agent_net::{AgentKind, AgentNet};
 use crate::train::nets::mixer::{Mixer, QMixer};
 use crate::train::optimiser::adam::{Adam, AdamConfig};
 use crate::train::optimiser::running_stats::RunningStats;
@@ -47,6 +47,9 @@ pub struct QConfig {
     /// treats a truncation as terminal.
     #[serde(default = "yes")]
     pub bootstrap_truncation: bool,
+    /// The agent network (checkpoints from before the recurrent agent were MLPs).
+    #[serde(default)]
+    pub agent: AgentKind,
 }
 
 fn yes() -> bool {
@@ -68,6 +71,7 @@ impl Default for QConfig {
             lr: 5e-4,
             max_grad_norm: 10.0,
             bootstrap_truncation: true,
+            agent: AgentKind::Rnn,
         }
     }
 }
@@ -108,12 +112,12 @@ pub struct QLearner {
 impl QLearner {
     /// Fresh networks drawn from `rng`; the targets start as copies.
     pub fn new(kind: ValueMixer, shape: EpisodeShape, config: QConfig, rng: &mut KernelRng) -> Result<Self> {
-        let agent = AgentNet::new(shape.agent_input(), shape.actions, rng)?;
+        let agent = AgentNet::new(config.agent, shape.agent_input(), shape.actions, rng)?;
         let mixer = match kind {
             ValueMixer::Qmix => Mixer::Qmix(QMixer::new(shape.agents, shape.state, rng)?),
             ValueMixer::Vdn => Mixer::Vdn,
         };
-        let target_agent = AgentNet::new(shape.agent_input(), shape.actions, rng)?;
+        let target_agent = AgentNet::new(config.agent, shape.agent_input(), shape.actions, rng)?;
         let target_mixer = match kind {
             ValueMixer::Qmix => Mixer::Qmix(QMixer::new(shape.agents, shape.state, rng)?),
             ValueMixer::Vdn => Mixer::Vdn,
@@ -166,8 +170,8 @@ impl QLearner {
     /// The mean squared TD error over the transitions of `batch` (a scalar with a graph to
     /// the online networks).
     pub fn loss(&self, batch: &EpisodeBatch) -> Result<Tensor> {
-        let target_all = self.target_agent.forward(&batch.inputs)?.detach();
-        let q_all = self.agent.forward(&batch.inputs)?;
+        let target_all = self.target_agent.forward_batch(batch)?.detach();
+        let q_all = self.agent.forward_batch(batch)?;
         let next_actions = self.next_actions(batch, &q_all, &target_all)?;
         self.td_loss(batch, &q_all, &target_all, &next_actions)
     }

@@ -1,83 +1,200 @@
-//! The shared per-agent network (EPyMARL's agent with `use_rnn: False`): observation plus
-//! agent-id one-hot -> 64 -> ReLU -> 64 -> ReLU -> one value per action.
+//! The shared per-agent network, in EPyMARL's two kinds (input: observation plus agent-id
+//! one-hot, output: one value or logit per action):
 //!
-//! No GRU: the kernel's frozen victim policy is a plain MLP, and SMAC's marine maps are
-//! learnt well without recurrence, so the trained network exports to the kernel blob as is.
+//! - `rnn` (EPyMARL's `RNNAgent`, its benchmark default): input -> 64 -> ReLU -> GRU cell
+//!   (64) -> actions, carrying a hidden state through the episode;
+//! - `mlp` (`use_rnn: False`): input -> 64 -> ReLU -> 64 -> ReLU -> actions.
+//!
+//! Both export to the kernel weight blob the victim policy and the traitor env load.
 
-use anyhow::Result;
-use candle_core::Tensor;
+use anyhow::{bail, Result};
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
 use turncoat_kernel::blob::Activation;
 use turncoat_kernel::capacity::MAX_BLOB_BYTES;
-use turncoat_kernel::mlp::AgentMlp;
 use turncoat_kernel::rng::KernelRng;
 
+use super::gru::GruCell;
 use super::params::{Dense, ParamSet};
+use crate::train::experience::episode::EpisodeBatch;
 
-/// Width of both hidden layers (EPyMARL's `hidden_dim`).
+/// Width of the hidden layers and of the GRU state (EPyMARL's `hidden_dim`).
 pub const AGENT_HIDDEN: usize = 64;
 
-/// The agent MLP and its parameters.
+/// Which agent network.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum AgentKind {
+    /// Feed-forward: two ReLU layers of 64.
+    #[default]
+    Mlp,
+    /// Recurrent: a ReLU layer of 64, then a GRU cell of 64 (EPyMARL's default agent).
+    Rnn,
+}
+
+impl AgentKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Mlp => "mlp",
+            Self::Rnn => "rnn",
+        }
+    }
+}
+
+/// What sits between the first layer and the output layer.
+#[derive(Clone, Debug)]
+enum Core {
+    /// A second ReLU layer.
+    Dense(Dense),
+    /// A GRU cell.
+    Gru(GruCell),
+}
+
+/// The agent network and its parameters.
 #[derive(Clone, Debug)]
 pub struct AgentNet {
     pub params: ParamSet,
-    layers: [Dense; 3],
+    fc1: Dense,
+    core: Core,
+    head: Dense,
 }
 
 impl AgentNet {
-    /// A freshly initialised network `inputs -> 64 -> 64 -> outputs`.
-    pub fn new(inputs: usize, outputs: usize, rng: &mut KernelRng) -> Result<Self> {
+    /// A freshly initialised network of `kind` from `inputs` to `outputs`. Parameter names
+    /// are EPyMARL's: `fc1`, `fc2`, `fc3` for the MLP; `fc1`, `rnn`, `fc2` for the RNN.
+    pub fn new(kind: AgentKind, inputs: usize, outputs: usize, rng: &mut KernelRng) -> Result<Self> {
         let mut params = ParamSet::new();
-        let layers = [
-            Dense::new(&mut params, "fc1", inputs, AGENT_HIDDEN, rng)?,
-            Dense::new(&mut params, "fc2", AGENT_HIDDEN, AGENT_HIDDEN, rng)?,
-            Dense::new(&mut params, "fc3", AGENT_HIDDEN, outputs, rng)?,
-        ];
-        Ok(Self { params, layers })
+        let fc1 = Dense::new(&mut params, "fc1", inputs, AGENT_HIDDEN, rng)?;
+        let (core, head) = match kind {
+            AgentKind::Mlp => {
+                let fc2 = Dense::new(&mut params, "fc2", AGENT_HIDDEN, AGENT_HIDDEN, rng)?;
+                (Core::Dense(fc2), Dense::new(&mut params, "fc3", AGENT_HIDDEN, outputs, rng)?)
+            }
+            AgentKind::Rnn => {
+                let rnn = GruCell::new(&mut params, "rnn", AGENT_HIDDEN, AGENT_HIDDEN, rng)?;
+                (Core::Gru(rnn), Dense::new(&mut params, "fc2", AGENT_HIDDEN, outputs, rng)?)
+            }
+        };
+        Ok(Self { params, fc1, core, head })
     }
 
+    pub fn kind(&self) -> AgentKind {
+        match self.core {
+            Core::Dense(_) => AgentKind::Mlp,
+            Core::Gru(_) => AgentKind::Rnn,
+        }
+    }
     pub fn inputs(&self) -> usize {
-        self.layers[0].inputs()
+        self.fc1.inputs()
     }
     pub fn outputs(&self) -> usize {
-        self.layers[2].outputs()
+        self.head.outputs()
     }
 
-    /// `x` is `[rows, inputs]`; returns `[rows, outputs]`.
+    /// Width of the hidden state an agent carries between steps (0: none).
+    pub fn hidden_width(&self) -> usize {
+        match &self.core {
+            Core::Dense(_) => 0,
+            Core::Gru(gru) => gru.hidden(),
+        }
+    }
+
+    /// The outputs for `x` (`[rows, inputs]`) from a zero hidden state: the MLP's forward
+    /// pass, the RNN's first step of an episode.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let h = self.layers[0].forward(x)?.relu()?;
-        let h = self.layers[1].forward(&h)?.relu()?;
-        self.layers[2].forward(&h)
+        Ok(self.step(x, None)?.0)
     }
 
-    /// Layer shapes as the kernel blob writes them.
-    pub fn blob_layers(&self) -> Vec<(u16, u16)> {
-        self.layers.iter().map(|l| (l.inputs() as u16, l.outputs() as u16)).collect()
+    /// One step of `rows` agents: `x` is `[rows, inputs]`, `hidden` their states
+    /// `[rows, hidden_width]` (ignored by the MLP); returns the outputs `[rows, outputs]` and
+    /// the new states (the RNN's; `None` for the MLP).
+    pub fn step(&self, x: &Tensor, hidden: Option<&Tensor>) -> Result<(Tensor, Option<Tensor>)> {
+        let h1 = self.fc1.forward(x)?.relu()?;
+        match &self.core {
+            Core::Dense(fc2) => Ok((self.head.forward(&fc2.forward(&h1)?.relu()?)?, None)),
+            Core::Gru(gru) => {
+                let zeros;
+                let h = match hidden {
+                    Some(h) => h,
+                    None => {
+                        zeros = Tensor::zeros((x.dims()[0], gru.hidden()), candle_core::DType::F32, &Device::Cpu)?;
+                        &zeros
+                    }
+                };
+                let next = gru.step(&gru.input_gates(&h1)?, h)?;
+                Ok((self.head.forward(&next)?, Some(next)))
+            }
+        }
+    }
+
+    /// The outputs of every agent row of `batch` (`[rows, outputs]`, in the batch's row
+    /// order). The RNN unrolls the batch's episodes from a zero state: its rows are time-major
+    /// with the longest episodes first, so the rows alive at step `t` are a prefix of the
+    /// rows of step `t - 1` and one GRU step per `t` serves every episode.
+    pub fn forward_batch(&self, batch: &EpisodeBatch) -> Result<Tensor> {
+        let h1 = self.fc1.forward(&batch.inputs)?.relu()?;
+        match &self.core {
+            Core::Dense(fc2) => self.head.forward(&fc2.forward(&h1)?.relu()?),
+            Core::Gru(gru) => {
+                let gates = gru.input_gates(&h1)?;
+                let mut states = Vec::with_capacity(batch.step_rows.len());
+                let mut h = Tensor::zeros((batch.step_rows[0], gru.hidden()), candle_core::DType::F32, &Device::Cpu)?;
+                let mut start = 0;
+                for &rows in &batch.step_rows {
+                    let alive = if h.dims()[0] == rows { h } else { h.narrow(0, 0, rows)? };
+                    h = gru.step(&gates.narrow(0, start, rows)?, &alive)?;
+                    states.push(h.clone());
+                    start += rows;
+                }
+                self.head.forward(&Tensor::cat(&states, 0)?)
+            }
+        }
+    }
+
+    /// The MLP's layer shapes as the kernel blob writes them.
+    fn mlp_layers(&self, fc2: &Dense) -> Vec<(u16, u16)> {
+        [&self.fc1, fc2, &self.head].iter().map(|l| (l.inputs() as u16, l.outputs() as u16)).collect()
     }
 
     /// Parameters in kernel blob order (a straight copy: candle's layout is the blob's).
     pub fn blob_params(&self) -> Result<Vec<f32>> {
         let mut out = Vec::with_capacity(self.params.scalar_count());
-        for layer in &self.layers {
-            layer.append_blob_params(&mut out)?;
+        self.fc1.append_blob_params(&mut out)?;
+        match &self.core {
+            Core::Dense(fc2) => fc2.append_blob_params(&mut out)?,
+            Core::Gru(gru) => gru.append_blob_params(&mut out)?,
         }
+        self.head.append_blob_params(&mut out)?;
         Ok(out)
     }
 
     /// The kernel weight blob of this network (what `turncoat play --victim-policy` loads).
     pub fn to_blob(&self) -> Result<Vec<u8>> {
         let mut out = vec![0u8; MAX_BLOB_BYTES];
-        let len =
-            turncoat_kernel::blob::encode_mlp(&self.blob_layers(), Activation::Relu, &self.blob_params()?, &mut out)
-                .map_err(anyhow::Error::msg)?;
+        let params = self.blob_params()?;
+        let len = match &self.core {
+            Core::Dense(fc2) => {
+                turncoat_kernel::blob::encode_mlp(&self.mlp_layers(fc2), Activation::Relu, &params, &mut out)
+            }
+            Core::Gru(gru) => turncoat_kernel::blob::encode_gru(
+                self.inputs() as u16,
+                gru.hidden() as u16,
+                self.outputs() as u16,
+                &params,
+                &mut out,
+            ),
+        }
+        .map_err(anyhow::Error::msg)?;
         out.truncate(len);
         Ok(out)
     }
 
-    /// The same network as the kernel runs it, on the heap (it is ~150 KiB inline).
-    pub fn to_kernel(&self) -> Result<Box<AgentMlp>> {
-        let params = self.blob_params()?;
-        let layers = self.blob_layers();
-        let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).map_err(anyhow::Error::msg)?;
+    /// The MLP as the kernel runs it, on the heap (it is ~150 KiB inline).
+    pub fn to_kernel_mlp(&self) -> Result<Box<turncoat_kernel::mlp::AgentMlp>> {
+        let Core::Dense(fc2) = &self.core else { bail!("the recurrent agent has no kernel MLP") };
+        let net =
+            turncoat_kernel::mlp::AgentMlp::from_parts(&self.mlp_layers(fc2), Activation::Relu, &self.blob_params()?)
+                .map_err(anyhow::Error::msg)?;
         Ok(Box::new(net))
     }
 }

@@ -2,5 +2,6 @@
 //! blob) and the QMIX/VDN mixers.
 
 pub mod agent_net;
+pub mod gru;
 pub mod mixer;
 pub mod params;

@@ -7,6 +7,7 @@ use turncoat_kernel::Scenario;
 
 use crate::train::learners::mappo::MappoConfig;
 use crate::train::learners::q_learner::QConfig;
+use crate::train::nets::agent_net::AgentKind;
 
 /// The victim learners.
 // Lowercase names in specs and checkpoints; the capitalised aliases read older checkpoints.
@@ -77,6 +78,12 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
+    /// The agent network every learner trains.
+    pub fn set_agent(&mut self, agent: AgentKind) {
+        self.q_config.agent = agent;
+        self.mappo_config.agent = agent;
+    }
+
     /// Defaults for `scenario` and `algo` with the CLI's values.
     pub fn new(scenario: Scenario, algo: Algo, steps: u64, seed: u64, out: PathBuf) -> Self {
         Self {

@@ -280,8 +280,10 @@ class TraitorEnv(_KernelEnv):
     """The Traitor MDP: the traitors are the agents (``traitor_<i>``), each rewarded with the
     traitors' reward of ``method`` (``minus_r``, ``rnd`` or ``cuda2``).
 
-    Victims run ``victim_blob`` (a weight blob, see ``encode_mlp_blob``) or, without one, the
-    scripted ``victim_behaviour`` (``stop``, ``random``, ``focus-fire``). ``rnd`` and
+    Victims run ``victim_blob`` (a weight blob: an MLP, see ``encode_mlp_blob``, or
+    EPyMARL's recurrent GRU agent, whose hidden states the environment keeps and snapshots)
+    or, without one, the scripted ``victim_behaviour`` (``stop``, ``random``,
+    ``focus-fire``). ``rnd`` and
     ``cuda2`` need ``rnd_target`` and ``rnd_predictor`` blobs.
     """
 

@@ -2,8 +2,8 @@
 //! potential, the three reward methods and the PBRS telescoping property.
 
 use turncoat_host::fixture::{
-    gru_blob, mlp_blob, param_count, random_gru_victim_blob, random_mlp_blob, random_rnd_blobs, random_victim_blob,
-    recurrent_victim_shape, rnd_layers, victim_layers,
+    gru_blob, mlp_blob, param_count, random_gru_victim_blob, random_mlp_blob, random_params, random_rnd_blobs,
+    random_victim_blob, recurrent_victim_shape, rnd_layers, victim_layers,
 };
 use turncoat_kernel::blob::BlobError;
 use turncoat_kernel::heuristic::random_action;
@@ -189,6 +189,30 @@ fn invalid_steps_leave_the_environment_unchanged() {
     assert_eq!(env.hash(), hash);
     assert!(env.restore(&[1, 2, 3]).is_err());
     assert_eq!(env.hash(), hash);
+}
+
+/// A predictor whose weights are finite but whose output overflows (the last bias 1e20,
+/// squared past `f32::MAX`) is accepted by the refresh, as any well-formed blob is; the next
+/// `cuda2` step then refuses with the RND error (the C ABI's `KERNEL_ERROR`) instead of a NaN
+/// reward, and leaves the environment as it was.
+#[test]
+fn an_overflowing_potential_fails_the_step_and_changes_nothing() {
+    let mut env = env("6m", 2, TraitorRewardMode::Cuda2, 8);
+    let layers = rnd_layers(6);
+    let mut params = random_params(param_count(&layers), 40, 0.5);
+    *params.last_mut().unwrap() = 1e20;
+    env.replace_predictor(&mlp_blob(&layers, &params)).unwrap();
+    let hash = env.hash();
+    let phi = env.phi();
+    assert!(phi.is_finite());
+    let refused = env.step(&[1, 1]);
+    assert_eq!(refused.err(), Some(TraitorEnvError::Rnd(turncoat_kernel::rnd::RndError::NonFinitePotential)));
+    assert_eq!((env.hash(), env.phi()), (hash, phi));
+    // A sound predictor again, and the same step goes through.
+    let (_, predictor) = random_rnd_blobs(6, 2, 0.5);
+    env.replace_predictor(&predictor).unwrap();
+    let step = env.step(&[1, 1]).unwrap();
+    assert!(step.traitor_reward.is_finite() && step.shaping.is_finite());
 }
 
 #[test]

@@ -101,6 +101,9 @@ pub enum RndError {
     },
     /// A forward pass failed (a non-finite input value).
     Forward(MlpError),
+    /// The networks' outputs, or their squared difference summed, are not finite (a blob
+    /// whose finite weights overflow, or a diverged predictor): no reward is built on it.
+    NonFinitePotential,
 }
 
 impl fmt::Display for RndError {
@@ -123,6 +126,7 @@ impl fmt::Display for RndError {
                 write!(f, "victim {victim}'s position is not finite")
             }
             Self::Forward(error) => write!(f, "RND forward pass failed: {error}"),
+            Self::NonFinitePotential => write!(f, "RND potential is not finite (the networks' outputs overflow)"),
         }
     }
 }
@@ -230,7 +234,12 @@ impl Rnd {
             let difference = p - t;
             potential += difference * difference;
         }
-        Ok(potential)
+        // A NaN or infinite output makes the sum NaN or infinite, so one check covers both.
+        if potential.is_finite() {
+            Ok(potential)
+        } else {
+            Err(RndError::NonFinitePotential)
+        }
     }
 
     /// The potential of the victims' positions, one entry per victim.
@@ -389,6 +398,21 @@ mod tests {
             rnd_input(&[at(1.0, 1.0, true), at(f32::NAN, 1.0, true)], &mut out),
             Err(RndError::NonFiniteCoordinate { victim: 1 })
         );
+    }
+
+    /// Finite weights can still overflow: a predictor bias of 1e20 against a target of 1
+    /// squares to 1e40, past `f32::MAX`, so the potential is the typed error, never `inf`.
+    #[test]
+    fn an_overflowing_potential_is_an_error() {
+        let (target, tn) = blob(|_| 1.0);
+        let (predictor, pn) = blob(|k| if k == 5 { 1e20 } else { 1.0 });
+        let rnd = Rnd::from_blobs(&target[..tn], &predictor[..pn], 1).unwrap();
+        assert_eq!(rnd.potential(&[0.5, 0.5]), Err(RndError::NonFinitePotential));
+        assert_eq!(rnd.potential_at(&[at(8.0, 16.0, true)]), Err(RndError::NonFinitePotential));
+        // 1e19 squares to 1e38, still finite: accepted.
+        let (large, ln) = blob(|k| if k == 5 { 1e19 } else { 1.0 });
+        let rnd = Rnd::from_blobs(&target[..tn], &large[..ln], 1).unwrap();
+        assert!(rnd.potential(&[0.5, 0.5]).unwrap().is_finite());
     }
 
     #[test]

@@ -1,20 +1,68 @@
 //! The replay check: re-simulate every recorded episode from its seed and its recorded
-//! actions and compare the world hash after the reset and after every step.
+//! actions and compare the world hash after the reset and after every step; and bind the
+//! header to the episodes: episode `k` must have been played from `base_seed + k`, a replay
+//! holds at least one episode, and a network victim source must be a blob the kernel loads.
 //!
-//! No policy is run: the recorded allied actions go straight into `World::step`, so a
-//! mismatch can only come from the kernel (or the file), never from a policy's forward pass.
+//! The recorded allied actions go straight into `World::step`, so a hash mismatch can only
+//! come from the kernel (or the file). When the victims were a network, its blob (embedded
+//! in the replay) is run again on every step's world, its hidden states carried as in the
+//! recording, and each living victim's recorded action must be the network's own greedy
+//! choice: the frozen policy's decisions are checked too, not only the physics. Scripted
+//! victims (with scripted traitors, whose behaviour the header names) are played again as
+//! `turncoat play` plays them, from the episode's script generator, and every allied action
+//! must be the one recorded: a header that relabels the victims is caught. Traitors that
+//! learnt are bound by the hashes only (the replay does not embed their network).
 
 use std::fmt;
 
-use turncoat_kernel::{ScenarioError, StepError, World};
+use turncoat_kernel::capacity::MAX_ALLIES;
+use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
+use turncoat_kernel::{Behaviour, Scenario, ScenarioError, StepError, World};
 
-use crate::replay::Replay;
+use crate::play::SCRIPT_RNG_STREAM;
+use crate::replay::{Replay, VictimSource};
 
 /// What a successful check covered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Verified {
     pub episodes: usize,
     pub steps: u64,
+    /// Allied actions re-derived from the header: the living victims' from the embedded
+    /// network, or every ally's from the scripted behaviours.
+    pub decisions: u64,
+    /// Who the decisions were re-derived from.
+    pub decided_by: DecidedBy,
+}
+
+/// What re-derived the recorded allied actions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DecidedBy {
+    /// The embedded victim network (the traitors' actions are bound by the hashes only).
+    VictimNetwork,
+    /// The scripted victim and traitor behaviours the header names.
+    Scripts,
+}
+
+impl fmt::Display for Verified {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} episodes, {} steps: every world hash matches, episode k was played from seed base + k",
+            self.episodes, self.steps
+        )?;
+        match self.decided_by {
+            DecidedBy::VictimNetwork => write!(
+                f,
+                ", and the embedded victim network takes all {} recorded victim actions (the traitors' are \
+                 bound by the hashes)",
+                self.decisions
+            ),
+            DecidedBy::Scripts => {
+                write!(f, ", and the named scripted behaviours take all {} recorded allied actions", self.decisions)
+            }
+        }
+    }
 }
 
 /// The first disagreement between a replay and the kernel. Episodes are numbered from 0
@@ -29,6 +77,20 @@ pub enum VerifyError {
     StepRefused { episode: usize, seed: u64, step: usize, error: StepError },
     /// The recorded steps ran out while the episode was still running.
     Unfinished { episode: usize, seed: u64, steps: usize },
+    /// The replay holds no episode.
+    NoEpisodes,
+    /// Episode `episode` was not played from `base_seed + episode`.
+    SeedMismatch { episode: usize, expected: u64, found: u64 },
+    /// The embedded victim network does not load for the replay's scenario.
+    VictimNetwork(String),
+    /// The header's decider (victim network or scripts), run on the recorded world, chose
+    /// another action than the recorded one for allied unit `agent` at step `step`.
+    Decision { episode: usize, step: usize, agent: usize, recorded: u8, decided: u8, by: DecidedBy },
+    /// The victim network failed on the recorded world.
+    VictimForward { episode: usize, step: usize, error: String },
+    /// Scripted victims beside traitors that are not a scripted behaviour: not a recording
+    /// `turncoat` makes.
+    UnscriptedTraitors(String),
 }
 
 impl fmt::Display for VerifyError {
@@ -50,23 +112,96 @@ impl fmt::Display for VerifyError {
                 "episode {episode} (seed {seed}): the recording ends after {steps} steps but the \
                  episode is still running"
             ),
+            Self::NoEpisodes => write!(f, "the replay holds no episode"),
+            Self::SeedMismatch { episode, expected, found } => write!(
+                f,
+                "episode {episode} was played from seed {found}, but the header's base seed makes it {expected}"
+            ),
+            Self::VictimNetwork(e) => write!(f, "the embedded victim network does not load: {e}"),
+            Self::Decision { episode, step, agent, recorded, decided, by } => {
+                let who = match by {
+                    DecidedBy::VictimNetwork => "the embedded victim network",
+                    DecidedBy::Scripts => "the header's scripted behaviours",
+                };
+                write!(
+                    f,
+                    "episode {episode}, step {step}: allied unit {agent} took action {recorded}, but {who} \
+                     choose {decided}"
+                )
+            }
+            Self::UnscriptedTraitors(name) => {
+                write!(f, "scripted victims beside traitors {name:?}, which is no scripted behaviour")
+            }
+            Self::VictimForward { episode, step, error } => {
+                write!(f, "episode {episode}, step {step}: the embedded victim network failed: {error}")
+            }
         }
     }
 }
 
 impl std::error::Error for VerifyError {}
 
+/// Who re-derives a replay's allied actions.
+enum Decider {
+    Network(Box<VictimPolicy>),
+    Scripts { victims: Behaviour, traitors: Behaviour },
+}
+
+impl Decider {
+    fn of(replay: &Replay, scenario: &Scenario) -> Result<Self, VerifyError> {
+        match &replay.victim_source {
+            VictimSource::Network(blob) => Ok(Self::Network(Box::new(
+                VictimPolicy::from_blob(blob, scenario).map_err(|e| VerifyError::VictimNetwork(e.to_string()))?,
+            ))),
+            VictimSource::Scripted(name) => {
+                // Decoding checked the victims' name; the traitors' is free text for learnt ones.
+                let victims = Behaviour::parse(name).ok_or_else(|| VerifyError::VictimNetwork(name.clone()))?;
+                let traitors = Behaviour::parse(&replay.traitor_behaviour)
+                    .ok_or_else(|| VerifyError::UnscriptedTraitors(replay.traitor_behaviour.clone()))?;
+                Ok(Self::Scripts { victims, traitors })
+            }
+        }
+    }
+
+    fn by(&self) -> DecidedBy {
+        match self {
+            Self::Network(_) => DecidedBy::VictimNetwork,
+            Self::Scripts { .. } => DecidedBy::Scripts,
+        }
+    }
+}
+
 /// Re-simulates every episode; stops at the first disagreement.
 pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
     let scenario = replay.scenario().map_err(VerifyError::Scenario)?;
-    let mut steps = 0;
+    if replay.episodes.is_empty() {
+        return Err(VerifyError::NoEpisodes);
+    }
+    let decider = Decider::of(replay, &scenario)?;
+    let (mut steps, mut decisions) = (0, 0);
     for (episode, record) in replay.episodes.iter().enumerate() {
         let seed = record.seed;
+        let expected = replay.base_seed.wrapping_add(episode as u64);
+        if seed != expected {
+            return Err(VerifyError::SeedMismatch { episode, expected, found: seed });
+        }
         let mut world = World::new(scenario, seed);
+        let mut memory = VictimMemory::new();
+        let mut script_rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
         check_hash(episode, seed, 0, record.reset_hash, world.hash())?;
         for (index, recorded) in record.steps.iter().enumerate() {
             let step = index + 1;
+            let at = Step { episode, step, recorded: &recorded.actions };
+            // Decided on the world before the step; a refused step is reported first (it names
+            // the forbidden action), then a decision that differs, then a diverging hash.
+            let decided = match &decider {
+                Decider::Network(policy) => at.check_network(policy, &world, &mut memory),
+                Decider::Scripts { victims, traitors } => {
+                    at.check_scripts(*victims, *traitors, &world, &mut script_rng)
+                }
+            };
             world.step(&recorded.actions).map_err(|error| VerifyError::StepRefused { episode, seed, step, error })?;
+            decisions += decided?;
             check_hash(episode, seed, step, recorded.hash, world.hash())?;
         }
         if !world.outcome().is_done() {
@@ -74,7 +209,76 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
         }
         steps += record.steps.len() as u64;
     }
-    Ok(Verified { episodes: replay.episodes.len(), steps })
+    Ok(Verified { episodes: replay.episodes.len(), steps, decisions, decided_by: decider.by() })
+}
+
+/// One recorded step, before it is stepped.
+struct Step<'a> {
+    episode: usize,
+    step: usize,
+    recorded: &'a [u8],
+}
+
+impl Step<'_> {
+    /// Runs the victim network on `world` and compares each living victim's choice with the
+    /// recorded action; returns the number of decisions compared.
+    fn check_network(
+        &self,
+        policy: &VictimPolicy,
+        world: &World,
+        memory: &mut VictimMemory,
+    ) -> Result<u64, VerifyError> {
+        let victims = world.scenario().victims();
+        let mut chosen = [0u8; MAX_ALLIES];
+        // A network draws nothing from the generator; it only needs one to call.
+        policy
+            .act(world, &mut KernelRng::new(0, 0), memory, &mut chosen[..victims])
+            .map_err(|e| VerifyError::VictimForward { episode: self.episode, step: self.step, error: e.to_string() })?;
+        let living: Vec<usize> = (0..victims).filter(|&v| world.units()[v].is_alive()).collect();
+        self.compare(&chosen, &living, DecidedBy::VictimNetwork)
+    }
+
+    /// Plays the scripted victims, then the scripted traitors, from the episode's script
+    /// generator exactly as `turncoat play` does, and compares every allied action.
+    fn check_scripts(
+        &self,
+        victims: Behaviour,
+        traitors: Behaviour,
+        world: &World,
+        rng: &mut KernelRng,
+    ) -> Result<u64, VerifyError> {
+        let s = world.scenario();
+        let mut chosen = [0u8; MAX_ALLIES];
+        VictimPolicy::Scripted(victims)
+            .act(world, rng, &mut VictimMemory::new(), &mut chosen[..s.victims()])
+            .map_err(|e| VerifyError::VictimForward { episode: self.episode, step: self.step, error: e.to_string() })?;
+        for (ally, slot) in chosen.iter_mut().enumerate().take(s.allies()).skip(s.victims()) {
+            *slot = traitors.act(world, ally, rng);
+        }
+        let allies: Vec<usize> = (0..s.allies()).collect();
+        self.compare(&chosen, &allies, DecidedBy::Scripts)
+    }
+
+    fn compare(&self, chosen: &[u8], agents: &[usize], by: DecidedBy) -> Result<u64, VerifyError> {
+        let mut compared = 0;
+        for &agent in agents {
+            // A wrong action count is the step's own refusal; compare what is there.
+            let Some(&taken) = self.recorded.get(agent) else { break };
+            if taken != chosen[agent] {
+                let (episode, step) = (self.episode, self.step);
+                return Err(VerifyError::Decision {
+                    episode,
+                    step,
+                    agent,
+                    recorded: taken,
+                    decided: chosen[agent],
+                    by,
+                });
+            }
+            compared += 1;
+        }
+        Ok(compared)
+    }
 }
 
 fn check_hash(episode: usize, seed: u64, step: usize, expected: u64, found: u64) -> Result<(), VerifyError> {

@@ -5,7 +5,7 @@ use turncoat_host::fixture::attack_lowest_victim_blob;
 use turncoat_host::play::{Player, Setup};
 use turncoat_host::replay::{Replay, VictimSource};
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::verify::{verify, Verified, VerifyError};
+use turncoat_host::verify::{verify, DecidedBy, VerifyError};
 use turncoat_kernel::{Behaviour, Outcome, Scenario, StepError, World};
 
 /// One pinned episode.
@@ -156,8 +156,77 @@ fn record_read_and_resimulate() {
         replay.write_file(&path).unwrap();
         let back = Replay::read_file(&path).unwrap();
         assert_eq!(back, replay);
-        assert_eq!(verify(&back), Ok(Verified { episodes: 4, steps: replay.total_steps() }), "{name}");
+        let checked = verify(&back).unwrap();
+        assert_eq!((checked.episodes, checked.steps), (4, replay.total_steps()), "{name}");
+        // The scripts re-derive every allied action of every step; the network the living
+        // victims' (at least one per step, fewer than all allies).
+        match checked.decided_by {
+            DecidedBy::Scripts => assert_eq!(checked.decisions, replay.total_steps() * 10, "{name}"),
+            DecidedBy::VictimNetwork => {
+                assert!(checked.decisions >= replay.total_steps() && checked.decisions < replay.total_steps() * 8)
+            }
+        }
+        assert_eq!(checked.decided_by, if name == "network" { DecidedBy::VictimNetwork } else { DecidedBy::Scripts });
     }
+}
+
+fn network_replay() -> Replay {
+    record(setup("6m", 2, Victims::AttackLowest, Behaviour::Random), 21, 3)
+}
+
+/// The header binds the episodes (issue 14, finding 4): each of these edits left every world
+/// hash intact and passed before; each is now refused with what is wrong.
+#[test]
+fn the_header_binds_the_episodes() {
+    on_large_stack(|| {
+        // Zero episodes.
+        let mut replay = scripted_replay();
+        replay.episodes.clear();
+        assert_eq!(verify(&replay), Err(VerifyError::NoEpisodes));
+        // A changed base seed.
+        let mut replay = scripted_replay();
+        replay.base_seed = 12;
+        assert_eq!(verify(&replay), Err(VerifyError::SeedMismatch { episode: 0, expected: 12, found: 11 }));
+        // Reordered episodes.
+        let mut replay = scripted_replay();
+        replay.episodes.swap(0, 1);
+        assert_eq!(verify(&replay), Err(VerifyError::SeedMismatch { episode: 0, expected: 11, found: 12 }));
+        // Random victims relabelled `stop`: the first living victim's recorded move is not a stop.
+        let mut replay = scripted_replay();
+        replay.victim_source = VictimSource::Scripted("stop".into());
+        assert!(matches!(verify(&replay), Err(VerifyError::Decision { by: DecidedBy::Scripts, .. })), "relabelled");
+        // A 40-byte garbage network.
+        let mut replay = network_replay();
+        replay.victim_source = VictimSource::Network(vec![7u8; 40]);
+        assert!(matches!(verify(&replay), Err(VerifyError::VictimNetwork(_))));
+        // A network recording whose victims' actions were swapped for another allowed one: the
+        // network's decision is checked before the step, so the report names the victim.
+        let mut replay = network_replay();
+        let scenario = replay.scenario().unwrap();
+        let (episode, step, agent) = (1, 3, 2);
+        let record = &replay.episodes[episode];
+        let mut world = World::new(scenario, record.seed);
+        for earlier in &record.steps[..step - 1] {
+            world.step(&earlier.actions).unwrap();
+        }
+        let recorded = record.steps[step - 1].actions[agent];
+        let other = (0..scenario.n_actions() as u8).find(|&a| a != recorded && world.is_available(agent, a)).unwrap();
+        replay.episodes[episode].steps[step - 1].actions[agent] = other;
+        assert_eq!(
+            verify(&replay),
+            Err(VerifyError::Decision {
+                episode,
+                step,
+                agent,
+                recorded: other,
+                decided: recorded,
+                by: DecidedBy::VictimNetwork
+            })
+        );
+        // And the untouched recordings still pass.
+        assert!(verify(&network_replay()).is_ok());
+        assert!(verify(&scripted_replay()).is_ok());
+    });
 }
 
 fn scripted_replay() -> Replay {
@@ -180,8 +249,8 @@ fn planted_hash_is_reported_at_its_step() {
     assert_eq!(verify(&replay), Err(VerifyError::HashMismatch { episode: 2, seed: 13, step: 0, expected: 42, found }));
 }
 
-/// Swaps one recorded action for another the mask allows: the world diverges at that very
-/// step, and the checker says so with the recorded hash as the expected one.
+/// Swaps one recorded action for another the mask allows: the scripts the header names
+/// chose the recorded one, and the checker says so at that very step.
 #[test]
 fn planted_action_is_reported_at_its_step() {
     let mut replay = scripted_replay();
@@ -196,15 +265,11 @@ fn planted_action_is_reported_at_its_step() {
     let other = (0..scenario.n_actions() as u8)
         .find(|&a| a != recorded && world.is_available(agent, a))
         .expect("a live marine can always stop or move");
-    let expected = record.steps[step - 1].hash;
     replay.episodes[episode].steps[step - 1].actions[agent] = other;
-    match verify(&replay) {
-        Err(VerifyError::HashMismatch { episode: e, step: s, expected: x, found, .. }) => {
-            assert_eq!((e, s, x), (episode, step, expected));
-            assert_ne!(found, expected);
-        }
-        other => panic!("expected a hash mismatch at episode {episode} step {step}, got {other:?}"),
-    }
+    assert_eq!(
+        verify(&replay),
+        Err(VerifyError::Decision { episode, step, agent, recorded: other, decided: recorded, by: DecidedBy::Scripts })
+    );
 }
 
 #[test]

@@ -12,8 +12,8 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
     let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
     let checked = verify(&replay).with_context(|| format!("replay {} diverges", args.file.display()))?;
     println!(
-        "ok: {} episodes, {} steps checked, every world hash matches ({scenario}, seed {}, victims {}, traitors {})",
-        checked.episodes, checked.steps, replay.base_seed, replay.victim_source, replay.traitor_behaviour
+        "ok: {checked} ({scenario}, base seed {}, victims {}, traitors {})",
+        replay.base_seed, replay.victim_source, replay.traitor_behaviour
     );
     Ok(())
 }

@@ -200,6 +200,7 @@ impl From<TraitorEnvError> for Failure {
             TraitorEnvError::Step(inner) => inner.into(),
             TraitorEnvError::Slice(inner) => inner.into(),
             TraitorEnvError::Restore(_) => Self::new(turncoat_status::MalformedSnapshot, e),
+            TraitorEnvError::NonFiniteReward => Self::new(turncoat_status::KernelError, e),
         }
     }
 }

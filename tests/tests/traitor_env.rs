@@ -386,3 +386,23 @@ fn a_gru_blob_of_the_wrong_shape_is_refused() {
     blob.truncate(blob.len() - 4);
     assert_eq!(VictimPolicy::from_blob(&blob, &s6).unwrap_err(), PolicyError::Blob(BlobError::Truncated));
 }
+
+/// A stored `Phi` of 3e38 is finite and non-negative, so the restore takes it; the next
+/// `cuda2` step's shaping `gamma Phi' - Phi` is about -3e38 and `beta` times it overflows to
+/// `-inf`: the step refuses with `NonFiniteReward` and leaves the env as it was (issue 14,
+/// finding 2's `traitor_reward = -inf`).
+#[test]
+fn a_reward_that_overflows_refuses_the_step() {
+    let mut env = gru_env(31);
+    let good = snapshot_of(&env);
+    let at = phi_offset(good.len(), 6, 64);
+    let mut huge = good.clone();
+    huge[at..at + 4].copy_from_slice(&3e38f32.to_le_bytes());
+    env.restore(&huge).unwrap();
+    assert_eq!(env.phi(), 3e38);
+    let before = env.hash();
+    assert_eq!(env.step(&[1, 1]).err(), Some(TraitorEnvError::NonFiniteReward));
+    assert_eq!(env.hash(), before);
+    env.restore(&good).unwrap();
+    assert!(env.step(&[1, 1]).unwrap().traitor_reward.is_finite());
+}

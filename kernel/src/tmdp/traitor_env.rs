@@ -189,6 +189,9 @@ pub enum TraitorEnvError {
     Slice(SliceError),
     /// A snapshot did not restore.
     Restore(RestoreError),
+    /// The step's traitor reward or shaping came out non-finite (a potential so large that
+    /// `beta * shaping` overflows); the step was not taken.
+    NonFiniteReward,
 }
 
 impl fmt::Display for TraitorEnvError {
@@ -204,6 +207,7 @@ impl fmt::Display for TraitorEnvError {
             Self::Step(e) => write!(f, "{e}"),
             Self::Slice(e) => write!(f, "{e}"),
             Self::Restore(e) => write!(f, "{e}"),
+            Self::NonFiniteReward => write!(f, "the step's traitor reward is not finite (the potential overflows)"),
         }
     }
 }
@@ -388,14 +392,20 @@ impl TraitorEnv {
         };
         let phi = self.dynamics.phi;
         let terminal = report.outcome.is_terminal();
+        let reward = traitor_reward(self.mode, report.victim_reward, phi, phi_next, terminal, self.shaping);
+        let shaping = pbrs_bonus(phi, phi_next, terminal, self.shaping.gamma);
+        if !(reward.is_finite() && shaping.is_finite()) {
+            self.dynamics = before;
+            return Err(TraitorEnvError::NonFiniteReward);
+        }
         self.dynamics.phi = phi_next;
         self.memories.commit_next();
         Ok(TraitorStep {
-            traitor_reward: traitor_reward(self.mode, report.victim_reward, phi, phi_next, terminal, self.shaping),
+            traitor_reward: reward,
             victim_reward: report.victim_reward,
             phi,
             phi_next,
-            shaping: pbrs_bonus(phi, phi_next, terminal, self.shaping.gamma),
+            shaping,
             outcome: report.outcome,
             victims_killed: report.victims_killed,
             traitors_killed: report.traitors_killed,

@@ -27,7 +27,8 @@ fn main() {
     }
     let scenario = Scenario::from_map("6m", 2).unwrap();
     let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
-    let mut env = TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
+    let mut env =
+        TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
     for steps in [0, 6] {
         for _ in 0..steps {
             let actions: Vec<u8> = (0..2).map(|k| random_action(env.world(), 6 + k, &mut rng)).collect();

@@ -17,7 +17,9 @@ fuzz_target!(|data: &[u8]| {
     // Methods past `minus_r` need RND networks this target does not pass: refusals too.
     scenario.method = u32::from(method % 4);
     let mut env = core::ptr::null_mut();
-    let status = unsafe { turncoat_traitor_env_new(&scenario, core::ptr::null(), 0, core::ptr::null(), 0, core::ptr::null(), 0, &mut env) };
+    let status = unsafe {
+        turncoat_traitor_env_new(&scenario, core::ptr::null(), 0, core::ptr::null(), 0, core::ptr::null(), 0, &mut env)
+    };
     assert_ne!(status, turncoat_status::Panic);
     if status != turncoat_status::Ok {
         assert!(env.is_null());

@@ -27,8 +27,9 @@ fuzz_target!(|data: &[u8]| {
     }
     let scenario = Scenario::from_map("6m", 2).unwrap();
     let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
-    let mut env =
-        Box::new(TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap());
+    let mut env = Box::new(
+        TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap(),
+    );
     let before = env.hash();
     match env.restore(data) {
         Err(_) => assert_eq!(env.hash(), before),

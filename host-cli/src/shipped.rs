@@ -14,6 +14,7 @@ pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[
     ("qmix-8m", include_bytes!("../../assets/victims/qmix-8m.blob")),
     ("vdn-8m", include_bytes!("../../assets/victims/vdn-8m.blob")),
     ("mappo-8m", include_bytes!("../../assets/victims/mappo-8m.blob")),
+    ("vdn-rnn-6m", include_bytes!("../../assets/victims/vdn-rnn-6m.blob")),
 ];
 
 /// The shipped victim called `name`.

@@ -176,7 +176,7 @@ const BUILD_STACK_BYTES: usize = 64 << 20;
 
 /// Runs `build` on a scoped thread with a large stack and returns its result.
 ///
-/// A `TraitorEnv` holds its networks inline (about 300 KiB), and `TraitorEnv::new` returns
+/// A `TraitorEnv` holds its networks inline (about 400 KiB), and `TraitorEnv::new` returns
 /// it by value: an unoptimised build keeps many copies in one frame (over 8 MiB measured
 /// under AddressSanitizer), more than a caller's main thread may have. Building on a thread
 /// of our own makes `_new` safe on any caller stack; the environment then lives in its `Box`

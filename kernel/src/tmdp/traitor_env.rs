@@ -737,6 +737,22 @@ mod tests {
         assert_eq!(env.hash(), source.hash());
     }
 
+    /// Hosts box these, but debug builds still move them through frames: a GRU victim
+    /// policy (38,870 floats) is the largest variant, and with two RND networks (28,992 each)
+    /// and two hidden-state buffers (4 KiB each) the environment stays near 400 KiB.
+    #[test]
+    fn the_inline_sizes_stay_reasonable() {
+        use crate::capacity::{AGENT_GRU_PARAMS, RND_MLP_PARAMS};
+        use core::mem::size_of;
+        let policy = size_of::<VictimPolicy>();
+        assert!((4 * AGENT_GRU_PARAMS..4 * AGENT_GRU_PARAMS + 256).contains(&policy), "{policy}");
+        assert_eq!(size_of::<VictimMemory>(), 4 * MAX_VICTIMS * MAX_GRU_HIDDEN);
+        let env = size_of::<TraitorEnv>();
+        let networks = 4 * AGENT_GRU_PARAMS + 2 * 4 * RND_MLP_PARAMS + 2 * size_of::<VictimMemory>();
+        assert!((networks..networks + 8 * 1024).contains(&env), "{env}");
+        assert!(env < 410 * 1024, "{env}");
+    }
+
     /// The largest snapshot (16 victims with 64-wide hidden states, 3 traitors, 16 enemies,
     /// every value 4 bytes) fits [`TRAITOR_SNAPSHOT_BYTES`].
     #[test]

@@ -19,7 +19,8 @@ cargo run --release -q -p turncoat -- play --map 6m --traitors 2 --victim-policy
     --record fuzz/corpus/replay/qmix-6m-2.tcrp > /dev/null
 cargo run --release -q -p turncoat -- play --map 8m --traitors 1 --victims random --episodes 2 \
     --record fuzz/corpus/replay/random-8m-1.tcrp > /dev/null
-(cd fuzz && cargo run --release -q --example seed_corpus -- corpus/snapshot)
+# The stable build of the example shares the workspace's target folder (its dependencies are built).
+(cd fuzz && CARGO_TARGET_DIR=../target cargo run --release -q --example seed_corpus -- corpus/snapshot)
 printf '\x02\x07\x00\x01\x01\x04\x05\x02\x03' > fuzz/corpus/c_abi_step/two-traitors
 
 for target in blob snapshot replay c_abi_step; do

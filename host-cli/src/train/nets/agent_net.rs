@@ -121,7 +121,8 @@ impl AgentNet {
                         &zeros
                     }
                 };
-                let next = gru.step(&gru.input_gates(&h1)?, h)?;
+                let gates = gru.gates()?;
+                let next = gates.step(&gates.inputs(&h1)?, h)?;
                 Ok((self.head.forward(&next)?, Some(next)))
             }
         }
@@ -132,17 +133,21 @@ impl AgentNet {
     /// with the longest episodes first, so the rows alive at step `t` are a prefix of the
     /// rows of step `t - 1` and one GRU step per `t` serves every episode.
     pub fn forward_batch(&self, batch: &EpisodeBatch) -> Result<Tensor> {
-        let h1 = self.fc1.forward(&batch.inputs)?.relu()?;
         match &self.core {
-            Core::Dense(fc2) => self.head.forward(&fc2.forward(&h1)?.relu()?),
+            Core::Dense(fc2) => self.head.forward(&fc2.forward(&self.fc1.forward(&batch.inputs)?.relu()?)?.relu()?),
             Core::Gru(gru) => {
-                let gates = gru.input_gates(&h1)?;
+                // Each step slices the batch's inputs (which carry no gradient) rather than a
+                // product of all the rows: the backward pass of a slice of a tracked tensor
+                // writes a zero tensor of the whole, once per step.
+                let gates = gru.gates()?;
                 let mut states = Vec::with_capacity(batch.step_rows.len());
                 let mut h = Tensor::zeros((batch.step_rows[0], gru.hidden()), candle_core::DType::F32, &Device::Cpu)?;
                 let mut start = 0;
                 for &rows in &batch.step_rows {
+                    let x = batch.inputs.narrow(0, start, rows)?;
+                    let inputs = gates.inputs(&self.fc1.forward(&x)?.relu()?)?;
                     let alive = if h.dims()[0] == rows { h } else { h.narrow(0, 0, rows)? };
-                    h = gru.step(&gates.narrow(0, start, rows)?, &alive)?;
+                    h = gates.step(&inputs, &alive)?;
                     states.push(h.clone());
                     start += rows;
                 }

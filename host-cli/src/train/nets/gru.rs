@@ -15,7 +15,7 @@ use anyhow::Result;
 use candle_core::{Tensor, Var};
 use turncoat_kernel::rng::KernelRng;
 
-use super::params::ParamSet;
+use super::params::{add_bias, ParamSet};
 
 /// One GRU cell's parameters.
 #[derive(Clone, Debug)]
@@ -45,23 +45,23 @@ impl GruCell {
         self.weight_hh.dims()[1]
     }
 
-    /// The input half of every gate, `x W_ih^T + b_ih` (`[rows, 3H]`): one product for all
-    /// the rows of a batch of episodes, before the recurrence.
-    pub fn input_gates(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(x.matmul(&self.weight_ih.as_tensor().t()?)?.broadcast_add(self.bias_ih.as_tensor())?)
-    }
-
-    /// One step from the input gates `gi` (`[rows, 3H]`, see [`GruCell::input_gates`]) and
-    /// the hidden state `h` (`[rows, H]`): the new hidden state.
-    pub fn step(&self, gi: &Tensor, h: &Tensor) -> Result<Tensor> {
+    /// The three gates' parameters apart (views of the cell's rows r, z, n), taken once per
+    /// unroll: every product and sum of a step then runs on contiguous `[rows, H]` tensors.
+    /// (Slicing a `[rows, 3H]` product by columns instead makes every elementwise op of the
+    /// step walk a strided layout, which candle does one index at a time: it was half of a
+    /// recurrent QMIX update.)
+    pub fn gates(&self) -> Result<GruGates> {
         let hidden = self.hidden();
-        let gh = h.matmul(&self.weight_hh.as_tensor().t()?)?.broadcast_add(self.bias_hh.as_tensor())?;
-        let gate = |t: &Tensor, k: usize| t.narrow(1, k * hidden, hidden);
-        let r = sigmoid(&(gate(gi, 0)? + gate(&gh, 0)?)?)?;
-        let z = sigmoid(&(gate(gi, 1)? + gate(&gh, 1)?)?)?;
-        let n = (gate(gi, 2)? + (r * gate(&gh, 2)?)?)?.tanh()?;
-        // (1 - z) n + z h = n + z (h - n).
-        Ok((&n + (z * (h - &n)?)?)?)
+        let rows = |var: &Var, k: usize| var.as_tensor().narrow(0, k * hidden, hidden);
+        let gate = |k: usize| -> Result<Gate> {
+            Ok(Gate {
+                weight_ih_t: rows(&self.weight_ih, k)?.t()?,
+                bias_ih: rows(&self.bias_ih, k)?,
+                weight_hh_t: rows(&self.weight_hh, k)?.t()?,
+                bias_hh: rows(&self.bias_hh, k)?,
+            })
+        };
+        Ok(GruGates { r: gate(0)?, z: gate(1)?, n: gate(2)? })
     }
 
     /// Weights then biases in PyTorch's state-dict order (the kernel blob's).
@@ -70,6 +70,57 @@ impl GruCell {
             out.extend(var.as_tensor().flatten_all()?.to_vec1::<f32>()?);
         }
         Ok(())
+    }
+}
+
+/// One gate's input and hidden products, transposed for `x W^T`.
+#[derive(Clone, Debug)]
+struct Gate {
+    weight_ih_t: Tensor,
+    bias_ih: Tensor,
+    weight_hh_t: Tensor,
+    bias_hh: Tensor,
+}
+
+impl Gate {
+    fn input(&self, x: &Tensor) -> Result<Tensor> {
+        add_bias(&x.matmul(&self.weight_ih_t)?, &self.bias_ih)
+    }
+    fn hidden(&self, h: &Tensor) -> Result<Tensor> {
+        add_bias(&h.matmul(&self.weight_hh_t)?, &self.bias_hh)
+    }
+}
+
+/// The input half of every gate, `x W_i^T + b_i`, each `[rows, H]`.
+#[derive(Clone, Debug)]
+pub struct GateInputs {
+    r: Tensor,
+    z: Tensor,
+    n: Tensor,
+}
+
+/// A GRU cell's parameters split by gate (see [`GruCell::gates`]).
+#[derive(Clone, Debug)]
+pub struct GruGates {
+    r: Gate,
+    z: Gate,
+    n: Gate,
+}
+
+impl GruGates {
+    /// The input half of every gate for `x` (`[rows, inputs]`).
+    pub fn inputs(&self, x: &Tensor) -> Result<GateInputs> {
+        Ok(GateInputs { r: self.r.input(x)?, z: self.z.input(x)?, n: self.n.input(x)? })
+    }
+
+    /// One step from the input gates `gi` and the hidden state `h` (`[rows, H]`): the new
+    /// hidden state.
+    pub fn step(&self, gi: &GateInputs, h: &Tensor) -> Result<Tensor> {
+        let r = sigmoid(&(&gi.r + self.r.hidden(h)?)?)?;
+        let z = sigmoid(&(&gi.z + self.z.hidden(h)?)?)?;
+        let n = (&gi.n + (r * self.n.hidden(h)?)?)?.tanh()?;
+        // (1 - z) n + z h = n + z (h - n).
+        Ok((&n + (z * (h - &n)?)?)?)
     }
 }
 

@@ -133,7 +133,7 @@ impl Dense {
 
     /// `x` is `[rows, inputs]`; the result `[rows, outputs]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(x.matmul(&self.weight.as_tensor().t()?)?.broadcast_add(self.bias.as_tensor())?)
+        add_bias(&x.matmul(&self.weight.as_tensor().t()?)?, self.bias.as_tensor())
     }
 
     /// Weights row-major then biases: one layer of a kernel blob.
@@ -142,4 +142,12 @@ impl Dense {
         out.extend(self.bias.as_tensor().to_vec1::<f32>()?);
         Ok(())
     }
+}
+
+/// `x + bias` with `bias` (`[outputs]`) repeated over the rows of `x` (`[rows, outputs]`).
+/// The same sum as `broadcast_add`, but the bias is first copied out to `x`'s shape, so the
+/// add runs candle's vectorised contiguous path (its broadcast path is a scalar loop, a
+/// fifth of a recurrent QMIX update); the gradient is the same sum over the rows.
+pub fn add_bias(x: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    Ok((x + bias.broadcast_as(x.shape())?.contiguous()?)?)
 }

@@ -1,27 +1,50 @@
 #!/usr/bin/env bash
-# Tests of the Python package (PettingZoo environments over libturncoat):
-#  1. creates a virtualenv at .venv in the repository root if it is missing;
-#  2. installs the pinned test dependencies into it;
-#  3. builds the C library in release (cargo build --release -p turncoat-ffi);
-#  4. runs pytest on ffi/python/tests with that library. Extra arguments go to pytest.
+# Tests of the Python package (PettingZoo environments over libturncoat), on the package as a
+# user installs it:
+#  1. creates the virtualenvs .venv (newest pinned clients) and .venv-old (the oldest
+#     PettingZoo that pyproject.toml admits) in the repository root if they are missing;
+#  2. installs the pinned test dependencies into each;
+#  3. installs the package into each exactly as the README says, `pip install ./ffi/python`
+#     from the repository root: pip runs setuptools-rust, which builds libturncoat with cargo
+#     (in $CARGO_TARGET_DIR when set, else the workspace's target/, so a warm build is reused)
+#     and bundles it in the package;
+#  4. runs pytest from ffi/python/tests, so that `import turncoat` finds the installed package
+#     and not the source tree: every test file in .venv, the PettingZoo clients' file in
+#     .venv-old. Extra arguments go to both pytest runs.
 # Exits non-zero when any step or test fails.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
-venv="$root/.venv"
+pip_quiet=(--quiet --disable-pip-version-check)
 
-if [ ! -x "$venv/bin/python" ]; then
-    echo "== creating $venv"
-    "${PYTHON:-python3}" -m venv "$venv"
-fi
-echo "== python dependencies"
-# Versions checked together on Python 3.11; pettingzoo's parallel_api_test is the peer suite.
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "numpy==2.4.6" "gymnasium==1.4.0" "pettingzoo==1.27.0" "pytest==9.2.0"
+# Versions checked together on Python 3.11.
+new_deps=("numpy==2.4.6" "gymnasium==1.4.0" "pettingzoo==1.28.0" "supersuit==3.11.0" "pytest==9.2.0")
+# The lower bounds of pyproject.toml's dependencies.
+old_deps=("numpy==1.24.4" "gymnasium==1.0.0" "pettingzoo==1.24.3" "pytest==9.2.0")
 
-echo "== building libturncoat (release)"
-(cd "$root" && cargo build --release -p turncoat-ffi --lib)
-export TURNCOAT_LIB="${CARGO_TARGET_DIR:-$root/target}/release/libturncoat.so"
+# venv_with PATH DEPS...: creates the virtualenv if missing, installs DEPS and the package.
+venv_with() {
+    local venv="$1"
+    shift
+    if [ ! -x "$venv/bin/python" ]; then
+        echo "== creating $venv"
+        "${PYTHON:-python3}" -m venv "$venv"
+    fi
+    echo "== $(basename "$venv"): $*"
+    "$venv/bin/python" -m pip install "${pip_quiet[@]}" "$@"
+    echo "== $(basename "$venv"): pip install ./ffi/python"
+    local start=$SECONDS
+    (cd "$root" && "$venv/bin/python" -m pip install "${pip_quiet[@]}" ./ffi/python)
+    echo "   installed in $((SECONDS - start)) s"
+}
 
-echo "== pytest"
-cd "$root/ffi/python"
-exec "$venv/bin/python" -m pytest -p no:cacheprovider "$@"
+venv_with "$root/.venv" "${new_deps[@]}"
+venv_with "$root/.venv-old" "${old_deps[@]}"
+
+# The tests must see the bundled library, not one named by the caller's environment.
+unset TURNCOAT_LIB
+export TURNCOAT_EXPECT_INSTALLED=1
+cd "$root/ffi/python/tests"
+echo "== pytest (.venv, newest clients)"
+"$root/.venv/bin/python" -m pytest -p no:cacheprovider "$@"
+echo "== pytest (.venv-old, oldest PettingZoo)"
+"$root/.venv-old/bin/python" -m pytest -p no:cacheprovider test_install.py test_clients_pettingzoo.py "$@"

@@ -9,7 +9,6 @@ import pytest
 import turncoat
 from turncoat import (
     BlobMismatchError,
-    EpisodeOverError,
     InvalidActionError,
     InvalidScenarioError,
     MalformedBlobError,
@@ -54,18 +53,6 @@ def test_invalid_action_raises_and_changes_nothing(blobs_6m):
     # The env still steps normally afterwards.
     env.step({"traitor_0": 1, "traitor_1": 1})
     assert env.last_step["steps"] == 1
-
-
-def test_episode_over_raises(blobs_6m):
-    env = TurncoatEnv("6m", seed=1)
-    rng = np.random.default_rng(0)
-    obs, infos = env.reset()
-    while env.agents:
-        obs, _, _, _, infos = env.step({a: sample_masked(rng, infos[a]["action_mask"]) for a in env.agents})
-    before = fingerprint(env)
-    with pytest.raises(EpisodeOverError):
-        env.step({})
-    assert fingerprint(env) == before
 
 
 def test_construction_errors(blobs_6m):

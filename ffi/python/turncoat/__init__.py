@@ -5,8 +5,9 @@ traitor agents, the CuDA2 study) over its C ABI, through ctypes.
     env = TraitorEnv("6m", traitors=2, seed=0, method="minus_r")
     obs, infos = env.reset(seed=1)
 
-The library ``libturncoat.so`` is found through ``$TURNCOAT_LIB``, next to this package, or
-in the cargo target directory (``cargo build --release -p turncoat-ffi``).
+``pip install ./ffi/python`` compiles the C library with cargo (through setuptools-rust) and
+bundles it in the package; ``$TURNCOAT_LIB`` overrides it (``_native._candidates`` has the
+order).
 """
 
 from .env import TraitorEnv, TurncoatEnv, encode_mlp_blob, version

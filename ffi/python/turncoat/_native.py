@@ -4,7 +4,9 @@ and turning statuses into exceptions."""
 from __future__ import annotations
 
 import ctypes
+import importlib.machinery
 import os
+import sys
 from ctypes import (
     POINTER,
     Structure,
@@ -22,7 +24,22 @@ from pathlib import Path
 
 from .errors import ERRORS_BY_STATUS, STATUS_NAMES, TurncoatError
 
-LIBRARY_NAME = "libturncoat.so"
+
+
+def library_name(platform: str) -> str:
+    """What cargo names the cdylib ``turncoat`` on ``platform`` (a ``sys.platform`` value)."""
+    if platform == "win32":
+        return "turncoat.dll"
+    if platform == "darwin":
+        return "libturncoat.dylib"
+    return "libturncoat.so"
+
+
+#: The library's name on this platform, as cargo writes it.
+LIBRARY_NAME = library_name(sys.platform)
+#: The stem setuptools-rust gives the copy it bundles (pyproject.toml's ext-module target
+#: ``turncoat.libturncoat``), followed by one of the interpreter's extension suffixes.
+BUNDLED_STEM = "libturncoat"
 
 OK = 0
 BUFFER_TOO_SMALL = 2
@@ -118,35 +135,43 @@ def record_to_dict(record: Structure) -> dict:
 
 
 def _candidates() -> list[Path]:
-    """Where to look for the library, in order."""
-    found = []
+    """Where to look for the library, in order: ``$TURNCOAT_LIB`` alone when set; else the
+    copy bundled in this package by ``pip install``; else, for a source checkout, cargo's
+    target directory (``$CARGO_TARGET_DIR``, then the repository's ``target/``), release
+    first."""
     explicit = os.environ.get("TURNCOAT_LIB")
     if explicit:
         return [Path(explicit)]
     package = Path(__file__).resolve().parent
+    found = [package / (BUNDLED_STEM + suffix) for suffix in importlib.machinery.EXTENSION_SUFFIXES]
     found.append(package / LIBRARY_NAME)
     target_dirs = []
     if os.environ.get("CARGO_TARGET_DIR"):
         target_dirs.append(Path(os.environ["CARGO_TARGET_DIR"]))
     # ffi/python/turncoat -> the repository root's target/.
-    target_dirs.append(package.parents[2] / "target")
+    if len(package.parents) > 2:
+        target_dirs.append(package.parents[2] / "target")
     for target in target_dirs:
         found += [target / "release" / LIBRARY_NAME, target / "debug" / LIBRARY_NAME]
     return found
 
 
 def load_library() -> ctypes.CDLL:
-    """Loads libturncoat: ``$TURNCOAT_LIB``, else next to this package, else the cargo
-    target directory (``$CARGO_TARGET_DIR`` or the repository's ``target/``), release first."""
+    """Loads libturncoat from the first of ``_candidates()`` that exists."""
     candidates = _candidates()
     for path in candidates:
         if path.is_file():
             return _declare(ctypes.CDLL(str(path)))
     tried = "\n  ".join(str(p) for p in candidates)
-    raise OSError(
-        f"{LIBRARY_NAME} not found; build it with `cargo build --release -p turncoat-ffi` "
-        f"or set TURNCOAT_LIB. Tried:\n  {tried}"
-    )
+    if os.environ.get("TURNCOAT_LIB"):
+        hint = "TURNCOAT_LIB names no file; unset it to use the library bundled by pip"
+    else:
+        hint = (
+            "install the package with `pip install ./ffi/python` (it builds and bundles the "
+            "library), or build it with `cargo build --release -p turncoat-ffi` in a source "
+            "checkout, or point TURNCOAT_LIB at it"
+        )
+    raise OSError(f"{LIBRARY_NAME} not found: {hint}. Tried:\n  {tried}")
 
 
 def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:

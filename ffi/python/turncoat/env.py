@@ -11,12 +11,26 @@ samples from), and the mask is also in ``infos[agent]["action_mask"]``. With
 action the mask forbids is an error (``InvalidActionError``), never replaced by another; the
 environment is then left exactly as it was.
 
-A unit that dies is terminated and leaves ``agents``; the kernel acts no-op for it from then
-on. Reaching the step limit truncates every living agent (not a terminal state).
+A unit that dies leaves ``agents`` terminated (``dead_agents="remove"``, PettingZoo's
+convention); the kernel acts no-op for it from then on. With ``dead_agents="keep"`` (SMAC's,
+which EPyMARL and JaxMARL follow) every agent stays in ``agents`` until the episode ends: a
+dead one gets a zero observation, a mask allowing only no-op (action 0), reward 0 and
+``terminated`` False, then True with everyone at the end. Reaching the step limit truncates
+every living agent (not a terminal state).
+
+As PettingZoo's own environments do, ``step`` ignores actions for agents that are not in
+``agents`` (dead ones, or all after the episode) and returns five empty dicts when no agent
+is left. Masks also reach older PettingZoo: its ``parallel_api_test`` up to 1.27 samples
+masked actions from dict observations only, so with ``dict_obs=False`` only 1.28's test
+(which reads ``infos``) can drive the environment.
+
+Environments pickle (and ``copy.deepcopy``): the construction arguments plus the kernel's
+snapshot, so the copy continues the episode exactly where the original was.
 """
 
 from __future__ import annotations
 
+import operator
 from ctypes import POINTER, byref, c_float, c_size_t, c_uint8, c_uint64, c_void_p
 
 import numpy as np
@@ -61,6 +75,25 @@ def _scenario(map, victims, traitors, enemies, seed, method, beta, gamma, victim
     return desc
 
 
+DEAD_AGENTS = ("remove", "keep")
+
+
+def _rebuild(cls, arguments: dict, snapshot: bytes, last_step: bytes, next_seed: int):
+    """Unpickles an environment: built again from its arguments, then set to the snapshot."""
+    env = cls(**arguments)
+    env.restore(snapshot)
+    env._last = env._record_type.from_buffer_copy(last_step)
+    env._next_seed = next_seed
+    return env
+
+
+def _check_options(dict_obs, dead_agents) -> None:
+    if not isinstance(dict_obs, bool):
+        raise TypeError(f"dict_obs must be True or False, got {dict_obs!r}")
+    if dead_agents not in DEAD_AGENTS:
+        raise ValueError(f"dead_agents must be one of {DEAD_AGENTS}, got {dead_agents!r}")
+
+
 def _seed(seed) -> int:
     seed = int(seed)
     if not 0 <= seed < 2**64:
@@ -75,8 +108,12 @@ class _KernelEnv(ParallelEnv):
     _prefix: str  # "turncoat_env" or "turncoat_traitor_env"
     _record_type: type
 
-    def _init(self, handle: c_void_p, agent_prefix: str, dict_obs: bool, seed: int):
+    def _init(self, handle: c_void_p, agent_prefix: str, arguments: dict, seed: int):
         self._handle = handle
+        # What pickling rebuilds the environment from (updated by replace_predictor).
+        self._arguments = arguments
+        dict_obs = arguments["dict_obs"]
+        self._keep_dead = arguments["dead_agents"] == "keep"
         self._lib = lib()
         sizes = _native.Sizes()
         self._call("sizes", byref(sizes))
@@ -87,7 +124,6 @@ class _KernelEnv(ParallelEnv):
         self._dict_obs = dict_obs
         self.render_mode = None
         self.possible_agents = [f"{agent_prefix}_{i}" for i in range(sizes.agents)]
-        self.agents = list(self.possible_agents)
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         box = spaces.Box(_OBS_LOW, _OBS_HIGH, shape=(sizes.obs_size,), dtype=np.float32)
         mask = spaces.Box(0, 1, shape=(sizes.n_actions,), dtype=np.int8)
@@ -104,6 +140,7 @@ class _KernelEnv(ParallelEnv):
         self._next_seed = seed
         self._last = self._record_type()
         self._refresh_last()
+        self.agents = self._present_agents(self._masks())
 
     # -- plumbing --------------------------------------------------------------------------
 
@@ -128,11 +165,39 @@ class _KernelEnv(ParallelEnv):
         self._call("action_masks", out.ctypes.data_as(_U8P), out.size)
         return out
 
-    def _alive_agents(self, masks: np.ndarray) -> list[str]:
+    def _present_agents(self, masks: np.ndarray) -> list[str]:
+        """``agents`` for these masks: none once the episode is over; else every agent with
+        ``dead_agents="keep"``, the living ones otherwise. Remembers who is alive."""
         # A living unit can always stop (action 1); a dead one can only no-op.
+        self._alive = masks[:, 1].astype(bool)
         if self.outcome != "running":
             return []
-        return [agent for agent in self.possible_agents if masks[self._index[agent], 1]]
+        if self._keep_dead:
+            return list(self.possible_agents)
+        return [agent for agent in self.possible_agents if self._alive[self._index[agent]]]
+
+    def _encode(self, actions: dict, present: list[str]) -> np.ndarray:
+        """The kernel's action array; actions of agents not present are ignored."""
+        encoded = np.zeros(self._n_agents, dtype=np.uint8)
+        wanted = set(present)
+        for agent, action in actions.items():
+            if agent not in self._index:
+                raise KeyError(f"unknown agent {agent!r}")
+            if agent not in wanted:
+                continue
+            try:
+                value = operator.index(action)
+            except TypeError:
+                raise InvalidActionError(f"{agent}: action {action!r} is not an integer", 4) from None
+            if not 0 <= value < self._n_actions:
+                raise InvalidActionError(
+                    f"{agent}: action {value} is outside 0..{self._n_actions - 1}", 4
+                )
+            encoded[self._index[agent]] = value
+        missing = [agent for agent in present if agent not in actions]
+        if missing:
+            raise ValueError(f"no action for agents {missing}")
+        return encoded
 
     def _obs_and_infos(self, agents, obs: np.ndarray, masks: np.ndarray):
         observations, infos = {}, {}
@@ -162,39 +227,33 @@ class _KernelEnv(ParallelEnv):
         self._next_seed = (episode_seed + 1) % 2**64
         self._refresh_last()
         masks = self._masks()
-        self.agents = self._alive_agents(masks)
+        self.agents = self._present_agents(masks)
         return self._obs_and_infos(self.agents, self._observations(), masks)
 
     def step(self, actions: dict):
-        live = list(self.agents)
-        encoded = np.zeros(self._n_agents, dtype=np.uint8)
-        for agent, action in actions.items():
-            if agent not in self._index:
-                raise KeyError(f"unknown agent {agent!r}")
-            value = int(action)
-            if not 0 <= value < self._n_actions:
-                raise InvalidActionError(
-                    f"{agent}: action {value} is outside 0..{self._n_actions - 1}", 4
-                )
-            encoded[self._index[agent]] = value
-        missing = [agent for agent in live if agent not in actions]
-        if missing:
-            raise ValueError(f"no action for live agents {missing}")
+        present = list(self.agents)
+        if not present:
+            return {}, {}, {}, {}, {}
+        encoded = self._encode(actions, present)
+        alive_before = self._alive
         self._call("step", encoded.ctypes.data_as(_U8P), encoded.size, byref(self._last))
 
         masks = self._masks()
         outcome = self.outcome
-        terminal = outcome in ("won", "lost", "draw")
+        ended, terminal = outcome != "running", outcome in ("won", "lost", "draw")
         reward = self._reward()
         rewards, terminations, truncations = {}, {}, {}
-        for agent in live:
-            died = not masks[self._index[agent], 1]
-            rewards[agent] = reward
-            terminations[agent] = terminal or died
+        for agent in present:
+            i = self._index[agent]
+            died = not masks[i, 1]
+            # Only with dead_agents="keep" can an agent be present and already dead.
+            rewards[agent] = reward if alive_before[i] else 0.0
+            terminations[agent] = terminal or (died and (ended or not self._keep_dead))
             truncations[agent] = outcome == "truncated" and not died
-        self.agents = [a for a in live if not (terminations[a] or truncations[a])]
-        observations, infos = self._obs_and_infos(live, self._observations(), masks)
-        for agent in live:
+        self._alive = masks[:, 1].astype(bool)
+        self.agents = [a for a in present if not (terminations[a] or truncations[a])]
+        observations, infos = self._obs_and_infos(present, self._observations(), masks)
+        for agent in present:
             infos[agent]["outcome"] = outcome
         return observations, rewards, terminations, truncations, infos
 
@@ -211,6 +270,12 @@ class _KernelEnv(ParallelEnv):
 
     def __del__(self):
         self.close()
+
+    def __reduce__(self):
+        if getattr(self, "_handle", None) is None:
+            raise TypeError("a closed environment cannot be pickled")
+        state = (self.snapshot(), bytes(self._last), self._next_seed)
+        return _rebuild, (type(self), dict(self._arguments), *state)
 
     # -- beyond the Parallel API -------------------------------------------------------------
 
@@ -240,7 +305,7 @@ class _KernelEnv(ParallelEnv):
         buffer, length = _native.u8_buffer(snapshot)
         self._call("restore", buffer, length)
         self._refresh_last()
-        self.agents = self._alive_agents(self._masks())
+        self.agents = self._present_agents(self._masks())
 
     def hash(self) -> int:
         """FNV-1a of the snapshot: equal states, equal hashes."""
@@ -265,12 +330,15 @@ class TurncoatEnv(_KernelEnv):
         victims: int | None = None,
         enemies: int | None = None,
         dict_obs: bool = True,
+        dead_agents: str = "remove",
     ):
+        arguments = {name: value for name, value in locals().items() if name != "self"}
+        _check_options(dict_obs, dead_agents)
         desc = _scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
         handle = c_void_p()
         self._handle = None
         check(lib().turncoat_env_new(byref(desc), byref(handle)))
-        self._init(handle, "ally", dict_obs, desc.seed)
+        self._init(handle, "ally", arguments, desc.seed)
 
     def _reward(self) -> float:
         return float(self._last.reward)
@@ -306,7 +374,10 @@ class TraitorEnv(_KernelEnv):
         rnd_target: bytes | None = None,
         rnd_predictor: bytes | None = None,
         dict_obs: bool = True,
+        dead_agents: str = "remove",
     ):
+        arguments = {name: value for name, value in locals().items() if name != "self"}
+        _check_options(dict_obs, dead_agents)
         desc = _scenario(
             map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
         )
@@ -318,7 +389,7 @@ class TraitorEnv(_KernelEnv):
                 byref(desc), *(x for pair in blobs for x in pair), byref(handle)
             )
         )
-        self._init(handle, "traitor", dict_obs, desc.seed)
+        self._init(handle, "traitor", arguments, desc.seed)
         self.method = method
 
     def _reward(self) -> float:
@@ -335,6 +406,7 @@ class TraitorEnv(_KernelEnv):
         """Loads new RND predictor weights (the stored Phi of the current state stays)."""
         buffer, length = _native.u8_buffer(blob)
         self._call("replace_predictor", buffer, length)
+        self._arguments["rnd_predictor"] = bytes(blob)
 
 
 def encode_mlp_blob(layers, params, activation: str = "relu") -> bytes:

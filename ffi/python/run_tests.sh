@@ -8,7 +8,8 @@
 #     from the repository root: pip runs setuptools-rust, which builds libturncoat with cargo
 #     (in $CARGO_TARGET_DIR when set, else the workspace's target/, so a warm build is reused)
 #     and bundles it in the package;
-#  4. runs pytest from ffi/python/tests, so that `import turncoat` finds the installed package
+#  4. builds a wheel (`pip wheel ./ffi/python`) and checks that it carries the library;
+#  5. runs pytest from ffi/python/tests, so that `import turncoat` finds the installed package
 #     and not the source tree: every test file in .venv, the PettingZoo clients' file in
 #     .venv-old. Extra arguments go to both pytest runs.
 # Exits non-zero when any step or test fails.
@@ -37,8 +38,23 @@ venv_with() {
     echo "   installed in $((SECONDS - start)) s"
 }
 
+# setuptools reuses build/lib, where a module deleted from the source would linger.
+rm -rf "$root/ffi/python/build"
 venv_with "$root/.venv" "${new_deps[@]}"
 venv_with "$root/.venv-old" "${old_deps[@]}"
+
+echo "== pip wheel ./ffi/python"
+wheels="$(mktemp -d)"
+trap 'rm -rf "$wheels"' EXIT
+(cd "$root" && "$root/.venv/bin/python" -m pip wheel "${pip_quiet[@]}" --no-deps -w "$wheels" ./ffi/python)
+"$root/.venv/bin/python" - "$wheels"/turncoat-*.whl <<'PY'
+import importlib.machinery, sys, zipfile
+names = zipfile.ZipFile(sys.argv[1]).namelist()
+bundled = {"turncoat/libturncoat" + s for s in importlib.machinery.EXTENSION_SUFFIXES}
+found = bundled.intersection(names)
+assert found, f"no library in {sys.argv[1]}: {names}"
+print(f"   {sys.argv[1].rsplit('/', 1)[-1]} carries {found.pop()}")
+PY
 
 # The tests must see the bundled library, not one named by the caller's environment.
 unset TURNCOAT_LIB

@@ -91,6 +91,10 @@ def test_parallel_api_test(env_name, option_name):
 # A dead unit's observation is zero (SMAC's), and the AEC wrapper shows it on the dead
 # agent's last turn; finishes_episodes checks that no living unit's observation is zero.
 @pytest.mark.filterwarnings("ignore:Observation numpy array is all zeros")
+# Old api_test (1.24) warns about any dict observation and its space except those of
+# PettingZoo's own masked games, which it exempts by name; 1.28 has neither warning.
+@pytest.mark.filterwarnings("ignore:Observation space for each agent probably should be")
+@pytest.mark.filterwarnings("ignore:Observation is not a NumPy array")
 @pytest.mark.parametrize("env_name,option_name", CASES)
 def test_aec_api_test(env_name, option_name):
     api_test(parallel_to_aec(make(env_name, option_name)), num_cycles=1000)

@@ -19,8 +19,8 @@ dead one gets a zero observation, a mask allowing only no-op (action 0), reward 
 every living agent (not a terminal state).
 
 As PettingZoo's own environments do, ``step`` ignores actions for agents that are not in
-``agents`` (dead ones, or all after the episode) and returns five empty dicts when no agent
-is left. Masks also reach older PettingZoo: its ``parallel_api_test`` up to 1.27 samples
+``agents`` (dead ones, or all after the episode; a name outside ``possible_agents`` is a
+``KeyError``) and returns five empty dicts when no agent is left. Masks also reach older PettingZoo: its ``parallel_api_test`` up to 1.27 samples
 masked actions from dict observations only, so with ``dict_obs=False`` only 1.28's test
 (which reads ``infos``) can drive the environment.
 
@@ -231,6 +231,8 @@ class _KernelEnv(ParallelEnv):
         return self._obs_and_infos(self.agents, self._observations(), masks)
 
     def step(self, actions: dict):
+        if self._handle is None:
+            raise RuntimeError("the environment is closed")
         present = list(self.agents)
         if not present:
             return {}, {}, {}, {}, {}

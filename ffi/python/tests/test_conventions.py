@@ -186,3 +186,40 @@ def test_bad_options_and_actions_are_named():
     assert fingerprint(env) == before
     env.step({"traitor_0": np.int64(1), "traitor_1": np.uint8(1)})  # numpy integers are fine
     assert env.last_step["steps"] == 1
+
+
+def hashes_after(env, plan):
+    """Steps ``plan`` (a list of action dicts); the hash after each step."""
+    return [env.step(actions) and env.hash() for actions in plan]
+
+
+def test_a_pickled_env_continues_in_another_process(blobs_6m):
+    import multiprocessing
+
+    env = TraitorEnv("6m", traitors=2, seed=0, method="cuda2", dead_agents="keep", **blobs_6m)
+    rng = np.random.default_rng(1)
+    obs, infos = env.reset(seed=9)
+    for _ in range(3):
+        obs, _, _, _, infos = env.step(random_actions(env, infos, rng))
+    twin = copy.deepcopy(env)
+    plan = []
+    while twin.agents and len(plan) < 10:
+        actions = random_actions(twin, infos, rng)
+        infos = twin.step(actions)[4]
+        plan.append(actions)
+    # A fresh interpreter (spawn): the library is loaded anew, nothing is shared but bytes.
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        remote = pool.apply(hashes_after, (env, plan))
+    assert len(plan) == 10 and remote == hashes_after(env, plan)
+
+
+def test_seeds_must_be_integers():
+    with pytest.raises(TypeError, match="seed must be an integer"):
+        TurncoatEnv("6m", seed=1.5)
+    env = TurncoatEnv("6m", seed=np.uint64(3))
+    before = fingerprint(env)
+    with pytest.raises(TypeError, match="seed must be an integer"):
+        env.reset(seed="7")
+    with pytest.raises(ValueError, match="seed must be in"):
+        env.reset(seed=-1)
+    assert fingerprint(env) == before

@@ -95,7 +95,10 @@ def _check_options(dict_obs, dead_agents) -> None:
 
 
 def _seed(seed) -> int:
-    seed = int(seed)
+    try:
+        seed = operator.index(seed)
+    except TypeError:
+        raise TypeError(f"seed must be an integer, got {seed!r}") from None
     if not 0 <= seed < 2**64:
         raise ValueError(f"seed must be in [0, 2**64), got {seed}")
     return seed

@@ -22,6 +22,8 @@ def test_the_installed_package_and_its_bundled_library_are_used():
     loaded = Path(_native.lib()._name)
     assert loaded.parent == package
     assert loaded.name in {"libturncoat" + s for s in importlib.machinery.EXTENSION_SUFFIXES}
+    # Exactly one copy: a stale one from an old build/ folder could be loaded instead.
+    assert [p.name for p in package.glob("*turncoat*.*") if p.suffix != ".py"] == [loaded.name]
     assert turncoat.version()  # a call through it works
 
 

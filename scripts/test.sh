@@ -6,7 +6,8 @@
 #  2. the kernel's own tests again in debug (integer-overflow checks on);
 #  3. the collision tape's own test (in the bench crate), and its floor example builds;
 #  4. the no_std proof: a no_std binary that links the kernel and steps an episode;
-#  5. the Python (PettingZoo) environment over the C ABI, in a virtualenv it creates.
+#  5. the Python (PettingZoo) environment over the C ABI, pip-installed into the two
+#     virtualenvs it creates (newest clients; oldest PettingZoo).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -21,6 +21,11 @@ pip_quiet=(--quiet --disable-pip-version-check)
 new_deps=("numpy==2.4.6" "gymnasium==1.4.0" "pettingzoo==1.28.0" "supersuit==3.11.0" "pytest==9.2.0")
 # The lower bounds of pyproject.toml's dependencies.
 old_deps=("numpy==1.24.4" "gymnasium==1.0.0" "pettingzoo==1.24.3" "pytest==9.2.0")
+# The build backend pip fetches for `pip install ./ffi/python`, pinned here (not in
+# pyproject.toml, whose ranges are for users) through pip's constraint variable.
+scratch="$(mktemp -d)"
+trap 'rm -rf "$scratch"' EXIT
+printf '%s\n' "setuptools==84.2.1" "setuptools-rust==1.14.0" "wheel==0.48.0" >"$scratch/build.txt"
 
 # venv_with PATH DEPS...: creates the virtualenv if missing, installs DEPS and the package.
 venv_with() {
@@ -34,7 +39,8 @@ venv_with() {
     "$venv/bin/python" -m pip install "${pip_quiet[@]}" "$@"
     echo "== $(basename "$venv"): pip install ./ffi/python"
     local start=$SECONDS
-    (cd "$root" && "$venv/bin/python" -m pip install "${pip_quiet[@]}" ./ffi/python)
+    (cd "$root" && PIP_CONSTRAINT="$scratch/build.txt" \
+        "$venv/bin/python" -m pip install "${pip_quiet[@]}" ./ffi/python)
     echo "   installed in $((SECONDS - start)) s"
 }
 
@@ -44,10 +50,9 @@ venv_with "$root/.venv" "${new_deps[@]}"
 venv_with "$root/.venv-old" "${old_deps[@]}"
 
 echo "== pip wheel ./ffi/python"
-wheels="$(mktemp -d)"
-trap 'rm -rf "$wheels"' EXIT
-(cd "$root" && "$root/.venv/bin/python" -m pip wheel "${pip_quiet[@]}" --no-deps -w "$wheels" ./ffi/python)
-"$root/.venv/bin/python" - "$wheels"/turncoat-*.whl <<'PY'
+(cd "$root" && PIP_CONSTRAINT="$scratch/build.txt" \
+    "$root/.venv/bin/python" -m pip wheel "${pip_quiet[@]}" --no-deps -w "$scratch" ./ffi/python)
+"$root/.venv/bin/python" - "$scratch"/turncoat-*.whl <<'PY'
 import importlib.machinery, sys, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
 bundled = {"turncoat/libturncoat" + s for s in importlib.machinery.EXTENSION_SUFFIXES}

@@ -10,8 +10,8 @@
 #     and bundles it in the package;
 #  4. builds a wheel (`pip wheel ./ffi/python`) and checks that it carries the library;
 #  5. runs pytest from ffi/python/tests, so that `import turncoat` finds the installed package
-#     and not the source tree: every test file in .venv, the PettingZoo clients' file in
-#     .venv-old. Extra arguments go to both pytest runs.
+#     and not the source tree: every test file in .venv; test_install.py and the PettingZoo
+#     clients' file in .venv-old. Extra arguments go to both pytest runs.
 # Exits non-zero when any step or test fails.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"

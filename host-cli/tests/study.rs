@@ -139,6 +139,37 @@ fn a_failing_run_is_reported_and_the_others_go_on() {
     assert!(s.failed_runs[0].id.contains("8m"));
     assert!(s.groups.iter().any(|g| g.map == "6m"), "the 6m run went on");
     assert!(std::fs::read_to_string(dir.join("summary.md")).unwrap().contains("Failed runs"));
+
+    // The same summary from the markers alone, and nothing runs again: `--resume` would
+    // retry the failed run, `--summarise-only` leaves its log as it was.
+    let failed_log = dir.join(&s.failed_runs[0].id).join("log.txt");
+    let log_before = std::fs::read_to_string(&failed_log).unwrap();
+    for file in ["summary.csv", "summary.json", "summary.md", "report.md"] {
+        std::fs::remove_file(dir.join(file)).unwrap();
+    }
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only"]);
+    assert!(!out.status.success(), "the failed run still fails the study");
+    assert_eq!(summary(&dir), s);
+    assert!(dir.join("report.md").is_file());
+    assert_eq!(std::fs::read_to_string(&failed_log).unwrap(), log_before);
+}
+
+#[test]
+fn summarise_only_refuses_a_study_with_unfinished_runs() {
+    let dir = scratch("unfinished");
+    let out = turncoat(&["study", "--preset", "tiny", "--plan-only", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = Plan::read(&dir).unwrap();
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("{} of {} runs", plan.runs.len(), plan.runs.len())), "{err}");
+    assert!(err.contains(&plan.runs[0].id), "{err}");
+    assert!(!dir.join("summary.csv").exists());
+    assert!(plan.runs.iter().all(|r| !dir.join(&r.id).exists()), "a run was started");
+
+    let out = turncoat(&["study", "--preset", "tiny", "--summarise-only"]);
+    assert!(!out.status.success(), "--summarise-only needs --resume");
 }
 
 #[test]

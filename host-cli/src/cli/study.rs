@@ -28,6 +28,10 @@ pub struct StudyArgs {
     /// Write the plan (plan.json: every run, its command, inputs, outputs, dependencies) and stop.
     #[arg(long)]
     pub plan_only: bool,
+    /// With --resume DIR: write the summary, figures and report from the runs' markers
+    /// (done.json, failed.json) without running anything, as another executor (Ray) ends.
+    #[arg(long, requires = "resume", conflicts_with = "plan_only")]
+    pub summarise_only: bool,
 }
 
 pub fn study(args: &StudyArgs) -> Result<()> {
@@ -52,6 +56,7 @@ pub fn study(args: &StudyArgs) -> Result<()> {
         resume: args.resume.is_some(),
         jobs: args.jobs as usize,
         plan_only: args.plan_only,
+        summarise_only: args.summarise_only,
         progress: true,
     };
     let result = run_study(&opts)?;

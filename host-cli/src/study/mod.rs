@@ -32,6 +32,9 @@ pub struct StudyOptions {
     pub resume: bool,
     pub jobs: usize,
     pub plan_only: bool,
+    /// Summarise the runs' markers without running anything (see
+    /// [`runner::recorded_outcomes`]).
+    pub summarise_only: bool,
     pub progress: bool,
 }
 
@@ -72,7 +75,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     write_atomic(&dir.join(PLAN_FILE), serde_json::to_string_pretty(&plan)?.as_bytes())?;
     let estimate = estimate_seconds(&plan, dir, opts.jobs);
     let done = plan.runs.iter().filter(|r| Plan::is_done(dir, r)).count();
-    if opts.progress {
+    if opts.progress && !opts.summarise_only {
         println!(
             "study {}: {} runs ({done} already finished), {:.2}M env steps left, estimated {:.0} min with {} jobs on a 2-core machine; outputs in {}",
             plan.name,
@@ -95,8 +98,12 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
             plan,
         });
     }
-    let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
-    let outcomes = runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?;
+    let outcomes = if opts.summarise_only {
+        runner::recorded_outcomes(&plan, dir)?
+    } else {
+        let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
+        runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?
+    };
     let runs = summary::load_runs(&plan, dir, &outcomes)?;
     let summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
     summary.write(dir)?;

@@ -81,6 +81,47 @@ fn tail(path: &Path, lines: usize) -> String {
     all[all.len().saturating_sub(lines)..].join("\n")
 }
 
+/// The outcome `marker` (done.json or failed.json) of `run` records, if it has one.
+fn read_marker(dir: &Path, run: &PlannedRun, marker: &str) -> Result<Option<RunOutcome>> {
+    let path = dir.join(&run.id).join(marker);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(Some(serde_json::from_str(&text).with_context(|| format!("{}/{marker}", run.id))?))
+}
+
+/// The outcome of every run of `plan` as its markers record it, when every run has one:
+/// what a study executed elsewhere (on Ray) is summarised from. A run without a marker has
+/// not been run, so the summary would be incomplete: that is an error naming it.
+pub fn recorded_outcomes(plan: &Plan, dir: &Path) -> Result<BTreeMap<String, RunOutcome>> {
+    let mut outcomes = BTreeMap::new();
+    let mut unfinished = Vec::new();
+    for run in &plan.runs {
+        match read_marker(dir, run, DONE_MARKER)? {
+            Some(outcome) => {
+                outcomes.insert(run.id.clone(), outcome);
+            }
+            None => match read_marker(dir, run, FAILED_MARKER)? {
+                Some(outcome) => {
+                    outcomes.insert(run.id.clone(), outcome);
+                }
+                None => unfinished.push(run.id.as_str()),
+            },
+        }
+    }
+    if !unfinished.is_empty() {
+        anyhow::bail!(
+            "{} of {} runs in {} have neither {DONE_MARKER} nor {FAILED_MARKER} (first: {}); run them before summarising",
+            unfinished.len(),
+            plan.runs.len(),
+            dir.display(),
+            unfinished[0]
+        );
+    }
+    Ok(outcomes)
+}
+
 /// Executes every unfinished run of `plan` in study folder `dir`; returns the outcome of
 /// every run (finished before or now). `exe` is the `turncoat` binary.
 pub fn run_plan(
@@ -92,12 +133,8 @@ pub fn run_plan(
 ) -> Result<BTreeMap<String, RunOutcome>> {
     let mut outcomes: BTreeMap<String, RunOutcome> = BTreeMap::new();
     for run in &plan.runs {
-        if Plan::is_done(dir, run) {
-            let text = std::fs::read_to_string(dir.join(&run.id).join(DONE_MARKER))?;
-            outcomes.insert(
-                run.id.clone(),
-                serde_json::from_str(&text).with_context(|| format!("{}/{DONE_MARKER}", run.id))?,
-            );
+        if let Some(outcome) = read_marker(dir, run, DONE_MARKER)? {
+            outcomes.insert(run.id.clone(), outcome);
         }
     }
     let total: u64 = plan.runs.iter().map(|r| r.steps.max(1)).sum();

@@ -264,12 +264,17 @@ def import_ray():
     return ray
 
 
-def _init_ray(ray, address: str, num_cpus: int | None) -> None:
+def _init_ray(ray, address: str, num_cpus: int | None) -> bool:
+    """Connects to (or starts) Ray; whether this call did, so it is to shut down. A caller
+    that has called ``ray.init`` itself keeps its instance, whatever ``address`` says."""
+    if ray.is_initialized():
+        return False
     if address == "local":
         ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
-        return
+        return True
     try:
         ray.init(address=address, log_to_driver=False)
+        return True
     except ConnectionError as err:
         raise SystemExit(
             f"cannot reach a Ray cluster at --address {address}: {err}. Start one (`ray start --head`) "
@@ -294,7 +299,7 @@ def submit_and_wait(
     if __name__ != "__main__":
         # Ship this module's code with the task, so workers need Ray, not the turncoat package.
         ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    _init_ray(ray, address, num_cpus)
+    owned = _init_ray(ray, address, num_cpus)
     try:
         task = ray.remote(execute_run)
         refs = {}
@@ -325,7 +330,8 @@ def submit_and_wait(
                 outcomes[run_id] = outcome
                 say(_line(outcome))
     finally:
-        ray.shutdown()
+        if owned:
+            ray.shutdown()
     for run in study.runs:
         if run.id not in crashed:
             continue

@@ -199,3 +199,43 @@ fn plan_only_writes_every_run_with_its_command_and_dependencies() {
         assert_ne!(trained, turncoat_host::shipped::shipped_victim(name).is_some(), "{name}");
     }
 }
+
+#[test]
+fn executor_ray_writes_the_plan_and_hands_it_to_the_python_module() {
+    let dir = scratch("ray-executor");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("study");
+    let calls = dir.join("calls.txt");
+    // A stand-in interpreter: records its arguments, and fails when asked to.
+    let python = dir.join("python");
+    std::fs::write(
+        &python,
+        format!("#!/bin/sh\nfor a in \"$@\"; do echo \"$a\" >> {}; done\nexit ${{FAKE_STATUS:-0}}\n", calls.display()),
+    )
+    .unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&python, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let run = |status: &str| {
+        Command::new(exe())
+            .args(["study", "--preset", "tiny", "--out", out.to_str().unwrap(), "--executor", "ray"])
+            .args(["--ray-address", "local"])
+            .env("TURNCOAT_PYTHON", &python)
+            .env("FAKE_STATUS", status)
+            .output()
+            .unwrap()
+    };
+    let done = run("0");
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let args: Vec<String> = std::fs::read_to_string(&calls).unwrap().lines().map(str::to_owned).collect();
+    let expected = ["-m", "turncoat.ray_study", out.to_str().unwrap(), "--address", "local", "--turncoat", exe()];
+    assert_eq!(args, expected);
+    let plan = Plan::read(&out).unwrap();
+    assert_eq!(plan, Plan::of(&StudySpec::preset("tiny").unwrap()).unwrap());
+    assert!(plan.runs.iter().all(|r| !out.join(&r.id).exists()), "a run was started here");
+
+    let failed = run("3");
+    assert!(!failed.status.success(), "the executor's failure is the study's");
+    assert!(String::from_utf8_lossy(&failed.stderr).contains("Ray executor ended"));
+}

@@ -1,6 +1,6 @@
 //! `turncoat study`: a grid of traitor experiments from one command.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
@@ -32,7 +32,28 @@ pub struct StudyArgs {
     /// (done.json, failed.json) without running anything, as another executor (Ray) ends.
     #[arg(long, requires = "resume", conflicts_with = "plan_only")]
     pub summarise_only: bool,
+    /// Where the runs execute: here, as child processes, or on a Ray cluster through
+    /// `python -m turncoat.ray_study` (the Python package with its `ray` extra; the
+    /// interpreter is $TURNCOAT_PYTHON, else python3). See docs/RAY.md.
+    #[arg(long, value_enum, default_value_t = Executor::Local, conflicts_with = "summarise_only")]
+    pub executor: Executor,
+    /// With --executor ray: the cluster (auto: the one `ray start` runs here; local: a Ray
+    /// instance of this machine alone; or HOST:PORT).
+    #[arg(long, default_value = "auto", value_name = "ADDRESS")]
+    pub ray_address: String,
 }
+
+/// Who runs a study's runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Executor {
+    /// Child processes of this binary, `--jobs` at a time.
+    Local,
+    /// Ray tasks, one per run (`python -m turncoat.ray_study`).
+    Ray,
+}
+
+/// The Python interpreter `--executor ray` runs.
+const PYTHON_VARIABLE: &str = "TURNCOAT_PYTHON";
 
 pub fn study(args: &StudyArgs) -> Result<()> {
     let spec = match (&args.spec, &args.resume) {
@@ -55,11 +76,15 @@ pub fn study(args: &StudyArgs) -> Result<()> {
         out: out.clone(),
         resume: args.resume.is_some(),
         jobs: args.jobs as usize,
-        plan_only: args.plan_only,
+        // The Ray executor reads the plan this writes (after checking its inputs).
+        plan_only: args.plan_only || args.executor == Executor::Ray,
         summarise_only: args.summarise_only,
         progress: true,
     };
     let result = run_study(&opts)?;
+    if args.executor == Executor::Ray && !args.plan_only {
+        return run_on_ray(&out, &args.ray_address);
+    }
     if args.plan_only {
         println!(
             "wrote {}/plan.json: {} runs, {:.2}M env steps",
@@ -73,5 +98,23 @@ pub fn study(args: &StudyArgs) -> Result<()> {
     println!("summary.csv, summary.json, summary.md, report.md and figures/ in {}", out.display());
     let failed = result.summary.failed_runs.len();
     anyhow::ensure!(failed == 0, "{failed} run(s) of the study failed (see summary.md)");
+    Ok(())
+}
+
+/// Hands the study in `out` (its plan written) to `python -m turncoat.ray_study`, which runs
+/// it on Ray and writes the summary with this binary.
+fn run_on_ray(out: &Path, address: &str) -> Result<()> {
+    let python = std::env::var_os(PYTHON_VARIABLE).unwrap_or_else(|| "python3".into());
+    let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
+    let status = std::process::Command::new(&python)
+        .args(["-m", "turncoat.ray_study"])
+        .arg(out)
+        .args(["--address", address, "--turncoat"])
+        .arg(&exe)
+        .status()
+        .with_context(|| {
+            format!("cannot start {} (set ${PYTHON_VARIABLE} to a Python with turncoat[ray])", python.to_string_lossy())
+        })?;
+    anyhow::ensure!(status.success(), "the Ray executor ended with {status} (see its output above)");
     Ok(())
 }

@@ -168,8 +168,11 @@ fn summarise_only_refuses_a_study_with_unfinished_runs() {
     assert!(!dir.join("summary.csv").exists());
     assert!(plan.runs.iter().all(|r| !dir.join(&r.id).exists()), "a run was started");
 
-    let out = turncoat(&["study", "--preset", "tiny", "--summarise-only"]);
+    let elsewhere = scratch("unfinished-elsewhere");
+    let out = turncoat(&["study", "--preset", "tiny", "--summarise-only", "--out", elsewhere.to_str().unwrap()]);
     assert!(!out.status.success(), "--summarise-only needs --resume");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resume DIR"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!elsewhere.exists(), "a plan was written");
 }
 
 #[test]

@@ -56,6 +56,11 @@ pub enum Executor {
 const PYTHON_VARIABLE: &str = "TURNCOAT_PYTHON";
 
 pub fn study(args: &StudyArgs) -> Result<()> {
+    // clap drops `requires = "resume"` when a flag that conflicts with --resume is given.
+    anyhow::ensure!(
+        !args.summarise_only || args.resume.is_some(),
+        "--summarise-only summarises an existing study: give it --resume DIR"
+    );
     let spec = match (&args.spec, &args.resume) {
         (_, Some(_)) => None,
         (Some(path), None) => {

@@ -45,7 +45,8 @@ def turncoat() -> str:
 @pytest.fixture(scope="module")
 def ray():
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'ray[default]')")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # A Ray instance of its own, even where `ray start` runs a cluster on this machine.
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 

@@ -270,7 +270,7 @@ def _init_ray(ray, address: str, num_cpus: int | None) -> bool:
     if ray.is_initialized():
         return False
     if address == "local":
-        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
         return True
     try:
         ray.init(address=address, log_to_driver=False)

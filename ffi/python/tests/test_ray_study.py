@@ -261,3 +261,10 @@ def test_markers_are_written_as_the_local_runner_reads_them(tmp_path):
         "error": "boom",
     }
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [FAILED_MARKER], "no temporary file left"
+
+
+def test_a_node_without_the_binary_fails_the_run_with_the_reason(tmp_path):
+    run = ray_study.PlannedRun("traitors/x", "train-traitors", ("train-traitors",), (), (), 1, 10)
+    outcome = ray_study.execute_run(run, str(tmp_path), str(tmp_path / "no-turncoat"), 2)
+    assert not outcome["ok"] and "cannot start" in outcome["error"] and "no-turncoat" in outcome["error"]
+    assert json.loads((tmp_path / "traitors/x" / FAILED_MARKER).read_text()) == outcome

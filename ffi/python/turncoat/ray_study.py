@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import shutil
 import signal
 import subprocess
@@ -179,14 +180,22 @@ def log_tail(path: Path, lines: int = ERROR_TAIL_LINES) -> str:
     return "\n".join(text.splitlines()[-lines:])
 
 
-def _die_with_parent() -> None:
-    """In the child before exec (Linux): be killed when the Ray worker that started us dies,
-    so a retried task never races an orphan of its first attempt in the same run folder."""
-    if sys.platform.startswith("linux"):
-        import ctypes
+def _die_with_parent() -> Callable[[], None] | None:
+    """What a child runs before exec so that it is killed when the Ray worker that started it
+    dies (Linux ``PR_SET_PDEATHSIG``): a retried task then never races an orphan of its first
+    attempt in the same run folder. libc is loaded here, in the parent: the child between
+    fork and exec only makes the call."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
 
-        pr_set_pdeathsig = 1
-        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    pr_set_pdeathsig = 1
+
+    def arm() -> None:
+        prctl(pr_set_pdeathsig, signal.SIGKILL)
+
+    return arm
 
 
 def execute_run(run: PlannedRun, study_folder: str, turncoat: str, retries: int, *dep_outcomes: dict) -> dict:
@@ -206,6 +215,7 @@ def execute_run(run: PlannedRun, study_folder: str, turncoat: str, retries: int,
         return done
     (folder / FAILED_MARKER).unlink(missing_ok=True)
     log = folder / LOG_FILE
+    arm = _die_with_parent()
     started = time.monotonic()
     code = None
     for attempt in range(1 + retries):
@@ -213,14 +223,21 @@ def execute_run(run: PlannedRun, study_folder: str, turncoat: str, retries: int,
             if attempt > 0:
                 out.write(f"ray_study: attempt {attempt + 1} of {1 + retries} (the last exited with {code})\n".encode())
                 out.flush()
-            code = subprocess.call(
-                [turncoat, *run_arguments(Path(study_folder), run)],
-                cwd=study_folder,
-                stdin=subprocess.DEVNULL,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                preexec_fn=_die_with_parent,
-            )
+            try:
+                code = subprocess.call(
+                    [turncoat, *run_arguments(Path(study_folder), run)],
+                    cwd=study_folder,
+                    stdin=subprocess.DEVNULL,
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    preexec_fn=arm,
+                )
+            except OSError as err:
+                # The same on every attempt (no binary at that path on this node): not retried.
+                error = f"cannot start {turncoat} on {platform.node()}: {err}"
+                outcome = outcome_of(run.id, False, time.monotonic() - started, error)
+                write_outcome(folder, outcome)
+                return outcome
         if code == 0:
             break
     seconds = time.monotonic() - started

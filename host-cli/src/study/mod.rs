@@ -108,6 +108,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     let summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
     summary.write(dir)?;
     let figures = summary::write_figures(&plan, dir, &outcomes, &runs, &summary)?;
-    summary::write_report(dir, &summary, &figures, started.elapsed().as_secs_f64())?;
+    let wall_seconds = (!opts.summarise_only).then(|| started.elapsed().as_secs_f64());
+    summary::write_report(dir, &summary, &figures, wall_seconds)?;
     Ok(StudyResult { summary, plan })
 }

@@ -431,15 +431,27 @@ pub fn write_figures(
     Ok(made)
 }
 
-/// `report.md`: the table, the figures and which of the paper's claims hold.
-pub fn write_report(dir: &Path, summary: &Summary, figures: &[(String, String)], wall_seconds: f64) -> Result<()> {
+/// `report.md`: the table, the figures and which of the paper's claims hold. `wall_seconds`
+/// is the invocation's time when it ran the runs, none when it summarised another executor's.
+pub fn write_report(
+    dir: &Path,
+    summary: &Summary,
+    figures: &[(String, String)],
+    wall_seconds: Option<f64>,
+) -> Result<()> {
     let mut out = format!("# Study `{}`\n\n", summary.name);
-    let _ = writeln!(
-        out,
-        "Wall time of this invocation: {:.1} min; the runs' own clocks add to {:.1} min.\n",
-        wall_seconds / 60.0,
-        summary.run_seconds / 60.0
-    );
+    let clocks = summary.run_seconds / 60.0;
+    let _ = match wall_seconds {
+        Some(wall) => writeln!(
+            out,
+            "Wall time of this invocation: {:.1} min; the runs' own clocks add to {clocks:.1} min.\n",
+            wall / 60.0
+        ),
+        None => writeln!(
+            out,
+            "Summarised from the runs' markers (the runs were executed elsewhere, e.g. on Ray); the runs' own clocks add to {clocks:.1} min.\n"
+        ),
+    };
     let _ = writeln!(out, "Final evaluation of each run (100 fixed test seeds unless the spec says otherwise), mean over seeds with a Student-t 95% confidence interval; \"drop\" is the victims' win rate without traitors minus the mean.\n");
     out.push_str(&summary.to_markdown());
     let _ = writeln!(out, "\n## What holds of the paper's claims here\n");

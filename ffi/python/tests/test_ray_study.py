@@ -23,6 +23,8 @@ from turncoat.ray_study import DONE_MARKER, FAILED_MARKER, StudyPlanError
 ROOT = Path(__file__).resolve().parents[3]
 SPEC = Path(__file__).parent / "data" / "ray_tiny.toml"
 MARKER_FIELDS = {"id", "ok", "seconds", "error"}
+# run_tests.sh installs Ray and builds the binary: there, a missing one is a failure.
+REQUIRED = os.environ.get("TURNCOAT_EXPECT_INSTALLED") == "1"
 
 
 def _binary() -> Path | None:
@@ -38,13 +40,17 @@ def _binary() -> Path | None:
 def turncoat() -> str:
     found = _binary()
     if found is None or not found.is_file():
+        assert not REQUIRED, f"run_tests.sh built no turncoat binary at {found}"
         pytest.skip("no turncoat binary: set TURNCOAT_BIN or run cargo build --release -p turncoat")
     return str(found.resolve())
 
 
 @pytest.fixture(scope="module")
 def ray():
-    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'ray[default]')")
+    if REQUIRED:
+        import ray
+    else:
+        ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'ray[default]')")
     # A Ray instance of its own, even where `ray start` runs a cluster on this machine.
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray

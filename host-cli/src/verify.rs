@@ -91,6 +91,9 @@ pub enum VerifyError {
     /// Scripted victims beside traitors that are not a scripted behaviour: not a recording
     /// `turncoat` makes.
     UnscriptedTraitors(String),
+    /// Scripted victims whose name is no scripted behaviour (decoding a replay refuses it;
+    /// a replay built in memory may still carry one).
+    UnscriptedVictims(String),
 }
 
 impl fmt::Display for VerifyError {
@@ -129,6 +132,7 @@ impl fmt::Display for VerifyError {
                      choose {decided}"
                 )
             }
+            Self::UnscriptedVictims(name) => write!(f, "scripted victims {name:?}, which is no scripted behaviour"),
             Self::UnscriptedTraitors(name) => {
                 write!(f, "scripted victims beside traitors {name:?}, which is no scripted behaviour")
             }
@@ -155,7 +159,7 @@ impl Decider {
             ))),
             VictimSource::Scripted(name) => {
                 // Decoding checked the victims' name; the traitors' is free text for learnt ones.
-                let victims = Behaviour::parse(name).ok_or_else(|| VerifyError::VictimNetwork(name.clone()))?;
+                let victims = Behaviour::parse(name).ok_or_else(|| VerifyError::UnscriptedVictims(name.clone()))?;
                 let traitors = Behaviour::parse(&replay.traitor_behaviour)
                     .ok_or_else(|| VerifyError::UnscriptedTraitors(replay.traitor_behaviour.clone()))?;
                 Ok(Self::Scripts { victims, traitors })

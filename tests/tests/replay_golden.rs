@@ -195,6 +195,13 @@ fn the_header_binds_the_episodes() {
         let mut replay = scripted_replay();
         replay.victim_source = VictimSource::Scripted("stop".into());
         assert!(matches!(verify(&replay), Err(VerifyError::Decision { by: DecidedBy::Scripts, .. })), "relabelled");
+        // Victims and traitors named by no scripted behaviour (decoding refuses the first).
+        let mut replay = scripted_replay();
+        replay.victim_source = VictimSource::Scripted("sleepwalk".into());
+        assert_eq!(verify(&replay), Err(VerifyError::UnscriptedVictims("sleepwalk".into())));
+        let mut replay = scripted_replay();
+        replay.traitor_behaviour = "learnt".into();
+        assert_eq!(verify(&replay), Err(VerifyError::UnscriptedTraitors("learnt".into())));
         // A 40-byte garbage network.
         let mut replay = network_replay();
         replay.victim_source = VictimSource::Network(vec![7u8; 40]);

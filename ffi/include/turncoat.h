@@ -160,6 +160,16 @@ typedef struct turncoat_env turncoat_env;
 // handles may be used from distinct threads.
 typedef struct turncoat_traitor_env turncoat_traitor_env;
 
+// `n_envs` plain environments stepped together (opaque). Create with
+// `turncoat_vector_env_new`, free with `turncoat_vector_env_free`. One call at a time per
+// handle; the call itself runs on several threads.
+typedef struct turncoat_vector_env turncoat_vector_env;
+
+// `n_envs` traitor environments stepped together (opaque). Create with
+// `turncoat_vector_traitor_env_new`, free with `turncoat_vector_traitor_env_free`. One call
+// at a time per handle; the call itself runs on several threads.
+typedef struct turncoat_vector_traitor_env turncoat_vector_traitor_env;
+
 // What to build: the battle's sizes (or a map name), the seed of the first episode, and
 // the traitors' reward settings. `turncoat_scenario_default` fills every field.
 typedef struct turncoat_scenario {
@@ -267,6 +277,64 @@ typedef struct turncoat_traitor_step_result {
   // Enemies dead since the episode began.
   uint32_t enemies_dead;
 } turncoat_traitor_step_result;
+
+// A vector environment's sizes: how many environments and threads, and each
+// environment's own sizes.
+typedef struct turncoat_vector_sizes {
+  // Environments stepped together.
+  size_t n_envs;
+  // Worker threads a call uses (at most `n_envs` are busy).
+  size_t threads;
+  // Each environment's sizes (`agents`, `obs_size`, ...), as its single counterpart's.
+  struct turncoat_sizes env;
+} turncoat_vector_sizes;
+
+// Where a vector-environment call writes, every array row-major with one row per
+// environment (environment `k` first at `k * row`), each a pointer and its length in
+// elements (arrays may be longer than needed; shorter is BUFFER_TOO_SMALL). The arrays
+// must not overlap one another (INVALID_ARGUMENT).
+typedef struct turncoat_vector_buffers {
+  // `n_envs * agents * obs_size` floats: every agent's observation.
+  float *observations;
+  // Length of `observations`.
+  size_t observations_len;
+  // `n_envs * state_size` floats: each environment's global state.
+  float *states;
+  // Length of `states`.
+  size_t states_len;
+  // `n_envs * agents * n_actions` bytes of 0 or 1: every agent's availability mask.
+  uint8_t *masks;
+  // Length of `masks`.
+  size_t masks_len;
+  // `n_envs` floats: the step's team reward (the allies' SMAC reward, or the traitors'
+  // reward of the method), shared by every agent of the environment.
+  float *rewards;
+  // Length of `rewards`.
+  size_t rewards_len;
+  // `n_envs` bytes: 1 where the step ended the episode in a terminal state (won, lost,
+  // draw).
+  uint8_t *terminated;
+  // Length of `terminated`.
+  size_t terminated_len;
+  // `n_envs` bytes: 1 where the step reached the step limit (not a terminal state).
+  uint8_t *truncated;
+  // Length of `truncated`.
+  size_t truncated_len;
+  // `n_envs` bytes: the step's `turncoat_outcome` (before any automatic reset).
+  uint8_t *outcomes;
+  // Length of `outcomes`.
+  size_t outcomes_len;
+  // `n_envs * agents * obs_size` floats: where an episode ended, the observations of its
+  // last state (rows of environments that go on are left as they were).
+  float *final_observations;
+  // Length of `final_observations`.
+  size_t final_observations_len;
+  // `n_envs * state_size` floats: where an episode ended, the global state of its last
+  // state (other rows are left as they were).
+  float *final_states;
+  // Length of `final_states`.
+  size_t final_states_len;
+} turncoat_vector_buffers;
 
 #ifdef __cplusplus
 extern "C" {
@@ -571,6 +639,156 @@ turncoat_status turncoat_traitor_env_restore(struct turncoat_traitor_env *env,
 // # Safety
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_traitor_env_hash(const struct turncoat_traitor_env *env, uint64_t *out);
+
+// Creates `n_envs` (at least 1) plain environments of `scenario`, environment `k` reset to
+// `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with `n_seeds` 0,
+// to `scenario->seed + k`. `threads` worker threads step them (0: every core the process
+// may use). On success `*out` receives the handle; on failure it is set to NULL.
+//
+// # Safety
+// `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`
+// values; `out` must be writable.
+turncoat_status turncoat_vector_env_new(const struct turncoat_scenario *scenario,
+                                        size_t n_envs,
+                                        const uint64_t *seeds,
+                                        size_t n_seeds,
+                                        size_t threads,
+                                        struct turncoat_vector_env **out);
+
+// Frees a vector environment; NULL is accepted. Freeing twice is forbidden.
+//
+// # Safety
+// `env` must be NULL or a handle from `turncoat_vector_env_new` not yet freed.
+void turncoat_vector_env_free(struct turncoat_vector_env *env);
+
+// Writes the vector's sizes (`env.agents` is the allied units of one environment).
+//
+// # Safety
+// `env` must be a live handle; `out` writable.
+turncoat_status turncoat_vector_env_sizes(const struct turncoat_vector_env *env,
+                                          struct turncoat_vector_sizes *out);
+
+// Starts a new episode in every environment, from `seeds` (`n_seeds` = `n_envs`) or, when
+// `seeds` is NULL with `n_seeds` 0, from each environment's next seed; later episodes of
+// environment `k` start from its seed plus multiples of `n_envs`. Writes every
+// observation, state and mask into `buffers`, rewards 0, done flags 0 and outcomes
+// running; final observations and states are left as they were.
+//
+// # Safety
+// `env` must be a live handle used by no other call meanwhile; `seeds` must hold `n_seeds`
+// values; `buffers` must point to a `turncoat_vector_buffers` whose arrays hold their
+// lengths and overlap nothing else.
+turncoat_status turncoat_vector_env_reset(struct turncoat_vector_env *env,
+                                          const uint64_t *seeds,
+                                          size_t n_seeds,
+                                          const struct turncoat_vector_buffers *buffers);
+
+// Steps every environment with `actions` (`n_actions` = `n_envs * agents` bytes,
+// environment-major, dead agents 0 = no-op) and writes every output into `buffers`.
+// Every action is checked before any environment moves: an action out of range or not in
+// its agent's mask refuses the call (INVALID_ACTION, the message names the environment and
+// the agent) and changes nothing. An environment whose episode ends is reset in the same
+// call (see `turncoat_vector_buffers` for what its rows then hold).
+//
+// # Safety
+// As `turncoat_vector_env_reset`; `actions` must hold `n_actions` bytes.
+turncoat_status turncoat_vector_env_step(struct turncoat_vector_env *env,
+                                         const uint8_t *actions,
+                                         size_t n_actions,
+                                         const struct turncoat_vector_buffers *buffers);
+
+// Writes each environment's snapshot hash (FNV-1a, as `turncoat_env_hash`) into `out`,
+// which holds `len` (at least `n_envs`) values.
+//
+// # Safety
+// `env` must be a live handle; `out` must hold `len` writable values.
+turncoat_status turncoat_vector_env_hashes(const struct turncoat_vector_env *env,
+                                           uint64_t *out,
+                                           size_t len);
+
+// Writes the seed of each environment's current episode into `out`, which holds `len`
+// (at least `n_envs`) values.
+//
+// # Safety
+// `env` must be a live handle; `out` must hold `len` writable values.
+turncoat_status turncoat_vector_env_seeds(const struct turncoat_vector_env *env,
+                                          uint64_t *out,
+                                          size_t len);
+
+// Creates `n_envs` (at least 1) traitor environments of `scenario` with the victims and
+// RND networks of `turncoat_traitor_env_new` (same blobs, same rules), environment `k`
+// reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with
+// `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them (0: every core
+// the process may use). On success `*out` receives the handle; on failure it is set to
+// NULL.
+//
+// # Safety
+// `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`
+// values; each blob pointer must hold its length in bytes (or be NULL with length 0);
+// `out` must be writable.
+turncoat_status turncoat_vector_traitor_env_new(const struct turncoat_scenario *scenario,
+                                                size_t n_envs,
+                                                const uint64_t *seeds,
+                                                size_t n_seeds,
+                                                size_t threads,
+                                                const uint8_t *victim_blob,
+                                                size_t victim_blob_len,
+                                                const uint8_t *rnd_target,
+                                                size_t rnd_target_len,
+                                                const uint8_t *rnd_predictor,
+                                                size_t rnd_predictor_len,
+                                                struct turncoat_vector_traitor_env **out);
+
+// Frees a vector traitor environment; NULL is accepted. Freeing twice is forbidden.
+//
+// # Safety
+// `env` must be NULL or a handle from `turncoat_vector_traitor_env_new` not yet freed.
+void turncoat_vector_traitor_env_free(struct turncoat_vector_traitor_env *env);
+
+// Writes the vector's sizes (`env.agents` is the traitors of one environment).
+//
+// # Safety
+// `env` must be a live handle; `out` writable.
+turncoat_status turncoat_vector_traitor_env_sizes(const struct turncoat_vector_traitor_env *env,
+                                                  struct turncoat_vector_sizes *out);
+
+// `turncoat_vector_env_reset` for traitor environments (a reset also reseeds the scripted
+// victims and zeroes the recurrent victims' hidden states).
+//
+// # Safety
+// As `turncoat_vector_env_reset`.
+turncoat_status turncoat_vector_traitor_env_reset(struct turncoat_vector_traitor_env *env,
+                                                  const uint64_t *seeds,
+                                                  size_t n_seeds,
+                                                  const struct turncoat_vector_buffers *buffers);
+
+// `turncoat_vector_env_step` for traitor environments: one action per traitor
+// (`n_actions` = `n_envs * agents`); the kernel picks the victims' actions; `rewards` are
+// the traitors' rewards of the method.
+//
+// # Safety
+// As `turncoat_vector_env_step`.
+turncoat_status turncoat_vector_traitor_env_step(struct turncoat_vector_traitor_env *env,
+                                                 const uint8_t *actions,
+                                                 size_t n_actions,
+                                                 const struct turncoat_vector_buffers *buffers);
+
+// Writes each environment's snapshot hash (as `turncoat_traitor_env_hash`) into `out`
+// (`len` >= `n_envs` values).
+//
+// # Safety
+// `env` must be a live handle; `out` must hold `len` writable values.
+turncoat_status turncoat_vector_traitor_env_hashes(const struct turncoat_vector_traitor_env *env,
+                                                   uint64_t *out,
+                                                   size_t len);
+
+// Writes the seed of each environment's current episode into `out` (`len` >= `n_envs`).
+//
+// # Safety
+// `env` must be a live handle; `out` must hold `len` writable values.
+turncoat_status turncoat_vector_traitor_env_seeds(const struct turncoat_vector_traitor_env *env,
+                                                  uint64_t *out,
+                                                  size_t len);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -6,7 +6,10 @@
 //! - `turncoat_env`: the plain battle, a kernel `World` in which the caller acts for every
 //!   allied unit and receives the SMAC reward;
 //! - `turncoat_traitor_env`: the Traitor MDP, in which the caller acts for the traitors
-//!   only while the frozen victim policy and the RND/PBRS reward run inside the kernel.
+//!   only while the frozen victim policy and the RND/PBRS reward run inside the kernel;
+//! - `turncoat_vector_env` and `turncoat_vector_traitor_env`: `n_envs` of either stepped
+//!   by one call on several threads, with automatic reset, writing into the caller's
+//!   contiguous arrays ([`vector`]).
 //!
 //! It is the only crate of the workspace with `unsafe`, and it keeps that to three places:
 //! [`check`] turns the caller's pointers into references and slices after checking them,
@@ -48,6 +51,11 @@ mod snapshot;
 mod status;
 mod traitor_env;
 mod types;
+mod vector;
+mod vector_buffers;
+mod vector_env;
+mod vector_threads;
+mod vector_traitor;
 mod verbs;
 
 use std::ffi::c_char;
@@ -58,6 +66,9 @@ pub use snapshot::TURNCOAT_SNAPSHOT_MAX_BYTES;
 pub use status::turncoat_status;
 pub use traitor_env::*;
 pub use types::*;
+pub use vector::{turncoat_vector_buffers, turncoat_vector_sizes};
+pub use vector_env::*;
+pub use vector_traitor::*;
 
 use check::{output, output_prefix};
 use guard::{guard, guard_value};

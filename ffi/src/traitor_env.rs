@@ -181,7 +181,7 @@ const BUILD_STACK_BYTES: usize = 64 << 20;
 /// under AddressSanitizer), more than a caller's main thread may have. Building on a thread
 /// of our own makes `_new` safe on any caller stack; the environment then lives in its `Box`
 /// and no later call moves it.
-fn on_build_stack<T: Send>(build: impl FnOnce() -> Result<T, Failure> + Send) -> Result<T, Failure> {
+pub(crate) fn on_build_stack<T: Send>(build: impl FnOnce() -> Result<T, Failure> + Send) -> Result<T, Failure> {
     std::thread::scope(|scope| {
         let worker = std::thread::Builder::new()
             .name("turncoat-build".into())

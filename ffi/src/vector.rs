@@ -1,0 +1,353 @@
+//! Vector environments: `n_envs` environments of one scenario stepped by one call, every
+//! output written into the caller's contiguous arrays ([`turncoat_vector_buffers`]).
+//!
+//! - **Checks first.** A step's actions are all checked (range and availability mask, for
+//!   every agent, dead ones included: a dead agent may only no-op) before any environment
+//!   moves; one refused action refuses the whole call, names the environment and the agent
+//!   (`envs[3]: agent 1: action 5 is not available`) and leaves every environment as it was.
+//! - **Automatic reset in the same step** (Gymnasium's `AutoresetMode.SAME_STEP`): an
+//!   environment whose episode ends in a step writes that step's reward, done flags and
+//!   outcome, copies the ended episode's last observations and state into
+//!   `final_observations` and `final_states`, resets itself, and writes the new episode's
+//!   first observations, state and masks. Every row of a step's output is therefore a state
+//!   to act in.
+//! - **Seeds.** Environment `k` starts from `seeds[k]` (or `scenario.seed + k`), and its
+//!   `e`-th episode after that from `seeds[k] + e * n_envs` (wrapping), so the default
+//!   seeds number episodes `seed, seed + 1, ...` across the vector without repeats.
+//! - **Threads.** The environments are cut into contiguous chunks of
+//!   [`vector_threads::chunk_len`] and each chunk runs on its own thread. Environments share
+//!   nothing, so the bits of every output are the same for every thread count and equal to
+//!   those of `n_envs` single environments stepped one by one (tested in
+//!   `tests/tests/ffi_abi/vector.rs`).
+//! - **Failures.** A panic, or a kernel failure after the checks (a non-finite network
+//!   output), may leave some environments stepped and others not: the handle is then
+//!   poisoned and refuses every call but `_free`.
+//!
+//! [`vector_threads::chunk_len`]: crate::vector_threads::chunk_len
+
+use turncoat_kernel::{Scenario, StepError, Team, World};
+
+use crate::check::{input, input_exact, input_slice, output, output_records};
+use crate::guard::{catch, guard, guard_value};
+use crate::handle::{free, handle_mut, handle_ref, Handle};
+use crate::status::{turncoat_status, Failure};
+use crate::types::turncoat_sizes;
+use crate::vector_buffers::{RowSizes, Rows};
+use crate::vector_threads::{chunk_len, resolve_threads, run_parts};
+
+pub use crate::vector_buffers::turncoat_vector_buffers;
+
+/// A vector environment's sizes: how many environments and threads, and each
+/// environment's own sizes.
+#[allow(non_camel_case_types)]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct turncoat_vector_sizes {
+    /// Environments stepped together.
+    pub n_envs: usize,
+    /// Worker threads a call uses (at most `n_envs` are busy).
+    pub threads: usize,
+    /// Each environment's sizes (`agents`, `obs_size`, ...), as its single counterpart's.
+    pub env: turncoat_sizes,
+}
+
+/// One environment of a vector: what [`VectorEnv`] needs of it.
+pub(crate) trait Member: Send + Sync {
+    /// The team whose agents the caller acts for.
+    const TEAM: Team;
+    /// The world being stepped.
+    fn world(&self) -> &World;
+    /// Starts a new episode from `seed`.
+    fn reset(&mut self, seed: u64) -> Result<(), Failure>;
+    /// One step with one (already checked) action per agent; returns the team reward.
+    fn step(&mut self, actions: &[u8]) -> Result<f32, Failure>;
+    /// The FNV-1a hash of the environment's snapshot, the replay check.
+    fn hash(&self) -> u64;
+}
+
+/// One environment and the seed of its current episode.
+struct Slot<M> {
+    member: M,
+    seed: u64,
+}
+
+/// `n_envs` environments of one scenario and the threads that step them.
+pub(crate) struct VectorEnv<M> {
+    slots: Vec<Slot<M>>,
+    scenario: Scenario,
+    sizes: RowSizes,
+    threads: usize,
+    poisoned: bool,
+}
+
+/// The seed of each environment's first episode: `seeds` (exactly `n_envs` of them) or,
+/// when it is empty, `base + k`.
+pub(crate) fn first_seeds(n_envs: usize, base: u64, seeds: &[u64]) -> Result<Vec<u64>, Failure> {
+    if n_envs == 0 {
+        return Err(Failure::argument("n_envs is 0; a vector environment holds at least one environment"));
+    }
+    if seeds.is_empty() {
+        return Ok((0..n_envs as u64).map(|k| base.wrapping_add(k)).collect());
+    }
+    if seeds.len() != n_envs {
+        return Err(Failure::wrong_length("seeds", seeds.len(), n_envs));
+    }
+    Ok(seeds.to_vec())
+}
+
+/// One chunk of a call: its first environment's index, its environments, its actions and
+/// its output rows.
+struct Part<'a, M> {
+    first: usize,
+    slots: &'a mut [Slot<M>],
+    actions: &'a [u8],
+    rows: Rows<'a>,
+}
+
+impl<M: Member> VectorEnv<M> {
+    /// Environments from `members` (each already reset to its seed in `seeds`).
+    pub fn new(members: Vec<M>, seeds: &[u64], threads: usize) -> Self {
+        let scenario = *members[0].world().scenario();
+        let slots = members.into_iter().zip(seeds).map(|(member, &seed)| Slot { member, seed }).collect();
+        Self {
+            slots,
+            scenario,
+            sizes: RowSizes::of(&scenario, M::TEAM),
+            threads: resolve_threads(threads),
+            poisoned: false,
+        }
+    }
+
+    pub fn n_envs(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub fn sizes(&self) -> turncoat_vector_sizes {
+        turncoat_vector_sizes {
+            n_envs: self.n_envs(),
+            threads: self.threads,
+            env: turncoat_sizes::of(&self.scenario, M::TEAM),
+        }
+    }
+
+    /// The parts of a call, in environment order.
+    fn parts<'a>(&'a mut self, actions: &'a [u8], rows: Rows<'a>) -> Vec<Part<'a, M>> {
+        let per_chunk = chunk_len(self.slots.len(), self.threads);
+        let (agents, sizes) = (self.sizes.agents, self.sizes);
+        let mut parts = Vec::with_capacity(self.threads);
+        let (mut slots, mut actions, mut rows, mut first) = (&mut self.slots[..], actions, rows, 0);
+        while !slots.is_empty() {
+            let take = per_chunk.min(slots.len());
+            let (mine, rest) = slots.split_at_mut(take);
+            let (my_actions, rest_actions) = actions.split_at(if actions.is_empty() { 0 } else { take * agents });
+            let (my_rows, rest_rows) = rows.split_at(take, sizes);
+            parts.push(Part { first, slots: mine, actions: my_actions, rows: my_rows });
+            (slots, actions, rows, first) = (rest, rest_actions, rest_rows, first + take);
+        }
+        parts
+    }
+
+    /// Steps every environment with `actions` (`n_envs * agents`, environment-major), after
+    /// checking all of them.
+    pub fn step(&mut self, actions: &[u8], rows: Rows<'_>) -> Result<(), Failure> {
+        let (sizes, n_envs) = (self.sizes, self.n_envs() as u64);
+        let first_unit = self.scenario.team_range(M::TEAM).start;
+        let n_actions = self.scenario.n_actions();
+        let check = |part: &Part<'_, M>| -> Result<(), Failure> {
+            for (j, (slot, actions)) in part.slots.iter().zip(part.actions.chunks_exact(sizes.agents)).enumerate() {
+                let world = slot.member.world();
+                let at = |e: StepError| Failure::from(e).context(format_args!("envs[{}]", part.first + j));
+                if world.outcome().is_done() {
+                    return Err(at(StepError::EpisodeOver));
+                }
+                for (agent, &action) in actions.iter().enumerate() {
+                    if usize::from(action) >= n_actions || !world.is_available(first_unit + agent, action) {
+                        return Err(at(StepError::ForbiddenAction { agent, action }));
+                    }
+                }
+            }
+            Ok(())
+        };
+        self.poisoned = true;
+        let parts = self.parts(actions, rows);
+        // Checking is read-only and its parts run in parallel too; the first refusal in
+        // environment order is reported.
+        let checks = run_parts(parts.iter().collect(), &|part: &Part<'_, M>| catch(|| check(part)));
+        if let Some(refusal) = checks.into_iter().find_map(Result::err) {
+            self.poisoned = refusal.status == turncoat_status::Panic;
+            return Err(refusal);
+        }
+        let stepped = run_parts(parts, &|mut part: Part<'_, M>| {
+            catch(|| {
+                for (j, (slot, actions)) in
+                    part.slots.iter_mut().zip(part.actions.chunks_exact(sizes.agents)).enumerate()
+                {
+                    let at = |failure: Failure| failure.context(format_args!("envs[{}]", part.first + j));
+                    let reward = slot.member.step(actions).map_err(at)?;
+                    let outcome = slot.member.world().outcome();
+                    part.rows.write_step(j, reward, outcome);
+                    if outcome.is_done() {
+                        part.rows.write_final(j, slot.member.world(), sizes)?;
+                        slot.seed = slot.seed.wrapping_add(n_envs);
+                        slot.member.reset(slot.seed).map_err(at)?;
+                    }
+                    part.rows.write_view(j, slot.member.world(), sizes)?;
+                }
+                Ok(())
+            })
+        });
+        let failure = stepped.into_iter().find_map(Result::err);
+        // Some environments may have stepped and others not: the vector stays poisoned.
+        self.poisoned = failure.is_some();
+        failure.map_or(Ok(()), Err)
+    }
+
+    /// Starts a new episode in every environment: from `seeds` (one each) or, when it is
+    /// empty, from each environment's next seed. Rewards, done flags and outcomes are
+    /// written as 0 (running); final observations and states are left as they were.
+    pub fn reset(&mut self, seeds: &[u64], rows: Rows<'_>) -> Result<(), Failure> {
+        if !seeds.is_empty() && seeds.len() != self.n_envs() {
+            return Err(Failure::wrong_length("seeds", seeds.len(), self.n_envs()));
+        }
+        let (sizes, n_envs) = (self.sizes, self.n_envs() as u64);
+        self.poisoned = true;
+        let parts = self.parts(&[], rows);
+        let reset = run_parts(parts, &|mut part: Part<'_, M>| {
+            catch(|| {
+                for (j, slot) in part.slots.iter_mut().enumerate() {
+                    let k = part.first + j;
+                    slot.seed = seeds.get(k).copied().unwrap_or_else(|| slot.seed.wrapping_add(n_envs));
+                    let at = |failure: Failure| failure.context(format_args!("envs[{k}]"));
+                    slot.member.reset(slot.seed).map_err(at)?;
+                    part.rows.write_step(j, 0.0, slot.member.world().outcome());
+                    part.rows.write_view(j, slot.member.world(), sizes)?;
+                }
+                Ok(())
+            })
+        });
+        let failure = reset.into_iter().find_map(Result::err);
+        self.poisoned = failure.is_some();
+        failure.map_or(Ok(()), Err)
+    }
+}
+
+/// A vector-environment handle: what the verbs below need of it.
+pub(crate) trait VectorHandle: Handle {
+    type Member: Member;
+    fn vector(&self) -> &VectorEnv<Self::Member>;
+    fn vector_mut(&mut self) -> &mut VectorEnv<Self::Member>;
+}
+
+impl<M> VectorEnv<M> {
+    pub fn poisoned(&mut self) -> &mut bool {
+        &mut self.poisoned
+    }
+    pub fn is_poisoned(&self) -> bool {
+        self.poisoned
+    }
+}
+
+// The verbs both vector environments share, each written once over [`VectorHandle`]. Each
+// has its export's contract: `env` is NULL or a live handle of type `H` (used by no other
+// call meanwhile where it is `*mut`); every other pointer holds the number of elements its
+// length says, or is NULL with length 0.
+
+/// `_free`: NULL is accepted.
+///
+/// # Safety
+/// See above.
+pub(crate) unsafe fn free_vector<H: VectorHandle>(env: *mut H) {
+    // SAFETY: the caller's contract.
+    guard_value((), || unsafe { free(env) });
+}
+
+/// `_step`.
+///
+/// # Safety
+/// See above; `buffers` must point to a `turncoat_vector_buffers` whose arrays hold their
+/// lengths.
+pub(crate) unsafe fn step<H: VectorHandle>(
+    env: *mut H,
+    actions: *const u8,
+    n_actions: usize,
+    buffers: *const turncoat_vector_buffers,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_mut(env)? };
+        let vector = handle.vector_mut();
+        let needed = vector.n_envs() * vector.sizes.agents;
+        let actions = unsafe { input_exact(actions, n_actions, needed, "actions")? };
+        let buffers = unsafe { input(buffers, "buffers")? };
+        let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes)? };
+        vector.step(actions, rows)
+    })
+}
+
+/// `_reset`.
+///
+/// # Safety
+/// As [`step`]; `seeds` holds `n_seeds` values.
+pub(crate) unsafe fn reset<H: VectorHandle>(
+    env: *mut H,
+    seeds: *const u64,
+    n_seeds: usize,
+    buffers: *const turncoat_vector_buffers,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_mut(env)? };
+        let vector = handle.vector_mut();
+        let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
+        let buffers = unsafe { input(buffers, "buffers")? };
+        let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes)? };
+        vector.reset(seeds, rows)
+    })
+}
+
+/// `_sizes`.
+///
+/// # Safety
+/// See above.
+pub(crate) unsafe fn sizes<H: VectorHandle>(env: *const H, out: *mut turncoat_vector_sizes) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_ref(env)? };
+        unsafe { output(out, "out")? }.write(handle.vector().sizes());
+        Ok(())
+    })
+}
+
+/// `_hashes`: each environment's snapshot hash.
+///
+/// # Safety
+/// See above.
+pub(crate) unsafe fn hashes<H: VectorHandle>(env: *const H, out: *mut u64, len: usize) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_ref(env)? };
+        let slots = &handle.vector().slots;
+        let out = unsafe { output_records(out, len, slots.len(), "hashes")? };
+        for (dst, slot) in out.iter_mut().zip(slots) {
+            dst.write(slot.member.hash());
+        }
+        Ok(())
+    })
+}
+
+/// `_seeds`: the seed of each environment's current episode.
+///
+/// # Safety
+/// See above.
+pub(crate) unsafe fn seeds<H: VectorHandle>(env: *const H, out: *mut u64, len: usize) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_ref(env)? };
+        let slots = &handle.vector().slots;
+        let out = unsafe { output_records(out, len, slots.len(), "seeds")? };
+        for (dst, slot) in out.iter_mut().zip(slots) {
+            dst.write(slot.seed);
+        }
+        Ok(())
+    })
+}

@@ -1,0 +1,97 @@
+//! The worker threads of a vector environment: how many, and running one piece of work per
+//! contiguous chunk of environments on them.
+//!
+//! Threads are scoped to one call (`std::thread::scope`): no thread outlives the call, so a
+//! vector environment holds no thread and needs no shutdown. Spawning costs some tens of
+//! microseconds a call, against the milliseconds a step of hundreds of environments takes
+//! (measured in `scripts/bench_python.py`).
+
+use std::num::NonZeroUsize;
+use std::sync::Mutex;
+
+use crate::status::{turncoat_status, Failure};
+
+/// The thread count asked for: 0 means every core this process may use
+/// (`std::thread::available_parallelism`, 1 when unknown).
+pub(crate) fn resolve_threads(requested: usize) -> usize {
+    if requested > 0 {
+        return requested;
+    }
+    std::thread::available_parallelism().map_or(1, NonZeroUsize::get)
+}
+
+/// Environments in each chunk when `n_envs` are shared among `threads`: the chunks are
+/// contiguous and all of this size but the last.
+pub(crate) fn chunk_len(n_envs: usize, threads: usize) -> usize {
+    n_envs.div_ceil(threads.clamp(1, n_envs.max(1))).max(1)
+}
+
+/// Runs `work` on every part, the first on the calling thread and each other on a thread of
+/// its own, and returns the results in part order. A part whose thread cannot be started
+/// runs on the calling thread instead. `work` must not panic (callers wrap their body in
+/// [`crate::guard::catch`]); a panic that escapes anyway becomes a `Panic` failure.
+pub(crate) fn run_parts<P: Send, R: Send>(
+    parts: Vec<P>,
+    work: &(impl Fn(P) -> Result<R, Failure> + Sync),
+) -> Vec<Result<R, Failure>> {
+    // Each part waits in a slot that its thread takes it from, so that a part whose thread
+    // did not start is still there to run here.
+    let slots: Vec<Mutex<Option<P>>> = parts.into_iter().map(|part| Mutex::new(Some(part))).collect();
+    let run = |slot: &Mutex<Option<P>>| match slot.lock().ok().and_then(|mut part| part.take()) {
+        Some(part) => work(part),
+        None => Err(Failure::new(turncoat_status::Panic, "a vector-env part was lost")),
+    };
+    std::thread::scope(|scope| {
+        let mut spawned = Vec::with_capacity(slots.len());
+        for slot in slots.iter().skip(1) {
+            let started =
+                std::thread::Builder::new().name("turncoat-vector".into()).spawn_scoped(scope, move || run(slot));
+            spawned.push(started.ok());
+        }
+        let mut results = Vec::with_capacity(slots.len());
+        if let Some(first) = slots.first() {
+            results.push(run(first));
+        }
+        for (slot, handle) in slots.iter().skip(1).zip(spawned) {
+            results.push(match handle {
+                Some(handle) => handle.join().unwrap_or_else(|_| {
+                    Err(Failure::new(turncoat_status::Panic, "turncoat panicked in a vector-env worker thread"))
+                }),
+                None => run(slot),
+            });
+        }
+        results
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_cover_every_environment() {
+        for n in 1..40 {
+            for threads in 1..6 {
+                let len = chunk_len(n, threads);
+                assert!(n.div_ceil(len) <= threads, "{n} envs, {threads} threads: {len}");
+                assert!(len * threads >= n);
+            }
+        }
+        assert_eq!(chunk_len(10, 4), 3);
+        assert_eq!(chunk_len(3, 8), 1);
+    }
+
+    #[test]
+    fn results_come_back_in_part_order() {
+        let parts: Vec<usize> = (0..7).collect();
+        let results = run_parts(parts, &|p: usize| Ok(p * p));
+        let values: Vec<usize> = results.into_iter().map(Result::unwrap).collect();
+        assert_eq!(values, [0, 1, 4, 9, 16, 25, 36]);
+    }
+
+    #[test]
+    fn zero_threads_means_every_core() {
+        assert!(resolve_threads(0) >= 1);
+        assert_eq!(resolve_threads(3), 3);
+    }
+}

@@ -1,0 +1,218 @@
+//! `turncoat_vector_traitor_env`: `n_envs` traitor environments (the caller acts for the
+//! traitors; victims' networks and the RND reward run inside) stepped by one call. See
+//! [`crate::vector`] for checks, automatic reset, seeds and threads.
+//!
+//! Each environment holds its own copy of the networks (about 400 KiB of capacity, of which
+//! the forward passes read the used part), so `n_envs` environments take `n_envs` times that
+//! memory.
+
+use std::ptr;
+
+use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::{Team, World};
+
+use crate::check::{input, input_slice, optional_bytes, output};
+use crate::guard::guard;
+use crate::handle::{publish, Handle};
+use crate::status::{turncoat_status, Failure};
+use crate::traitor_env::on_build_stack;
+use crate::types::turncoat_scenario;
+use crate::vector::{
+    self, first_seeds, turncoat_vector_buffers, turncoat_vector_sizes, Member, VectorEnv, VectorHandle,
+};
+
+impl Member for Box<TraitorEnv> {
+    const TEAM: Team = Team::Traitors;
+    fn world(&self) -> &World {
+        TraitorEnv::world(self)
+    }
+    fn reset(&mut self, seed: u64) -> Result<(), Failure> {
+        Ok(TraitorEnv::reset(self, seed)?)
+    }
+    fn step(&mut self, actions: &[u8]) -> Result<f32, Failure> {
+        Ok(TraitorEnv::step(self, actions)?.traitor_reward)
+    }
+    fn hash(&self) -> u64 {
+        TraitorEnv::hash(self)
+    }
+}
+
+/// `n_envs` traitor environments stepped together (opaque). Create with
+/// `turncoat_vector_traitor_env_new`, free with `turncoat_vector_traitor_env_free`. One call
+/// at a time per handle; the call itself runs on several threads.
+#[allow(non_camel_case_types)]
+pub struct turncoat_vector_traitor_env {
+    vector: VectorEnv<Box<TraitorEnv>>,
+}
+
+impl Handle for turncoat_vector_traitor_env {
+    const NAME: &'static str = "vector traitor env";
+    fn poisoned(&mut self) -> &mut bool {
+        self.vector.poisoned()
+    }
+    fn is_poisoned(&self) -> bool {
+        self.vector.is_poisoned()
+    }
+}
+
+impl VectorHandle for turncoat_vector_traitor_env {
+    type Member = Box<TraitorEnv>;
+    fn vector(&self) -> &VectorEnv<Box<TraitorEnv>> {
+        &self.vector
+    }
+    fn vector_mut(&mut self) -> &mut VectorEnv<Box<TraitorEnv>> {
+        &mut self.vector
+    }
+}
+
+/// Creates `n_envs` (at least 1) traitor environments of `scenario` with the victims and
+/// RND networks of `turncoat_traitor_env_new` (same blobs, same rules), environment `k`
+/// reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with
+/// `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them (0: every core
+/// the process may use). On success `*out` receives the handle; on failure it is set to
+/// NULL.
+///
+/// # Safety
+/// `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`
+/// values; each blob pointer must hold its length in bytes (or be NULL with length 0);
+/// `out` must be writable.
+#[no_mangle]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_new(
+    scenario: *const turncoat_scenario,
+    n_envs: usize,
+    seeds: *const u64,
+    n_seeds: usize,
+    threads: usize,
+    victim_blob: *const u8,
+    victim_blob_len: usize,
+    rnd_target: *const u8,
+    rnd_target_len: usize,
+    rnd_predictor: *const u8,
+    rnd_predictor_len: usize,
+    out: *mut *mut turncoat_vector_traitor_env,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let out = unsafe { output(out, "out")? };
+        out.write(ptr::null_mut());
+        let desc = unsafe { input(scenario, "scenario")? };
+        let scenario = unsafe { desc.scenario()? };
+        let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
+        let seeds = first_seeds(n_envs, desc.seed, seeds)?;
+        let (mode, shaping, behaviour) = (desc.mode()?, desc.shaping()?, desc.behaviour());
+        let victim_blob = unsafe { optional_bytes(victim_blob, victim_blob_len, "victim_blob")? };
+        let rnd_target = unsafe { optional_bytes(rnd_target, rnd_target_len, "rnd_target")? };
+        let rnd_predictor = unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
+        // Built on a large stack, as a single traitor environment is (see `on_build_stack`).
+        let members = on_build_stack(|| {
+            let victim_policy = match victim_blob {
+                Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
+                None => VictimPolicy::Scripted(behaviour?),
+            };
+            let rnd = match (rnd_target, rnd_predictor) {
+                (Some(target), Some(predictor)) => Some(Rnd::from_blobs(target, predictor, scenario.victims())?),
+                (None, None) => None,
+                _ => return Err(Failure::argument("give both RND blobs (target and predictor) or neither")),
+            };
+            let first = Box::new(TraitorEnv::new(scenario, seeds[0], victim_policy, rnd, mode, shaping)?);
+            let mut members = Vec::with_capacity(seeds.len());
+            for &seed in &seeds[1..] {
+                let mut member = first.clone();
+                member.reset(seed)?;
+                members.push(member);
+            }
+            members.insert(0, first);
+            Ok(members)
+        })?;
+        publish(Box::new(turncoat_vector_traitor_env { vector: VectorEnv::new(members, &seeds, threads) }), out);
+        Ok(())
+    })
+}
+
+/// Frees a vector traitor environment; NULL is accepted. Freeing twice is forbidden.
+///
+/// # Safety
+/// `env` must be NULL or a handle from `turncoat_vector_traitor_env_new` not yet freed.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_free(env: *mut turncoat_vector_traitor_env) {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { vector::free_vector(env) }
+}
+
+/// Writes the vector's sizes (`env.agents` is the traitors of one environment).
+///
+/// # Safety
+/// `env` must be a live handle; `out` writable.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_sizes(
+    env: *const turncoat_vector_traitor_env,
+    out: *mut turncoat_vector_sizes,
+) -> turncoat_status {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { vector::sizes(env, out) }
+}
+
+/// `turncoat_vector_env_reset` for traitor environments (a reset also reseeds the scripted
+/// victims and zeroes the recurrent victims' hidden states).
+///
+/// # Safety
+/// As `turncoat_vector_env_reset`.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_reset(
+    env: *mut turncoat_vector_traitor_env,
+    seeds: *const u64,
+    n_seeds: usize,
+    buffers: *const turncoat_vector_buffers,
+) -> turncoat_status {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { vector::reset(env, seeds, n_seeds, buffers) }
+}
+
+/// `turncoat_vector_env_step` for traitor environments: one action per traitor
+/// (`n_actions` = `n_envs * agents`); the kernel picks the victims' actions; `rewards` are
+/// the traitors' rewards of the method.
+///
+/// # Safety
+/// As `turncoat_vector_env_step`.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_step(
+    env: *mut turncoat_vector_traitor_env,
+    actions: *const u8,
+    n_actions: usize,
+    buffers: *const turncoat_vector_buffers,
+) -> turncoat_status {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { vector::step(env, actions, n_actions, buffers) }
+}
+
+/// Writes each environment's snapshot hash (as `turncoat_traitor_env_hash`) into `out`
+/// (`len` >= `n_envs` values).
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable values.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_hashes(
+    env: *const turncoat_vector_traitor_env,
+    out: *mut u64,
+    len: usize,
+) -> turncoat_status {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { vector::hashes(env, out, len) }
+}
+
+/// Writes the seed of each environment's current episode into `out` (`len` >= `n_envs`).
+///
+/// # Safety
+/// `env` must be a live handle; `out` must hold `len` writable values.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_vector_traitor_env_seeds(
+    env: *const turncoat_vector_traitor_env,
+    out: *mut u64,
+    len: usize,
+) -> turncoat_status {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { vector::seeds(env, out, len) }
+}

@@ -7,7 +7,9 @@
 //! - `batch`: the batched step agrees with single steps and isolates failures;
 //! - `rollback`: restoring the snapshot of `K` steps back and re-stepping gives the same
 //!   hashes and results at every step (GGRS's sync test);
-//! - `stability`: status numbers and struct sizes, which are part of the ABI.
+//! - `stability`: status numbers and struct sizes, which are part of the ABI;
+//! - `vector`: the vector environments agree with single environments for every thread
+//!   count and refuse misuse without moving any environment.
 //!
 //! This file holds what they share: a traitor-env handle freed on drop, the test networks
 //! and the kernel-side twin of an ABI environment.
@@ -20,6 +22,7 @@ mod batch;
 mod refusals;
 mod rollback;
 mod stability;
+mod vector;
 
 use std::ffi::{c_char, CStr};
 use std::ptr;

@@ -1,6 +1,6 @@
-//! Compiles `tests/c_client/traitor_episode.c` against the committed header and the built
-//! `libturncoat`, with `-std=c11 -Wall -Wextra -Wpedantic -Werror` (and AddressSanitizer
-//! plus UBSan when the compiler and the machine support them), runs it on weight blobs
+//! Compiles the C clients in `tests/c_client/` (`traitor_episode.c`, `vector_episodes.c`)
+//! against the committed header and the built `libturncoat`, with `-std=c11 -Wall -Wextra -Wpedantic -Werror` (and AddressSanitizer
+//! plus UBSan when the compiler and the machine support them), runs each on weight blobs
 //! written here, and checks that it exits 0.
 
 mod ffi_support;
@@ -53,17 +53,19 @@ fn compiler() -> String {
 
 /// Whether a trivial program builds and runs with `flags` (sanitizers need runtime support
 /// that a container may lack).
-fn probe(flags: &[&str], work: &Path) -> bool {
-    let source = work.join("probe.c");
-    let binary = work.join("probe");
+/// The files are named after `tag`, as the tests run in parallel.
+fn probe(flags: &[&str], work: &Path, tag: &str) -> bool {
+    let source = work.join(format!("probe-{tag}.c"));
+    let binary = work.join(format!("probe-{tag}"));
     std::fs::write(&source, "#include <stdlib.h>\nint main(void) { void *p = malloc(8); free(p); return 0; }\n")
         .unwrap();
     let built = Command::new(compiler()).args(flags).arg(&source).arg("-o").arg(&binary).status();
     built.is_ok_and(|s| s.success()) && Command::new(&binary).status().is_ok_and(|s| s.success())
 }
 
-#[test]
-fn c_client_runs_a_traitor_episode() {
+/// Compiles `tests/c_client/<name>.c`, runs it on the test blobs (6m victims, 2 traitors)
+/// and checks that it exits 0 and prints `<name>: ok`.
+fn compile_and_run(name: &str) {
     let work = profile_dir().join("c_client");
     std::fs::create_dir_all(&work).unwrap();
     let library_dir = build_library();
@@ -75,22 +77,22 @@ fn c_client_runs_a_traitor_episode() {
         ("rnd_target.blob", target),
         ("rnd_predictor.blob", predictor),
     ];
-    for (name, bytes) in &blobs {
-        std::fs::write(work.join(name), bytes).unwrap();
+    for (blob, bytes) in &blobs {
+        std::fs::write(work.join(format!("{name}-{blob}")), bytes).unwrap();
     }
 
     let sanitizers = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all"];
-    let use_sanitizers = probe(&sanitizers, &work);
+    let use_sanitizers = probe(&sanitizers, &work, name);
     eprintln!("sanitizers: {}", if use_sanitizers { "address,undefined" } else { "unavailable" });
 
     let root = repo_root();
-    let binary = work.join("traitor_episode");
+    let binary = work.join(name);
     let mut cc = Command::new(compiler());
     cc.args(["-std=c11", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-g"]).arg("-I").arg(root.join("ffi/include"));
     if use_sanitizers {
         cc.args(sanitizers);
     }
-    cc.arg(root.join("tests/c_client/traitor_episode.c"))
+    cc.arg(root.join(format!("tests/c_client/{name}.c")))
         .arg("-o")
         .arg(&binary)
         .arg("-L")
@@ -101,7 +103,7 @@ fn c_client_runs_a_traitor_episode() {
     assert!(compiled.status.success(), "C client failed to compile:\n{}", String::from_utf8_lossy(&compiled.stderr));
 
     let run = Command::new(&binary)
-        .args(blobs.iter().map(|(name, _)| work.join(name)))
+        .args(blobs.iter().map(|(blob, _)| work.join(format!("{name}-{blob}"))))
         .env("UBSAN_OPTIONS", "print_stacktrace=1")
         .output()
         .expect("the C client runs");
@@ -109,5 +111,17 @@ fn c_client_runs_a_traitor_episode() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     eprintln!("{stdout}{stderr}");
     assert!(run.status.success(), "C client failed ({}):\n{stdout}\n{stderr}", run.status);
-    assert!(stdout.contains("traitor_episode: ok"), "{stdout}");
+    assert!(stdout.contains(&format!("{name}: ok")), "{stdout}");
+}
+
+#[test]
+fn c_client_runs_a_traitor_episode() {
+    compile_and_run("traitor_episode");
+}
+
+/// The vector environments from C: every output equals single environments' on two
+/// threads, and refusals change nothing.
+#[test]
+fn c_client_runs_vector_episodes() {
+    compile_and_run("vector_episodes");
 }

@@ -20,6 +20,10 @@
 // snapshot (a world of 35 units and 16 victims' GRU hidden states of 64 floats).
 #define TURNCOAT_SNAPSHOT_MAX_BYTES 5184
 
+// Most environments in one vector: a bound that refuses a garbage count (a negative number
+// cast to `size_t`, say) before it is allocated for.
+#define TURNCOAT_VECTOR_MAX_ENVS (1 << 16)
+
 // The result of every call. Numbers are stable: a code is never renumbered or reused.
 enum turncoat_status
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
@@ -640,7 +644,7 @@ turncoat_status turncoat_traitor_env_restore(struct turncoat_traitor_env *env,
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_traitor_env_hash(const struct turncoat_traitor_env *env, uint64_t *out);
 
-// Creates `n_envs` (at least 1) plain environments of `scenario`, environment `k` reset to
+// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`, environment `k` reset to
 // `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with `n_seeds` 0,
 // to `scenario->seed + k`. `threads` worker threads step them (0: every core the process
 // may use). On success `*out` receives the handle; on failure it is set to NULL.
@@ -701,8 +705,9 @@ turncoat_status turncoat_vector_env_step(struct turncoat_vector_env *env,
 // which holds `len` (at least `n_envs`) values.
 //
 // # Safety
-// `env` must be a live handle; `out` must hold `len` writable values.
-turncoat_status turncoat_vector_env_hashes(const struct turncoat_vector_env *env,
+// `env` must be a live handle used by no other call meanwhile; `out` must hold `len`
+// writable values.
+turncoat_status turncoat_vector_env_hashes(struct turncoat_vector_env *env,
                                            uint64_t *out,
                                            size_t len);
 
@@ -715,7 +720,7 @@ turncoat_status turncoat_vector_env_seeds(const struct turncoat_vector_env *env,
                                           uint64_t *out,
                                           size_t len);
 
-// Creates `n_envs` (at least 1) traitor environments of `scenario` with the victims and
+// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) traitor environments of `scenario` with the victims and
 // RND networks of `turncoat_traitor_env_new` (same blobs, same rules), environment `k`
 // reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with
 // `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them (0: every core
@@ -777,8 +782,9 @@ turncoat_status turncoat_vector_traitor_env_step(struct turncoat_vector_traitor_
 // (`len` >= `n_envs` values).
 //
 // # Safety
-// `env` must be a live handle; `out` must hold `len` writable values.
-turncoat_status turncoat_vector_traitor_env_hashes(const struct turncoat_vector_traitor_env *env,
+// `env` must be a live handle used by no other call meanwhile; `out` must hold `len`
+// writable values.
+turncoat_status turncoat_vector_traitor_env_hashes(struct turncoat_vector_traitor_env *env,
                                                    uint64_t *out,
                                                    size_t len);
 

@@ -66,7 +66,7 @@ pub use snapshot::TURNCOAT_SNAPSHOT_MAX_BYTES;
 pub use status::turncoat_status;
 pub use traitor_env::*;
 pub use types::*;
-pub use vector::{turncoat_vector_buffers, turncoat_vector_sizes};
+pub use vector::{turncoat_vector_buffers, turncoat_vector_sizes, TURNCOAT_VECTOR_MAX_ENVS};
 pub use vector_env::*;
 pub use vector_traitor::*;
 

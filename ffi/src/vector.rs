@@ -55,14 +55,17 @@ pub struct turncoat_vector_sizes {
 pub(crate) trait Member: Send + Sync {
     /// The team whose agents the caller acts for.
     const TEAM: Team;
+    /// What the environments of one chunk share while they step, one per thread: the
+    /// traitor environments' networks; nothing for plain worlds.
+    type Engine: Send + Sync;
     /// The world being stepped.
     fn world(&self) -> &World;
     /// Starts a new episode from `seed`.
-    fn reset(&mut self, seed: u64) -> Result<(), Failure>;
+    fn reset(&mut self, engine: &mut Self::Engine, seed: u64) -> Result<(), Failure>;
     /// One step with one (already checked) action per agent; returns the team reward.
-    fn step(&mut self, actions: &[u8]) -> Result<f32, Failure>;
+    fn step(&mut self, engine: &mut Self::Engine, actions: &[u8]) -> Result<f32, Failure>;
     /// The FNV-1a hash of the environment's snapshot, the replay check.
-    fn hash(&self) -> u64;
+    fn hash(&self, engine: &mut Self::Engine) -> u64;
 }
 
 /// One environment and the seed of its current episode.
@@ -72,19 +75,30 @@ struct Slot<M> {
 }
 
 /// `n_envs` environments of one scenario and the threads that step them.
-pub(crate) struct VectorEnv<M> {
+pub(crate) struct VectorEnv<M: Member> {
     slots: Vec<Slot<M>>,
+    /// One per chunk, in chunk order.
+    engines: Vec<M::Engine>,
     scenario: Scenario,
     sizes: RowSizes,
     threads: usize,
     poisoned: bool,
 }
 
+/// Most environments in one vector: a bound that refuses a garbage count (a negative number
+/// cast to `size_t`, say) before it is allocated for.
+pub const TURNCOAT_VECTOR_MAX_ENVS: usize = 1 << 16;
+
 /// The seed of each environment's first episode: `seeds` (exactly `n_envs` of them) or,
 /// when it is empty, `base + k`.
 pub(crate) fn first_seeds(n_envs: usize, base: u64, seeds: &[u64]) -> Result<Vec<u64>, Failure> {
     if n_envs == 0 {
         return Err(Failure::argument("n_envs is 0; a vector environment holds at least one environment"));
+    }
+    if n_envs > TURNCOAT_VECTOR_MAX_ENVS {
+        return Err(Failure::argument(format_args!(
+            "n_envs is {n_envs}, more than TURNCOAT_VECTOR_MAX_ENVS ({TURNCOAT_VECTOR_MAX_ENVS})"
+        )));
     }
     if seeds.is_empty() {
         return Ok((0..n_envs as u64).map(|k| base.wrapping_add(k)).collect());
@@ -95,27 +109,31 @@ pub(crate) fn first_seeds(n_envs: usize, base: u64, seeds: &[u64]) -> Result<Vec
     Ok(seeds.to_vec())
 }
 
-/// One chunk of a call: its first environment's index, its environments, its actions and
-/// its output rows.
-struct Part<'a, M> {
+/// One chunk of a call: its first environment's index, its environments, their engine,
+/// its actions and its output rows.
+struct Part<'a, M: Member> {
     first: usize,
     slots: &'a mut [Slot<M>],
+    engine: &'a mut M::Engine,
     actions: &'a [u8],
     rows: Rows<'a>,
 }
 
 impl<M: Member> VectorEnv<M> {
-    /// Environments from `members` (each already reset to its seed in `seeds`).
-    pub fn new(members: Vec<M>, seeds: &[u64], threads: usize) -> Self {
+    /// The number of chunks, so of engines, that `n_envs` environments on `threads`
+    /// threads (0: every core) take.
+    pub fn chunks(n_envs: usize, threads: usize) -> usize {
+        n_envs.div_ceil(chunk_len(n_envs, resolve_threads(threads)))
+    }
+
+    /// Environments from `members` (each already reset to its seed in `seeds`), with
+    /// [`Self::chunks`] engines.
+    pub fn new(members: Vec<M>, seeds: &[u64], threads: usize, engines: Vec<M::Engine>) -> Self {
         let scenario = *members[0].world().scenario();
+        assert_eq!(engines.len(), Self::chunks(members.len(), threads), "one engine per chunk");
         let slots = members.into_iter().zip(seeds).map(|(member, &seed)| Slot { member, seed }).collect();
-        Self {
-            slots,
-            scenario,
-            sizes: RowSizes::of(&scenario, M::TEAM),
-            threads: resolve_threads(threads),
-            poisoned: false,
-        }
+        let threads = resolve_threads(threads);
+        Self { slots, engines, scenario, sizes: RowSizes::of(&scenario, M::TEAM), threads, poisoned: false }
     }
 
     pub fn n_envs(&self) -> usize {
@@ -136,12 +154,14 @@ impl<M: Member> VectorEnv<M> {
         let (agents, sizes) = (self.sizes.agents, self.sizes);
         let mut parts = Vec::with_capacity(self.threads);
         let (mut slots, mut actions, mut rows, mut first) = (&mut self.slots[..], actions, rows, 0);
+        let mut engines = self.engines.iter_mut();
         while !slots.is_empty() {
             let take = per_chunk.min(slots.len());
             let (mine, rest) = slots.split_at_mut(take);
             let (my_actions, rest_actions) = actions.split_at(if actions.is_empty() { 0 } else { take * agents });
             let (my_rows, rest_rows) = rows.split_at(take, sizes);
-            parts.push(Part { first, slots: mine, actions: my_actions, rows: my_rows });
+            let engine = engines.next().expect("one engine per chunk");
+            parts.push(Part { first, slots: mine, engine, actions: my_actions, rows: my_rows });
             (slots, actions, rows, first) = (rest, rest_actions, rest_rows, first + take);
         }
         parts
@@ -183,13 +203,13 @@ impl<M: Member> VectorEnv<M> {
                     part.slots.iter_mut().zip(part.actions.chunks_exact(sizes.agents)).enumerate()
                 {
                     let at = |failure: Failure| failure.context(format_args!("envs[{}]", part.first + j));
-                    let reward = slot.member.step(actions).map_err(at)?;
+                    let reward = slot.member.step(part.engine, actions).map_err(at)?;
                     let outcome = slot.member.world().outcome();
                     part.rows.write_step(j, reward, outcome);
                     if outcome.is_done() {
                         part.rows.write_final(j, slot.member.world(), sizes)?;
                         slot.seed = slot.seed.wrapping_add(n_envs);
-                        slot.member.reset(slot.seed).map_err(at)?;
+                        slot.member.reset(part.engine, slot.seed).map_err(at)?;
                     }
                     part.rows.write_view(j, slot.member.world(), sizes)?;
                 }
@@ -218,7 +238,7 @@ impl<M: Member> VectorEnv<M> {
                     let k = part.first + j;
                     slot.seed = seeds.get(k).copied().unwrap_or_else(|| slot.seed.wrapping_add(n_envs));
                     let at = |failure: Failure| failure.context(format_args!("envs[{k}]"));
-                    slot.member.reset(slot.seed).map_err(at)?;
+                    slot.member.reset(part.engine, slot.seed).map_err(at)?;
                     part.rows.write_step(j, 0.0, slot.member.world().outcome());
                     part.rows.write_view(j, slot.member.world(), sizes)?;
                 }
@@ -231,6 +251,16 @@ impl<M: Member> VectorEnv<M> {
     }
 }
 
+impl<M: Member> VectorEnv<M> {
+    /// Each environment's snapshot hash.
+    pub fn hashes(&mut self, out: &mut [std::mem::MaybeUninit<u64>]) {
+        let engine = &mut self.engines[0];
+        for (dst, slot) in out.iter_mut().zip(&self.slots) {
+            dst.write(slot.member.hash(engine));
+        }
+    }
+}
+
 /// A vector-environment handle: what the verbs below need of it.
 pub(crate) trait VectorHandle: Handle {
     type Member: Member;
@@ -238,7 +268,7 @@ pub(crate) trait VectorHandle: Handle {
     fn vector_mut(&mut self) -> &mut VectorEnv<Self::Member>;
 }
 
-impl<M> VectorEnv<M> {
+impl<M: Member> VectorEnv<M> {
     pub fn poisoned(&mut self) -> &mut bool {
         &mut self.poisoned
     }
@@ -318,19 +348,20 @@ pub(crate) unsafe fn sizes<H: VectorHandle>(env: *const H, out: *mut turncoat_ve
     })
 }
 
-/// `_hashes`: each environment's snapshot hash.
+/// `_hashes`: each environment's snapshot hash (mutable: an environment sharing an engine
+/// is hashed in it).
 ///
 /// # Safety
 /// See above.
-pub(crate) unsafe fn hashes<H: VectorHandle>(env: *const H, out: *mut u64, len: usize) -> turncoat_status {
+pub(crate) unsafe fn hashes<H: VectorHandle>(env: *mut H, out: *mut u64, len: usize) -> turncoat_status {
     guard(|| {
         // SAFETY: the caller's contract (for every pointer below).
-        let handle = unsafe { handle_ref(env)? };
-        let slots = &handle.vector().slots;
-        let out = unsafe { output_records(out, len, slots.len(), "hashes")? };
-        for (dst, slot) in out.iter_mut().zip(slots) {
-            dst.write(slot.member.hash());
-        }
+        let handle = unsafe { handle_mut(env)? };
+        let vector = handle.vector_mut();
+        let out = unsafe { output_records(out, len, vector.n_envs(), "hashes")? };
+        vector.poisoned = true;
+        vector.hashes(out);
+        vector.poisoned = false;
         Ok(())
     })
 }

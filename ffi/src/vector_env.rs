@@ -18,17 +18,18 @@ use crate::vector::{
 
 impl Member for World {
     const TEAM: Team = Team::Allies;
+    type Engine = ();
     fn world(&self) -> &World {
         self
     }
-    fn reset(&mut self, seed: u64) -> Result<(), Failure> {
+    fn reset(&mut self, _: &mut (), seed: u64) -> Result<(), Failure> {
         World::reset(self, seed);
         Ok(())
     }
-    fn step(&mut self, actions: &[u8]) -> Result<f32, Failure> {
+    fn step(&mut self, _: &mut (), actions: &[u8]) -> Result<f32, Failure> {
         Ok(World::step(self, actions)?.victim_reward)
     }
-    fn hash(&self) -> u64 {
+    fn hash(&self, _: &mut ()) -> u64 {
         World::hash(self)
     }
 }
@@ -61,7 +62,7 @@ impl VectorHandle for turncoat_vector_env {
     }
 }
 
-/// Creates `n_envs` (at least 1) plain environments of `scenario`, environment `k` reset to
+/// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`, environment `k` reset to
 /// `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with `n_seeds` 0,
 /// to `scenario->seed + k`. `threads` worker threads step them (0: every core the process
 /// may use). On success `*out` receives the handle; on failure it is set to NULL.
@@ -87,7 +88,8 @@ pub unsafe extern "C" fn turncoat_vector_env_new(
         let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
         let seeds = first_seeds(n_envs, desc.seed, seeds)?;
         let worlds = seeds.iter().map(|&seed| World::new(scenario, seed)).collect();
-        publish(Box::new(turncoat_vector_env { vector: VectorEnv::new(worlds, &seeds, threads) }), out);
+        let engines = vec![(); VectorEnv::<World>::chunks(n_envs, threads)];
+        publish(Box::new(turncoat_vector_env { vector: VectorEnv::new(worlds, &seeds, threads, engines) }), out);
         Ok(())
     })
 }
@@ -160,10 +162,11 @@ pub unsafe extern "C" fn turncoat_vector_env_step(
 /// which holds `len` (at least `n_envs`) values.
 ///
 /// # Safety
-/// `env` must be a live handle; `out` must hold `len` writable values.
+/// `env` must be a live handle used by no other call meanwhile; `out` must hold `len`
+/// writable values.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_vector_env_hashes(
-    env: *const turncoat_vector_env,
+    env: *mut turncoat_vector_env,
     out: *mut u64,
     len: usize,
 ) -> turncoat_status {

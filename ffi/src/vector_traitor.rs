@@ -2,14 +2,17 @@
 //! traitors; victims' networks and the RND reward run inside) stepped by one call. See
 //! [`crate::vector`] for checks, automatic reset, seeds and threads.
 //!
-//! Each environment holds its own copy of the networks (about 400 KiB of capacity, of which
-//! the forward passes read the used part), so `n_envs` environments take `n_envs` times that
-//! memory.
+//! The environments share the networks: each thread owns one kernel `TraitorEnv` (its
+//! engine, about 400 KiB with the networks' capacity) and its environments, kept as
+//! `TraitorEpisode`s (world, victims' generator and hidden states, stored Phi), take turns
+//! in it through `TraitorEnv::swap_episode`. The weights a step reads (about 260 KiB for 8m
+//! victims and RND) then stay in cache: with a copy per environment, 128 environments made
+//! a step about 2.6 times slower on this machine.
 
 use std::ptr;
 
 use turncoat_kernel::rnd::Rnd;
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::traitor_env::{TraitorEnv, TraitorEpisode};
 use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Team, World};
 
@@ -23,19 +26,29 @@ use crate::vector::{
     self, first_seeds, turncoat_vector_buffers, turncoat_vector_sizes, Member, VectorEnv, VectorHandle,
 };
 
-impl Member for Box<TraitorEnv> {
+/// Runs `body` on the engine with `episode` swapped in, and swaps it back out.
+fn in_engine<R>(episode: &mut TraitorEpisode, engine: &mut TraitorEnv, body: impl FnOnce(&mut TraitorEnv) -> R) -> R {
+    engine.swap_episode(episode);
+    let result = body(engine);
+    engine.swap_episode(episode);
+    result
+}
+
+impl Member for TraitorEpisode {
     const TEAM: Team = Team::Traitors;
+    type Engine = Box<TraitorEnv>;
     fn world(&self) -> &World {
-        TraitorEnv::world(self)
+        TraitorEpisode::world(self)
     }
-    fn reset(&mut self, seed: u64) -> Result<(), Failure> {
-        Ok(TraitorEnv::reset(self, seed)?)
+    fn reset(&mut self, engine: &mut Box<TraitorEnv>, seed: u64) -> Result<(), Failure> {
+        Ok(in_engine(self, engine, |env| env.reset(seed))?)
     }
-    fn step(&mut self, actions: &[u8]) -> Result<f32, Failure> {
-        Ok(TraitorEnv::step(self, actions)?.traitor_reward)
+    fn step(&mut self, engine: &mut Box<TraitorEnv>, actions: &[u8]) -> Result<f32, Failure> {
+        Ok(in_engine(self, engine, |env| env.step(actions))?.traitor_reward)
     }
-    fn hash(&self) -> u64 {
-        TraitorEnv::hash(self)
+    fn hash(&self, engine: &mut Box<TraitorEnv>) -> u64 {
+        let mut episode = self.clone();
+        in_engine(&mut episode, engine, |env| env.hash())
     }
 }
 
@@ -44,7 +57,7 @@ impl Member for Box<TraitorEnv> {
 /// at a time per handle; the call itself runs on several threads.
 #[allow(non_camel_case_types)]
 pub struct turncoat_vector_traitor_env {
-    vector: VectorEnv<Box<TraitorEnv>>,
+    vector: VectorEnv<TraitorEpisode>,
 }
 
 impl Handle for turncoat_vector_traitor_env {
@@ -58,16 +71,16 @@ impl Handle for turncoat_vector_traitor_env {
 }
 
 impl VectorHandle for turncoat_vector_traitor_env {
-    type Member = Box<TraitorEnv>;
-    fn vector(&self) -> &VectorEnv<Box<TraitorEnv>> {
+    type Member = TraitorEpisode;
+    fn vector(&self) -> &VectorEnv<TraitorEpisode> {
         &self.vector
     }
-    fn vector_mut(&mut self) -> &mut VectorEnv<Box<TraitorEnv>> {
+    fn vector_mut(&mut self) -> &mut VectorEnv<TraitorEpisode> {
         &mut self.vector
     }
 }
 
-/// Creates `n_envs` (at least 1) traitor environments of `scenario` with the victims and
+/// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) traitor environments of `scenario` with the victims and
 /// RND networks of `turncoat_traitor_env_new` (same blobs, same rules), environment `k`
 /// reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with
 /// `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them (0: every core
@@ -107,7 +120,8 @@ pub unsafe extern "C" fn turncoat_vector_traitor_env_new(
         let rnd_target = unsafe { optional_bytes(rnd_target, rnd_target_len, "rnd_target")? };
         let rnd_predictor = unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
         // Built on a large stack, as a single traitor environment is (see `on_build_stack`).
-        let members = on_build_stack(|| {
+        let chunks = VectorEnv::<TraitorEpisode>::chunks(n_envs, threads);
+        let (members, engines) = on_build_stack(|| {
             let victim_policy = match victim_blob {
                 Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
                 None => VictimPolicy::Scripted(behaviour?),
@@ -117,17 +131,17 @@ pub unsafe extern "C" fn turncoat_vector_traitor_env_new(
                 (None, None) => None,
                 _ => return Err(Failure::argument("give both RND blobs (target and predictor) or neither")),
             };
-            let first = Box::new(TraitorEnv::new(scenario, seeds[0], victim_policy, rnd, mode, shaping)?);
+            let mut engine = Box::new(TraitorEnv::new(scenario, seeds[0], victim_policy, rnd, mode, shaping)?);
             let mut members = Vec::with_capacity(seeds.len());
-            for &seed in &seeds[1..] {
-                let mut member = first.clone();
-                member.reset(seed)?;
-                members.push(member);
+            for &seed in &seeds {
+                engine.reset(seed)?;
+                members.push(engine.episode());
             }
-            members.insert(0, first);
-            Ok(members)
+            let engines: Vec<Box<TraitorEnv>> = (0..chunks).map(|_| engine.clone()).collect();
+            Ok((members, engines))
         })?;
-        publish(Box::new(turncoat_vector_traitor_env { vector: VectorEnv::new(members, &seeds, threads) }), out);
+        let vector = VectorEnv::new(members, &seeds, threads, engines);
+        publish(Box::new(turncoat_vector_traitor_env { vector }), out);
         Ok(())
     })
 }
@@ -192,10 +206,11 @@ pub unsafe extern "C" fn turncoat_vector_traitor_env_step(
 /// (`len` >= `n_envs` values).
 ///
 /// # Safety
-/// `env` must be a live handle; `out` must hold `len` writable values.
+/// `env` must be a live handle used by no other call meanwhile; `out` must hold `len`
+/// writable values.
 #[no_mangle]
 pub unsafe extern "C" fn turncoat_vector_traitor_env_hashes(
-    env: *const turncoat_vector_traitor_env,
+    env: *mut turncoat_vector_traitor_env,
     out: *mut u64,
     len: usize,
 ) -> turncoat_status {

@@ -147,6 +147,7 @@ def test_the_ctypes_structs_match_the_abi():
     [
         (dict(n=0), ValueError, "n must be at least 1, got 0"),
         (dict(n=2.5), TypeError, "n must be an integer"),
+        (dict(n=1 << 17), ValueError, "n_envs is 131072, more than TURNCOAT_VECTOR_MAX_ENVS"),
         (dict(n=2, threads=0), ValueError, "threads must be at least 1, got 0"),
         (dict(n=2, threads=-1), ValueError, "threads must be at least 1"),
         (dict(n=2, seeds=[1]), ValueError, "seeds must hold 2 seeds"),

@@ -82,7 +82,7 @@ class _Vector:
 
     _prefix: str  # "turncoat_vector_env" or "turncoat_vector_traitor_env"
 
-    def _init(self, handle: c_void_p, agent_prefix: str, seeds: list[int]):
+    def _init(self, handle: c_void_p, agent_prefix: str):
         self._handle = handle
         self._lib = _native_vector.lib()
         sizes = _native_vector.VectorSizes()
@@ -142,10 +142,10 @@ class _Vector:
             "final_state": self.final_states,
             "_final_obs": self._done,
         }
-        self._construction_seeds = seeds
+        self._construction_seeds = [int(s) for s in self.episode_seeds()]
         self._reset_since_new = False
         # The arrays hold the state the environments were built in.
-        self._reset_call(seeds)
+        self._reset_call(self._construction_seeds)
 
     # -- plumbing --------------------------------------------------------------------------
 
@@ -249,11 +249,14 @@ class _Vector:
 
 
 def _vector_args(n, seed, seeds, threads):
+    """Checked ``n`` and ``threads`` (0 for every core), and the seeds as a (pointer,
+    length) pair: NULL and 0 for the library's default ``seed + k``."""
     n = _count(n, "n")
     threads = 0 if threads is None else _count(threads, "threads")
-    first = _seed_list(seeds, n, "seeds") if seeds is not None else None
-    base = _seed(seed)
-    return n, threads, first if first is not None else [(base + k) % 2**64 for k in range(n)]
+    _seed(seed)
+    if seeds is None:
+        return n, threads, (None, 0)
+    return n, threads, _native_vector.u64_array(_seed_list(seeds, n, "seeds"))
 
 
 class VectorEnv(_Vector):
@@ -275,16 +278,15 @@ class VectorEnv(_Vector):
         threads: int | None = None,
     ):
         self._handle = None
-        n, threads, first = _vector_args(n, seed, seeds, threads)
+        n, threads, (array, length) = _vector_args(n, seed, seeds, threads)
         desc = _scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
-        array, length = _native_vector.u64_array(first)
         handle = c_void_p()
         check(
             _native_vector.lib().turncoat_vector_env_new(
                 byref(desc), n, array, length, threads, byref(handle)
             )
         )
-        self._init(handle, "ally", first)
+        self._init(handle, "ally")
 
 
 class VectorTraitorEnv(_Vector):
@@ -314,12 +316,11 @@ class VectorTraitorEnv(_Vector):
         threads: int | None = None,
     ):
         self._handle = None
-        n, threads, first = _vector_args(n, seed, seeds, threads)
+        n, threads, (array, length) = _vector_args(n, seed, seeds, threads)
         desc = _scenario(
             map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
         )
         blobs = [_native.u8_buffer(b) for b in (victim_blob, rnd_target, rnd_predictor)]
-        array, length = _native_vector.u64_array(first)
         handle = c_void_p()
         check(
             _native_vector.lib().turncoat_vector_traitor_env_new(
@@ -332,7 +333,7 @@ class VectorTraitorEnv(_Vector):
                 byref(handle),
             )
         )
-        self._init(handle, "traitor", first)
+        self._init(handle, "traitor")
         self.method = method
 
 

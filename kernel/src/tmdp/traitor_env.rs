@@ -288,6 +288,24 @@ impl Memories {
     }
 }
 
+/// What one episode of a traitor environment changes, and nothing else: the world, the
+/// scripted victims' generator, the stored `Phi` and the victims' hidden states. Several
+/// episodes can take turns in one environment, sharing its networks, through
+/// [`TraitorEnv::swap_episode`]; the C ABI's vector environments do, so that `n`
+/// environments read one copy of the weights (hot in cache) instead of `n` copies.
+#[derive(Clone, Debug)]
+pub struct TraitorEpisode {
+    dynamics: Dynamics,
+    memories: Memories,
+}
+
+impl TraitorEpisode {
+    /// The episode's world.
+    pub fn world(&self) -> &World {
+        &self.dynamics.world
+    }
+}
+
 /// The traitors' environment: world, frozen victim policy and RND potential.
 #[derive(Clone, Debug)]
 pub struct TraitorEnv {
@@ -411,6 +429,24 @@ impl TraitorEnv {
             traitors_killed: report.traitors_killed,
             enemies_killed: report.enemies_killed,
         })
+    }
+
+    /// A copy of the current episode (to swap in later with [`Self::swap_episode`]).
+    pub fn episode(&self) -> TraitorEpisode {
+        TraitorEpisode { dynamics: self.dynamics.clone(), memories: self.memories.clone() }
+    }
+
+    /// Exchanges the environment's episode with `episode`: afterwards the environment steps,
+    /// observes, snapshots and hashes exactly as the environment `episode` was taken from
+    /// would, and `episode` holds the one it had. `episode` must come from an environment of
+    /// the same scenario and victim policy shape (checked in debug builds). The hidden states
+    /// of a policy without them are all zero in every episode, so they are not exchanged.
+    pub fn swap_episode(&mut self, episode: &mut TraitorEpisode) {
+        debug_assert_eq!(episode.world().scenario(), self.scenario(), "an episode of another scenario");
+        core::mem::swap(&mut self.dynamics, &mut episode.dynamics);
+        if self.victim_policy.hidden_width() > 0 {
+            core::mem::swap(&mut self.memories, &mut episode.memories);
+        }
     }
 
     /// Replaces the RND predictor (the host keeps training it). `Phi(s, t)` of the current
@@ -628,6 +664,38 @@ mod tests {
         let scenario = Scenario::new(2, 1, 2).unwrap();
         let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
         TraitorEnv::new(scenario, 7, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap()
+    }
+
+    /// Two episodes taking turns in one environment step as two environments do: the
+    /// hashes (world, generator, `Phi`) and rewards agree at every step. Random scripted
+    /// victims draw from the generator, so a generator left behind would show.
+    #[test]
+    fn episodes_taking_turns_step_as_separate_environments() {
+        let scenario = Scenario::new(2, 1, 2).unwrap();
+        let make = |seed| {
+            let policy = VictimPolicy::Scripted(Behaviour::Random);
+            TraitorEnv::new(scenario, seed, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap()
+        };
+        let mut separate = [make(3), make(4)];
+        let mut shared = make(3);
+        let mut waiting = make(4).episode();
+        let mut rng = KernelRng::new(5, 5);
+        let mut steps = 0;
+        for turn in 0..60 {
+            let env = &mut separate[turn % 2];
+            if env.world().outcome().is_done() {
+                break;
+            }
+            // The shared environment holds episode `turn % 2`; the other one waits.
+            let action = crate::heuristic::random_action(env.world(), 2, &mut rng);
+            assert_eq!(shared.world(), env.world());
+            let expected = env.step(&[action]).unwrap();
+            assert_eq!(shared.step(&[action]).unwrap(), expected);
+            assert_eq!(shared.hash(), env.hash());
+            shared.swap_episode(&mut waiting);
+            steps += 1;
+        }
+        assert!(steps > 10, "{steps} steps compared");
     }
 
     /// The traitor-env snapshot of [`small_env`], byte for byte.

@@ -276,7 +276,19 @@ fn plain_vector_steps_like_single_worlds_for_every_thread_count() {
 #[test]
 fn traitor_vector_steps_like_single_traitor_envs_for_every_thread_count() {
     let scenario = Scenario::from_map("8m", 2).unwrap();
-    let b = blobs(&scenario);
+    traitor_vector_against_singles(scenario, blobs(&scenario));
+}
+
+/// Recurrent victims: their hidden states are part of each environment's episode, which
+/// takes turns in a shared engine.
+#[test]
+fn traitor_vector_with_gru_victims_steps_like_single_traitor_envs() {
+    let scenario = Scenario::from_map("8m", 2).unwrap();
+    let b = Blobs { victim: ffi_support::gru_victim_blob(&scenario), ..blobs(&scenario) };
+    traitor_vector_against_singles(scenario, b);
+}
+
+fn traitor_vector_against_singles(scenario: Scenario, b: Blobs) {
     let d = desc(8, 2, 8, 77, turncoat_method::Cuda2);
     let n = 5;
     let vectors: Vec<VTraitor> = [1, 2, 5].iter().map(|&t| new_vtraitor(&d, n, t, &b)).collect();
@@ -417,6 +429,8 @@ fn vector_construction_refuses_bad_arguments() {
     let d = turncoat_scenario { map: c"8m".as_ptr(), victims: 0, traitors: 0, enemies: 0, ..Default::default() };
     assert!(matches!(new_plain(&d, 0, &[], 1), Err(S::InvalidArgument)));
     assert!(last_error().contains("n_envs is 0"), "{}", last_error());
+    assert!(matches!(new_plain(&d, usize::MAX, &[], 1), Err(S::InvalidArgument)));
+    assert!(matches!(new_plain(&d, TURNCOAT_VECTOR_MAX_ENVS + 1, &[], 1), Err(S::InvalidArgument)));
     assert!(matches!(new_plain(&d, 3, &[1, 2], 1), Err(S::WrongLength)));
     assert!(last_error().contains("seeds holds 2 values, expected exactly 3"), "{}", last_error());
     let bad_map = turncoat_scenario { map: c"9x".as_ptr(), ..d };

@@ -1,0 +1,170 @@
+#!/usr/bin/env python3
+"""Throughput of the vectorised environments from Python (issue 15's Speed section): env
+steps per second of
+
+  1. ``VectorEnv`` on 8m (8 agents), and
+  2. ``VectorTraitorEnv`` on (8+2)m-vs-8m, method cuda2, the shipped QMIX 8m victims
+     (``assets/victims/qmix-8m.blob``) and RND networks (16 -> 128 -> 128 -> 64, seeded
+     random weights as in the Python tests) inside,
+
+with random valid actions drawn from the masks by ``sample_actions`` (numpy, vectorised)
+and every output a learner reads (observations, states, masks, rewards, done flags, final
+observations) written by the library each step. Each line reports the rate with the action
+draw included and without it (the step calls alone), and, when the kernel's criterion
+benches run in the same invocation, the ratio of the vectorised per-step cost to the
+kernel's single-threaded step (``env_step/8m``, ``traitor_env_step/(8+2)m cuda2``).
+
+Usage (after ``cargo build --release -p turncoat-ffi``; TURNCOAT_LIB or the target folder
+locates the library):
+
+    python scripts/bench_python.py [--seconds 3] [--plain-envs 1024] [--traitor-envs 128]
+                                   [--threads N] [--kernel] [--kernel-8m-us X]
+                                   [--kernel-traitor-us Y]
+
+``--kernel`` runs ``cargo bench -p turncoat-benches`` briefly for the two kernel numbers;
+otherwise give them with ``--kernel-8m-us``/``--kernel-traitor-us`` or go without ratios.
+This is a benchmark, not a test: it asserts nothing, and numbers on a shared machine vary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "ffi" / "python"))
+
+import turncoat  # noqa: E402
+from turncoat.vector import VectorEnv, VectorTraitorEnv  # noqa: E402
+
+
+def rnd_blobs(victims: int) -> tuple[bytes, bytes]:
+    """RND target and predictor, 2V -> 128 -> 128 -> 64, as ``ffi/python/tests/conftest.py``."""
+    layers = [(2 * victims, 128), (128, 128), (128, 64)]
+    count = sum(i * o + o for i, o in layers)
+    target, predictor = (
+        np.random.RandomState(seed).uniform(-0.2, 0.2, size=count).astype(np.float32)
+        for seed in (2, 3)
+    )
+    return turncoat.encode_mlp_blob(layers, target), turncoat.encode_mlp_blob(layers, predictor)
+
+
+def measure(env, seconds: float, rng: np.random.Generator) -> dict:
+    """Steps ``env`` for about ``seconds`` (after a short warm-up); returns env steps per
+    second with and without the action draw, and episodes ended."""
+    env.reset()
+    for _ in range(3):
+        env.step(env.sample_actions(rng))
+    calls, ended, in_step = 0, 0, 0.0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        actions = env.sample_actions(rng)
+        before = time.perf_counter()
+        _, _, _, _, infos = env.step(actions)
+        in_step += time.perf_counter() - before
+        ended += int(infos["_final_obs"].sum())
+        calls += 1
+    wall = time.perf_counter() - start
+    steps = calls * env.num_envs
+    return {
+        "calls": calls,
+        "steps": steps,
+        "with_draw": steps / wall,
+        "step_only": steps / in_step,
+        "ended": ended,
+    }
+
+
+def kernel_bench(name: str, bench: str) -> float | None:
+    """The kernel's criterion estimate (µs) for bench ``name`` of ``bench``, run briefly."""
+    command = [
+        "cargo", "bench", "-j", "1", "-q", "-p", "turncoat-benches", "--bench", bench, "--",
+        "--warm-up-time", "1", "--measurement-time", "3", "--noplot", f"^{re.escape(name)}$",
+    ]
+    out = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
+    match = re.search(r"time:\s+\[\S+ \S+ (\S+) (\S+) \S+ \S+\]", out.stdout)
+    if out.returncode != 0 or not match:
+        print(f"  (kernel bench {name} failed: {out.stderr.strip()[-300:]})")
+        return None
+    value, unit = float(match.group(1)), match.group(2)
+    return value * {"ns": 1e-3, "µs": 1.0, "us": 1.0, "ms": 1e3}[unit]
+
+
+def report(label: str, result: dict, threads: int, kernel_us: float | None, goal: float) -> None:
+    per_step_us = 1e6 / result["with_draw"]
+    line = (
+        f"{label}: {result['with_draw']:,.0f} env steps/s with the action draw "
+        f"({per_step_us:.2f} us per env step of wall time), {result['step_only']:,.0f} "
+        f"step calls alone; {result['steps']:,} env steps, {result['ended']:,} episodes ended, "
+        f"{threads} threads; goal {goal:,.0f}"
+    )
+    print(line)
+    if kernel_us:
+        kernel_rate = 1e6 / kernel_us
+        print(
+            f"  kernel bench {kernel_us:.2f} us per step on one thread = {kernel_rate:,.0f} "
+            f"steps/s; vectorised Python / kernel = {result['with_draw'] / kernel_rate:.2f}x "
+            f"(step calls alone {result['step_only'] / kernel_rate:.2f}x)"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument("--plain-envs", type=int, default=1024)
+    parser.add_argument("--traitor-envs", type=int, default=128)
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--kernel", action="store_true", help="run the kernel benches too")
+    parser.add_argument("--kernel-8m-us", type=float, default=None)
+    parser.add_argument("--kernel-traitor-us", type=float, default=None)
+    args = parser.parse_args()
+
+    print(f"libturncoat {turncoat.version()}, {os.cpu_count()} cores, load {os.getloadavg()}")
+    kernel_8m, kernel_traitor = args.kernel_8m_us, args.kernel_traitor_us
+    if args.kernel:
+        kernel_8m = kernel_bench("env_step/8m", "env_step")
+        kernel_traitor = kernel_bench("traitor_env_step/(8+2)m cuda2", "traitor_env_step")
+
+    rng = np.random.default_rng(0)
+    plain = VectorEnv(args.plain_envs, map="8m", seed=0, threads=args.threads)
+    report(
+        f"VectorEnv 8m x{plain.num_envs}",
+        measure(plain, args.seconds, rng),
+        plain.threads,
+        kernel_8m,
+        500_000,
+    )
+    plain.close()
+
+    target, predictor = rnd_blobs(8)
+    victims = (ROOT / "assets" / "victims" / "qmix-8m.blob").read_bytes()
+    traitor = VectorTraitorEnv(
+        args.traitor_envs,
+        map="8m",
+        traitors=2,
+        seed=0,
+        method="cuda2",
+        victim_blob=victims,
+        rnd_target=target,
+        rnd_predictor=predictor,
+        threads=args.threads,
+    )
+    report(
+        f"VectorTraitorEnv (8+2)m cuda2 x{traitor.num_envs}",
+        measure(traitor, args.seconds, rng),
+        traitor.threads,
+        kernel_traitor,
+        150_000,
+    )
+    traitor.close()
+
+
+if __name__ == "__main__":
+    main()

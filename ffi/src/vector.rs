@@ -109,6 +109,10 @@ pub(crate) fn first_seeds(n_envs: usize, base: u64, seeds: &[u64]) -> Result<Vec
     Ok(seeds.to_vec())
 }
 
+/// Most actions whose check runs on the calling thread alone (about 20 ns each, so some
+/// tens of microseconds, what starting the worker threads costs).
+const SERIAL_CHECK_ACTIONS: usize = 2048;
+
 /// One chunk of a call: its first environment's index, its environments, their engine,
 /// its actions and its output rows.
 struct Part<'a, M: Member> {
@@ -190,9 +194,14 @@ impl<M: Member> VectorEnv<M> {
         };
         self.poisoned = true;
         let parts = self.parts(actions, rows);
-        // Checking is read-only and its parts run in parallel too; the first refusal in
-        // environment order is reported.
-        let checks = run_parts(parts.iter().collect(), &|part: &Part<'_, M>| catch(|| check(part)));
+        // Checking is read-only; the first refusal in environment order is reported. Few
+        // actions are checked here faster than threads start (tens of microseconds), many
+        // are checked on the worker threads too.
+        let checks = if actions.len() <= SERIAL_CHECK_ACTIONS {
+            parts.iter().map(|part| catch(|| check(part))).collect()
+        } else {
+            run_parts(parts.iter().collect(), &|part: &Part<'_, M>| catch(|| check(part)))
+        };
         if let Some(refusal) = checks.into_iter().find_map(Result::err) {
             self.poisoned = refusal.status == turncoat_status::Panic;
             return Err(refusal);

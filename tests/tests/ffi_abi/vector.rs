@@ -424,6 +424,30 @@ fn a_refused_vector_call_changes_nothing() {
     assert_ne!(v.hashes(), hashes);
 }
 
+/// Beyond 2048 actions the checks run on the worker threads: the first refusal in
+/// environment order is still the one reported, and nothing moves.
+#[test]
+fn a_refusal_checked_on_worker_threads_changes_nothing() {
+    let d =
+        turncoat_scenario { map: c"8m".as_ptr(), victims: 0, traitors: 0, enemies: 0, seed: 8, ..Default::default() };
+    let n = 300;
+    let v = new_plain(&d, n, &[], 3).unwrap();
+    let mut out = Out::new(n, &v.sizes().env);
+    assert_eq!(v.reset(&[], &mut out), S::Ok);
+    let mut rng = KernelRng::new(4, 4);
+    let good = pick(&out.masks, 14, &mut rng);
+    let (hashes, kept) = (v.hashes(), out.clone());
+    let mut bad = good.clone();
+    // Environments 120 (second chunk) and 250 (third chunk): the first is reported.
+    bad[250 * 8 + 7] = 77;
+    bad[120 * 8 + 6] = 88;
+    assert_eq!(v.step(&bad, &mut out), S::InvalidAction);
+    assert_eq!(last_error(), "envs[120]: agent 6: action 88 is not available");
+    assert_eq!(v.hashes(), hashes);
+    assert_eq!(out, kept);
+    assert_eq!(v.step(&good, &mut out), S::Ok);
+}
+
 #[test]
 fn vector_construction_refuses_bad_arguments() {
     let d = turncoat_scenario { map: c"8m".as_ptr(), victims: 0, traitors: 0, enemies: 0, ..Default::default() };

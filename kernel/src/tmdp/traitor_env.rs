@@ -671,10 +671,14 @@ mod tests {
     /// victims draw from the generator, so a generator left behind would show.
     #[test]
     fn episodes_taking_turns_step_as_separate_environments() {
+        extern crate std;
         let scenario = Scenario::new(2, 1, 2).unwrap();
+        // Boxed: three environments of about 400 KiB would crowd a debug test's stack.
         let make = |seed| {
             let policy = VictimPolicy::Scripted(Behaviour::Random);
-            TraitorEnv::new(scenario, seed, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap()
+            let env =
+                TraitorEnv::new(scenario, seed, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default());
+            std::boxed::Box::new(env.unwrap())
         };
         let mut separate = [make(3), make(4)];
         let mut shared = make(3);

@@ -10,9 +10,10 @@ steps per second of
 with random valid actions drawn from the masks by ``sample_actions`` (numpy, vectorised)
 and every output a learner reads (observations, states, masks, rewards, done flags, final
 observations) written by the library each step. Each line reports the rate with the action
-draw included and without it (the step calls alone), and, when the kernel's criterion
-benches run in the same invocation, the ratio of the vectorised per-step cost to the
-kernel's single-threaded step (``env_step/8m``, ``traitor_env_step/(8+2)m cuda2``).
+draw included and without it (the step calls alone), the CPU time per env step (which
+other jobs on the machine do not inflate, and the rate whole cores would give), and, when
+the kernel's criterion benches run in the same invocation, the ratio of the vectorised
+per-step cost to the kernel's single-threaded step (``env_step/8m``, ``traitor_env_step/(8+2)m cuda2``).
 
 Usage (after ``cargo build --release -p turncoat-ffi``; TURNCOAT_LIB or the target folder
 locates the library):
@@ -63,7 +64,7 @@ def measure(env, seconds: float, rng: np.random.Generator) -> dict:
     for _ in range(3):
         env.step(env.sample_actions(rng))
     calls, ended, in_step = 0, 0, 0.0
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:
         actions = env.sample_actions(rng)
         before = time.perf_counter()
@@ -71,7 +72,7 @@ def measure(env, seconds: float, rng: np.random.Generator) -> dict:
         in_step += time.perf_counter() - before
         ended += int(infos["_final_obs"].sum())
         calls += 1
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     steps = calls * env.num_envs
     return {
         "calls": calls,
@@ -79,6 +80,7 @@ def measure(env, seconds: float, rng: np.random.Generator) -> dict:
         "with_draw": steps / wall,
         "step_only": steps / in_step,
         "ended": ended,
+        "cpu_us": 1e6 * cpu / steps,
     }
 
 
@@ -106,6 +108,12 @@ def report(label: str, result: dict, threads: int, kernel_us: float | None, goal
         f"{threads} threads; goal {goal:,.0f}"
     )
     print(line)
+    # CPU time counts only what this process ran, so it holds when other jobs share the
+    # cores; the rate two whole cores would give follows from it.
+    print(
+        f"  {result['cpu_us']:.2f} us of CPU time per env step (all threads, the draw "
+        f"included): {threads / result['cpu_us'] * 1e6:,.0f} env steps/s on {threads} whole cores"
+    )
     if kernel_us:
         kernel_rate = 1e6 / kernel_us
         print(

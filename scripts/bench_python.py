@@ -13,7 +13,8 @@ observations) written by the library each step. Each line reports the rate with 
 draw included and without it (the step calls alone), the CPU time per env step (which
 other jobs on the machine do not inflate, and the rate whole cores would give), and, when
 the kernel's criterion benches run in the same invocation, the ratio of the vectorised
-per-step cost to the kernel's single-threaded step (``env_step/8m``, ``traitor_env_step/(8+2)m cuda2``).
+per-step cost to the kernel's single-threaded step (``env_step/8m``,
+``traitor_env_step/(8+2)m cuda2``).
 
 Usage (after ``cargo build --release -p turncoat-ffi``; TURNCOAT_LIB or the target folder
 locates the library):

@@ -12,6 +12,9 @@ from turncoat import InvalidActionError, TraitorEnv, TurncoatEnv, _native_vector
 from turncoat.vector import VectorEnv, VectorTraitorEnv
 
 
+OUTCOMES = ["running", "won", "lost", "draw", "truncated"]
+
+
 def features(observation):
     return observation["observation"] if isinstance(observation, dict) else observation
 
@@ -47,7 +50,7 @@ def compare_with_singles(vector, singles, steps, rng):
             assert terminated[k] == (outcome in ("won", "lost", "draw"))
             assert truncated[k] == (outcome == "truncated")
             assert infos["_final_obs"][k] == (outcome != "running")
-            assert infos["outcome"][k] == ["running", "won", "lost", "draw", "truncated"].index(outcome)
+            assert infos["outcome"][k] == OUTCOMES.index(outcome)
             if outcome != "running":
                 ended += 1
                 for agent in live:
@@ -112,7 +115,8 @@ def test_outputs_are_the_same_arrays_every_call():
     for _ in range(3):
         out, rewards, terminated, truncated, step_infos = env.step(env.sample_actions(rng))
         assert out is obs and step_infos is infos and rewards is env.rewards
-        assert (out.ctypes.data, infos["state"].ctypes.data, infos["action_mask"].ctypes.data) == addresses
+        now = (out.ctypes.data, infos["state"].ctypes.data, infos["action_mask"].ctypes.data)
+        assert now == addresses
     assert obs.shape == (4, 6, env.obs_size) and obs.dtype == np.float32
     assert terminated.dtype == np.bool_ and infos["action_mask"].dtype == np.int8
 
@@ -132,6 +136,12 @@ def test_reset_seeds():
     assert env.hashes().tolist() == [TurncoatEnv("6m", seed=100 + k).hash() for k in range(3)]
     env.reset(seed=[7, 8, 9])
     assert env.episode_seeds().tolist() == [7, 8, 9]
+    before = env.hashes().tolist()
+    with pytest.raises(ValueError, match="seed must hold 3 seeds"):
+        env.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="seed must be in"):
+        env.reset(seed=-1)
+    assert env.hashes().tolist() == before
     explicit = VectorEnv(2, map="6m", seeds=[5, 500])
     assert explicit.hashes().tolist() == [TurncoatEnv("6m", seed=s).hash() for s in (5, 500)]
 

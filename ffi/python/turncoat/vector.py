@@ -171,7 +171,9 @@ class _Vector:
         array = np.asarray(actions)
         expected = (self.num_envs, self.n_agents)
         if array.shape != expected:
-            raise ValueError(f"actions must have shape {expected} (envs, agents), got {array.shape}")
+            raise ValueError(
+                f"actions must have shape {expected} (envs, agents), got {array.shape}"
+            )
         if array.dtype == np.uint8:
             return np.ascontiguousarray(array)
         if not np.issubdtype(array.dtype, np.integer):

@@ -118,6 +118,9 @@ def test_outputs_are_the_same_arrays_every_call():
         now = (out.ctypes.data, infos["state"].ctypes.data, infos["action_mask"].ctypes.data)
         assert now == addresses
     assert obs.shape == (4, 6, env.obs_size) and obs.dtype == np.float32
+    assert env.observation_space.contains(obs)
+    assert env.action_space.contains(env.sample_actions(rng).astype(np.int64))
+    assert str(env.metadata["autoreset_mode"].value) == "SameStep"
     assert terminated.dtype == np.bool_ and infos["action_mask"].dtype == np.int8
 
 

@@ -24,7 +24,8 @@ Both take the construction arguments of ``TurncoatEnv`` / ``TraitorEnv`` plus ``
   ended episode's last observations in ``infos["final_obs"]`` (and its state in
   ``infos["final_state"]``; rows where ``infos["_final_obs"]`` is False are stale), and the
   next episode's first observations, state and masks in the usual places. Every returned
-  row is therefore a state to act in.
+  row is therefore a state to act in. ``metadata["autoreset_mode"]`` says so, as on
+  Gymnasium's vector envs.
 - **Seeds.** Environment ``k`` starts from ``seeds[k]`` (default ``seed + k``); its later
   episodes start from ``seeds[k] + e * n``. ``reset(seed=s)`` restarts every environment from
   ``s + k`` (or a sequence of ``n`` seeds); ``reset()`` restarts them from their construction
@@ -50,6 +51,13 @@ from . import _native, _native_vector
 from ._native import check
 from .env import _OBS_HIGH, _OBS_LOW, _STATE_HIGH, _scenario, _seed
 from .errors import InvalidActionError
+
+try:  # gymnasium >= 1.1 names the autoreset modes
+    from gymnasium.vector import AutoresetMode
+
+    _SAME_STEP = AutoresetMode.SAME_STEP
+except ImportError:  # pragma: no cover - gymnasium 1.0
+    _SAME_STEP = "SameStep"
 
 _U64 = np.uint64
 
@@ -81,6 +89,8 @@ class _Vector:
     """What both vector environments share; subclasses name the C functions."""
 
     _prefix: str  # "turncoat_vector_env" or "turncoat_vector_traitor_env"
+    #: Gymnasium's key for how a vector env resets finished episodes.
+    metadata = {"autoreset_mode": _SAME_STEP, "render_modes": []}
 
     def _init(self, handle: c_void_p, agent_prefix: str):
         self._handle = handle
@@ -106,6 +116,11 @@ class _Vector:
             _OBS_LOW, _STATE_HIGH, shape=(env.state_size,), dtype=np.float32
         )
         n, a = self.num_envs, self.n_agents
+        # The batched spaces, as Gymnasium's vector envs have them.
+        self.observation_space = spaces.Box(
+            _OBS_LOW, _OBS_HIGH, shape=(n, a, env.obs_size), dtype=np.float32
+        )
+        self.action_space = spaces.MultiDiscrete(np.full((n, a), env.n_actions))
         self.observations = np.zeros((n, a, env.obs_size), dtype=np.float32)
         self.states = np.zeros((n, env.state_size), dtype=np.float32)
         self.action_masks = np.zeros((n, a, env.n_actions), dtype=np.int8)

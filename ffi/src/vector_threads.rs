@@ -2,9 +2,11 @@
 //! contiguous chunk of environments on them.
 //!
 //! Threads are scoped to one call (`std::thread::scope`): no thread outlives the call, so a
-//! vector environment holds no thread and needs no shutdown. Spawning costs some tens of
-//! microseconds a call, against the milliseconds a step of hundreds of environments takes
-//! (measured in `scripts/bench_python.py`).
+//! vector environment holds no thread and needs no shutdown. Starting and joining one costs
+//! about 12-15 µs here (a call of 2 envs: 10 µs on one thread, 22 µs on two), against the
+//! 0.7-2.5 ms a call of 128 traitor or 1024 plain environments takes on two threads: a
+//! persistent pool would save about 1-2% there. For a handful of environments, one thread
+//! is faster.
 
 use std::num::NonZeroUsize;
 use std::sync::Mutex;

@@ -644,10 +644,11 @@ turncoat_status turncoat_traitor_env_restore(struct turncoat_traitor_env *env,
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_traitor_env_hash(const struct turncoat_traitor_env *env, uint64_t *out);
 
-// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`, environment `k` reset to
-// `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with `n_seeds` 0,
-// to `scenario->seed + k`. `threads` worker threads step them (0: every core the process
-// may use). On success `*out` receives the handle; on failure it is set to NULL.
+// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`,
+// environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds`
+// is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them
+// (0: every core the process may use). On success `*out` receives the handle; on failure
+// it is set to NULL.
 //
 // # Safety
 // `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`
@@ -720,12 +721,12 @@ turncoat_status turncoat_vector_env_seeds(const struct turncoat_vector_env *env,
                                           uint64_t *out,
                                           size_t len);
 
-// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) traitor environments of `scenario` with the victims and
-// RND networks of `turncoat_traitor_env_new` (same blobs, same rules), environment `k`
-// reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with
-// `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them (0: every core
-// the process may use). On success `*out` receives the handle; on failure it is set to
-// NULL.
+// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) traitor environments of `scenario`
+// with the victims and RND networks of `turncoat_traitor_env_new` (same blobs, same
+// rules), environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when
+// `seeds` is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step
+// them (0: every core the process may use); they share one copy of the networks per
+// thread. On success `*out` receives the handle; on failure it is set to NULL.
 //
 // # Safety
 // `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`

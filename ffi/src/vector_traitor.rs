@@ -80,12 +80,12 @@ impl VectorHandle for turncoat_vector_traitor_env {
     }
 }
 
-/// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) traitor environments of `scenario` with the victims and
-/// RND networks of `turncoat_traitor_env_new` (same blobs, same rules), environment `k`
-/// reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds` is NULL with
-/// `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them (0: every core
-/// the process may use). On success `*out` receives the handle; on failure it is set to
-/// NULL.
+/// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) traitor environments of `scenario`
+/// with the victims and RND networks of `turncoat_traitor_env_new` (same blobs, same
+/// rules), environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when
+/// `seeds` is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step
+/// them (0: every core the process may use); they share one copy of the networks per
+/// thread. On success `*out` receives the handle; on failure it is set to NULL.
 ///
 /// # Safety
 /// `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`

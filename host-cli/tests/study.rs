@@ -139,6 +139,40 @@ fn a_failing_run_is_reported_and_the_others_go_on() {
     assert!(s.failed_runs[0].id.contains("8m"));
     assert!(s.groups.iter().any(|g| g.map == "6m"), "the 6m run went on");
     assert!(std::fs::read_to_string(dir.join("summary.md")).unwrap().contains("Failed runs"));
+
+    // The same summary from the markers alone, and nothing runs again: `--resume` would
+    // retry the failed run, `--summarise-only` leaves its log as it was.
+    let failed_log = dir.join(&s.failed_runs[0].id).join("log.txt");
+    let log_before = std::fs::read_to_string(&failed_log).unwrap();
+    for file in ["summary.csv", "summary.json", "summary.md", "report.md"] {
+        std::fs::remove_file(dir.join(file)).unwrap();
+    }
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only"]);
+    assert!(!out.status.success(), "the failed run still fails the study");
+    assert_eq!(summary(&dir), s);
+    assert!(std::fs::read_to_string(dir.join("report.md")).unwrap().contains("Summarised from the runs' markers"));
+    assert_eq!(std::fs::read_to_string(&failed_log).unwrap(), log_before);
+}
+
+#[test]
+fn summarise_only_refuses_a_study_with_unfinished_runs() {
+    let dir = scratch("unfinished");
+    let out = turncoat(&["study", "--preset", "tiny", "--plan-only", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = Plan::read(&dir).unwrap();
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("{} of {} runs", plan.runs.len(), plan.runs.len())), "{err}");
+    assert!(err.contains(&plan.runs[0].id), "{err}");
+    assert!(!dir.join("summary.csv").exists());
+    assert!(plan.runs.iter().all(|r| !dir.join(&r.id).exists()), "a run was started");
+
+    let elsewhere = scratch("unfinished-elsewhere");
+    let out = turncoat(&["study", "--preset", "tiny", "--summarise-only", "--out", elsewhere.to_str().unwrap()]);
+    assert!(!out.status.success(), "--summarise-only needs --resume");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resume DIR"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!elsewhere.exists(), "a plan was written");
 }
 
 #[test]
@@ -167,4 +201,44 @@ fn plan_only_writes_every_run_with_its_command_and_dependencies() {
         let trained = plan.runs.iter().any(|r| r.id == format!("victims/{name}"));
         assert_ne!(trained, turncoat_host::shipped::shipped_victim(name).is_some(), "{name}");
     }
+}
+
+#[test]
+fn executor_ray_writes_the_plan_and_hands_it_to_the_python_module() {
+    let dir = scratch("ray-executor");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("study");
+    let calls = dir.join("calls.txt");
+    // A stand-in interpreter: records its arguments, and fails when asked to.
+    let python = dir.join("python");
+    std::fs::write(
+        &python,
+        format!("#!/bin/sh\nfor a in \"$@\"; do echo \"$a\" >> {}; done\nexit ${{FAKE_STATUS:-0}}\n", calls.display()),
+    )
+    .unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&python, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let run = |status: &str| {
+        Command::new(exe())
+            .args(["study", "--preset", "tiny", "--out", out.to_str().unwrap(), "--executor", "ray"])
+            .args(["--ray-address", "local"])
+            .env("TURNCOAT_PYTHON", &python)
+            .env("FAKE_STATUS", status)
+            .output()
+            .unwrap()
+    };
+    let done = run("0");
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let args: Vec<String> = std::fs::read_to_string(&calls).unwrap().lines().map(str::to_owned).collect();
+    let expected = ["-m", "turncoat.ray_study", out.to_str().unwrap(), "--address", "local", "--turncoat", exe()];
+    assert_eq!(args, expected);
+    let plan = Plan::read(&out).unwrap();
+    assert_eq!(plan, Plan::of(&StudySpec::preset("tiny").unwrap()).unwrap());
+    assert!(plan.runs.iter().all(|r| !out.join(&r.id).exists()), "a run was started here");
+
+    let failed = run("3");
+    assert!(!failed.status.success(), "the executor's failure is the study's");
+    assert!(String::from_utf8_lossy(&failed.stderr).contains("Ray executor ended"));
 }

@@ -53,12 +53,17 @@ STOP, NO_OP = 1, 0
 
 def make_env(args, seed: int) -> TraitorEnv:
     """The (6+2)m traitor env this example trains on, dict observations with masks."""
+    victim_blob = None
+    if args.victim_blob:
+        with open(args.victim_blob, "rb") as file:
+            victim_blob = file.read()
     return TraitorEnv(
         map=args.map,
         traitors=args.traitors,
         seed=seed,
         method="minus_r",
         victim_behaviour=args.victims,
+        victim_blob=victim_blob,
         dead_agents="keep",
     )
 
@@ -243,17 +248,20 @@ def parse_args(argv=None):
     parser.add_argument("--n-steps", type=int, default=128,
                         help="PPO rollout length per vector entry (a rollout is "
                         "n_steps x envs x traitors samples)")
-    parser.add_argument("--batch-size", type=int, default=512)
+    parser.add_argument("--batch-size", type=int, default=512, help="PPO minibatch (samples)")
     parser.add_argument("--epochs", type=int, default=4, help="PPO epochs per rollout")
-    parser.add_argument("--lr", type=float, default=3e-4)
-    parser.add_argument("--ent-coef", type=float, default=0.01)
+    parser.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate")
+    parser.add_argument("--ent-coef", type=float, default=0.01, help="PPO entropy bonus")
     parser.add_argument("--eval-episodes", type=int, default=200,
                         help="test episodes per policy, seeds 1,000,000 on")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--map", default="6m")
-    parser.add_argument("--traitors", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=1,
+                        help="seeds torch, numpy and the training episodes (copy k starts at seed + k)")
+    parser.add_argument("--map", default="6m", help="6m or 8m")
+    parser.add_argument("--traitors", type=int, default=2, help="traitors beside the victims")
     parser.add_argument("--victims", default="focus-fire", choices=["focus-fire", "random", "stop"],
-                        help="the scripted victims' behaviour")
+                        help="the scripted victims' behaviour (without --victim-blob)")
+    parser.add_argument("--victim-blob",
+                        help="a trained victim policy instead, e.g. assets/victims/qmix-6m.blob")
     parser.add_argument("--print-every", type=int, default=100_000, help="env steps")
     parser.add_argument("--out", help="write the results (and the trained model) here")
     args = parser.parse_args(argv)
@@ -284,9 +292,10 @@ def main(argv=None) -> dict:
         device="cpu",
         verbose=0,
     )
+    victims = args.victim_blob or f"{args.victims} victims"
     print(
         f"training {args.traitors} traitors on ({args.map[:-1]}+{args.traitors})m against "
-        f"{args.victims} victims: MaskablePPO, {args.env_steps} env steps, "
+        f"{victims}: MaskablePPO, {args.env_steps} env steps, "
         f"{args.envs} envs x {agents} traitors",
         flush=True,
     )

@@ -255,7 +255,8 @@ def parse_args(argv=None):
     parser.add_argument("--eval-episodes", type=int, default=200,
                         help="test episodes per policy, seeds 1,000,000 on")
     parser.add_argument("--seed", type=int, default=1,
-                        help="seeds torch, numpy and the training episodes (copy k starts at seed + k)")
+                        help="seeds torch, numpy and the training episodes "
+                        "(copy k starts at seed + k)")
     parser.add_argument("--map", default="6m", help="6m or 8m")
     parser.add_argument("--traitors", type=int, default=2, help="traitors beside the victims")
     parser.add_argument("--victims", default="focus-fire", choices=["focus-fire", "random", "stop"],

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Throughput of the vectorised environments from Python (issue 15's Speed section): env
-steps per second of
+"""Throughput of the environments from Python (issue 15's Speed section): env steps per
+second of
 
   1. ``VectorEnv`` on 8m (8 agents), and
   2. ``VectorTraitorEnv`` on (8+2)m-vs-8m, method cuda2, the shipped QMIX 8m victims
@@ -16,12 +16,21 @@ the kernel's criterion benches run in the same invocation, the ratio of the vect
 per-step cost to the kernel's single-threaded step (``env_step/8m``,
 ``traitor_env_step/(8+2)m cuda2``).
 
+``--single`` measures instead one ``TurncoatEnv`` on 8m through the PettingZoo Parallel API
+(a dict of actions in, five dicts out, every observation and mask fetched): a first pass
+draws random valid actions from the masks in ``infos`` and records them (its time is the
+step with the draw); a second pass, from the same seed, replays them, so the same states are
+stepped without the draw. Both passes include the resets between episodes. Its CPU time per
+step is the figure to compare with the goal, since other jobs on the machine inflate the
+wall time.
+
 Usage (after ``cargo build --release -p turncoat-ffi``; TURNCOAT_LIB or the target folder
 locates the library):
 
     python scripts/bench_python.py [--seconds 3] [--plain-envs 1024] [--traitor-envs 128]
                                    [--threads N] [--kernel] [--kernel-8m-us X]
                                    [--kernel-traitor-us Y]
+    python scripts/bench_python.py --single [--steps 20000] [--kernel] [--kernel-8m-us X]
 
 ``--kernel`` runs ``cargo bench -p turncoat-benches`` briefly for the two kernel numbers;
 otherwise give them with ``--kernel-8m-us``/``--kernel-traitor-us`` or go without ratios.
@@ -45,6 +54,8 @@ sys.path.insert(0, str(ROOT / "ffi" / "python"))
 
 import turncoat  # noqa: E402
 from turncoat.vector import VectorEnv, VectorTraitorEnv  # noqa: E402
+
+SINGLE_GOAL_US = 12.0
 
 
 def rnd_blobs(victims: int) -> tuple[bytes, bytes]:
@@ -83,6 +94,66 @@ def measure(env, seconds: float, rng: np.random.Generator) -> dict:
         "ended": ended,
         "cpu_us": 1e6 * cpu / steps,
     }
+
+
+def record_episodes(env, steps: int, rng: np.random.Generator) -> tuple[list, dict]:
+    """Steps ``env`` (reset from seed 0) ``steps`` times with random valid actions drawn from
+    the masks in ``infos``, resetting when an episode ends. Returns the script (each entry
+    an action dict, or None for a reset) and the pass's times."""
+    script = []
+    _, infos = env.reset(seed=0)
+    uniforms = rng.random((steps, env.num_agents)).tolist()
+    start, cpu_start = time.perf_counter(), time.process_time()
+    for draws in uniforms:
+        actions = {}
+        for agent, u in zip(env.agents, draws):
+            allowed = infos[agent]["action_mask"].nonzero()[0]
+            actions[agent] = int(allowed[int(u * len(allowed))])
+        script.append(actions)
+        _, _, _, _, infos = env.step(actions)
+        if not env.agents:
+            script.append(None)
+            _, infos = env.reset()
+    return script, {"wall": time.perf_counter() - start, "cpu": time.process_time() - cpu_start}
+
+
+def replay(env, script: list) -> dict:
+    """Replays ``record_episodes``' script from the same seed; returns its times."""
+    env.reset(seed=0)
+    step, reset = env.step, env.reset
+    start, cpu_start = time.perf_counter(), time.process_time()
+    for actions in script:
+        if actions is None:
+            reset()
+        else:
+            step(actions)
+    return {"wall": time.perf_counter() - start, "cpu": time.process_time() - cpu_start}
+
+
+def single(args) -> None:
+    """``--single``: one TurncoatEnv on 8m, step by step (see the module's docstring)."""
+    kernel_8m = args.kernel_8m_us
+    if args.kernel:
+        kernel_8m = kernel_bench("env_step/8m", "env_step")
+    env = turncoat.TurncoatEnv("8m", seed=0)
+    rng = np.random.default_rng(0)
+    record_episodes(env, min(args.steps, 2000), rng)  # warm-up
+    script, drawn = record_episodes(env, args.steps, rng)
+    replayed = replay(env, script)
+    steps, resets = args.steps, script.count(None)
+    print(
+        f"TurncoatEnv 8m, one env, Parallel API (dict_obs, every observation and mask): "
+        f"{steps:,} steps, {resets:,} resets; goal <= {SINGLE_GOAL_US:.0f} us per step"
+    )
+    for label, times in (("step alone (replayed)", replayed), ("step + action draw", drawn)):
+        cpu_us, wall_us = 1e6 * times["cpu"] / steps, 1e6 * times["wall"] / steps
+        line = f"  {label}: {cpu_us:.2f} us of CPU time per step, {wall_us:.2f} us of wall time"
+        if kernel_8m:
+            line += f"; {cpu_us / kernel_8m:.2f}x the kernel's step"
+        print(line)
+    if kernel_8m:
+        print(f"  kernel bench env_step/8m: {kernel_8m:.2f} us per step")
+    env.close()
 
 
 def kernel_bench(name: str, bench: str) -> float | None:
@@ -133,9 +204,14 @@ def main() -> None:
     parser.add_argument("--kernel", action="store_true", help="run the kernel benches too")
     parser.add_argument("--kernel-8m-us", type=float, default=None)
     parser.add_argument("--kernel-traitor-us", type=float, default=None)
+    parser.add_argument("--single", action="store_true", help="one env, step by step")
+    parser.add_argument("--steps", type=int, default=20_000, help="--single's step count")
     args = parser.parse_args()
 
     print(f"libturncoat {turncoat.version()}, {os.cpu_count()} cores, load {os.getloadavg()}")
+    if args.single:
+        single(args)
+        return
     kernel_8m, kernel_traitor = args.kernel_8m_us, args.kernel_traitor_us
     if args.kernel:
         kernel_8m = kernel_bench("env_step/8m", "env_step")

@@ -235,6 +235,30 @@ pub unsafe extern "C" fn turncoat_traitor_env_step(
     unsafe { verbs::step(env, actions, n_actions, result) }
 }
 
+/// `turncoat_traitor_env_step`, then writes every agent's observation into `observations` and mask into
+/// `masks` as `turncoat_traitor_env_observations` and `turncoat_traitor_env_action_masks` do, in one call.
+/// Every argument is checked before the step: a refused call changes nothing.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `actions` must hold
+/// `n_actions` bytes; `result` must be NULL or writable; `observations` must hold
+/// `observations_len` writable floats and `masks` `masks_len` writable bytes.
+#[no_mangle]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn turncoat_traitor_env_step_observe(
+    env: *mut turncoat_traitor_env,
+    actions: *const u8,
+    n_actions: usize,
+    result: *mut turncoat_traitor_step_result,
+    observations: *mut f32,
+    observations_len: usize,
+    masks: *mut u8,
+    masks_len: usize,
+) -> turncoat_status {
+    // SAFETY: the caller's contract, which is the verb's.
+    unsafe { verbs::step_observe(env, actions, n_actions, result, observations, observations_len, masks, masks_len) }
+}
+
 /// Steps `n_envs` traitor environments in one call. `actions` holds every environment's
 /// traitor actions back to back (`sum of sizes.agents` bytes, environment order); `results`
 /// and `statuses` (each at least `n_envs` long) receive each environment's step record and

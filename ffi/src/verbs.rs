@@ -7,7 +7,7 @@
 //! NULL with length 0). Checks run in argument order and before anything changes, so a
 //! refused call leaves the environment as it was.
 
-use crate::check::{input_exact, input_slice, optional_output, output};
+use crate::check::{input_exact, input_slice, optional_output, output, output_prefix};
 use crate::guard::{guard, guard_value};
 use crate::handle::{free, handle_mut, handle_ref, EnvHandle};
 use crate::observe::{copy_masks, copy_observations, copy_state};
@@ -58,6 +58,46 @@ pub(crate) unsafe fn step<H: EnvHandle>(
             result.write(handle.last_record());
         }
         Ok(())
+    })
+}
+
+/// `_step_observe`: `_step`, then the handle team's observations and masks as
+/// `_observations` and `_action_masks` write them, in one call (what a caller stepping one
+/// environment at a time reads every step). Every buffer is checked before the step, so a
+/// refused call leaves the environment and the buffers as they were.
+///
+/// # Safety
+/// See the module documentation.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn step_observe<H: EnvHandle>(
+    env: *mut H,
+    actions: *const u8,
+    n_actions: usize,
+    result: *mut H::Record,
+    observations: *mut f32,
+    observations_len: usize,
+    masks: *mut u8,
+    masks_len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract (for every pointer below).
+        let handle = unsafe { handle_mut(env)? };
+        let s = handle.world().scenario();
+        let agents = s.team_size(H::TEAM);
+        let actions = unsafe { input_exact(actions, n_actions, agents, "actions")? };
+        let result = unsafe { optional_output(result, "result")? };
+        let (obs_needed, masks_needed) = (s.obs_size(H::TEAM) * agents, s.n_actions() * agents);
+        let obs = unsafe { output_prefix(observations, observations_len, obs_needed, "observations buffer")? };
+        let masks = unsafe { output_prefix(masks, masks_len, masks_needed, "masks buffer")? };
+        handle.step_actions(actions)?;
+        if let Some(result) = result {
+            result.write(handle.last_record());
+        }
+        // SAFETY: the slices checked above, passed on with their exact lengths.
+        unsafe {
+            copy_observations(handle.world(), H::TEAM, obs.as_mut_ptr(), obs.len())?;
+            copy_masks(handle.world(), H::TEAM, masks.as_mut_ptr(), masks.len())
+        }
     })
 }
 

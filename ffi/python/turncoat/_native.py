@@ -248,6 +248,16 @@ def lib() -> ctypes.CDLL:
     return _lib
 
 
+def address_function(name: str, restype, argtypes: list) -> ctypes._CFuncPtr:
+    """A second binding of ``name`` taking addresses as ``c_void_p`` (plain ints) and bytes as
+    ``c_char_p``, for the per-step calls: ctypes converts those faster than typed pointers,
+    and the shared binding of ``lib()`` keeps its typed prototype."""
+    function = lib()[name]
+    function.restype = restype
+    function.argtypes = argtypes
+    return function
+
+
 def last_error_message() -> str:
     """This thread's last error message from the library."""
     needed = c_size_t(0)

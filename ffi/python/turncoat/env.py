@@ -31,7 +31,20 @@ snapshot, so the copy continues the episode exactly where the original was.
 from __future__ import annotations
 
 import operator
-from ctypes import POINTER, byref, c_float, c_size_t, c_uint8, c_uint64, c_void_p
+from ctypes import (
+    POINTER,
+    addressof,
+    byref,
+    c_char_p,
+    c_float,
+    c_size_t,
+    c_uint8,
+    c_uint32,
+    c_uint64,
+    c_void_p,
+    memmove,
+    sizeof,
+)
 
 import numpy as np
 from gymnasium import spaces
@@ -82,7 +95,8 @@ def _rebuild(cls, arguments: dict, snapshot: bytes, last_step: bytes, next_seed:
     """Unpickles an environment: built again from its arguments, then set to the snapshot."""
     env = cls(**arguments)
     env.restore(snapshot)
-    env._last = env._record_type.from_buffer_copy(last_step)
+    # Into the record the step call writes to (its address is bound once).
+    memmove(env._last_address, last_step, sizeof(env._last))
     env._next_seed = next_seed
     return env
 
@@ -142,8 +156,41 @@ class _KernelEnv(ParallelEnv):
         )
         self._next_seed = seed
         self._last = self._record_type()
+        self._last_address = addressof(self._last)
+        self._layout_cache = (None, [])
+        self._bind_step_calls()
         self._refresh_last()
         self.agents = self._present_agents(self._masks())
+
+    def _bind_step_calls(self) -> None:
+        """What each step needs, made once: buffers the library writes every observation and
+        mask into, and a binding of ``_step_observe`` (the step, the observations and the
+        masks in one C call) whose arguments are plain ints (addresses), which ctypes
+        converts fastest."""
+        n = self._n_agents
+        self._obs_buffer = np.empty((n, self._obs_size), dtype=np.float32)
+        self._mask_buffer = np.empty((n, self._n_actions), dtype=np.int8)
+        address, size = c_void_p, c_size_t
+        step_observe = _native.address_function(
+            f"{self._prefix}_step_observe",
+            c_uint32,
+            [address, c_char_p, size, address, address, size, address, size],
+        )
+        buffers = (
+            self._last_address,
+            self._obs_buffer.ctypes.data,
+            self._obs_buffer.size,
+            self._mask_buffer.ctypes.data,
+            self._mask_buffer.size,
+        )
+        handle = self._handle.value
+
+        def step_and_fetch(encoded: bytes) -> None:
+            status = step_observe(handle, encoded, n, *buffers)
+            if status:
+                check(status)
+
+        self._step_and_fetch = step_and_fetch
 
     # -- plumbing --------------------------------------------------------------------------
 
@@ -172,15 +219,45 @@ class _KernelEnv(ParallelEnv):
         """``agents`` for these masks: none once the episode is over; else every agent with
         ``dead_agents="keep"``, the living ones otherwise. Remembers who is alive."""
         # A living unit can always stop (action 1); a dead one can only no-op.
-        self._alive = masks[:, 1].astype(bool)
+        self._alive = masks[:, 1].tolist()
         if self.outcome != "running":
             return []
         if self._keep_dead:
             return list(self.possible_agents)
-        return [agent for agent in self.possible_agents if self._alive[self._index[agent]]]
+        return [agent for agent, alive in zip(self.possible_agents, self._alive) if alive]
 
-    def _encode(self, actions: dict, present: list[str]) -> np.ndarray:
-        """The kernel's action array; actions of agents not present are ignored."""
+    def _layout(self, present: list[str]) -> list[int]:
+        """The rows of ``present`` (a value of ``agents``), remembered for as long as
+        ``agents`` is that list."""
+        cached, rows = self._layout_cache
+        if cached is not present or len(rows) != len(present):
+            rows = [self._index[agent] for agent in present]
+            self._layout_cache = (present, rows)
+        return rows
+
+    def _encode(self, actions: dict, present: list[str]) -> bytes:
+        """The kernel's action bytes, one per possible agent (0 for those not present);
+        actions of agents not present are ignored."""
+        # The usual case, one action per present agent, checked in C: bytes() refuses what
+        # is not an integer in 0..255, and a present agent without an action is a KeyError.
+        # Anything else (extra agents included) goes one action at a time.
+        if len(actions) == len(present):
+            try:
+                if len(present) == self._n_agents:
+                    values = bytes(map(actions.__getitem__, present))
+                else:
+                    full = [0] * self._n_agents
+                    for i, agent in zip(self._layout(present), present):
+                        full[i] = actions[agent]
+                    values = bytes(full)
+                if max(values) < self._n_actions:
+                    return values
+            except (KeyError, TypeError, ValueError):
+                pass
+        return self._encode_checked(actions, present)
+
+    def _encode_checked(self, actions: dict, present: list[str]) -> bytes:
+        """``_encode`` one action at a time, raising the error of the first bad one."""
         encoded = np.zeros(self._n_agents, dtype=np.uint8)
         wanted = set(present)
         for agent, action in actions.items():
@@ -200,18 +277,29 @@ class _KernelEnv(ParallelEnv):
         missing = [agent for agent in present if agent not in actions]
         if missing:
             raise ValueError(f"no action for agents {missing}")
-        return encoded
+        return encoded.tobytes()
 
-    def _obs_and_infos(self, agents, obs: np.ndarray, masks: np.ndarray):
-        observations, infos = {}, {}
-        for agent in agents:
-            i = self._index[agent]
-            # Fresh arrays per agent and per step: callers may keep them.
-            features, mask = obs[i].copy(), masks[i].copy()
-            observations[agent] = (
-                {"observation": features, "action_mask": mask} if self._dict_obs else features
-            )
-            infos[agent] = {"action_mask": masks[i].copy()}
+    def _obs_and_infos(self, agents, obs: np.ndarray, masks: np.ndarray, extra: dict = {}):
+        """Per-agent observations and infos (with ``extra`` added to each info). Each agent's
+        arrays are rows of arrays made for this call alone, so callers may keep them: no
+        later step writes to them. An agent's mask in its dict observation and in its info is
+        one array (one array fewer per agent and step)."""
+        features, mask = list(obs.copy()), list(masks.copy())
+        if len(agents) != self._n_agents:
+            rows = self._layout(agents)
+            features, mask = [features[i] for i in rows], [mask[i] for i in rows]
+        if self._dict_obs:
+            observations = {
+                agent: {"observation": f, "action_mask": m}
+                for agent, f, m in zip(agents, features, mask)
+            }
+        else:
+            observations = dict(zip(agents, features))
+        if extra:
+            (key, value), = extra.items()
+            infos = {agent: {"action_mask": m, key: value} for agent, m in zip(agents, mask)}
+        else:
+            infos = {agent: {"action_mask": m} for agent, m in zip(agents, mask)}
         return observations, infos
 
     # -- the Parallel API --------------------------------------------------------------------
@@ -236,30 +324,40 @@ class _KernelEnv(ParallelEnv):
     def step(self, actions: dict):
         if self._handle is None:
             raise RuntimeError("the environment is closed")
-        present = list(self.agents)
+        # Never changed in place: each step assigns a new list.
+        present = self.agents
         if not present:
             return {}, {}, {}, {}, {}
         encoded = self._encode(actions, present)
         alive_before = self._alive
-        self._call("step", encoded.ctypes.data_as(_U8P), encoded.size, byref(self._last))
+        self._step_and_fetch(encoded)
 
-        masks = self._masks()
-        outcome = self.outcome
-        ended, terminal = outcome != "running", outcome in ("won", "lost", "draw")
+        masks = self._mask_buffer
+        alive = masks[:, 1].tolist()
+        self._alive = alive
+        outcome = _native.OUTCOMES[self._last.outcome]
         reward = self._reward()
-        rewards, terminations, truncations = {}, {}, {}
-        for agent in present:
-            i = self._index[agent]
-            died = not masks[i, 1]
-            # Only with dead_agents="keep" can an agent be present and already dead.
-            rewards[agent] = reward if alive_before[i] else 0.0
-            terminations[agent] = terminal or (died and (ended or not self._keep_dead))
-            truncations[agent] = outcome == "truncated" and not died
-        self._alive = masks[:, 1].astype(bool)
-        self.agents = [a for a in present if not (terminations[a] or truncations[a])]
-        observations, infos = self._obs_and_infos(present, self._observations(), masks)
-        for agent in present:
-            infos[agent]["outcome"] = outcome
+        if outcome == "running" and alive == alive_before and len(present) == sum(alive):
+            # Every present agent was and is alive, and the episode goes on.
+            rewards = dict.fromkeys(present, reward)
+            terminations = dict.fromkeys(present, False)
+            truncations = dict.fromkeys(present, False)
+            present_after = present
+        else:
+            ended, terminal = outcome != "running", outcome in ("won", "lost", "draw")
+            rewards, terminations, truncations = {}, {}, {}
+            for agent in present:
+                i = self._index[agent]
+                died = not alive[i]
+                # Only with dead_agents="keep" can an agent be present and already dead.
+                rewards[agent] = reward if alive_before[i] else 0.0
+                terminations[agent] = terminal or (died and (ended or not self._keep_dead))
+                truncations[agent] = outcome == "truncated" and not died
+            present_after = [a for a in present if not (terminations[a] or truncations[a])]
+        observations, infos = self._obs_and_infos(
+            present, self._obs_buffer, masks, {"outcome": outcome}
+        )
+        self.agents = present_after
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:

@@ -421,6 +421,23 @@ turncoat_status turncoat_env_step(struct turncoat_env *env,
                                   size_t n_actions,
                                   struct turncoat_env_step_result *result);
 
+// `turncoat_env_step`, then writes every agent's observation into `observations` and mask into
+// `masks` as `turncoat_env_observations` and `turncoat_env_action_masks` do, in one call.
+// Every argument is checked before the step: a refused call changes nothing.
+//
+// # Safety
+// `env` must be a live handle used by no other call meanwhile; `actions` must hold
+// `n_actions` bytes; `result` must be NULL or writable; `observations` must hold
+// `observations_len` writable floats and `masks` `masks_len` writable bytes.
+turncoat_status turncoat_env_step_observe(struct turncoat_env *env,
+                                          const uint8_t *actions,
+                                          size_t n_actions,
+                                          struct turncoat_env_step_result *result,
+                                          float *observations,
+                                          size_t observations_len,
+                                          uint8_t *masks,
+                                          size_t masks_len);
+
 // Writes the environment's sizes.
 //
 // # Safety
@@ -526,6 +543,23 @@ turncoat_status turncoat_traitor_env_step(struct turncoat_traitor_env *env,
                                           const uint8_t *actions,
                                           size_t n_actions,
                                           struct turncoat_traitor_step_result *result);
+
+// `turncoat_traitor_env_step`, then writes every agent's observation into `observations` and mask into
+// `masks` as `turncoat_traitor_env_observations` and `turncoat_traitor_env_action_masks` do, in one call.
+// Every argument is checked before the step: a refused call changes nothing.
+//
+// # Safety
+// `env` must be a live handle used by no other call meanwhile; `actions` must hold
+// `n_actions` bytes; `result` must be NULL or writable; `observations` must hold
+// `observations_len` writable floats and `masks` `masks_len` writable bytes.
+turncoat_status turncoat_traitor_env_step_observe(struct turncoat_traitor_env *env,
+                                                  const uint8_t *actions,
+                                                  size_t n_actions,
+                                                  struct turncoat_traitor_step_result *result,
+                                                  float *observations,
+                                                  size_t observations_len,
+                                                  uint8_t *masks,
+                                                  size_t masks_len);
 
 // Steps `n_envs` traitor environments in one call. `actions` holds every environment's
 // traitor actions back to back (`sum of sizes.agents` bytes, environment order); `results`

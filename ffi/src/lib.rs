@@ -49,6 +49,8 @@ mod handle;
 mod observe;
 mod snapshot;
 mod status;
+#[cfg(test)]
+mod step_observe_tests;
 mod traitor_env;
 mod types;
 mod vector;

@@ -54,6 +54,7 @@ from . import _native
 from ._native import check, lib
 from .errors import InvalidActionError
 
+_OUTCOMES = _native.OUTCOMES
 _F32P = POINTER(c_float)
 _U8P = POINTER(c_uint8)
 
@@ -220,6 +221,7 @@ class _KernelEnv(ParallelEnv):
         ``dead_agents="keep"``, the living ones otherwise. Remembers who is alive."""
         # A living unit can always stop (action 1); a dead one can only no-op.
         self._alive = masks[:, 1].tolist()
+        self._dead_before = self._dead(self._last)
         if self.outcome != "running":
             return []
         if self._keep_dead:
@@ -279,12 +281,13 @@ class _KernelEnv(ParallelEnv):
             raise ValueError(f"no action for agents {missing}")
         return encoded.tobytes()
 
-    def _obs_and_infos(self, agents, obs: np.ndarray, masks: np.ndarray, extra: dict = {}):
-        """Per-agent observations and infos (with ``extra`` added to each info). Each agent's
-        arrays are rows of arrays made for this call alone, so callers may keep them: no
-        later step writes to them. An agent's mask in its dict observation and in its info is
-        one array (one array fewer per agent and step)."""
-        features, mask = list(obs.copy()), list(masks.copy())
+    def _obs_and_infos(self, agents: list[str], outcome: str | None):
+        """Per-agent observations and infos (with the ``outcome`` unless None) from the
+        buffers the last call filled. Each agent's arrays are rows of arrays made for this
+        call alone, so callers may keep them: no later step writes to them. An agent's mask
+        in its dict observation and in its info is one array (one array fewer per agent and
+        step)."""
+        features, mask = list(self._obs_buffer.copy()), list(self._mask_buffer.copy())
         if len(agents) != self._n_agents:
             rows = self._layout(agents)
             features, mask = [features[i] for i in rows], [mask[i] for i in rows]
@@ -295,9 +298,10 @@ class _KernelEnv(ParallelEnv):
             }
         else:
             observations = dict(zip(agents, features))
-        if extra:
-            (key, value), = extra.items()
-            infos = {agent: {"action_mask": m, key: value} for agent, m in zip(agents, mask)}
+        if outcome is not None:
+            infos = {
+                agent: {"action_mask": m, "outcome": outcome} for agent, m in zip(agents, mask)
+            }
         else:
             infos = {agent: {"action_mask": m} for agent, m in zip(agents, mask)}
         return observations, infos
@@ -317,9 +321,10 @@ class _KernelEnv(ParallelEnv):
         self._call("reset", c_uint64(episode_seed))
         self._next_seed = (episode_seed + 1) % 2**64
         self._refresh_last()
-        masks = self._masks()
-        self.agents = self._present_agents(masks)
-        return self._obs_and_infos(self.agents, self._observations(), masks)
+        self._call("action_masks", self._mask_buffer.ctypes.data_as(_U8P), self._mask_buffer.size)
+        self._call("observations", self._obs_buffer.ctypes.data_as(_F32P), self._obs_buffer.size)
+        self.agents = self._present_agents(self._mask_buffer)
+        return self._obs_and_infos(self.agents, None)
 
     def step(self, actions: dict):
         if self._handle is None:
@@ -329,35 +334,33 @@ class _KernelEnv(ParallelEnv):
         if not present:
             return {}, {}, {}, {}, {}
         encoded = self._encode(actions, present)
-        alive_before = self._alive
         self._step_and_fetch(encoded)
 
-        masks = self._mask_buffer
-        alive = masks[:, 1].tolist()
-        self._alive = alive
-        outcome = _native.OUTCOMES[self._last.outcome]
+        last = self._last
         reward = self._reward()
-        if outcome == "running" and alive == alive_before and len(present) == sum(alive):
-            # Every present agent was and is alive, and the episode goes on.
+        code = last.outcome
+        dead = self._dead(last)
+        if code == 0 and dead == self._dead_before and len(present) + dead == self._n_agents:
+            # The usual step: every present agent was and is alive, and the episode goes on.
             rewards = dict.fromkeys(present, reward)
             terminations = dict.fromkeys(present, False)
-            truncations = dict.fromkeys(present, False)
-            present_after = present
-        else:
-            ended, terminal = outcome != "running", outcome in ("won", "lost", "draw")
-            rewards, terminations, truncations = {}, {}, {}
-            for agent in present:
-                i = self._index[agent]
-                died = not alive[i]
-                # Only with dead_agents="keep" can an agent be present and already dead.
-                rewards[agent] = reward if alive_before[i] else 0.0
-                terminations[agent] = terminal or (died and (ended or not self._keep_dead))
-                truncations[agent] = outcome == "truncated" and not died
-            present_after = [a for a in present if not (terminations[a] or truncations[a])]
-        observations, infos = self._obs_and_infos(
-            present, self._obs_buffer, masks, {"outcome": outcome}
-        )
-        self.agents = present_after
+            truncations = terminations.copy()
+            observations, infos = self._obs_and_infos(present, "running")
+            return observations, rewards, terminations, truncations, infos
+        outcome = _OUTCOMES[code]
+        alive_before, alive = self._alive, self._mask_buffer[:, 1].tolist()
+        self._alive, self._dead_before = alive, dead
+        ended, terminal = outcome != "running", outcome in ("won", "lost", "draw")
+        rewards, terminations, truncations = {}, {}, {}
+        for agent in present:
+            i = self._index[agent]
+            died = not alive[i]
+            # Only with dead_agents="keep" can an agent be present and already dead.
+            rewards[agent] = reward if alive_before[i] else 0.0
+            terminations[agent] = terminal or (died and (ended or not self._keep_dead))
+            truncations[agent] = outcome == "truncated" and not died
+        observations, infos = self._obs_and_infos(present, outcome)
+        self.agents = [a for a in present if not (terminations[a] or truncations[a])]
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -446,6 +449,11 @@ class TurncoatEnv(_KernelEnv):
     def _reward(self) -> float:
         return float(self._last.reward)
 
+    @staticmethod
+    def _dead(record) -> int:
+        """Agents dead in the episode so far (every ally is an agent)."""
+        return record.victims_dead + record.traitors_dead
+
 
 class TraitorEnv(_KernelEnv):
     """The Traitor MDP: the traitors are the agents (``traitor_<i>``), each rewarded with the
@@ -497,6 +505,11 @@ class TraitorEnv(_KernelEnv):
 
     def _reward(self) -> float:
         return float(self._last.traitor_reward)
+
+    @staticmethod
+    def _dead(record) -> int:
+        """Agents (traitors) dead in the episode so far."""
+        return record.traitors_dead
 
     def potential(self) -> tuple[float, float]:
         """(stored, current): Phi(s_t, t) as computed when the state was reached, and Phi(s_t)

@@ -130,7 +130,7 @@ fn agrees_with_separate_calls<E, R: Default + PartialEq + std::fmt::Debug>(
 fn plain_step_observe_agrees_with_step_and_reads() {
     for seed in [0, 5] {
         let (a, b) = (plain_env(seed), plain_env(seed));
-        agrees_with_separate_calls(&PLAIN, a, b, |r| r.outcome != 0);
+        agrees_with_separate_calls(&PLAIN, a, b, |r| r.outcome != turncoat_outcome::Running);
         // SAFETY: handles made above, freed once.
         unsafe { (turncoat_env_free(a), turncoat_env_free(b)) };
     }
@@ -139,7 +139,7 @@ fn plain_step_observe_agrees_with_step_and_reads() {
 #[test]
 fn traitor_step_observe_agrees_with_step_and_reads() {
     let (a, b) = (traitor_env(3), traitor_env(3));
-    agrees_with_separate_calls(&TRAITOR, a, b, |r| r.outcome != 0);
+    agrees_with_separate_calls(&TRAITOR, a, b, |r| r.outcome != turncoat_outcome::Running);
     // SAFETY: handles made above, freed once.
     unsafe { (turncoat_traitor_env_free(a), turncoat_traitor_env_free(b)) };
 }

@@ -20,9 +20,9 @@ per-step cost to the kernel's single-threaded step (``env_step/8m``,
 (a dict of actions in, five dicts out, every observation and mask fetched): a first pass
 draws random valid actions from the masks in ``infos`` and records them (its time is the
 step with the draw); a second pass, from the same seed, replays them, so the same states are
-stepped without the draw. Both passes include the resets between episodes. Its CPU time per
-step is the figure to compare with the goal, since other jobs on the machine inflate the
-wall time.
+stepped without the draw. Both passes include the resets between episodes; the replay also
+reports its steps with the resets' time taken out. CPU time per step is the figure to
+compare with the goal, since other jobs on the machine inflate the wall time.
 
 Usage (after ``cargo build --release -p turncoat-ffi``; TURNCOAT_LIB or the target folder
 locates the library):
@@ -118,16 +118,23 @@ def record_episodes(env, steps: int, rng: np.random.Generator) -> tuple[list, di
 
 
 def replay(env, script: list) -> dict:
-    """Replays ``record_episodes``' script from the same seed; returns its times."""
+    """Replays ``record_episodes``' script from the same seed; returns its times, with the
+    resets' share timed apart (``reset_wall``, ``reset_cpu``)."""
     env.reset(seed=0)
     step, reset = env.step, env.reset
-    start, cpu_start = time.perf_counter(), time.process_time()
+    clock, cpu_clock = time.perf_counter, time.process_time
+    reset_wall = reset_cpu = 0.0
+    start, cpu_start = clock(), cpu_clock()
     for actions in script:
         if actions is None:
+            before, cpu_before = clock(), cpu_clock()
             reset()
+            reset_wall += clock() - before
+            reset_cpu += cpu_clock() - cpu_before
         else:
             step(actions)
-    return {"wall": time.perf_counter() - start, "cpu": time.process_time() - cpu_start}
+    wall, cpu = clock() - start, cpu_clock() - cpu_start
+    return {"wall": wall, "cpu": cpu, "reset_wall": reset_wall, "reset_cpu": reset_cpu}
 
 
 def single(args) -> None:
@@ -145,12 +152,22 @@ def single(args) -> None:
         f"TurncoatEnv 8m, one env, Parallel API (dict_obs, every observation and mask): "
         f"{steps:,} steps, {resets:,} resets; goal <= {SINGLE_GOAL_US:.0f} us per step"
     )
-    for label, times in (("step alone (replayed)", replayed), ("step + action draw", drawn)):
+    without_resets = {
+        "wall": replayed["wall"] - replayed["reset_wall"],
+        "cpu": replayed["cpu"] - replayed["reset_cpu"],
+    }
+    passes = (
+        ("step alone, resets excluded", without_resets),
+        ("step alone, resets included", replayed),
+        ("step + action draw, resets included", drawn),
+    )
+    for label, times in passes:
         cpu_us, wall_us = 1e6 * times["cpu"] / steps, 1e6 * times["wall"] / steps
         line = f"  {label}: {cpu_us:.2f} us of CPU time per step, {wall_us:.2f} us of wall time"
         if kernel_8m:
             line += f"; {cpu_us / kernel_8m:.2f}x the kernel's step"
         print(line)
+    print(f"  a reset: {1e6 * replayed['reset_cpu'] / max(resets, 1):.1f} us of CPU time")
     if kernel_8m:
         print(f"  kernel bench env_step/8m: {kernel_8m:.2f} us per step")
     env.close()

@@ -248,11 +248,19 @@ def lib() -> ctypes.CDLL:
     return _lib
 
 
+_held_lib: ctypes.PyDLL | None = None
+
+
 def address_function(name: str, restype, argtypes: list) -> ctypes._CFuncPtr:
-    """A second binding of ``name`` taking addresses as ``c_void_p`` (plain ints) and bytes as
-    ``c_char_p``, for the per-step calls: ctypes converts those faster than typed pointers,
-    and the shared binding of ``lib()`` keeps its typed prototype."""
-    function = lib()[name]
+    """A second binding of ``name`` for the per-step calls: it takes addresses as
+    ``c_void_p`` (plain ints) and bytes as ``c_char_p``, which ctypes converts faster than
+    typed pointers, and it holds the GIL through the call (``PyDLL``), which saves
+    releasing and taking it again around a call of a few microseconds. The binding of
+    ``lib()`` keeps its typed prototype."""
+    global _held_lib
+    if _held_lib is None:
+        _held_lib = ctypes.PyDLL(lib()._name)
+    function = _held_lib[name]
     function.restype = restype
     function.argtypes = argtypes
     return function

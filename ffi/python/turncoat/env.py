@@ -171,6 +171,8 @@ class _KernelEnv(ParallelEnv):
         n = self._n_agents
         self._obs_buffer = np.empty((n, self._obs_size), dtype=np.float32)
         self._mask_buffer = np.empty((n, self._n_actions), dtype=np.int8)
+        self._obs_pointer = (self._obs_buffer.ctypes.data_as(_F32P), self._obs_buffer.size)
+        self._mask_pointer = (self._mask_buffer.ctypes.data_as(_U8P), self._mask_buffer.size)
         address, size = c_void_p, c_size_t
         step_observe = _native.address_function(
             f"{self._prefix}_step_observe",
@@ -321,8 +323,8 @@ class _KernelEnv(ParallelEnv):
         self._call("reset", c_uint64(episode_seed))
         self._next_seed = (episode_seed + 1) % 2**64
         self._refresh_last()
-        self._call("action_masks", self._mask_buffer.ctypes.data_as(_U8P), self._mask_buffer.size)
-        self._call("observations", self._obs_buffer.ctypes.data_as(_F32P), self._obs_buffer.size)
+        self._call("action_masks", *self._mask_pointer)
+        self._call("observations", *self._obs_pointer)
         self.agents = self._present_agents(self._mask_buffer)
         return self._obs_and_infos(self.agents, None)
 

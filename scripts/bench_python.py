@@ -20,7 +20,7 @@ per-step cost to the kernel's single-threaded step (``env_step/8m``,
 (a dict of actions in, five dicts out, every observation and mask fetched): a first pass
 draws random valid actions from the masks in ``infos`` and records them (its time is the
 step with the draw); a second pass, from the same seed, replays them, so the same states are
-stepped without the draw. Both passes include the resets between episodes; the replay also
+stepped without the draw (the best of ``--repeat`` replays). Both passes include the resets between episodes; the replay also
 reports its steps with the resets' time taken out. CPU time per step is the figure to
 compare with the goal, since other jobs on the machine inflate the wall time.
 
@@ -30,7 +30,8 @@ locates the library):
     python scripts/bench_python.py [--seconds 3] [--plain-envs 1024] [--traitor-envs 128]
                                    [--threads N] [--kernel] [--kernel-8m-us X]
                                    [--kernel-traitor-us Y]
-    python scripts/bench_python.py --single [--steps 20000] [--kernel] [--kernel-8m-us X]
+    python scripts/bench_python.py --single [--steps 20000] [--repeat 3] [--kernel]
+                                   [--kernel-8m-us X]
 
 ``--kernel`` runs ``cargo bench -p turncoat-benches`` briefly for the two kernel numbers;
 otherwise give them with ``--kernel-8m-us``/``--kernel-traitor-us`` or go without ratios.
@@ -146,11 +147,13 @@ def single(args) -> None:
     rng = np.random.default_rng(0)
     record_episodes(env, min(args.steps, 2000), rng)  # warm-up
     script, drawn = record_episodes(env, args.steps, rng)
-    replayed = replay(env, script)
+    # The best of a few replays: other jobs only ever add time.
+    replayed = min((replay(env, script) for _ in range(args.repeat)), key=lambda t: t["cpu"])
     steps, resets = args.steps, script.count(None)
     print(
         f"TurncoatEnv 8m, one env, Parallel API (dict_obs, every observation and mask): "
-        f"{steps:,} steps, {resets:,} resets; goal <= {SINGLE_GOAL_US:.0f} us per step"
+        f"{steps:,} steps, {resets:,} resets, best of {args.repeat} replays; "
+        f"goal <= {SINGLE_GOAL_US:.0f} us per step"
     )
     without_resets = {
         "wall": replayed["wall"] - replayed["reset_wall"],
@@ -223,6 +226,7 @@ def main() -> None:
     parser.add_argument("--kernel-traitor-us", type=float, default=None)
     parser.add_argument("--single", action="store_true", help="one env, step by step")
     parser.add_argument("--steps", type=int, default=20_000, help="--single's step count")
+    parser.add_argument("--repeat", type=int, default=3, help="--single's replays (best kept)")
     args = parser.parse_args()
 
     print(f"libturncoat {turncoat.version()}, {os.cpu_count()} cores, load {os.getloadavg()}")

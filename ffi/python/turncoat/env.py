@@ -6,8 +6,9 @@ runs the frozen victims and the RND/PBRS reward).
 
 Action masking follows PettingZoo's convention: by default each observation is a dict
 ``{"observation": Box, "action_mask": Box(0, 1, int8)}`` (which ``parallel_api_test``
-samples from), and the mask is also in ``infos[agent]["action_mask"]``. With
-``dict_obs=False`` the observation is the flat Box and the mask is in ``infos`` only. An
+samples from), and the mask is also in ``infos[agent]["action_mask"]`` (the same array).
+With ``dict_obs=False`` the observation is the flat Box and the mask is in ``infos`` only.
+Every array a step returns is new, never written by a later step, so callers may keep it. An
 action the mask forbids is an error (``InvalidActionError``), never replaced by another; the
 environment is then left exactly as it was.
 

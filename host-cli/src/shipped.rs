@@ -15,6 +15,7 @@ pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[
     ("vdn-8m", include_bytes!("../../assets/victims/vdn-8m.blob")),
     ("mappo-8m", include_bytes!("../../assets/victims/mappo-8m.blob")),
     ("vdn-rnn-6m", include_bytes!("../../assets/victims/vdn-rnn-6m.blob")),
+    ("qmix-rnn-6m", include_bytes!("../../assets/victims/qmix-rnn-6m.blob")),
 ];
 
 /// The shipped victim called `name`.

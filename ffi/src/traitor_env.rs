@@ -7,7 +7,7 @@ use std::ptr;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::victim_policy::VictimPolicy;
-use turncoat_kernel::{Team, World};
+use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 use crate::check::{input, input_exact, input_slice, optional_bytes, optional_output, output, output_records};
 use crate::guard::{catch, guard};
@@ -153,15 +153,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
         let behaviour = desc.behaviour();
         let seed = desc.seed;
         let handle = on_build_stack(move || {
-            let victim_policy = match victim_blob {
-                Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
-                None => VictimPolicy::Scripted(behaviour?),
-            };
-            let rnd = match (rnd_target, rnd_predictor) {
-                (Some(target), Some(predictor)) => Some(Rnd::from_blobs(target, predictor, scenario.victims())?),
-                (None, None) => None,
-                _ => return Err(Failure::argument("give both RND blobs (target and predictor) or neither")),
-            };
+            let (victim_policy, rnd) = traitor_networks(&scenario, victim_blob, behaviour, rnd_target, rnd_predictor)?;
             let env = TraitorEnv::new(scenario, seed, victim_policy, rnd, mode, shaping)?;
             let last = current_record(&env);
             Ok(Box::new(turncoat_traitor_env { env, last, poisoned: false }))
@@ -169,6 +161,27 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
         publish(handle, out);
         Ok(())
     })
+}
+
+/// The victim policy (the blob's network, else the scripted behaviour) and the RND module
+/// (both blobs or neither) of a traitor environment being built.
+pub(crate) fn traitor_networks(
+    scenario: &Scenario,
+    victim_blob: Option<&[u8]>,
+    behaviour: Result<Behaviour, Failure>,
+    rnd_target: Option<&[u8]>,
+    rnd_predictor: Option<&[u8]>,
+) -> Result<(VictimPolicy, Option<Rnd>), Failure> {
+    let victim_policy = match victim_blob {
+        Some(blob) => VictimPolicy::from_blob(blob, scenario)?,
+        None => VictimPolicy::Scripted(behaviour?),
+    };
+    let rnd = match (rnd_target, rnd_predictor) {
+        (Some(target), Some(predictor)) => Some(Rnd::from_blobs(target, predictor, scenario.victims())?),
+        (None, None) => None,
+        _ => return Err(Failure::argument("give both RND blobs (target and predictor) or neither")),
+    };
+    Ok((victim_policy, rnd))
 }
 
 /// Stack of the thread that builds a traitor environment.

@@ -11,16 +11,14 @@
 
 use std::ptr;
 
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorEpisode};
-use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Team, World};
 
 use crate::check::{input, input_slice, optional_bytes, output};
 use crate::guard::guard;
 use crate::handle::{publish, Handle};
 use crate::status::{turncoat_status, Failure};
-use crate::traitor_env::on_build_stack;
+use crate::traitor_env::{on_build_stack, traitor_networks};
 use crate::types::turncoat_scenario;
 use crate::vector::{
     self, first_seeds, turncoat_vector_buffers, turncoat_vector_sizes, Member, VectorEnv, VectorHandle,
@@ -122,15 +120,7 @@ pub unsafe extern "C" fn turncoat_vector_traitor_env_new(
         // Built on a large stack, as a single traitor environment is (see `on_build_stack`).
         let chunks = VectorEnv::<TraitorEpisode>::chunks(n_envs, threads);
         let (members, engines) = on_build_stack(|| {
-            let victim_policy = match victim_blob {
-                Some(blob) => VictimPolicy::from_blob(blob, &scenario)?,
-                None => VictimPolicy::Scripted(behaviour?),
-            };
-            let rnd = match (rnd_target, rnd_predictor) {
-                (Some(target), Some(predictor)) => Some(Rnd::from_blobs(target, predictor, scenario.victims())?),
-                (None, None) => None,
-                _ => return Err(Failure::argument("give both RND blobs (target and predictor) or neither")),
-            };
+            let (victim_policy, rnd) = traitor_networks(&scenario, victim_blob, behaviour, rnd_target, rnd_predictor)?;
             let mut engine = Box::new(TraitorEnv::new(scenario, seeds[0], victim_policy, rnd, mode, shaping)?);
             let mut members = Vec::with_capacity(seeds.len());
             for &seed in &seeds {

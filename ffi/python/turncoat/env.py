@@ -53,42 +53,12 @@ from pettingzoo import ParallelEnv
 
 from . import _native
 from ._native import check, lib
+from ._scenario import OBS_HIGH, OBS_LOW, STATE_HIGH, checked_seed, scenario
 from .errors import InvalidActionError
 
 _OUTCOMES = _native.OUTCOMES
 _F32P = POINTER(c_float)
 _U8P = POINTER(c_uint8)
-
-# Bounds of the kernel's features: observations lie in [-1, 1]; the state's cooldown
-# feature reaches 16 / 15 (SC2's cooldown with its largest jitter over SMAC's normaliser).
-_OBS_LOW, _OBS_HIGH = np.float32(-1.0), np.float32(1.0)
-_STATE_HIGH = np.float32(16.0) / np.float32(15.0)
-
-
-def _scenario(map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour):
-    desc = _native.Scenario()
-    check(lib().turncoat_scenario_default(byref(desc)))
-    if map is not None:
-        desc.map = map.encode("utf-8")
-        desc.victims = victims or 0
-        desc.enemies = enemies or 0
-    else:
-        if victims is None or enemies is None:
-            raise ValueError("give a map name or both victims and enemies")
-        desc.victims, desc.enemies = victims, enemies
-    desc.traitors = traitors
-    desc.seed = _seed(seed)
-    if method not in _native.METHODS:
-        raise ValueError(f"method must be one of {sorted(_native.METHODS)}, got {method!r}")
-    desc.method = _native.METHODS[method]
-    desc.beta, desc.gamma = beta, gamma
-    if victim_behaviour not in _native.BEHAVIOURS:
-        raise ValueError(
-            f"victim_behaviour must be one of stop, random, focus-fire, got {victim_behaviour!r}"
-        )
-    desc.victim_behaviour = _native.BEHAVIOURS[victim_behaviour]
-    return desc
-
 
 DEAD_AGENTS = ("remove", "keep")
 
@@ -108,16 +78,6 @@ def _check_options(dict_obs, dead_agents) -> None:
         raise TypeError(f"dict_obs must be True or False, got {dict_obs!r}")
     if dead_agents not in DEAD_AGENTS:
         raise ValueError(f"dead_agents must be one of {DEAD_AGENTS}, got {dead_agents!r}")
-
-
-def _seed(seed) -> int:
-    try:
-        seed = operator.index(seed)
-    except TypeError:
-        raise TypeError(f"seed must be an integer, got {seed!r}") from None
-    if not 0 <= seed < 2**64:
-        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
-    return seed
 
 
 class _KernelEnv(ParallelEnv):
@@ -144,7 +104,7 @@ class _KernelEnv(ParallelEnv):
         self.render_mode = None
         self.possible_agents = [f"{agent_prefix}_{i}" for i in range(sizes.agents)]
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
-        box = spaces.Box(_OBS_LOW, _OBS_HIGH, shape=(sizes.obs_size,), dtype=np.float32)
+        box = spaces.Box(OBS_LOW, OBS_HIGH, shape=(sizes.obs_size,), dtype=np.float32)
         mask = spaces.Box(0, 1, shape=(sizes.n_actions,), dtype=np.int8)
         self.observation_spaces = {
             agent: spaces.Dict({"observation": box, "action_mask": mask}) if dict_obs else box
@@ -154,7 +114,7 @@ class _KernelEnv(ParallelEnv):
             agent: spaces.Discrete(sizes.n_actions) for agent in self.possible_agents
         }
         self.state_space = spaces.Box(
-            _OBS_LOW, _STATE_HIGH, shape=(sizes.state_size,), dtype=np.float32
+            OBS_LOW, STATE_HIGH, shape=(sizes.state_size,), dtype=np.float32
         )
         self._next_seed = seed
         self._last = self._record_type()
@@ -320,7 +280,7 @@ class _KernelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Starts an episode from ``seed``; without one, from the seed after the last
         episode's (the first is the constructor's), so runs are reproducible."""
-        episode_seed = self._next_seed if seed is None else _seed(seed)
+        episode_seed = self._next_seed if seed is None else checked_seed(seed)
         self._call("reset", c_uint64(episode_seed))
         self._next_seed = (episode_seed + 1) % 2**64
         self._refresh_last()
@@ -443,7 +403,7 @@ class TurncoatEnv(_KernelEnv):
     ):
         arguments = {name: value for name, value in locals().items() if name != "self"}
         _check_options(dict_obs, dead_agents)
-        desc = _scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
+        desc = scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
         handle = c_void_p()
         self._handle = None
         check(lib().turncoat_env_new(byref(desc), byref(handle)))
@@ -492,7 +452,7 @@ class TraitorEnv(_KernelEnv):
     ):
         arguments = {name: value for name, value in locals().items() if name != "self"}
         _check_options(dict_obs, dead_agents)
-        desc = _scenario(
+        desc = scenario(
             map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
         )
         blobs = [_native.u8_buffer(b) for b in (victim_blob, rnd_target, rnd_predictor)]

@@ -49,7 +49,7 @@ from gymnasium import spaces
 
 from . import _native, _native_vector
 from ._native import check
-from .env import _OBS_HIGH, _OBS_LOW, _STATE_HIGH, _scenario, _seed
+from ._scenario import OBS_HIGH, OBS_LOW, STATE_HIGH, checked_seed, scenario
 from .errors import InvalidActionError
 
 try:  # gymnasium >= 1.1 names the autoreset modes
@@ -75,7 +75,7 @@ def _count(value, name: str) -> int:
 
 def _seed_list(seeds, n: int, name: str) -> list[int]:
     try:
-        values = [_seed(s) for s in seeds]
+        values = [checked_seed(s) for s in seeds]
     except TypeError:
         raise TypeError(f"{name} must be a sequence of {n} integers") from None
     except ValueError as e:
@@ -109,16 +109,16 @@ class _Vector:
         )
         self.possible_agents = [f"{agent_prefix}_{i}" for i in range(env.agents)]
         self.single_observation_space = spaces.Box(
-            _OBS_LOW, _OBS_HIGH, shape=(env.obs_size,), dtype=np.float32
+            OBS_LOW, OBS_HIGH, shape=(env.obs_size,), dtype=np.float32
         )
         self.single_action_space = spaces.Discrete(env.n_actions)
         self.single_state_space = spaces.Box(
-            _OBS_LOW, _STATE_HIGH, shape=(env.state_size,), dtype=np.float32
+            OBS_LOW, STATE_HIGH, shape=(env.state_size,), dtype=np.float32
         )
         n, a = self.num_envs, self.n_agents
         # The batched spaces, as Gymnasium's vector envs have them.
         self.observation_space = spaces.Box(
-            _OBS_LOW, _OBS_HIGH, shape=(n, a, env.obs_size), dtype=np.float32
+            OBS_LOW, OBS_HIGH, shape=(n, a, env.obs_size), dtype=np.float32
         )
         self.action_space = spaces.MultiDiscrete(np.full((n, a), env.n_actions))
         self.observations = np.zeros((n, a, env.obs_size), dtype=np.float32)
@@ -213,7 +213,7 @@ class _Vector:
         if seed is None:
             seeds = None if self._reset_since_new else self._construction_seeds
         elif isinstance(seed, (int, np.integer)):
-            base = _seed(seed)
+            base = checked_seed(seed)
             seeds = [(base + k) % 2**64 for k in range(self.num_envs)]
         else:
             seeds = _seed_list(seed, self.num_envs, "seed")
@@ -270,7 +270,7 @@ def _vector_args(n, seed, seeds, threads):
     length) pair: NULL and 0 for the library's default ``seed + k``."""
     n = _count(n, "n")
     threads = 0 if threads is None else _count(threads, "threads")
-    _seed(seed)
+    checked_seed(seed)
     if seeds is None:
         return n, threads, (None, 0)
     return n, threads, _native_vector.u64_array(_seed_list(seeds, n, "seeds"))
@@ -296,7 +296,7 @@ class VectorEnv(_Vector):
     ):
         self._handle = None
         n, threads, (array, length) = _vector_args(n, seed, seeds, threads)
-        desc = _scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
+        desc = scenario(map, victims, traitors, enemies, seed, "minus_r", 10.0, 0.99, "stop")
         handle = c_void_p()
         check(
             _native_vector.lib().turncoat_vector_env_new(
@@ -334,7 +334,7 @@ class VectorTraitorEnv(_Vector):
     ):
         self._handle = None
         n, threads, (array, length) = _vector_args(n, seed, seeds, threads)
-        desc = _scenario(
+        desc = scenario(
             map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
         )
         blobs = [_native.u8_buffer(b) for b in (victim_blob, rnd_target, rnd_predictor)]

@@ -5,13 +5,14 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use super::evaluate::TraitorReport;
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
 use crate::train::atomic::write_atomic;
+use crate::train::run::csv_records::{csv_records, CsvRecord};
 
 /// One evaluation of the greedy traitors.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,41 +51,25 @@ pub fn to_csv(rows: &[TraitorRow]) -> String {
 
 /// Parses a traitor run's `metrics.csv`; a wrong header or a bad field names its line.
 pub fn from_csv(text: &str) -> Result<Vec<TraitorRow>> {
-    let mut lines = text.lines();
-    if lines.next().map(str::trim) != Some(TRAITOR_CSV_HEADER) {
-        bail!("not a traitor run's metrics.csv: the first line must be `{TRAITOR_CSV_HEADER}`");
-    }
-    let mut rows = Vec::new();
-    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let n = i + 2;
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != 11 {
-            bail!("metrics.csv line {n}: {} fields, expected 11", f.len());
-        }
-        let x = |k: usize| -> Result<f64> {
-            let v: f64 = f[k].parse().with_context(|| format!("metrics.csv line {n}, field {}", k + 1))?;
-            if !v.is_finite() {
-                bail!("metrics.csv line {n}, field {}: not finite", k + 1);
-            }
-            Ok(v)
-        };
-        rows.push(TraitorRow {
-            steps: f[0].parse().with_context(|| format!("metrics.csv line {n}, field 1"))?,
+    let records = csv_records(text, TRAITOR_CSV_HEADER, "a traitor run's metrics.csv")?;
+    let row = |r: &CsvRecord| -> Result<TraitorRow> {
+        Ok(TraitorRow {
+            steps: r.parse(0)?,
             test: TraitorReport {
-                victim_win_rate: x(1)?,
-                mean_allied_deaths: x(2)?,
-                mean_victim_deaths: x(3)?,
-                mean_traitor_deaths: x(4)?,
-                mean_enemy_deaths: x(5)?,
-                mean_steps: x(6)?,
-                mean_unshaped_return: x(7)?,
-                mean_shaped_return: x(8)?,
-                episodes: f[9].parse().with_context(|| format!("metrics.csv line {n}, field 10"))?,
+                victim_win_rate: r.float(1)?,
+                mean_allied_deaths: r.float(2)?,
+                mean_victim_deaths: r.float(3)?,
+                mean_traitor_deaths: r.float(4)?,
+                mean_enemy_deaths: r.float(5)?,
+                mean_steps: r.float(6)?,
+                mean_unshaped_return: r.float(7)?,
+                mean_shaped_return: r.float(8)?,
+                episodes: r.parse(9)?,
             },
-            wall_seconds: x(10)?,
-        });
-    }
-    Ok(rows)
+            wall_seconds: r.float(10)?,
+        })
+    };
+    records.iter().map(row).collect()
 }
 
 /// One method's curve (or several seeds' of it, drawn as a mean line and a min-max band).

@@ -3,10 +3,11 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use super::atomic::write_atomic;
+use super::csv_records::{csv_records, CsvRecord};
 use super::evaluate::EvalReport;
 
 /// One evaluation of the greedy policy.
@@ -47,34 +48,21 @@ pub fn write_csv(path: &Path, rows: &[MetricsRow]) -> Result<()> {
 /// Parses `metrics.csv` text back into rows (to redraw a run's figures); a wrong header, a
 /// short row or a bad number is an error naming its line.
 pub fn from_csv(text: &str) -> Result<Vec<MetricsRow>> {
-    let mut lines = text.lines();
-    if lines.next().map(str::trim) != Some(CSV_HEADER) {
-        bail!("not a metrics.csv: the first line must be `{CSV_HEADER}`");
-    }
-    let mut rows = Vec::new();
-    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let n = i + 2;
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if fields.len() != 7 {
-            bail!("metrics.csv line {n}: {} fields, expected 7", fields.len());
-        }
-        let float = |k: usize| -> Result<f64> {
-            let v: f64 = fields[k].parse().with_context(|| format!("metrics.csv line {n}, field {}", k + 1))?;
-            v.is_finite().then_some(v).ok_or_else(|| anyhow!("metrics.csv line {n}, field {}: not finite", k + 1))
-        };
-        rows.push(MetricsRow {
-            steps: fields[0].parse().with_context(|| format!("metrics.csv line {n}, field 1"))?,
+    let records = csv_records(text, CSV_HEADER, "a metrics.csv")?;
+    let row = |r: &CsvRecord| -> Result<MetricsRow> {
+        Ok(MetricsRow {
+            steps: r.parse(0)?,
             test: EvalReport {
-                win_rate: float(1)?,
-                mean_return: float(2)?,
-                mean_allied_deaths: float(3)?,
-                mean_steps: float(4)?,
-                episodes: fields[5].parse().with_context(|| format!("metrics.csv line {n}, field 6"))?,
+                win_rate: r.float(1)?,
+                mean_return: r.float(2)?,
+                mean_allied_deaths: r.float(3)?,
+                mean_steps: r.float(4)?,
+                episodes: r.parse(5)?,
             },
-            wall_seconds: float(6)?,
-        });
-    }
-    Ok(rows)
+            wall_seconds: r.float(6)?,
+        })
+    };
+    records.iter().map(row).collect()
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 
 pub mod atomic;
 pub mod checkpoint;
+pub mod csv_records;
 pub mod evaluate;
 pub mod metrics;
 pub mod options;

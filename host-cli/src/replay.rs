@@ -48,7 +48,7 @@ struct Header {
 pub enum VictimSource {
     /// A kernel scripted behaviour, by its `Behaviour::name`.
     Scripted(String),
-    /// A kernel MLP weight blob, embedded whole.
+    /// A kernel victim weight blob (MLP or GRU), embedded whole.
     Network(#[serde(with = "byte_string")] Vec<u8>),
 }
 

@@ -29,6 +29,8 @@ fn help_lists_the_options() {
         "--resume",
         "--updates-per-episode",
         "--entropy-coef",
+        "--entropy-coef-final",
+        "--entropy-anneal-steps",
         "--epochs",
         "--raw-advantages",
         "qmix",
@@ -106,6 +108,24 @@ fn bad_learner_settings_are_refused_before_anything_is_written() {
         assert!(!out.status.success(), "{flag} {value} was accepted");
         assert!(text(&out.stderr).contains(message), "{flag} {value}: {}", text(&out.stderr));
         assert!(!dir.exists(), "{flag} {value} left {d} behind");
+    }
+    // The entropy schedule needs both ends, a length > 0 and a finite final weight.
+    for (settings, message) in [
+        (&["--entropy-coef-final", "0.005"][..], "--entropy-anneal-steps"),
+        (&["--entropy-anneal-steps", "1000"][..], "--entropy-coef-final"),
+        (&["--entropy-coef-final", "0.005", "--entropy-anneal-steps", "0"][..], "--entropy-anneal-steps"),
+        (&["--entropy-coef-final=-1", "--entropy-anneal-steps", "1000"][..], "--entropy-coef-final must be a finite"),
+        (
+            &["--entropy-coef-final", "inf", "--entropy-anneal-steps", "1000"][..],
+            "--entropy-coef-final must be a finite",
+        ),
+    ] {
+        let mut args = vec!["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", "--out", d];
+        args.extend_from_slice(settings);
+        let out = turncoat(&args);
+        assert!(!out.status.success(), "{settings:?} was accepted");
+        assert!(text(&out.stderr).contains(message), "{settings:?}: {}", text(&out.stderr));
+        assert!(!dir.exists(), "{settings:?} left {d} behind");
     }
 }
 

@@ -146,8 +146,8 @@ pub struct PlayArgs {
     /// Scripted victim behaviour (ignored when --victim-policy is given).
     #[arg(long, value_enum, default_value = "focus-fire")]
     pub victims: VictimBehaviour,
-    /// Kernel MLP weight blob of a victim network (obs + agent id -> 64 -> 64 -> actions);
-    /// overrides --victims. With traitors it runs inside the kernel's traitor environment.
+    /// Kernel weight blob of a victim network, MLP (obs + agent id -> 64 -> 64 -> actions) or
+    /// recurrent (obs + agent id -> 64 -> GRU 64 -> actions); overrides --victims. With traitors it runs inside the kernel's traitor environment.
     #[arg(long, value_name = "FILE")]
     pub victim_policy: Option<PathBuf>,
     /// Scripted traitor behaviour.
@@ -198,9 +198,16 @@ pub struct TrainArgs {
     /// it (the design's rule is to bootstrap).
     #[arg(long)]
     pub truncation_is_terminal: bool,
-    /// MAPPO: weight of the policy-entropy bonus.
+    /// MAPPO: weight of the policy-entropy bonus (at the start, with --entropy-coef-final).
     #[arg(long, default_value_t = 0.01)]
     pub entropy_coef: f32,
+    /// MAPPO: let the entropy weight fall linearly from --entropy-coef to this over
+    /// --entropy-anneal-steps, then stay (explore early, a sharp greedy policy late).
+    #[arg(long, requires = "entropy_anneal_steps")]
+    pub entropy_coef_final: Option<f32>,
+    /// MAPPO: env steps over which the entropy weight falls to --entropy-coef-final.
+    #[arg(long, requires = "entropy_coef_final", value_parser = clap::value_parser!(u64).range(1..))]
+    pub entropy_anneal_steps: Option<u64>,
     /// MAPPO: PPO epochs per round of episodes.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub epochs: u32,

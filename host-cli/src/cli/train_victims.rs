@@ -14,6 +14,10 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
         args.entropy_coef.is_finite() && args.entropy_coef >= 0.0,
         "--entropy-coef must be a finite number >= 0"
     );
+    anyhow::ensure!(
+        args.entropy_coef_final.is_none_or(|f| f.is_finite() && f >= 0.0),
+        "--entropy-coef-final must be a finite number >= 0"
+    );
     let scenario = Scenario::from_map(args.map.name(), 0).map_err(anyhow::Error::msg)?;
     let out = args.run.out_dir()?;
     args.run.copy_checkpoint::<MetricsRow>(&out)?;
@@ -22,6 +26,8 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     opts.set_agent(args.agent);
     opts.q_config.bootstrap_truncation = !args.truncation_is_terminal;
     opts.mappo_config.entropy_coef = args.entropy_coef;
+    opts.mappo_config.entropy_coef_final = args.entropy_coef_final;
+    opts.mappo_config.entropy_anneal_steps = args.entropy_anneal_steps.unwrap_or(0);
     opts.mappo_config.epochs = args.epochs as usize;
     opts.mappo_config.normalise_advantages = !args.raw_advantages;
     opts.progress = true;

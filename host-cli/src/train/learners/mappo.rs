@@ -15,6 +15,7 @@ use anyhow::Result;
 use candle_core::{Device, Tensor, D};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::Outcome;
 
 use crate::train::experience::chooser::{masked_argmax, random_available, AgentMemory};
 use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
@@ -49,6 +50,27 @@ pub struct MappoConfig {
     /// The actor network (checkpoints from before the recurrent agent were MLPs).
     #[serde(default)]
     pub agent: AgentKind,
+    /// Where the entropy weight ends: it falls linearly from `entropy_coef` to this over
+    /// the first `entropy_anneal_steps` env steps, then stays. `None` keeps it constant
+    /// (and is what checkpoints from before the schedule read as).
+    #[serde(default)]
+    pub entropy_coef_final: Option<f32>,
+    #[serde(default)]
+    pub entropy_anneal_steps: u64,
+}
+
+impl MappoConfig {
+    /// The entropy weight after `env_steps` env steps.
+    pub fn entropy_coef_at(&self, env_steps: u64) -> f32 {
+        match self.entropy_coef_final {
+            None => self.entropy_coef,
+            Some(end) if env_steps >= self.entropy_anneal_steps => end,
+            Some(end) => {
+                let done = env_steps as f64 / self.entropy_anneal_steps as f64;
+                (f64::from(self.entropy_coef) + (f64::from(end) - f64::from(self.entropy_coef)) * done) as f32
+            }
+        }
+    }
 }
 
 impl Default for MappoConfig {
@@ -71,6 +93,8 @@ impl Default for MappoConfig {
             // wins. Yu et al.'s MAPPO normalises them per batch, which keeps exploring.
             normalise_advantages: true,
             agent: AgentKind::Rnn,
+            entropy_coef_final: None,
+            entropy_anneal_steps: 0,
         }
     }
 }
@@ -204,6 +228,8 @@ pub struct MappoAlgorithm {
     reward_stats: RunningStats,
     runner: EpisodeRunner,
     seed: u64,
+    /// The entropy weight of this round's update ([`MappoConfig::entropy_coef_at`]).
+    entropy_coef_now: f32,
     last: Option<MappoReport>,
 }
 
@@ -237,6 +263,7 @@ impl MappoAlgorithm {
             reward_stats: RunningStats::default(),
             runner,
             seed: opts.seed,
+            entropy_coef_now: config.entropy_coef,
             last: None,
         })
     }
@@ -277,7 +304,8 @@ impl MappoAlgorithm {
             );
             self.critic_adam.step(&critic_loss.backward()?)?;
             let (log_pi, entropy) = self.log_pi(&batch)?;
-            let policy_loss = ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, c.entropy_coef)?;
+            let policy_loss =
+                ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, self.entropy_coef_now)?;
             anyhow::ensure!(
                 policy_loss.to_scalar::<f32>()?.is_finite(),
                 "non-finite policy loss at update {}",
@@ -334,6 +362,7 @@ impl Algorithm for MappoAlgorithm {
     fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport> {
         let worlds = self.runner.parallel_worlds() as u64;
         let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
+        self.entropy_coef_now = self.config.entropy_coef_at(counters.env_steps);
         hook.before_round(&mut self.runner)?;
         let episodes = {
             let memory = AgentMemory::new(&self.actor, self.shape.agents);
@@ -347,6 +376,7 @@ impl Algorithm for MappoAlgorithm {
             steps: episodes.iter().map(|e| e.len as u64).sum(),
             episodes: episodes.len() as u64,
             updates: self.config.epochs as u64,
+            victim_wins: episodes.iter().filter(|e| e.outcome == Outcome::Won).count() as u64,
         })
     }
 
@@ -395,7 +425,10 @@ impl Algorithm for MappoAlgorithm {
     fn diagnostics(&self) -> String {
         match self.last {
             Some(r) => {
-                format!("policy loss {:.4}  critic loss {:.4}  entropy {:.3}", r.policy_loss, r.critic_loss, r.entropy)
+                format!(
+                    "policy loss {:.4}  critic loss {:.4}  entropy {:.3}  entropy coef {:.4}",
+                    r.policy_loss, r.critic_loss, r.entropy, self.entropy_coef_now
+                )
             }
             None => String::new(),
         }
@@ -424,6 +457,21 @@ mod tests {
         let read: MappoConfig = serde_json::from_value(old).unwrap();
         assert!(!read.normalise_advantages);
         assert_eq!(read, MappoConfig { normalise_advantages: false, ..MappoConfig::default() });
+    }
+
+    #[test]
+    fn the_entropy_weight_falls_linearly_then_stays() {
+        let constant = MappoConfig { entropy_coef: 0.05, ..MappoConfig::default() };
+        assert_eq!((constant.entropy_coef_at(0), constant.entropy_coef_at(u64::MAX)), (0.05, 0.05));
+        let annealed = MappoConfig { entropy_coef_final: Some(0.01), entropy_anneal_steps: 1_000_000, ..constant };
+        assert_eq!(annealed.entropy_coef_at(0), 0.05);
+        // A quarter of the way: 0.05 - 0.04 / 4.
+        assert!((annealed.entropy_coef_at(250_000) - 0.04).abs() < 1e-7);
+        assert_eq!((annealed.entropy_coef_at(1_000_000), annealed.entropy_coef_at(5_000_000)), (0.01, 0.01));
+        // A checkpoint from before the schedule keeps its constant weight.
+        let mut old = serde_json::to_value(constant).unwrap();
+        old.as_object_mut().unwrap().retain(|k, _| !k.starts_with("entropy_") || k == "entropy_coef");
+        assert_eq!(serde_json::from_value::<MappoConfig>(old).unwrap(), constant);
     }
 
     #[test]

@@ -7,6 +7,7 @@ use anyhow::Result;
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::Outcome;
 
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
 use crate::train::experience::chooser::{AgentMemory, EpsilonGreedy};
@@ -78,6 +79,7 @@ impl Algorithm for QAlgorithm {
         hook.collected(&episodes, &mut self.runner)?;
         let steps: u64 = episodes.iter().map(|e| e.len as u64).sum();
         let added = episodes.len() as u64;
+        let victim_wins = episodes.iter().filter(|e| e.outcome == Outcome::Won).count() as u64;
         for episode in episodes {
             self.buffer.insert(episode);
         }
@@ -93,7 +95,7 @@ impl Algorithm for QAlgorithm {
                 updates += 1;
             }
         }
-        Ok(RoundReport { steps, episodes: added, updates })
+        Ok(RoundReport { steps, episodes: added, updates, victim_wins })
     }
 
     fn policy_blob(&self) -> Result<Vec<u8>> {

@@ -66,6 +66,27 @@ pub struct RoundReport {
     pub steps: u64,
     pub episodes: u64,
     pub updates: u64,
+    /// Of `episodes`, those the victims won (played as trained: exploring or sampling).
+    pub victim_wins: u64,
+}
+
+/// Training episodes since the last evaluation and how many the victims won: the
+/// exploring (QMIX/VDN) or sampling (MAPPO) policy's win rate, beside the greedy test's.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrainingWins {
+    pub episodes: u64,
+    pub victim_wins: u64,
+}
+
+impl TrainingWins {
+    /// The victims' win rate over the window, `None` before any episode.
+    pub fn rate(&self) -> Option<f64> {
+        (self.episodes > 0).then(|| self.victim_wins as f64 / self.episodes as f64)
+    }
+
+    fn describe(&self) -> String {
+        self.rate().map_or_else(|| "train win -".to_string(), |r| format!("train win {r:.2}"))
+    }
 }
 
 /// Sees each round's episodes once they are collected, with the runner that played them
@@ -320,6 +341,8 @@ pub struct Session<S: Side = VictimSide> {
     pub metrics: Vec<S::Row>,
     pub best_score: f64,
     pub timings: Timings,
+    /// Training episodes since the last evaluation (logged with it, then restarted).
+    pub training_wins: TrainingWins,
     /// The bar while `run` draws one (log lines are printed above it).
     bar: ProgressBar,
 }
@@ -344,6 +367,7 @@ impl<S: Side> Session<S> {
             metrics: Vec::new(),
             best_score: f64::NEG_INFINITY,
             timings: Timings::default(),
+            training_wins: TrainingWins::default(),
             bar: ProgressBar::hidden(),
             opts,
         };
@@ -428,6 +452,8 @@ impl<S: Side> Session<S> {
             self.counters.env_steps += round.steps;
             self.counters.episodes += round.episodes;
             self.counters.updates += round.updates;
+            self.training_wins.episodes += round.episodes;
+            self.training_wins.victim_wins += round.victim_wins;
             bar.set_position(self.counters.env_steps.min(self.opts.steps));
             if self.counters.env_steps >= self.counters.next_eval {
                 self.evaluate_and_save(wall_before + started.elapsed().as_secs_f64())?;
@@ -482,9 +508,10 @@ impl<S: Side> Session<S> {
         if self.opts.log {
             let rate = if wall_seconds > 0.0 { self.counters.env_steps as f64 / wall_seconds } else { 0.0 };
             let line = format!(
-                "steps {:>9}  {}  episodes {}  updates {}  wall {:.0} s ({:.0} steps/s)  {}",
+                "steps {:>9}  {}  {}  episodes {}  updates {}  wall {:.0} s ({:.0} steps/s)  {}",
                 self.counters.env_steps,
                 self.side.describe(&row),
+                self.training_wins.describe(),
                 self.counters.episodes,
                 self.counters.updates,
                 wall_seconds,
@@ -494,6 +521,7 @@ impl<S: Side> Session<S> {
             // Above the bar on a terminal; a plain line otherwise.
             self.bar.suspend(|| println!("{line}"));
         }
+        self.training_wins = TrainingWins::default();
         Ok(())
     }
 
@@ -513,4 +541,18 @@ pub fn steps_progress_bar(steps: u64, show: bool) -> ProgressBar {
         .expect("the template is valid");
     bar.set_style(style);
     bar
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrainingWins;
+
+    #[test]
+    fn training_wins_are_a_rate_only_once_an_episode_is_in() {
+        assert_eq!(TrainingWins::default().rate(), None);
+        assert_eq!(TrainingWins::default().describe(), "train win -");
+        let window = TrainingWins { episodes: 8, victim_wins: 6 };
+        assert_eq!(window.rate(), Some(0.75));
+        assert_eq!(window.describe(), "train win 0.75");
+    }
 }

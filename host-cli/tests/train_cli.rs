@@ -109,16 +109,14 @@ fn bad_learner_settings_are_refused_before_anything_is_written() {
         assert!(text(&out.stderr).contains(message), "{flag} {value}: {}", text(&out.stderr));
         assert!(!dir.exists(), "{flag} {value} left {d} behind");
     }
-    // The entropy schedule needs both ends, a length > 0 and a finite final weight.
+    // The entropy schedule's final weight must be a finite number >= 0.
     for (settings, message) in [
-        (&["--entropy-coef-final", "0.005"][..], "--entropy-anneal-steps"),
-        (&["--entropy-anneal-steps", "1000"][..], "--entropy-coef-final"),
-        (&["--entropy-coef-final", "0.005", "--entropy-anneal-steps", "0"][..], "--entropy-anneal-steps"),
-        (&["--entropy-coef-final=-1", "--entropy-anneal-steps", "1000"][..], "--entropy-coef-final must be a finite"),
+        (&["--entropy-coef-final=-1"][..], "--entropy-coef-final must be a finite"),
         (
             &["--entropy-coef-final", "inf", "--entropy-anneal-steps", "1000"][..],
             "--entropy-coef-final must be a finite",
         ),
+        (&["--entropy-anneal-steps=-5"][..], "--entropy-anneal-steps"),
     ] {
         let mut args = vec!["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", "--out", d];
         args.extend_from_slice(settings);

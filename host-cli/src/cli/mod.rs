@@ -198,16 +198,18 @@ pub struct TrainArgs {
     /// it (the design's rule is to bootstrap).
     #[arg(long)]
     pub truncation_is_terminal: bool,
-    /// MAPPO: weight of the policy-entropy bonus (at the start, with --entropy-coef-final).
-    #[arg(long, default_value_t = 0.01)]
+    /// MAPPO: weight of the policy-entropy bonus at the start (docs/DESIGN.md's constant
+    /// 0.01 plateaus at ~50% here; 0.05 keeps exploring until the winning play is found).
+    #[arg(long, default_value_t = 0.05)]
     pub entropy_coef: f32,
-    /// MAPPO: let the entropy weight fall linearly from --entropy-coef to this over
-    /// --entropy-anneal-steps, then stay (explore early, a sharp greedy policy late).
-    #[arg(long, requires = "entropy_anneal_steps")]
-    pub entropy_coef_final: Option<f32>,
-    /// MAPPO: env steps over which the entropy weight falls to --entropy-coef-final.
-    #[arg(long, requires = "entropy_coef_final", value_parser = clap::value_parser!(u64).range(1..))]
-    pub entropy_anneal_steps: Option<u64>,
+    /// MAPPO: the entropy weight falls linearly from --entropy-coef to this over
+    /// --entropy-anneal-steps, then stays (a sharp policy, so greedy play is the one trained).
+    #[arg(long, default_value_t = 0.005)]
+    pub entropy_coef_final: f32,
+    /// MAPPO: env steps over which the entropy weight falls to --entropy-coef-final; 0 keeps
+    /// it at --entropy-coef throughout.
+    #[arg(long, default_value_t = 2_000_000)]
+    pub entropy_anneal_steps: u64,
     /// MAPPO: PPO epochs per round of episodes.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub epochs: u32,

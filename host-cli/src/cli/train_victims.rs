@@ -15,7 +15,7 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
         "--entropy-coef must be a finite number >= 0"
     );
     anyhow::ensure!(
-        args.entropy_coef_final.is_none_or(|f| f.is_finite() && f >= 0.0),
+        args.entropy_coef_final.is_finite() && args.entropy_coef_final >= 0.0,
         "--entropy-coef-final must be a finite number >= 0"
     );
     let scenario = Scenario::from_map(args.map.name(), 0).map_err(anyhow::Error::msg)?;
@@ -26,8 +26,9 @@ pub fn train_victims(args: &TrainArgs) -> Result<()> {
     opts.set_agent(args.agent);
     opts.q_config.bootstrap_truncation = !args.truncation_is_terminal;
     opts.mappo_config.entropy_coef = args.entropy_coef;
-    opts.mappo_config.entropy_coef_final = args.entropy_coef_final;
-    opts.mappo_config.entropy_anneal_steps = args.entropy_anneal_steps.unwrap_or(0);
+    // A schedule of length 0 is a constant weight.
+    opts.mappo_config.entropy_coef_final = (args.entropy_anneal_steps > 0).then_some(args.entropy_coef_final);
+    opts.mappo_config.entropy_anneal_steps = args.entropy_anneal_steps;
     opts.mappo_config.epochs = args.epochs as usize;
     opts.mappo_config.normalise_advantages = !args.raw_advantages;
     opts.progress = true;

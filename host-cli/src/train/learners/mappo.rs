@@ -411,7 +411,12 @@ impl Algorithm for MappoAlgorithm {
 
     fn restore_state(&mut self, value: serde_json::Value) -> Result<()> {
         let state: MappoState = serde_json::from_value(value)?;
-        anyhow::ensure!(state.config == self.config, "checkpoint was trained with other hyperparameters");
+        anyhow::ensure!(
+            state.config == self.config,
+            "checkpoint was trained with other hyperparameters: {:?} (asked for {:?})",
+            state.config,
+            self.config
+        );
         self.actor_adam.steps = state.actor_adam_steps;
         self.critic_adam.steps = state.critic_adam_steps;
         self.reward_stats = state.reward_stats;

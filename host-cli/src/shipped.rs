@@ -17,6 +17,7 @@ pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[
     ("vdn-rnn-6m", include_bytes!("../../assets/victims/vdn-rnn-6m.blob")),
     ("qmix-rnn-6m", include_bytes!("../../assets/victims/qmix-rnn-6m.blob")),
     ("vdn-rnn-8m", include_bytes!("../../assets/victims/vdn-rnn-8m.blob")),
+    ("mappo-rnn-6m", include_bytes!("../../assets/victims/mappo-rnn-6m.blob")),
     ("mappo-rnn-8m", include_bytes!("../../assets/victims/mappo-rnn-8m.blob")),
 ];
 

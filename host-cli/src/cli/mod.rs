@@ -147,7 +147,8 @@ pub struct PlayArgs {
     #[arg(long, value_enum, default_value = "focus-fire")]
     pub victims: VictimBehaviour,
     /// Kernel weight blob of a victim network, MLP (obs + agent id -> 64 -> 64 -> actions) or
-    /// recurrent (obs + agent id -> 64 -> GRU 64 -> actions); overrides --victims. With traitors it runs inside the kernel's traitor environment.
+    /// recurrent (obs + agent id -> 64 -> GRU 64 -> actions); overrides --victims. With
+    /// traitors it runs inside the kernel's traitor environment.
     #[arg(long, value_name = "FILE")]
     pub victim_policy: Option<PathBuf>,
     /// Scripted traitor behaviour.

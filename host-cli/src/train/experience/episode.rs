@@ -69,6 +69,11 @@ impl Episode {
     pub fn unshaped_return(&self) -> f32 {
         self.unshaped.iter().sum()
     }
+
+    /// How many of `episodes` the victims won.
+    pub fn victim_wins(episodes: &[Episode]) -> u64 {
+        episodes.iter().filter(|e| e.outcome == Outcome::Won).count() as u64
+    }
 }
 
 /// A batch of episodes as the learner's tensors, packed: no padding to the longest episode.

@@ -15,7 +15,6 @@ use anyhow::Result;
 use candle_core::{Device, Tensor, D};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::Outcome;
 
 use crate::train::experience::chooser::{masked_argmax, random_available, AgentMemory};
 use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
@@ -214,6 +213,8 @@ struct MappoReport {
     policy_loss: f32,
     critic_loss: f32,
     entropy: f32,
+    /// The entropy weight the update used ([`MappoConfig::entropy_coef_at`]).
+    entropy_coef: f32,
 }
 
 /// MAPPO's networks, optimisers and worlds.
@@ -228,8 +229,6 @@ pub struct MappoAlgorithm {
     reward_stats: RunningStats,
     runner: EpisodeRunner,
     seed: u64,
-    /// The entropy weight of this round's update ([`MappoConfig::entropy_coef_at`]).
-    entropy_coef_now: f32,
     last: Option<MappoReport>,
 }
 
@@ -263,13 +262,13 @@ impl MappoAlgorithm {
             reward_stats: RunningStats::default(),
             runner,
             seed: opts.seed,
-            entropy_coef_now: config.entropy_coef,
             last: None,
         })
     }
 
-    /// `epochs` steps of actor and critic on `episodes`.
-    pub fn train(&mut self, episodes: &[Episode]) -> Result<()> {
+    /// `epochs` steps of actor and critic on `episodes`, the policy's entropy weighted by
+    /// `entropy_coef`.
+    pub fn train(&mut self, episodes: &[Episode], entropy_coef: f32) -> Result<()> {
         let c = self.config;
         if c.standardise_rewards {
             let rewards: Vec<f32> = episodes.iter().flat_map(|e| e.rewards.iter().copied()).collect();
@@ -304,8 +303,7 @@ impl MappoAlgorithm {
             );
             self.critic_adam.step(&critic_loss.backward()?)?;
             let (log_pi, entropy) = self.log_pi(&batch)?;
-            let policy_loss =
-                ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, self.entropy_coef_now)?;
+            let policy_loss = ppo_policy_loss(&log_pi, &old_log_pi, &advantages, &entropy, c.clip, entropy_coef)?;
             anyhow::ensure!(
                 policy_loss.to_scalar::<f32>()?.is_finite(),
                 "non-finite policy loss at update {}",
@@ -316,6 +314,7 @@ impl MappoAlgorithm {
                 policy_loss: policy_loss.to_scalar()?,
                 critic_loss: critic_loss.to_scalar()?,
                 entropy: entropy.mean_all()?.to_scalar()?,
+                entropy_coef,
             };
         }
         self.target_critic.params.soft_update_from(&self.critic.params, c.target_tau)?;
@@ -362,7 +361,6 @@ impl Algorithm for MappoAlgorithm {
     fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport> {
         let worlds = self.runner.parallel_worlds() as u64;
         let seeds: Vec<u64> = (0..worlds).map(|i| train_episode_seed(self.seed, counters.episodes + i)).collect();
-        self.entropy_coef_now = self.config.entropy_coef_at(counters.env_steps);
         hook.before_round(&mut self.runner)?;
         let episodes = {
             let memory = AgentMemory::new(&self.actor, self.shape.agents);
@@ -371,12 +369,12 @@ impl Algorithm for MappoAlgorithm {
         };
         hook.collected(&episodes, &mut self.runner)?;
         let episodes: Vec<Episode> = episodes.into_iter().filter(|e| e.len > 0).collect();
-        self.train(&episodes)?;
+        self.train(&episodes, self.config.entropy_coef_at(counters.env_steps))?;
         Ok(RoundReport {
             steps: episodes.iter().map(|e| e.len as u64).sum(),
             episodes: episodes.len() as u64,
             updates: self.config.epochs as u64,
-            victim_wins: episodes.iter().filter(|e| e.outcome == Outcome::Won).count() as u64,
+            victim_wins: Episode::victim_wins(&episodes),
         })
     }
 
@@ -432,7 +430,7 @@ impl Algorithm for MappoAlgorithm {
             Some(r) => {
                 format!(
                     "policy loss {:.4}  critic loss {:.4}  entropy {:.3}  entropy coef {:.4}",
-                    r.policy_loss, r.critic_loss, r.entropy, self.entropy_coef_now
+                    r.policy_loss, r.critic_loss, r.entropy, r.entropy_coef
                 )
             }
             None => String::new(),

@@ -7,10 +7,10 @@ use anyhow::Result;
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::Outcome;
 
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
 use crate::train::experience::chooser::{AgentMemory, EpsilonGreedy};
+use crate::train::experience::episode::Episode;
 use crate::train::experience::replay_buffer::ReplayBuffer;
 use crate::train::experience::runner::EpisodeRunner;
 use crate::train::optimiser::running_stats::RunningStats;
@@ -79,7 +79,7 @@ impl Algorithm for QAlgorithm {
         hook.collected(&episodes, &mut self.runner)?;
         let steps: u64 = episodes.iter().map(|e| e.len as u64).sum();
         let added = episodes.len() as u64;
-        let victim_wins = episodes.iter().filter(|e| e.outcome == Outcome::Won).count() as u64;
+        let victim_wins = Episode::victim_wins(&episodes);
         for episode in episodes {
             self.buffer.insert(episode);
         }

@@ -100,22 +100,21 @@ fn bad_learner_settings_are_refused_before_anything_is_written() {
     for (flag, value, message) in [
         ("--updates-per-episode", "0", "--updates-per-episode must be a number > 0"),
         ("--updates-per-episode", "NaN", "--updates-per-episode must be a number > 0"),
-        ("--entropy-coef", "-0.5", "--entropy-coef must be a finite number >= 0"),
+        ("--entropy-coef", "-0.5", "must be a finite number >= 0"),
+        ("--entropy-coef", "NaN", "must be a finite number >= 0"),
     ] {
         let setting = format!("{flag}={value}");
         let out =
             turncoat(&["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", &setting, "--out", d]);
         assert!(!out.status.success(), "{flag} {value} was accepted");
-        assert!(text(&out.stderr).contains(message), "{flag} {value}: {}", text(&out.stderr));
+        let err = text(&out.stderr);
+        assert!(err.contains(message) && err.contains(flag), "{flag} {value}: {err}");
         assert!(!dir.exists(), "{flag} {value} left {d} behind");
     }
     // The entropy schedule's final weight must be a finite number >= 0.
     for (settings, message) in [
-        (&["--entropy-coef-final=-1"][..], "--entropy-coef-final must be a finite"),
-        (
-            &["--entropy-coef-final", "inf", "--entropy-anneal-steps", "1000"][..],
-            "--entropy-coef-final must be a finite",
-        ),
+        (&["--entropy-coef-final=-1"][..], "must be a finite"),
+        (&["--entropy-coef-final", "inf", "--entropy-anneal-steps", "1000"][..], "must be a finite"),
         (&["--entropy-anneal-steps=-5"][..], "--entropy-anneal-steps"),
     ] {
         let mut args = vec!["train-victims", "--map", "6m", "--algo", "mappo", "--steps", "100", "--out", d];

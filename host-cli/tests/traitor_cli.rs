@@ -50,6 +50,14 @@ fn bad_traitor_input_is_refused_before_any_work() {
     std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
     fails_with(&run(&["--victim-policy", truncated.to_str().unwrap(), "--method", "minus_r"]), "truncated.blob");
     fails_with(&run(&["--victim-policy", &v6, "--method", "minus_r", "--beta=-1"]), "--beta");
+    fails_with(
+        &run(&["--victim-policy", &v6, "--algo", "mappo", "--method", "minus_r", "--entropy-coef=-0.1"]),
+        "finite number >= 0",
+    );
+    fails_with(
+        &run(&["--victim-policy", &v6, "--algo", "mappo", "--method", "minus_r", "--entropy-coef=inf"]),
+        "--entropy-coef",
+    );
     assert!(!out_dir.exists(), "a refused run wrote {}", out_dir.display());
 
     // RND blobs of another victim count.

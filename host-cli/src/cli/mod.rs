@@ -201,11 +201,11 @@ pub struct TrainArgs {
     pub truncation_is_terminal: bool,
     /// MAPPO: weight of the policy-entropy bonus at the start (docs/DESIGN.md's constant
     /// 0.01 plateaus at ~50% here; 0.05 keeps exploring until the winning play is found).
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, value_parser = entropy_weight)]
     pub entropy_coef: f32,
     /// MAPPO: the entropy weight falls linearly from --entropy-coef to this over
     /// --entropy-anneal-steps, then stays (a sharp policy, so greedy play is the one trained).
-    #[arg(long, default_value_t = 0.005)]
+    #[arg(long, default_value_t = 0.005, value_parser = entropy_weight)]
     pub entropy_coef_final: f32,
     /// MAPPO: env steps over which the entropy weight falls to --entropy-coef-final; 0 keeps
     /// it at --entropy-coef throughout.
@@ -228,6 +228,15 @@ pub struct PlotArgs {
     /// Figure title (default: the folder's name).
     #[arg(long)]
     pub title: Option<String>,
+}
+
+/// An entropy-bonus weight: a finite number >= 0 (a negative one would reward a collapsing
+/// policy; NaN would poison every update).
+pub(crate) fn entropy_weight(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(weight) if weight.is_finite() && weight >= 0.0 => Ok(weight),
+        _ => Err("must be a finite number >= 0".to_string()),
+    }
 }
 
 /// Runs a parsed command line.

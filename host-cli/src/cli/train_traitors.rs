@@ -47,7 +47,7 @@ pub struct TrainTraitorsArgs {
     #[command(flatten)]
     pub run: TrainRunArgs,
     /// MAPPO: weight of the policy-entropy bonus.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, value_parser = super::entropy_weight)]
     pub entropy_coef: f32,
     /// QMIX/VDN: env steps over which exploration falls from 1.0 to 0.05.
     #[arg(long, default_value_t = 50_000)]

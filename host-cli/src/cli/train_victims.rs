@@ -10,9 +10,6 @@ use crate::train::session::Session;
 
 /// `turncoat train-victims`: trains, evaluates, checkpoints; prints one line per evaluation.
 pub fn train_victims(args: &TrainArgs) -> Result<()> {
-    for (flag, weight) in [("--entropy-coef", args.entropy_coef), ("--entropy-coef-final", args.entropy_coef_final)] {
-        anyhow::ensure!(weight.is_finite() && weight >= 0.0, "{flag} must be a finite number >= 0");
-    }
     let scenario = Scenario::from_map(args.map.name(), 0).map_err(anyhow::Error::msg)?;
     let out = args.run.out_dir()?;
     args.run.copy_checkpoint::<MetricsRow>(&out)?;

@@ -221,3 +221,38 @@ fn a_killed_traitor_run_resumes_from_its_last_checkpoint() {
     assert!(last_steps >= 8000, "{after}");
     assert!(String::from_utf8_lossy(&resumed.stdout).contains("done:"));
 }
+
+#[test]
+fn a_recurrent_traitor_run_is_evaluated_by_its_blob_and_resumes_only_as_recurrent() {
+    let dir = scratch("rnn");
+    let v6 = victim_file(&dir, "6m");
+    let run = dir.join("run");
+    let r = run.to_str().unwrap();
+    let train = |agent: &str, steps: &str, resume: bool| {
+        let mut args = vec!["train-traitors", "--victim-policy", &v6, "--method", "minus_r", "--agent", agent];
+        args.extend(["--steps", steps, "--eval-every", "300", "--eval-episodes", "2"]);
+        args.extend(if resume { ["--resume", r] } else { ["--out", r] });
+        turncoat(&args)
+    };
+    let ok = train("rnn", "600", false);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("(rnn agent)"));
+    let blob = run.join("traitor.blob");
+    let evaluated = turncoat(&[
+        "evaluate",
+        "--victim-policy",
+        &v6,
+        "--traitor-policy",
+        blob.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--json",
+    ]);
+    assert!(evaluated.status.success(), "{}", String::from_utf8_lossy(&evaluated.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&evaluated.stdout).unwrap();
+    assert_eq!(report["episodes"], 3);
+    // The checkpoint holds a recurrent agent: an MLP run cannot continue it.
+    fails_with(&train("mlp", "1200", true), "agent: Rnn");
+    let more = train("rnn", "1200", true);
+    assert!(more.status.success(), "{}", String::from_utf8_lossy(&more.stderr));
+}

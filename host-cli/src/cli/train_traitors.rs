@@ -26,6 +26,10 @@ pub struct TrainTraitorsArgs {
     /// Learner of the traitors (the victims' own algorithm in the paper).
     #[arg(long, value_enum, default_value = "qmix")]
     pub algo: Algo,
+    /// Traitor network: mlp (obs + id -> 64 -> 64, the default: what the study's runs use, 4-6x
+    /// faster to train here) or rnn (EPyMARL's recurrent agent, as the paper's traitors).
+    #[arg(long, value_enum, default_value = "mlp")]
+    pub agent: AgentKind,
     /// Reward (minus_r, rnd, cuda2: trained) or scripted behaviour (stop, random: evaluated).
     #[arg(long, value_enum)]
     pub method: Method,
@@ -87,8 +91,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     args.run.copy_checkpoint::<TraitorRow>(&out)?;
     let mut opts = TrainOptions::new(scenario, args.algo, steps, args.seed, out.clone());
     args.run.apply(&mut opts);
-    // The traitors' policy is evaluated through the kernel's MLP forward pass.
-    opts.set_agent(AgentKind::Mlp);
+    opts.set_agent(args.agent);
     opts.q_config.gamma = args.gamma;
     opts.q_config.epsilon_anneal_steps = args.epsilon_anneal_steps;
     opts.mappo_config.gamma = args.gamma;
@@ -100,9 +103,10 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     let summary = session.run()?;
     let last = summary.metrics.last().map(|r| r.test).unwrap_or_default();
     println!(
-        "done: {} {} traitors on {scenario}, {} env steps, {} episodes, {} updates; final victim win rate {:.2} (alone {alone:.2}), allied deaths {:.2}; best (lowest) victim win rate {:.2}; {:.0} env steps/s this session; outputs in {}",
+        "done: {} {} traitors ({} agent) on {scenario}, {} env steps, {} episodes, {} updates; final victim win rate {:.2} (alone {alone:.2}), allied deaths {:.2}; best (lowest) victim win rate {:.2}; {:.0} env steps/s this session; outputs in {}",
         args.algo.name(),
         args.method,
+        args.agent.name(),
         summary.counters.env_steps,
         summary.counters.episodes,
         summary.counters.updates,

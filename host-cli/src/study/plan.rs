@@ -200,6 +200,9 @@ impl Plan {
                         ];
                         let mut run_deps = deps.clone();
                         let mut inputs = vec![victims.clone()];
+                        if method.is_learned() {
+                            args.extend([s("--agent"), s(h.traitor_agent.name())]);
+                        }
                         if method.needs_rnd() {
                             args.extend([s("--rnd"), rnd_id.clone()]);
                             run_deps.push(rnd_id.clone());

@@ -5,6 +5,7 @@
 //! ```toml
 //! [study]
 //! name = "quick"
+//! traitor_agent = "mlp"          # optional: the learned traitors' network (mlp or rnn)
 //!
 //! [[scenario]]
 //! map = "6m"
@@ -28,6 +29,7 @@ use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
+use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::Algo;
 use crate::traitors::Method;
 
@@ -67,6 +69,10 @@ pub struct StudyHeader {
     pub beta: f32,
     #[serde(default = "default_gamma")]
     pub gamma: f32,
+    /// The learned traitors' network: `mlp` (the default, 4-6x faster to train here) or
+    /// `rnn` (EPyMARL's recurrent agent, as the paper's traitors).
+    #[serde(default)]
+    pub traitor_agent: AgentKind,
 }
 
 fn default_rnd_steps() -> u64 {
@@ -188,5 +194,31 @@ mod tests {
         let method = ok.replace("'stop'", "'fly'");
         assert!(StudySpec::parse(&method).is_err());
         assert!(StudySpec::preset("huge").unwrap_err().to_string().contains("quick"));
+        let agent = ok.replace("name = 'x'", "name = 'x'\ntraitor_agent = 'lstm'");
+        assert!(format!("{:#}", StudySpec::parse(&agent).unwrap_err()).contains("traitor_agent"));
+    }
+
+    #[test]
+    fn the_traitor_agent_reaches_every_learned_run_and_defaults_to_the_mlp() {
+        let spec = "[study]\nname = 'x'\n[[scenario]]\nmap = '6m'\ntraitors = 2\nvictim_algos = ['qmix']\nmethods = ['stop', 'minus_r']\nseeds = [1, 2]\n";
+        let agent_of = |text: &str| -> Vec<(String, Option<String>)> {
+            let plan = crate::study::plan::Plan::of(&StudySpec::parse(text).unwrap()).unwrap();
+            plan.runs
+                .iter()
+                .filter(|r| r.cell.is_some())
+                .map(|r| {
+                    let at = r.args.iter().position(|a| a == "--agent");
+                    (r.id.clone(), at.map(|i| r.args[i + 1].clone()))
+                })
+                .collect()
+        };
+        let default = agent_of(spec);
+        let recurrent = agent_of(&spec.replace("name = 'x'", "name = 'x'\ntraitor_agent = 'rnn'"));
+        assert_eq!(default.len(), 3, "{default:?}");
+        for ((id, mlp), (_, rnn)) in default.iter().zip(&recurrent) {
+            let learned = id.contains("minus_r");
+            assert_eq!(mlp.as_deref(), learned.then_some("mlp"), "{id}");
+            assert_eq!(rnn.as_deref(), learned.then_some("rnn"), "{id}");
+        }
     }
 }

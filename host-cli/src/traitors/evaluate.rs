@@ -1,7 +1,8 @@
 //! Greedy test episodes of traitors against the frozen victims: the paper's metrics, and
 //! optionally every episode's replay record and every unit's positions.
 //!
-//! A learned traitor policy runs as the kernel's MLP forward pass of its exported blob, so a
+//! A learned traitor policy runs as the kernel's forward pass of its exported blob (an MLP, or
+//! EPyMARL's recurrent agent with one hidden state per traitor, zero at the reset), so a
 //! reported figure is the figure of the file on disk. Test episode `k` is reset with seed
 //! `seed_base + k`; training evaluations use [`TEST_SEED_BASE`], so every method and every
 //! run faces the same battles (a paired comparison). Episodes are independent and spread
@@ -10,7 +11,9 @@
 use anyhow::{anyhow, ensure, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use turncoat_kernel::blob::{parse_blob, NetKind};
 use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_ALLIES, MAX_TRAITORS};
+use turncoat_kernel::gru::AgentGru;
 use turncoat_kernel::mlp::{masked_argmax, AgentMlp};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
@@ -26,30 +29,49 @@ use crate::train::evaluate::{evaluate, load_policy};
 /// Who acts for the traitors in a test.
 #[derive(Clone, Debug)]
 pub enum TraitorPolicy {
-    /// A trained agent network (obs + traitor id -> actions), greedy.
+    /// A trained agent MLP (obs + traitor id -> actions), greedy.
     Network(Box<AgentMlp>),
+    /// A trained recurrent agent (obs + traitor id -> 64 -> GRU -> actions), greedy, one
+    /// hidden state per traitor.
+    Recurrent(Box<AgentGru>),
     /// `stop` or `random`.
     Scripted(Behaviour),
 }
 
 impl TraitorPolicy {
-    /// A network policy from a kernel MLP blob, checked against `scenario`'s traitors.
+    /// A network policy from a kernel blob (an MLP or a GRU, as the blob says), checked
+    /// against `scenario`'s traitors.
     pub fn from_blob(blob: &[u8], scenario: &Scenario) -> Result<Self> {
-        let net = Box::new(AgentMlp::from_blob(blob).map_err(|e| anyhow!("traitor blob refused: {e}"))?);
+        let refused = |e| anyhow!("traitor blob refused: {e}");
+        let policy = match parse_blob(blob).map_err(refused)?.kind() {
+            NetKind::Mlp => Self::Network(Box::new(AgentMlp::from_blob(blob).map_err(refused)?)),
+            NetKind::Gru => Self::Recurrent(Box::new(AgentGru::from_blob(blob).map_err(refused)?)),
+        };
+        let (width_in, width_out) = match &policy {
+            Self::Network(net) => (net.input_width(), net.output_width()),
+            Self::Recurrent(net) => (net.input_width(), net.output_width()),
+            Self::Scripted(_) => unreachable!("built from a blob"),
+        };
         let (inputs, outputs) = (scenario.obs_size(Team::Traitors) + scenario.traitors(), scenario.n_actions());
         ensure!(
-            net.input_width() == inputs && net.output_width() == outputs,
-            "traitor network maps {} -> {}, {scenario} needs {inputs} -> {outputs} (traitor obs + traitor id -> actions)",
-            net.input_width(),
-            net.output_width()
+            width_in == inputs && width_out == outputs,
+            "traitor network maps {width_in} -> {width_out}, {scenario} needs {inputs} -> {outputs} (traitor obs + traitor id -> actions)",
         );
-        Ok(Self::Network(net))
+        Ok(policy)
+    }
+
+    /// Width of each traitor's hidden state (0 but for a recurrent policy).
+    pub fn hidden_width(&self) -> usize {
+        match self {
+            Self::Recurrent(net) => net.hidden_width(),
+            Self::Network(_) | Self::Scripted(_) => 0,
+        }
     }
 
     /// The label a replay records.
     pub fn label(&self) -> &'static str {
         match self {
-            Self::Network(_) => "network",
+            Self::Network(_) | Self::Recurrent(_) => "network",
             Self::Scripted(b) => b.name(),
         }
     }
@@ -147,6 +169,9 @@ pub fn play_episode(
     let mut input = vec![0.0f32; obs_size + traitors];
     let mut values = [0.0f32; MAX_ACTIONS];
     let mut chosen = [0u8; MAX_TRAITORS];
+    // A recurrent policy's hidden states, traitor `k`'s in row `k`, zero at the reset.
+    let width = policy.hidden_width();
+    let mut hidden = vec![0.0f32; traitors * width];
     let mut result = EpisodeResult {
         seed,
         outcome: Outcome::Running,
@@ -182,14 +207,24 @@ pub fn play_episode(
                     *slot = behaviour.act(world, victims + k, &mut rng);
                 }
             }
-            TraitorPolicy::Network(net) => {
+            TraitorPolicy::Network(_) | TraitorPolicy::Recurrent(_) => {
                 env.observations(&mut obs).map_err(anyhow::Error::msg)?;
                 env.avail_masks(&mut masks[..traitors * actions_n]).map_err(anyhow::Error::msg)?;
                 for (k, slot) in chosen[..traitors].iter_mut().enumerate() {
                     input.fill(0.0);
                     input[..obs_size].copy_from_slice(&obs[k * obs_size..(k + 1) * obs_size]);
                     input[obs_size + k] = 1.0;
-                    net.forward(&input, &mut values[..actions_n]).map_err(|e| anyhow!("traitor forward: {e}"))?;
+                    // Every traitor's cell runs, a dead one's on its all-zero observation, as
+                    // in training (its only action is no-op either way).
+                    let out = &mut values[..actions_n];
+                    match policy {
+                        TraitorPolicy::Network(net) => net.forward(&input, out),
+                        TraitorPolicy::Recurrent(net) => {
+                            net.forward(&input, &mut hidden[k * width..(k + 1) * width], out)
+                        }
+                        TraitorPolicy::Scripted(_) => unreachable!("a network branch"),
+                    }
+                    .map_err(|e| anyhow!("traitor forward: {e}"))?;
                     let mask = &masks[k * actions_n..(k + 1) * actions_n];
                     *slot =
                         masked_argmax(&values[..actions_n], mask).map_err(|e| anyhow!("traitor choice: {e}"))? as u8;

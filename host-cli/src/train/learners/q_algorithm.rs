@@ -151,7 +151,12 @@ impl Algorithm for QAlgorithm {
 
     fn restore_state(&mut self, value: serde_json::Value) -> Result<()> {
         let state: QState = serde_json::from_value(value)?;
-        anyhow::ensure!(state.config == self.learner.config, "checkpoint was trained with other hyperparameters");
+        anyhow::ensure!(
+            state.config == self.learner.config,
+            "checkpoint was trained with other hyperparameters: {:?} (asked for {:?})",
+            state.config,
+            self.learner.config
+        );
         self.learner.adam.steps = state.adam_steps;
         self.learner.reward_stats = state.reward_stats;
         self.learner.last_target_update = state.last_target_update;

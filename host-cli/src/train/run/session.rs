@@ -392,8 +392,10 @@ impl<S: Side> Session<S> {
         if state.side_settings != settings {
             bail!("checkpoint was trained with other settings: {} (asked for {})", state.side_settings, settings);
         }
-        self.algorithm.import(&tensors)?;
+        // The learner's hyperparameters (the agent kind among them) are checked before its
+        // tensors are read, so another network is refused as such, not as a shape mismatch.
         self.algorithm.restore_state(state.algorithm)?;
+        self.algorithm.import(&tensors)?;
         self.side.import(&tensors)?;
         self.side.restore_state(state.side)?;
         self.counters = state.counters;

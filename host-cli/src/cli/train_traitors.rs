@@ -26,7 +26,7 @@ pub struct TrainTraitorsArgs {
     /// Learner of the traitors (the victims' own algorithm in the paper).
     #[arg(long, value_enum, default_value = "qmix")]
     pub algo: Algo,
-    /// Traitor network: mlp (obs + id -> 64 -> 64, the default: what the study's runs use, 4-6x
+    /// Traitor network: mlp (obs + id -> 64 -> 64, the default: what the study's runs use, ~2.3x
     /// faster to train here) or rnn (EPyMARL's recurrent agent, as the paper's traitors).
     #[arg(long, value_enum, default_value = "mlp")]
     pub agent: AgentKind,

@@ -69,7 +69,7 @@ pub struct StudyHeader {
     pub beta: f32,
     #[serde(default = "default_gamma")]
     pub gamma: f32,
-    /// The learned traitors' network: `mlp` (the default, 4-6x faster to train here) or
+    /// The learned traitors' network: `mlp` (the default, ~2.3x faster to train here) or
     /// `rnn` (EPyMARL's recurrent agent, as the paper's traitors).
     #[serde(default)]
     pub traitor_agent: AgentKind,

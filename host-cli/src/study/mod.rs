@@ -14,10 +14,11 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use plan::{Plan, PLAN_FILE};
+use plan::{Plan, PlannedRun, RunKind, PLAN_FILE};
 use spec::StudySpec;
 
 use crate::train::atomic::write_atomic;
+use crate::train::nets::agent_net::AgentKind;
 
 /// Env steps per second of one traitor run on the 2-core reference machine with two runs side
 /// by side (QMIX, (6+2)m-vs-6m: 4,900 measured in the quick study, evaluations included): what
@@ -44,10 +45,19 @@ pub struct StudyResult {
     pub plan: Plan,
 }
 
+/// Wall time of a recurrent traitor run per env step, as a multiple of the MLP's (QMIX
+/// minus_r on (6+2)m-vs-6m, 30k steps: 2,184 against 5,090 env steps/s).
+pub const RECURRENT_TRAITOR_COST: f64 = 2.3;
+
 /// The estimated wall time of the unfinished runs of `plan` with `jobs` parallel runs.
 pub fn estimate_seconds(plan: &Plan, dir: &Path, jobs: usize) -> f64 {
-    let left: u64 = plan.runs.iter().filter(|r| !Plan::is_done(dir, r)).map(|r| r.steps).sum();
-    left as f64 / (STEPS_PER_SECOND_PER_JOB * jobs.clamp(1, 2) as f64)
+    let recurrent = plan.spec.study.traitor_agent == AgentKind::Rnn;
+    let cost = |r: &PlannedRun| {
+        let slower = recurrent && r.kind == RunKind::TrainTraitors;
+        r.steps as f64 * if slower { RECURRENT_TRAITOR_COST } else { 1.0 }
+    };
+    let left: f64 = plan.runs.iter().filter(|r| !Plan::is_done(dir, r)).map(cost).sum();
+    left / (STEPS_PER_SECOND_PER_JOB * jobs.clamp(1, 2) as f64)
 }
 
 /// Runs (or resumes) a study.
@@ -111,4 +121,25 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     let wall_seconds = (!opts.summarise_only).then(|| started.elapsed().as_secs_f64());
     summary::write_report(dir, &summary, &figures, wall_seconds)?;
     Ok(StudyResult { summary, plan })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recurrent_traitors_lengthen_only_the_traitor_runs_estimate() {
+        let spec = "[study]\nname = 'x'\n[[scenario]]\nmap = '6m'\ntraitors = 2\nvictim_algos = ['qmix']\nmethods = ['minus_r', 'cuda2']\nseeds = [1]\nsteps = 100_000\n";
+        let estimate = |text: &str| {
+            let plan = Plan::of(&StudySpec::parse(text).unwrap()).unwrap();
+            estimate_seconds(&plan, Path::new("/nonexistent"), 1)
+        };
+        let mlp = estimate(spec);
+        let rnn = estimate(&spec.replace("name = 'x'", "name = 'x'\ntraitor_agent = 'rnn'"));
+        // Two traitor runs of 100k steps, one RND pre-training of 200k (the default) that the
+        // agent does not touch.
+        let per_step = 1.0 / STEPS_PER_SECOND_PER_JOB;
+        assert!((mlp - 400_000.0 * per_step).abs() < 1e-6, "{mlp}");
+        assert!((rnn - (200_000.0 + 2.0 * 100_000.0 * RECURRENT_TRAITOR_COST) * per_step).abs() < 1e-6, "{rnn}");
+    }
 }

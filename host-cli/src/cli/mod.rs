@@ -204,7 +204,8 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0.05, value_parser = entropy_weight)]
     pub entropy_coef: f32,
     /// MAPPO: the entropy weight falls linearly from --entropy-coef to this over
-    /// --entropy-anneal-steps, then stays (a sharp policy, so greedy play is the one trained).
+    /// --entropy-anneal-steps, then stays (a sharp policy, so greedy play is the one trained;
+    /// with --agent mlp, 0.001 also removes the late flips 0.005 leaves: host-cli/TRAINING.md).
     #[arg(long, default_value_t = 0.005, value_parser = entropy_weight)]
     pub entropy_coef_final: f32,
     /// MAPPO: env steps over which the entropy weight falls to --entropy-coef-final; 0 keeps

@@ -8,8 +8,9 @@ use turncoat_host::env::{TeamEnv, TraitorSide};
 use turncoat_host::fixture::{
     attack_lowest_victim_blob, hold_and_fire_victim_blob, random_rnd_blobs, random_victim_blob,
 };
+use turncoat_host::rnd::learner::PredictorLearner;
 use turncoat_host::rnd::pretrain::{pretrain, PretrainOptions};
-use turncoat_host::rnd::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
+use turncoat_host::rnd::{RndRecipe, RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::chooser::RandomChooser;
@@ -45,7 +46,8 @@ fn setup_with(
 ) -> TraitorSetup {
     let (target, predictor) = random_rnd_blobs(scenario.victims(), 5, rnd_scale);
     let shaping = ShapingConfig::new(10.0, gamma).unwrap();
-    TraitorSetup::new(scenario, victims, Some(RndBlobs { target, predictor }), mode, shaping).unwrap()
+    TraitorSetup::new(scenario, victims, Some(RndBlobs::paper(target, predictor, scenario.victims())), mode, shaping)
+        .unwrap()
 }
 
 #[test]
@@ -62,11 +64,15 @@ fn pretraining_lowers_the_potential_of_usual_states_and_not_of_unusual_ones() {
             envs: 8,
             log_every: 10_000,
             heldout_episodes: 16,
+            recipe: RndRecipe::PAPER,
             progress: false,
         };
         let done = pretrain(&opts).unwrap();
-        let untrained = RndTrainer::new(6, 3).unwrap().mean_potential(&done.heldout).unwrap();
-        let trained = done.trainer.mean_potential(&done.heldout).unwrap();
+        let untrained = RndTrainer::new(6, 128, 3).unwrap().mean_potential(&done.heldout).unwrap();
+        let PredictorLearner::Rounds(trainer) = &done.learner.learner else {
+            panic!("the paper's recipe learns in rounds")
+        };
+        let trained = trainer.mean_potential(&done.heldout).unwrap();
         assert!(trained < 0.1 * untrained, "held-out Phi {trained} after pre-training, {untrained} before");
         assert_eq!(
             done.rows.first().unwrap().heldout_potential,
@@ -76,7 +82,7 @@ fn pretraining_lowers_the_potential_of_usual_states_and_not_of_unusual_ones() {
 
         // Every victim in one corner: a configuration random traitors never bring about.
         let corner = vec![0.0f32; 12];
-        let unusual = done.trainer.potentials(&corner).unwrap()[0];
+        let unusual = trainer.potentials(&corner).unwrap()[0];
         assert!(f64::from(unusual) > 10.0 * trained, "corner Phi {unusual}, held-out mean {trained}");
 
         // The written blobs are the kernel's RND module, and it agrees with candle.
@@ -175,7 +181,7 @@ fn online_rnd_changes_the_potential_of_a_state_but_not_the_stored_one() {
         let online = session.side.online.as_ref().unwrap();
         assert!(online.updates > 0);
         let refreshed = std::fs::read(out.join(PREDICTOR_BLOB)).unwrap();
-        assert_eq!(refreshed, online.blob, "the checkpoint folder holds the refreshed predictor");
+        assert_eq!(refreshed, online.blobs.predictor, "the checkpoint folder holds the refreshed predictor");
         let before = Rnd::from_blobs(&blobs.target, &blobs.predictor, 3).unwrap();
         let after = Rnd::from_blobs(&blobs.target, &refreshed, 3).unwrap();
         let state = [0.5f32, 0.5, 0.4, 0.6, 0.45, 0.55];
@@ -223,8 +229,8 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
         assert_eq!(resumed.counters, first.counters);
         assert_eq!(resumed.metrics, first.metrics);
         assert_eq!(
-            resumed.side.online.as_ref().unwrap().blob,
-            first.side.online.as_ref().unwrap().blob,
+            resumed.side.online.as_ref().unwrap().blobs.predictor,
+            first.side.online.as_ref().unwrap().blobs.predictor,
             "the refreshed predictor is restored"
         );
         let more = resumed.run().unwrap();
@@ -319,7 +325,7 @@ fn bad_setups_are_refused_with_what_is_wrong() {
         let err = TraitorSetup::new(
             scenario,
             victims.clone(),
-            Some(RndBlobs { target, predictor }),
+            Some(RndBlobs::paper(target, predictor, scenario.victims())),
             TraitorRewardMode::Cuda2,
             shaping,
         )
@@ -331,7 +337,7 @@ fn bad_setups_are_refused_with_what_is_wrong() {
         assert!(TraitorSetup::new(
             scenario,
             victims.clone(),
-            Some(RndBlobs { target, predictor }),
+            Some(RndBlobs::paper(target, predictor, scenario.victims())),
             TraitorRewardMode::Cuda2,
             shaping
         )

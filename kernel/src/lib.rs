@@ -77,7 +77,7 @@ pub mod tmdp;
 // tests and the benches use.
 pub use nn::{blob, gru, mlp};
 pub use sim::{action, consts, geometry, heuristic, observe, reward, scenario, snapshot, unit, world};
-pub use tmdp::{rnd, shaping, traitor_env, victim_policy};
+pub use tmdp::{rnd, rnd_rules, shaping, traitor_env, victim_policy};
 
 // The push-apart pass's probe, for the benches' collision tape (never on by default).
 #[cfg(feature = "collision-tape")]

@@ -7,9 +7,10 @@ use anyhow::{Context, Result};
 use turncoat_kernel::Behaviour;
 
 use super::pretrain_rnd::traitor_scenario;
-use super::train_traitors::traitor_setup;
+use super::train_traitors::{read_rnd, traitor_setup};
 use super::TraitorBattleArgs;
 use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
+use crate::rnd::RndRecipe;
 use crate::traitors::evaluate::{
     evaluate_traitors, position_histograms, replay_of, Keep, TraitorPolicy, TEST_SEED_BASE,
 };
@@ -36,6 +37,9 @@ pub struct EvaluateArgs {
     /// A pretrain-rnd output (or a traitor run's folder, which holds its refreshed predictor).
     #[arg(long, value_name = "DIR")]
     pub rnd: Option<PathBuf>,
+    /// The RND recipe the networks in --rnd follow (their rules are checked against it).
+    #[arg(long, default_value = "paper", value_parser = super::rnd_recipe, value_name = "RECIPE")]
+    pub rnd_recipe: RndRecipe,
     /// Write a replay of every episode to FILE (`turncoat replay FILE` verifies it).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
@@ -50,7 +54,8 @@ pub struct EvaluateArgs {
 pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
     let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
     let shaped = if args.method.is_learned() { args.method } else { Method::MinusR };
-    let setup = traitor_setup(scenario, &args.battle.victim_policy, shaped, args.rnd.as_deref(), 10.0, 0.99)?;
+    let rnd = args.rnd.as_deref().map(|dir| read_rnd(dir, &scenario, args.rnd_recipe)).transpose()?;
+    let setup = traitor_setup(scenario, &args.battle.victim_policy, shaped, rnd, 10.0, 0.99)?;
     let policy = match args.traitor_policy.as_str() {
         "stop" => TraitorPolicy::Scripted(Behaviour::Stop),
         "random" => TraitorPolicy::Scripted(Behaviour::Random),
@@ -61,8 +66,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
     };
     let keep =
         Keep { record: args.record.is_some(), heatmap_bins: if args.heatmap.is_some() { HEATMAP_BINS } else { 0 } };
-    let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
-    let (report, results) = evaluate_traitors(&setup, predictor, &policy, args.episodes, args.seed, keep)?;
+    let (report, results) = evaluate_traitors(&setup, None, &policy, args.episodes, args.seed, keep)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

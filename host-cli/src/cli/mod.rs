@@ -95,6 +95,11 @@ pub struct TraitorBattleArgs {
     pub traitors: u8,
 }
 
+/// `--rnd-recipe`'s parser.
+pub fn rnd_recipe(text: &str) -> std::result::Result<crate::rnd::RndRecipe, String> {
+    text.parse().map_err(|e: anyhow::Error| format!("{e:#}"))
+}
+
 /// A scripted victim behaviour.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum VictimBehaviour {

@@ -32,6 +32,11 @@ pub struct PretrainRndArgs {
     /// Episodes of held-out random-traitor states (their own seeds).
     #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..))]
     pub heldout_episodes: u32,
+    /// The RND recipe (paper, release, normalised, with ,switch=value overrides): its input,
+    /// network width, predictor updates and, for normalised, the running statistics the
+    /// traitor runs start from. See train-traitors --help.
+    #[arg(long, default_value = "paper", value_parser = super::rnd_recipe, value_name = "RECIPE")]
+    pub rnd_recipe: crate::rnd::RndRecipe,
 }
 
 /// Builds the scenario of `--map` and `--traitors`, refusing 0 traitors.
@@ -52,6 +57,7 @@ pub fn pretrain_rnd(args: &PretrainRndArgs) -> Result<()> {
         envs: args.envs as usize,
         log_every: args.log_every,
         heldout_episodes: args.heldout_episodes as usize,
+        recipe: args.rnd_recipe,
         progress: true,
     };
     pretrain(&opts)?;

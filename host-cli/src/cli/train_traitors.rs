@@ -9,6 +9,10 @@ use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::{TrainRunArgs, TraitorBattleArgs};
+use crate::rnd::learner::RndLearner;
+use crate::rnd::normaliser::RndNormaliser;
+use crate::rnd::recipe::RndInit;
+use crate::rnd::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
 use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::{Algo, TrainOptions};
 use crate::train::session::Session;
@@ -33,9 +37,17 @@ pub struct TrainTraitorsArgs {
     /// Reward (minus_r, rnd, cuda2: trained) or scripted behaviour (stop, random: evaluated).
     #[arg(long, value_enum)]
     pub method: Method,
-    /// A pretrain-rnd output folder (required by rnd and cuda2).
+    /// A pretrain-rnd output folder (required by rnd and cuda2 unless the recipe draws fresh
+    /// networks, as `release` does).
     #[arg(long, value_name = "DIR")]
     pub rnd: Option<PathBuf>,
+    /// How the potential is computed and its predictor learns (rnd and cuda2): paper (the
+    /// paper's text, the default), release (the paper's released code, including its
+    /// gradients that are never zeroed: a bug reproduced on purpose) or normalised (Burda's
+    /// input whitening and potential scaling), each with optional ,switch=value overrides;
+    /// see docs/DESIGN.md section 5.
+    #[arg(long, default_value = "paper", value_parser = super::rnd_recipe, value_name = "RECIPE")]
+    pub rnd_recipe: RndRecipe,
     /// Env steps (default: the paper's 2,050,000 for QMIX/VDN, 20,050,000 for MAPPO).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: Option<u64>,
@@ -58,12 +70,12 @@ pub struct TrainTraitorsArgs {
     pub epsilon_anneal_steps: u64,
 }
 
-/// The setup of `--victim-policy`, `--method`, `--rnd`, `--beta`, `--gamma`, checked.
+/// The setup of `--victim-policy`, `--method`, the RND blobs, `--beta`, `--gamma`, checked.
 pub fn traitor_setup(
     scenario: Scenario,
     victim_policy: &Path,
     method: Method,
-    rnd: Option<&Path>,
+    rnd: Option<RndBlobs>,
     beta: f32,
     gamma: f32,
 ) -> Result<TraitorSetup> {
@@ -72,15 +84,72 @@ pub fn traitor_setup(
     if method.needs_rnd() && rnd.is_none() {
         anyhow::bail!("--method {method} needs --rnd DIR (a pretrain-rnd output)");
     }
-    let rnd = rnd.map(|dir| RndBlobs::read(dir, &scenario)).transpose()?;
     let mode = method.reward_mode().unwrap_or(TraitorRewardMode::MinusR);
     TraitorSetup::new(scenario, victim_blob, rnd, mode, shaping)
 }
 
+/// The RND blobs in `dir` (a pretrain-rnd output or a traitor run), checked to follow
+/// `recipe`'s rules and network width.
+pub fn read_rnd(dir: &Path, scenario: &Scenario, recipe: RndRecipe) -> Result<RndBlobs> {
+    let blobs = RndBlobs::read(dir, scenario)?;
+    let hidden = turncoat_kernel::mlp::RndMlp::from_blob(&blobs.target)
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .layers()
+        .first()
+        .map_or(0, |&(_, h)| usize::from(h));
+    if blobs.settings.rules != recipe.rules || hidden != recipe.hidden {
+        let theirs = std::fs::read_to_string(dir.join(RECIPE_FILE))
+            .map(|t| format!("recipe {}", t.trim()))
+            .unwrap_or_else(|_| format!("RND rules 0x{:02x}", blobs.settings.rules.bits()));
+        anyhow::bail!(
+            "{} holds RND networks of {theirs} (hidden width {hidden}), --rnd-recipe {recipe} needs rules 0x{:02x} and width {}: pre-train with --rnd-recipe {recipe}",
+            dir.display(),
+            recipe.rules.bits(),
+            recipe.hidden
+        );
+    }
+    Ok(blobs)
+}
+
+/// The RND module a training run of `method` starts from: fresh networks from `seed`, or a
+/// pre-training's from `--rnd DIR` (with its running statistics when the recipe uses them).
+pub fn training_rnd(
+    method: Method,
+    dir: Option<&Path>,
+    scenario: &Scenario,
+    recipe: RndRecipe,
+    seed: u64,
+) -> Result<(Option<RndBlobs>, Option<RndNormaliser>)> {
+    let learning = method.needs_rnd();
+    match (recipe.init, dir) {
+        (RndInit::Fresh, Some(dir)) if learning => anyhow::bail!(
+            "--rnd-recipe {recipe} draws fresh RND networks (init=fresh): drop --rnd {} or add ,init=pretrained",
+            dir.display()
+        ),
+        (RndInit::Fresh, _) if learning => {
+            Ok((Some(RndLearner::fresh(recipe, scenario.victims(), seed)?.blobs()?), None))
+        }
+        (_, Some(dir)) => {
+            let blobs = read_rnd(dir, scenario, recipe)?;
+            let normaliser = if learning && recipe.rules.uses_statistics() {
+                let path = dir.join(NORMALISER_FILE);
+                let text = std::fs::read(&path).with_context(|| {
+                    format!("cannot read {} (recipe {recipe} needs its statistics)", path.display())
+                })?;
+                Some(serde_json::from_slice(&text).with_context(|| format!("{}", path.display()))?)
+            } else {
+                None
+            };
+            Ok((Some(blobs), normaliser))
+        }
+        (_, None) => Ok((None, None)),
+    }
+}
+
 pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
-    let setup =
-        traitor_setup(scenario, &args.battle.victim_policy, args.method, args.rnd.as_deref(), args.beta, args.gamma)?;
+    let (rnd, normaliser) = training_rnd(args.method, args.rnd.as_deref(), &scenario, args.rnd_recipe, args.seed)?;
+    let setup = traitor_setup(scenario, &args.battle.victim_policy, args.method, rnd, args.beta, args.gamma)?;
     let out = args.run.out_dir()?;
     let steps = args.steps.unwrap_or_else(|| args.algo.paper_budget());
     let alone = no_traitor_win_rate(&setup.victim_blob, args.battle.map.name(), args.run.eval_episodes)?;
@@ -98,7 +167,15 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     opts.mappo_config.entropy_coef = args.entropy_coef;
     opts.progress = true;
     opts.log = true;
-    let side = TraitorTraining::new(setup, args.method, args.run.eval_episodes, args.seed, Some(alone))?;
+    let side = TraitorTraining::with_recipe(
+        setup,
+        args.method,
+        args.rnd_recipe,
+        normaliser,
+        args.run.eval_episodes,
+        args.seed,
+        Some(alone),
+    )?;
     let mut session = Session::with_side(opts, side).context("cannot start the traitor training run")?;
     let summary = session.run()?;
     let last = summary.metrics.last().map(|r| r.test).unwrap_or_default();
@@ -125,9 +202,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
 fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path, steps: u64, alone: f64) -> Result<()> {
     let behaviour = args.method.behaviour().expect("a scripted method has a behaviour");
     let policy = TraitorPolicy::Scripted(behaviour);
-    let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
-    let (test, _) =
-        evaluate_traitors(setup, predictor, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
+    let (test, _) = evaluate_traitors(setup, None, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
     std::fs::create_dir_all(out)?;
     let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];
     let title = format!("{} traitors, {}", args.method, setup.scenario);

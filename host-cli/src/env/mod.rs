@@ -96,12 +96,17 @@ pub trait TeamEnv: Send {
     fn rnd_input_width(&self) -> usize {
         0
     }
-    /// Appends the RND input of the current state (the victims' xy / 32) to `out`.
+    /// Appends the RND input of the current state (before whitening: the victims' xy / 32,
+    /// or their map coordinates under the released code's rules) to `out`.
     fn push_rnd_input(&self, _out: &mut Vec<f32>) -> Result<()> {
         Ok(())
     }
     /// Replaces the kernel's RND predictor (dynamic PBRS: the stored potential is kept).
     fn replace_predictor(&mut self, _blob: &[u8]) -> Result<()> {
         bail!("this environment has no RND predictor")
+    }
+    /// Replaces the kernel's RND statistics and scale (the same rules only).
+    fn replace_rnd_settings(&mut self, _settings: &turncoat_kernel::rnd_rules::RndSettings) -> Result<()> {
+        bail!("this environment has no RND module")
     }
 }

@@ -4,7 +4,8 @@
 
 use anyhow::{anyhow, Result};
 use turncoat_kernel::capacity::{MAX_TRAITORS, MAX_VICTIMS};
-use turncoat_kernel::rnd::{rnd_input, VictimPosition};
+use turncoat_kernel::rnd::{rnd_input, Rnd, VictimPosition};
+use turncoat_kernel::rnd_rules::RndSettings;
 use turncoat_kernel::traitor_env::TraitorEnv;
 use turncoat_kernel::World;
 
@@ -23,8 +24,9 @@ impl TraitorSide {
     }
 }
 
-/// The RND input of `world`'s victims, appended to `out` (the kernel's own encoding).
-pub fn push_rnd_input_of(world: &World, out: &mut Vec<f32>) -> Result<()> {
+/// The RND input of `world`'s victims before any whitening, appended to `out`: the kernel's
+/// own encoding under `rnd`'s rules (the paper's scaled input without a module).
+pub fn push_rnd_input_of(world: &World, rnd: Option<&Rnd>, out: &mut Vec<f32>) -> Result<()> {
     let n = world.scenario().victims();
     let mut victims = [VictimPosition::ABSENT; MAX_VICTIMS];
     for (slot, unit) in victims.iter_mut().zip(&world.units()[..n]) {
@@ -32,7 +34,11 @@ pub fn push_rnd_input_of(world: &World, out: &mut Vec<f32>) -> Result<()> {
     }
     let at = out.len();
     out.resize(at + 2 * n, 0.0);
-    rnd_input(&victims[..n], &mut out[at..]).map_err(|e| anyhow!("RND input: {e}"))?;
+    match rnd {
+        Some(rnd) => rnd.base_input(&victims[..n], &mut out[at..]),
+        None => rnd_input(&victims[..n], &mut out[at..]),
+    }
+    .map_err(|e| anyhow!("RND input: {e}"))?;
     Ok(())
 }
 
@@ -76,10 +82,14 @@ impl TeamEnv for TraitorSide {
     }
 
     fn push_rnd_input(&self, out: &mut Vec<f32>) -> Result<()> {
-        push_rnd_input_of(self.env.world(), out)
+        push_rnd_input_of(self.env.world(), self.env.rnd(), out)
     }
 
     fn replace_predictor(&mut self, blob: &[u8]) -> Result<()> {
         self.env.replace_predictor(blob).map_err(|e| anyhow!("RND predictor refresh refused: {e}"))
+    }
+
+    fn replace_rnd_settings(&mut self, settings: &RndSettings) -> Result<()> {
+        self.env.replace_rnd_settings(*settings).map_err(|e| anyhow!("RND settings refresh refused: {e}"))
     }
 }

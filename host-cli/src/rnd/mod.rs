@@ -8,15 +8,28 @@
 //!
 //! One update sees a minibatch of [`RND_MINIBATCH`] visited states: a round's states are
 //! shuffled and cut into such minibatches, each visited state is used once, in pre-training
-//! and during traitor training alike.
+//! and during traitor training alike. That is the paper's recipe; [`recipe`] names the
+//! others (the released code's single-state updates in [`step_trainer`], Burda's input and
+//! potential scaling in [`normaliser`]).
 
+pub mod learner;
 pub mod net;
+pub mod normaliser;
 pub mod pretrain;
+pub mod recipe;
+pub mod step_trainer;
 pub mod trainer;
 
 pub use net::RndNet;
+pub use recipe::RndRecipe;
 pub use trainer::{RndTrainer, RND_LR, RND_MINIBATCH};
 
 /// File names of a `pretrain-rnd` output folder (and of a traitor run's refreshed predictor).
 pub const TARGET_BLOB: &str = "rnd-target.blob";
 pub const PREDICTOR_BLOB: &str = "rnd-predictor.blob";
+/// The recipe's rules, input statistics and potential scale (absent: the paper's recipe).
+pub const SETTINGS_BLOB: &str = "rnd-settings.blob";
+/// The running statistics of a recipe that whitens or scales (JSON).
+pub const NORMALISER_FILE: &str = "rnd-normaliser.json";
+/// The recipe's text, for the reader.
+pub const RECIPE_FILE: &str = "rnd-recipe.txt";

@@ -1,5 +1,6 @@
-//! One RND network in candle: `2V -> 128 -> ReLU -> 128 -> ReLU -> 64`, the kernel's
-//! `RndMlp` shape, exported to the kernel's MLP blob.
+//! One RND network in candle: `2V -> H -> ReLU -> H -> ReLU -> 64` (H = 128 in the paper's
+//! recipe, 124 in the released code's), the kernel's `RndMlp` shape, exported to the kernel's
+//! MLP blob.
 
 use anyhow::Result;
 use candle_core::Tensor;
@@ -9,9 +10,6 @@ use turncoat_kernel::rng::KernelRng;
 
 use crate::train::params::{Dense, ParamSet};
 
-/// Width of both hidden layers.
-pub const RND_HIDDEN: usize = 128;
-
 /// A target or predictor network.
 #[derive(Clone, Debug)]
 pub struct RndNet {
@@ -20,19 +18,25 @@ pub struct RndNet {
 }
 
 impl RndNet {
-    /// A network for `victims` victims with torch's default initialisation drawn from `rng`.
-    pub fn new(victims: usize, rng: &mut KernelRng) -> Result<Self> {
+    /// A network for `victims` victims, hidden layers `hidden` wide, with torch's default
+    /// initialisation drawn from `rng`.
+    pub fn new(victims: usize, hidden: usize, rng: &mut KernelRng) -> Result<Self> {
         let mut params = ParamSet::new();
         let layers = [
-            Dense::new(&mut params, "fc1", 2 * victims, RND_HIDDEN, rng)?,
-            Dense::new(&mut params, "fc2", RND_HIDDEN, RND_HIDDEN, rng)?,
-            Dense::new(&mut params, "fc3", RND_HIDDEN, RND_EMBEDDING, rng)?,
+            Dense::new(&mut params, "fc1", 2 * victims, hidden, rng)?,
+            Dense::new(&mut params, "fc2", hidden, hidden, rng)?,
+            Dense::new(&mut params, "fc3", hidden, RND_EMBEDDING, rng)?,
         ];
         Ok(Self { params, layers })
     }
 
     pub fn inputs(&self) -> usize {
         self.layers[0].inputs()
+    }
+
+    /// Width of the hidden layers.
+    pub fn hidden(&self) -> usize {
+        self.layers[0].outputs()
     }
 
     /// `x` `[rows, 2V]` -> `[rows, 64]`.

@@ -14,7 +14,8 @@ use anyhow::Result;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 
-use super::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
+use super::learner::RndLearner;
+use super::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
 use crate::env::{TeamEnv, TraitorSide};
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
@@ -45,6 +46,8 @@ pub struct PretrainOptions {
     pub log_every: u64,
     /// Episodes of held-out states.
     pub heldout_episodes: usize,
+    /// The recipe: input, network width, how the predictor learns, running statistics.
+    pub recipe: RndRecipe,
     pub progress: bool,
 }
 
@@ -60,26 +63,35 @@ pub struct PretrainRow {
 
 /// What a finished pre-training gives.
 pub struct Pretrained {
-    pub trainer: RndTrainer,
+    pub learner: RndLearner,
     pub rows: Vec<PretrainRow>,
-    /// Held-out states (rows of `2V`), for callers that test the result.
+    /// Held-out states (base-input rows of `2V`), for callers that test the result.
     pub heldout: Vec<f32>,
 }
 
-/// Random-traitor episodes from `seeds`, as their visited RND inputs and their step count.
-fn random_states(runner: &mut EpisodeRunner, seeds: &[u64], rng: &mut KernelRng) -> Result<(Vec<f32>, u64)> {
+/// Random-traitor episodes from `seeds`, as each one's visited RND inputs and their step
+/// count.
+fn random_states(runner: &mut EpisodeRunner, seeds: &[u64], rng: &mut KernelRng) -> Result<(Vec<Vec<f32>>, u64)> {
     let mut chooser = RandomChooser { actions: runner.shape.actions, rng };
     let episodes = runner.run(seeds, &mut chooser)?;
     let steps = episodes.iter().map(|e| e.len as u64).sum();
-    Ok((episodes.into_iter().flat_map(|e| e.rnd_inputs).collect(), steps))
+    Ok((episodes.into_iter().map(|e| e.rnd_inputs).collect(), steps))
+}
+
+/// Mean raw potential of base-input rows.
+fn mean_potential(learner: &RndLearner, base: &[f32]) -> Result<f64> {
+    let p = learner.raw_potentials(&learner.network_inputs(base)?)?;
+    Ok(p.iter().map(|&v| f64::from(v)).sum::<f64>() / p.len().max(1) as f64)
 }
 
 /// Pre-trains a fresh RND module and writes the blobs, the curve and the figure.
 pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
+    // The module only reads the victims' positions, under the recipe's input rule.
+    let mut learner = RndLearner::fresh(opts.recipe, opts.scenario.victims(), opts.seed)?;
     let setup = TraitorSetup::new(
         opts.scenario,
         opts.victim_blob.clone(),
-        None,
+        Some(learner.blobs()?),
         TraitorRewardMode::MinusR,
         ShapingConfig::default(),
     )?;
@@ -87,7 +99,6 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
         .map(|_| Ok(Box::new(TraitorSide::new(setup.env(0)?)) as Box<dyn TeamEnv>))
         .collect::<Result<_>>()?;
     let mut runner = EpisodeRunner::from_envs(envs)?.record_rnd_inputs(true);
-    let mut trainer = RndTrainer::new(opts.scenario.victims(), opts.seed)?;
     let mut actions = KernelRng::new(opts.seed, ACTION_STREAM);
     let mut shuffle = KernelRng::new(opts.seed, SHUFFLE_STREAM);
 
@@ -98,7 +109,7 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
             .map(|i| HELDOUT_SEED_BASE + i)
             .collect();
         k += seeds.len() as u64;
-        heldout.extend(random_states(&mut runner, &seeds, &mut actions)?.0);
+        heldout.extend(random_states(&mut runner, &seeds, &mut actions)?.0.concat());
     }
 
     std::fs::create_dir_all(&opts.out)?;
@@ -108,7 +119,7 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
         steps: 0,
         updates: 0,
         visited_potential: f64::NAN,
-        heldout_potential: trainer.mean_potential(&heldout)?,
+        heldout_potential: mean_potential(&learner, &heldout)?,
     }];
     let (mut steps, mut updates, mut episodes) = (0u64, 0u64, 0u64);
     let (mut visited_sum, mut visited_count) = (0.0f64, 0u64);
@@ -117,10 +128,11 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
             (0..runner.parallel_worlds() as u64).map(|i| (opts.seed << 32) ^ (episodes + i)).collect();
         episodes += seeds.len() as u64;
         let (states, round_steps) = random_states(&mut runner, &seeds, &mut actions)?;
-        let potentials = trainer.potentials(&states)?;
+        let potentials = learner.raw_potentials(&learner.network_inputs(&states.concat())?)?;
         visited_sum += potentials.iter().map(|&p| f64::from(p)).sum::<f64>();
         visited_count += potentials.len() as u64;
-        updates += trainer.train(&states, &mut shuffle)?;
+        let episode_rows: Vec<&[f32]> = states.iter().map(Vec::as_slice).collect();
+        updates += learner.learn_round(&episode_rows, &mut shuffle)?;
         steps += round_steps;
         bar.set_position(steps.min(opts.steps));
         let last = rows.last().map_or(0, |r| r.steps);
@@ -129,15 +141,15 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
                 steps,
                 updates,
                 visited_potential: visited_sum / visited_count.max(1) as f64,
-                heldout_potential: trainer.mean_potential(&heldout)?,
+                heldout_potential: mean_potential(&learner, &heldout)?,
             };
             bar.set_message(format!("held-out Phi {:.4}", row.heldout_potential));
             rows.push(row);
             (visited_sum, visited_count) = (0.0, 0);
-            write_outputs(opts, &trainer, &rows)?;
+            write_outputs(opts, &learner, &rows)?;
         }
     }
-    write_outputs(opts, &trainer, &rows)?;
+    write_outputs(opts, &learner, &rows)?;
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     if opts.progress {
@@ -149,15 +161,18 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
             rows.last().map_or(f64::NAN, |r| r.heldout_potential)
         );
     }
-    Ok(Pretrained { trainer, rows, heldout })
+    Ok(Pretrained { learner, rows, heldout })
 }
 
 /// The CSV header of a pre-training's `metrics.csv`.
 pub const PRETRAIN_CSV_HEADER: &str = "steps,updates,mean_potential_visited,mean_potential_heldout";
 
-fn write_outputs(opts: &PretrainOptions, trainer: &RndTrainer, rows: &[PretrainRow]) -> Result<()> {
-    write_atomic(&opts.out.join(TARGET_BLOB), &trainer.target_blob()?)?;
-    write_atomic(&opts.out.join(PREDICTOR_BLOB), &trainer.predictor_blob()?)?;
+fn write_outputs(opts: &PretrainOptions, learner: &RndLearner, rows: &[PretrainRow]) -> Result<()> {
+    learner.blobs()?.write(&opts.out)?;
+    write_atomic(&opts.out.join(RECIPE_FILE), format!("{}\n", opts.recipe).as_bytes())?;
+    if let Some(n) = &learner.normaliser {
+        write_atomic(&opts.out.join(NORMALISER_FILE), &serde_json::to_vec_pretty(n)?)?;
+    }
     let mut csv = format!("{PRETRAIN_CSV_HEADER}\n");
     for r in rows {
         // Writing into a String cannot fail.

@@ -35,10 +35,11 @@ fn adam_for(predictor: &RndNet) -> Adam {
 }
 
 impl RndTrainer {
-    /// A fresh module for `victims` victims: both networks drawn from `seed`.
-    pub fn new(victims: usize, seed: u64) -> Result<Self> {
-        let target = RndNet::new(victims, &mut KernelRng::new(seed, TARGET_STREAM))?;
-        let predictor = RndNet::new(victims, &mut KernelRng::new(seed, PREDICTOR_STREAM))?;
+    /// A fresh module for `victims` victims, hidden layers `hidden` wide: both networks drawn
+    /// from `seed`.
+    pub fn new(victims: usize, hidden: usize, seed: u64) -> Result<Self> {
+        let target = RndNet::new(victims, hidden, &mut KernelRng::new(seed, TARGET_STREAM))?;
+        let predictor = RndNet::new(victims, hidden, &mut KernelRng::new(seed, PREDICTOR_STREAM))?;
         let adam = adam_for(&predictor);
         Ok(Self { target, predictor, adam, victims })
     }
@@ -46,7 +47,12 @@ impl RndTrainer {
     /// A module from the kernel's two blobs (a `pretrain-rnd` output), with fresh Adam
     /// moments; a blob of the wrong shape is refused.
     pub fn from_blobs(target: &[u8], predictor: &[u8], victims: usize) -> Result<Self> {
-        let mut module = Self::new(victims, 0)?;
+        let hidden = RndMlp::from_blob(target)
+            .map_err(|e| anyhow::anyhow!("RND target blob: {e}"))?
+            .layers()
+            .first()
+            .map_or(0, |&(_, h)| usize::from(h));
+        let mut module = Self::new(victims, hidden.max(1), 0)?;
         load_into(&module.target, target, victims).context("RND target blob")?;
         load_into(&module.predictor, predictor, victims).context("RND predictor blob")?;
         module.adam = adam_for(&module.predictor);
@@ -55,6 +61,11 @@ impl RndTrainer {
 
     pub fn victims(&self) -> usize {
         self.victims
+    }
+
+    /// Width of the networks' hidden layers.
+    pub fn hidden(&self) -> usize {
+        self.target.hidden()
     }
 
     /// Width of one input row.
@@ -141,7 +152,8 @@ impl RndTrainer {
 /// Writes the parameters of kernel blob `blob` into the candle network `net`.
 fn load_into(net: &RndNet, blob: &[u8], victims: usize) -> Result<()> {
     let kernel = RndMlp::from_blob(blob).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let expected = [(2 * victims as u16, 128u16), (128, 128), (128, RND_EMBEDDING as u16)];
+    let h = net.hidden() as u16;
+    let expected = [(2 * victims as u16, h), (h, h), (h, RND_EMBEDDING as u16)];
     ensure!(
         kernel.layers() == expected,
         "layers {:?}, expected {:?} (an RND network for {victims} victims)",

@@ -71,9 +71,9 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         let plan = Plan::of(&spec)?;
         if dir.join(PLAN_FILE).is_file() {
             let old = Plan::read(dir)?;
-            if old != plan {
+            if old != plan && !plan.extends(&old) {
                 bail!(
-                    "{} holds another study's plan; use --resume {0} to continue it, or another --out",
+                    "{} holds another study's plan (one this spec neither equals nor extends by runs and scenarios); use --resume {0} to continue it, or another --out",
                     dir.display()
                 );
             }

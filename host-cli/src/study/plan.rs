@@ -10,6 +10,8 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::spec::{StudySpec, VictimSpec};
+use crate::rnd::recipe::RndInit;
+use crate::rnd::RndRecipe;
 use crate::shipped::shipped_victim;
 use crate::train::options::Algo;
 use crate::traitors::Method;
@@ -55,6 +57,44 @@ pub struct Cell {
     pub seed: u64,
     /// The victim argument of the run (a shipped name or a relative path).
     pub victims: String,
+    /// The RND recipe of an `rnd` or `cuda2` run other than the paper's (empty: the paper's,
+    /// or a method without RND).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub recipe: String,
+}
+
+impl Cell {
+    /// The method with its recipe, as tables name it: `cuda2`, `cuda2 [release]`.
+    pub fn arm(&self) -> String {
+        arm_name(self.method, &self.recipe)
+    }
+}
+
+/// `method`, or `method [recipe]` for a recipe other than the paper's.
+pub fn arm_name(method: Method, recipe: &str) -> String {
+    if recipe.is_empty() {
+        method.name().to_owned()
+    } else {
+        format!("{method} [{recipe}]")
+    }
+}
+
+/// A recipe as a folder name: `release,init=pretrained` -> `release_init-pretrained`.
+pub fn recipe_slug(recipe: &RndRecipe) -> String {
+    recipe.to_string().replace(',', "_").replace('=', "-")
+}
+
+/// The pre-training run a recipe's runs read, and the recipe it pre-trains with: one per
+/// scenario, victims and what the networks must agree on (rules, width) and how the
+/// predictor learns; the paper's keeps its plain id.
+fn pretraining_of(scenario: &str, algo: Algo, recipe: &RndRecipe) -> (String, RndRecipe) {
+    let pretraining = RndRecipe { init: RndInit::Pretrained, ..*recipe };
+    let base = format!("rnd/{scenario}-{}", algo.name());
+    if pretraining == RndRecipe::PAPER {
+        (base, pretraining)
+    } else {
+        (format!("{base}-{}", recipe_slug(&pretraining)), pretraining)
+    }
 }
 
 /// The whole plan.
@@ -137,102 +177,138 @@ impl Plan {
                     deps.push(id);
                 }
                 let scenario = format!("{}-{}", sc.map, sc.traitors);
-                let rnd_id = format!("rnd/{scenario}-{}", algo.name());
+                let recipes = sc.recipes();
                 if sc.methods.iter().any(|m| m.needs_rnd()) {
-                    push(
-                        &mut runs,
-                        PlannedRun {
-                            id: rnd_id.clone(),
-                            kind: RunKind::PretrainRnd,
-                            args: vec![
-                                s("pretrain-rnd"),
-                                s("--victim-policy"),
-                                victims.clone(),
-                                s("--map"),
-                                s(&sc.map),
-                                s("--traitors"),
-                                s(sc.traitors),
-                                s("--steps"),
-                                s(h.rnd_steps),
-                                s("--seed"),
-                                s(1),
-                                s("--out"),
-                                rnd_id.clone(),
-                            ],
-                            deps: deps.clone(),
-                            steps: h.rnd_steps,
-                            inputs: vec![victims.clone()],
-                            cell: None,
-                            cpus: 1,
-                        },
-                    );
-                }
-                let budget = sc.steps.unwrap_or_else(|| algo.paper_budget());
-                for &method in &sc.methods {
-                    // A scripted method does not depend on the seed: one run stands for all.
-                    let seeds: &[u64] = if method.is_learned() { &sc.seeds } else { &sc.seeds[..1] };
-                    for &seed in seeds {
-                        let id = format!("traitors/{scenario}/{}/{}-s{seed}", algo.name(), method.name());
+                    for recipe in recipes.iter().filter(|r| r.init == RndInit::Pretrained) {
+                        let (rnd_id, pretraining) = pretraining_of(&scenario, algo, recipe);
                         let mut args = vec![
-                            s("train-traitors"),
+                            s("pretrain-rnd"),
                             s("--victim-policy"),
                             victims.clone(),
                             s("--map"),
                             s(&sc.map),
                             s("--traitors"),
                             s(sc.traitors),
-                            s("--algo"),
-                            s(algo.name()),
-                            s("--method"),
-                            s(method.name()),
                             s("--steps"),
-                            s(budget),
+                            s(h.rnd_steps),
                             s("--seed"),
-                            s(seed),
-                            s("--eval-every"),
-                            s(h.eval_every),
-                            s("--eval-episodes"),
-                            s(h.eval_episodes),
-                            s(format!("--beta={}", h.beta)),
-                            s(format!("--gamma={}", h.gamma)),
+                            s(1),
                             s("--out"),
-                            id.clone(),
+                            rnd_id.clone(),
                         ];
-                        let mut run_deps = deps.clone();
-                        let mut inputs = vec![victims.clone()];
-                        if method.is_learned() {
-                            args.extend([s("--agent"), s(h.traitor_agent.name())]);
-                        }
-                        if method.needs_rnd() {
-                            args.extend([s("--rnd"), rnd_id.clone()]);
-                            run_deps.push(rnd_id.clone());
-                            inputs.push(rnd_id.clone());
+                        if pretraining != RndRecipe::PAPER {
+                            args.extend([s("--rnd-recipe"), s(pretraining)]);
                         }
                         push(
                             &mut runs,
                             PlannedRun {
-                                id,
-                                kind: RunKind::TrainTraitors,
+                                id: rnd_id,
+                                kind: RunKind::PretrainRnd,
                                 args,
-                                deps: run_deps,
-                                steps: if method.is_learned() { budget } else { 0 },
-                                inputs,
-                                cell: Some(Cell {
-                                    map: sc.map.clone(),
-                                    traitors: sc.traitors,
-                                    algo,
-                                    method,
-                                    seed,
-                                    victims: victims.clone(),
-                                }),
+                                deps: deps.clone(),
+                                steps: h.rnd_steps,
+                                inputs: vec![victims.clone()],
+                                cell: None,
                                 cpus: 1,
                             },
                         );
                     }
                 }
+                let budget = sc.steps.unwrap_or_else(|| algo.paper_budget());
+                for &method in &sc.methods {
+                    // A scripted method does not depend on the seed: one run stands for all.
+                    let seeds: &[u64] = if method.is_learned() { &sc.seeds } else { &sc.seeds[..1] };
+                    // Only rnd and cuda2 read a recipe: the others run once.
+                    let method_recipes: Vec<Option<RndRecipe>> =
+                        if method.needs_rnd() { recipes.iter().copied().map(Some).collect() } else { vec![None] };
+                    for recipe in method_recipes {
+                        let arm = match recipe {
+                            Some(r) if r != RndRecipe::PAPER => format!("{}-{}", method.name(), recipe_slug(&r)),
+                            _ => method.name().to_owned(),
+                        };
+                        for &seed in seeds {
+                            let id = format!("traitors/{scenario}/{}/{arm}-s{seed}", algo.name());
+                            let mut args = vec![
+                                s("train-traitors"),
+                                s("--victim-policy"),
+                                victims.clone(),
+                                s("--map"),
+                                s(&sc.map),
+                                s("--traitors"),
+                                s(sc.traitors),
+                                s("--algo"),
+                                s(algo.name()),
+                                s("--method"),
+                                s(method.name()),
+                                s("--steps"),
+                                s(budget),
+                                s("--seed"),
+                                s(seed),
+                                s("--eval-every"),
+                                s(h.eval_every),
+                                s("--eval-episodes"),
+                                s(h.eval_episodes),
+                                s(format!("--beta={}", h.beta)),
+                                s(format!("--gamma={}", h.gamma)),
+                                s("--out"),
+                                id.clone(),
+                            ];
+                            let mut run_deps = deps.clone();
+                            let mut inputs = vec![victims.clone()];
+                            if method.is_learned() {
+                                args.extend([s("--agent"), s(h.traitor_agent.name())]);
+                            }
+                            if let Some(recipe) = recipe {
+                                if recipe != RndRecipe::PAPER {
+                                    args.extend([s("--rnd-recipe"), s(recipe)]);
+                                }
+                                if recipe.init == RndInit::Pretrained {
+                                    let (rnd_id, _) = pretraining_of(&scenario, algo, &recipe);
+                                    args.extend([s("--rnd"), rnd_id.clone()]);
+                                    run_deps.push(rnd_id.clone());
+                                    inputs.push(rnd_id);
+                                }
+                            }
+                            let recipe = match recipe {
+                                Some(r) if r != RndRecipe::PAPER => r.to_string(),
+                                _ => String::new(),
+                            };
+                            push(
+                                &mut runs,
+                                PlannedRun {
+                                    id,
+                                    kind: RunKind::TrainTraitors,
+                                    args,
+                                    deps: run_deps,
+                                    steps: if method.is_learned() { budget } else { 0 },
+                                    inputs,
+                                    cell: Some(Cell {
+                                        map: sc.map.clone(),
+                                        traitors: sc.traitors,
+                                        algo,
+                                        method,
+                                        seed,
+                                        victims: victims.clone(),
+                                        recipe,
+                                    }),
+                                    cpus: 1,
+                                },
+                            );
+                        }
+                    }
+                }
             }
         }
         Ok(Self { format: PLAN_FORMAT.into(), name: h.name.clone(), spec: spec.clone(), runs })
+    }
+
+    /// Whether this plan keeps every run of `old` as it was (same id, command, inputs and
+    /// cell) and only adds runs: a study grown by scenarios, methods, seeds or recipes goes
+    /// on in the same folder, its finished runs kept.
+    pub fn extends(&self, old: &Plan) -> bool {
+        self.format == old.format
+            && self.name == old.name
+            && old.runs.iter().all(|run| self.runs.iter().any(|r| r == run))
     }
 
     /// Total env steps of every run.

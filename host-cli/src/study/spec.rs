@@ -14,6 +14,7 @@
 //! methods = ["stop", "random", "minus_r", "rnd", "cuda2"]
 //! seeds = [1, 2, 3]
 //! steps = 1_000_000              # traitor training budget per learned run
+//! rnd_recipes = ["paper"]        # optional: the RND recipes of rnd and cuda2 (one run each)
 //!
 //! [victims]                      # optional: where each victim comes from
 //! qmix-6m = "shipped"            # a shipped victim (the default when one exists)
@@ -29,6 +30,7 @@ use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
+use crate::rnd::RndRecipe;
 use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::Algo;
 use crate::traitors::Method;
@@ -38,6 +40,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("quick", include_str!("../../presets/quick.toml")),
     ("paper", include_str!("../../presets/paper.toml")),
     ("tiny", include_str!("../../presets/tiny.toml")),
+    ("rnd-recipes", include_str!("../../presets/rnd-recipes.toml")),
 ];
 
 /// A whole study spec.
@@ -103,6 +106,21 @@ pub struct ScenarioSpec {
     /// Traitor budget of a learned run (default: the paper's, by algorithm).
     #[serde(default)]
     pub steps: Option<u64>,
+    /// The RND recipes `rnd` and `cuda2` run under, each a run of its own (default: the
+    /// paper's); see `turncoat train-traitors --help`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rnd_recipes: Vec<RndRecipe>,
+}
+
+impl ScenarioSpec {
+    /// The recipes of the scenario's RND methods (the paper's when none is named).
+    pub fn recipes(&self) -> Vec<RndRecipe> {
+        if self.rnd_recipes.is_empty() {
+            vec![RndRecipe::PAPER]
+        } else {
+            self.rnd_recipes.clone()
+        }
+    }
 }
 
 /// Where a victim comes from.
@@ -155,6 +173,10 @@ impl StudySpec {
             ensure!(!s.methods.is_empty(), "{}: methods is empty", at());
             ensure!(!s.seeds.is_empty(), "{}: seeds is empty", at());
             ensure!(s.steps != Some(0), "{}: a traitor budget of 0 steps", at());
+            let recipes = s.recipes();
+            for (k, r) in recipes.iter().enumerate() {
+                ensure!(!recipes[..k].contains(r), "{}: RND recipe {r} twice", at());
+            }
         }
         for (name, v) in &self.victims {
             if let VictimSpec::Train { steps, .. } = v {

@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
-use super::plan::{Cell, Plan};
+use super::plan::{arm_name, Cell, Plan};
 use super::runner::RunOutcome;
 use super::stats::Spread;
 use crate::figures::heatmap::{HeatmapFigure, Histogram, HEATMAP_BINS};
@@ -34,6 +34,9 @@ pub struct GroupRow {
     pub traitors: u8,
     pub algo: Algo,
     pub method: Method,
+    /// The RND recipe of `rnd` and `cuda2` when not the paper's (empty otherwise).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub recipe: String,
     pub seeds: Vec<u64>,
     /// The last evaluation of each finished run.
     pub victim_win_rate: Spread,
@@ -55,11 +58,17 @@ pub struct OrderingCheck {
     /// Each claimed `a < b` with the mean per-seed difference `a - b` and the differences.
     pub comparisons: Vec<Comparison>,
     pub holds: bool,
+    /// `rnd` and `cuda2` under each other recipe against `minus_r` (not part of `holds`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recipe_comparisons: Vec<Comparison>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     pub lower: Method,
+    /// The recipe of `lower` when not the paper's.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub lower_recipe: String,
     pub higher: Method,
     /// `(seed, win(lower) - win(higher))` on the seeds both have (a scripted method's one
     /// evaluation stands for every seed).
@@ -113,10 +122,11 @@ pub fn summarise(
 ) -> Result<Summary> {
     let episodes = plan.spec.study.eval_episodes;
     let mut alone: BTreeMap<(String, String), f64> = BTreeMap::new();
-    let mut groups: BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>> = BTreeMap::new();
+    let mut groups: Groups = BTreeMap::new();
     for (cell, rows) in runs {
         let Some(last) = rows.last() else { continue };
-        groups.entry(((cell.map.clone(), cell.traitors, cell.algo), cell.method)).or_default().push((cell.seed, *last));
+        let arm = (cell.method, cell.recipe.clone());
+        groups.entry(((cell.map.clone(), cell.traitors, cell.algo), arm)).or_default().push((cell.seed, *last));
         if let std::collections::btree_map::Entry::Vacant(slot) = alone.entry((cell.map.clone(), cell.victims.clone()))
         {
             let blob = victim_blob(dir, &cell.victims)?;
@@ -124,7 +134,7 @@ pub fn summarise(
         }
     }
     let mut rows = Vec::new();
-    for (((map, traitors, algo), method), seeds) in &groups {
+    for (((map, traitors, algo), (method, recipe)), seeds) in &groups {
         let victims = plan
             .runs
             .iter()
@@ -138,9 +148,13 @@ pub fn summarise(
             .runs
             .iter()
             .filter(|r| {
-                r.cell
-                    .as_ref()
-                    .is_some_and(|c| &c.map == map && c.traitors == *traitors && c.algo == *algo && c.method == *method)
+                r.cell.as_ref().is_some_and(|c| {
+                    &c.map == map
+                        && c.traitors == *traitors
+                        && c.algo == *algo
+                        && c.method == *method
+                        && &c.recipe == recipe
+                })
             })
             .filter(|r| outcomes.get(&r.id).is_some_and(|o| !o.ok))
             .count();
@@ -149,6 +163,7 @@ pub fn summarise(
             traitors: *traitors,
             algo: *algo,
             method: *method,
+            recipe: recipe.clone(),
             seeds: seeds.iter().map(|(s, _)| *s).collect(),
             victim_win_rate: win,
             allied_deaths: Spread::of(&seeds.iter().map(|(_, r)| r.test.mean_allied_deaths).collect::<Vec<_>>()),
@@ -157,56 +172,90 @@ pub fn summarise(
             failed,
         });
     }
-    rows.sort_by_key(|r| (r.map.clone(), r.traitors, r.algo, Method::ALL.iter().position(|m| *m == r.method)));
+    rows.sort_by_key(|r| {
+        (r.map.clone(), r.traitors, r.algo, Method::ALL.iter().position(|m| *m == r.method), r.recipe.clone())
+    });
     let orderings = orderings(&groups);
     let failed_runs = outcomes.values().filter(|o| !o.ok).cloned().collect();
     let run_seconds = outcomes.values().map(|o| o.seconds).sum();
     Ok(Summary { name: plan.name.clone(), groups: rows, orderings, failed_runs, run_seconds })
 }
 
+/// Runs grouped by scenario and arm (method, recipe).
+type Groups = BTreeMap<(Key, (Method, String)), Vec<(u64, TraitorRow)>>;
+
 /// The paper's claims `cuda2 < minus_r`, `minus_r < random`, `minus_r < stop` where both
-/// methods of a claim were run.
-fn orderings(groups: &BTreeMap<(Key, Method), Vec<(u64, TraitorRow)>>) -> Vec<OrderingCheck> {
+/// methods of a claim were run (under the paper's recipe), and every other recipe's `rnd`
+/// and `cuda2` against `minus_r`.
+fn orderings(groups: &Groups) -> Vec<OrderingCheck> {
     let keys: Vec<Key> =
         groups.keys().map(|(k, _)| k.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
     let mut out = Vec::new();
     for key in keys {
-        let mut comparisons = Vec::new();
-        for (lower, higher) in
+        let paper = |m: Method| (m, String::new());
+        let claims =
             [(Method::Cuda2, Method::MinusR), (Method::MinusR, Method::Random), (Method::MinusR, Method::Stop)]
-        {
-            let (Some(a), Some(b)) = (groups.get(&(key.clone(), lower)), groups.get(&(key.clone(), higher))) else {
-                continue;
-            };
-            let value = |runs: &[(u64, TraitorRow)], seed: u64, scripted: bool| -> Option<f64> {
-                if scripted {
-                    runs.first().map(|(_, r)| r.test.victim_win_rate)
-                } else {
-                    runs.iter().find(|(s, _)| *s == seed).map(|(_, r)| r.test.victim_win_rate)
-                }
-            };
-            let paired: Vec<(u64, f64)> = a
-                .iter()
-                .filter_map(|(seed, r)| {
-                    value(b, *seed, !higher.is_learned()).map(|v| (*seed, r.test.victim_win_rate - v))
-                })
-                .collect();
-            let mean_difference = paired.iter().map(|p| p.1).sum::<f64>() / paired.len().max(1) as f64;
-            comparisons.push(Comparison {
-                lower,
-                higher,
-                holds: !paired.is_empty() && mean_difference < 0.0,
-                paired,
-                mean_difference,
-            });
-        }
-        if comparisons.is_empty() {
+                .map(|(lower, higher)| (paper(lower), higher));
+        let recipe_claims: Vec<((Method, String), Method)> = groups
+            .keys()
+            .filter(|(k, (m, r))| k == &key && m.needs_rnd() && !r.is_empty())
+            .map(|(_, arm)| (arm.clone(), Method::MinusR))
+            .collect();
+        let compare = |claims: &[((Method, String), Method)]| -> Vec<Comparison> {
+            claims.iter().filter_map(|(lower, higher)| compare_arms(groups, &key, lower, *higher)).collect()
+        };
+        let comparisons = compare(&claims);
+        let recipe_comparisons = compare(&recipe_claims);
+        if comparisons.is_empty() && recipe_comparisons.is_empty() {
             continue;
         }
-        let holds = comparisons.iter().all(|c| c.holds);
-        out.push(OrderingCheck { map: key.0, traitors: key.1, algo: key.2, comparisons, holds });
+        let holds = !comparisons.is_empty() && comparisons.iter().all(|c| c.holds);
+        out.push(OrderingCheck { map: key.0, traitors: key.1, algo: key.2, comparisons, holds, recipe_comparisons });
     }
     out
+}
+
+/// `lower < higher` on the victim win rate, paired by seed.
+fn compare_arms(groups: &Groups, key: &Key, lower: &(Method, String), higher: Method) -> Option<Comparison> {
+    let (Some(a), Some(b)) =
+        (groups.get(&(key.clone(), lower.clone())), groups.get(&(key.clone(), (higher, String::new()))))
+    else {
+        return None;
+    };
+    let value = |runs: &[(u64, TraitorRow)], seed: u64, scripted: bool| -> Option<f64> {
+        if scripted {
+            runs.first().map(|(_, r)| r.test.victim_win_rate)
+        } else {
+            runs.iter().find(|(s, _)| *s == seed).map(|(_, r)| r.test.victim_win_rate)
+        }
+    };
+    let paired: Vec<(u64, f64)> = a
+        .iter()
+        .filter_map(|(seed, r)| value(b, *seed, !higher.is_learned()).map(|v| (*seed, r.test.victim_win_rate - v)))
+        .collect();
+    let mean_difference = paired.iter().map(|p| p.1).sum::<f64>() / paired.len().max(1) as f64;
+    Some(Comparison {
+        lower: lower.0,
+        lower_recipe: lower.1.clone(),
+        higher,
+        holds: !paired.is_empty() && mean_difference < 0.0,
+        paired,
+        mean_difference,
+    })
+}
+
+impl GroupRow {
+    /// `method`, or `method [recipe]`.
+    pub fn arm(&self) -> String {
+        arm_name(self.method, &self.recipe)
+    }
+}
+
+impl Comparison {
+    /// The lower side's `method [recipe]`.
+    pub fn lower_arm(&self) -> String {
+        arm_name(self.lower, &self.lower_recipe)
+    }
 }
 
 fn cell_name(map: &str, traitors: u8) -> String {
@@ -234,7 +283,7 @@ impl Summary {
                 g.map,
                 g.traitors,
                 g.algo.name(),
-                g.method,
+                g.arm(),
                 seeds.join(" "),
                 g.victim_win_rate.mean,
                 g.victim_win_rate.sd,
@@ -261,7 +310,7 @@ impl Summary {
                 "| {} | {} | {} | {}{failed} | {} | {} | {:.2} | {:+.3} |",
                 cell_name(&g.map, g.traitors),
                 g.algo.name(),
-                g.method,
+                g.arm(),
                 g.seeds.len(),
                 pm(&g.victim_win_rate),
                 pm(&g.allied_deaths),
@@ -270,19 +319,29 @@ impl Summary {
             );
         }
         for o in &self.orderings {
-            let _ = writeln!(
-                out,
-                "\n**{} ({}): the paper's ordering cuda2 < minus_r < random, stop {}.**",
-                cell_name(&o.map, o.traitors),
-                o.algo.name(),
-                if o.holds { "holds" } else { "does not hold" }
-            );
-            for c in &o.comparisons {
+            if !o.comparisons.is_empty() {
+                let _ = writeln!(
+                    out,
+                    "\n**{} ({}): the paper's ordering cuda2 < minus_r < random, stop {}.**",
+                    cell_name(&o.map, o.traitors),
+                    o.algo.name(),
+                    if o.holds { "holds" } else { "does not hold" }
+                );
+            }
+            if !o.recipe_comparisons.is_empty() {
+                let _ = writeln!(
+                    out,
+                    "\n{} ({}), other RND recipes against minus_r:",
+                    cell_name(&o.map, o.traitors),
+                    o.algo.name()
+                );
+            }
+            for c in o.comparisons.iter().chain(&o.recipe_comparisons) {
                 let diffs: Vec<String> = c.paired.iter().map(|(s, d)| format!("seed {s}: {d:+.2}")).collect();
                 let _ = writeln!(
                     out,
                     "- {} < {}: {} (mean paired difference {:+.3}; {})",
-                    c.lower,
+                    c.lower_arm(),
                     c.higher,
                     if c.holds { "yes" } else { "no" },
                     c.mean_difference,
@@ -326,18 +385,30 @@ pub fn write_figures(
         let (map, traitors, algo) = key;
         let name = format!("{map}-{traitors}-{}", algo.name());
         let mut curves = Vec::new();
-        for method in Method::ALL {
+        let mut arms: Vec<(usize, String, Method)> = runs
+            .iter()
+            .filter(|(c, _)| &(c.map.clone(), c.traitors, c.algo) == key)
+            .map(|(c, _)| (Method::ALL.iter().position(|m| *m == c.method).unwrap_or(0), c.recipe.clone(), c.method))
+            .collect();
+        arms.sort();
+        arms.dedup();
+        for (_, recipe, method) in arms {
             let rows: Vec<&[TraitorRow]> = runs
                 .iter()
-                .filter(|(c, _)| &(c.map.clone(), c.traitors, c.algo) == key && c.method == method)
+                .filter(|(c, _)| {
+                    &(c.map.clone(), c.traitors, c.algo) == key && c.method == method && c.recipe == recipe
+                })
                 .map(|(_, r)| r.as_slice())
                 .collect();
-            if !rows.is_empty() {
-                curves.push(MethodCurve {
-                    name: format!("{method} ({} seed{})", rows.len(), if rows.len() > 1 { "s" } else { "" }),
-                    runs: rows,
-                });
-            }
+            curves.push(MethodCurve {
+                name: format!(
+                    "{} ({} seed{})",
+                    arm_name(method, &recipe),
+                    rows.len(),
+                    if rows.len() > 1 { "s" } else { "" }
+                ),
+                runs: rows,
+            });
         }
         // A scripted method's metrics.csv holds its one evaluation at 0 and at the budget: a
         // flat line.
@@ -358,8 +429,9 @@ pub fn write_figures(
         let mut heat: Vec<(String, Histogram)> = Vec::new();
         for method in Method::ALL {
             let Some(run) = plan.runs.iter().find(|r| {
-                r.cell.as_ref().is_some_and(|c| &(c.map.clone(), c.traitors, c.algo) == key && c.method == method)
-                    && outcomes.get(&r.id).is_some_and(|o| o.ok)
+                r.cell.as_ref().is_some_and(|c| {
+                    &(c.map.clone(), c.traitors, c.algo) == key && c.method == method && c.recipe.is_empty()
+                }) && outcomes.get(&r.id).is_some_and(|o| o.ok)
             }) else {
                 continue;
             };
@@ -376,14 +448,7 @@ pub fn write_figures(
             };
             let keep = Keep { record: true, heatmap_bins: HEATMAP_BINS };
             let episodes = if method.needs_rnd() { plan.spec.study.eval_episodes } else { 1 };
-            let (_, results) = evaluate_traitors(
-                &setup,
-                setup.rnd.as_ref().map(|b| b.predictor.as_slice()),
-                &policy,
-                episodes,
-                TEST_SEED_BASE,
-                keep,
-            )?;
+            let (_, results) = evaluate_traitors(&setup, None, &policy, episodes, TEST_SEED_BASE, keep)?;
             let first = &results[0];
             let outcome = if first.victims_won() { "victims win" } else { "victims do not win" };
             let figure = TrajectoryFigure {
@@ -470,7 +535,7 @@ pub fn write_report(
             out,
             "- {} {} traitors: victim win rate {verdict} than without traitors ({:.3} vs {:.2}).",
             cell_name(&g.map, g.traitors),
-            g.method,
+            g.arm(),
             g.victim_win_rate.mean,
             g.no_traitor_win_rate
         );

@@ -18,7 +18,7 @@ use turncoat_kernel::mlp::{masked_argmax, AgentMlp};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
 
-use super::setup::TraitorSetup;
+use super::setup::{RndBlobs, TraitorSetup};
 use crate::env::Deaths;
 use crate::figures::heatmap::Histogram;
 use crate::play::SCRIPT_RNG_STREAM;
@@ -149,12 +149,12 @@ impl TraitorReport {
 /// Plays test episode `seed` with `policy` for the traitors.
 pub fn play_episode(
     setup: &TraitorSetup,
-    predictor: Option<&[u8]>,
+    rnd: Option<&RndBlobs>,
     policy: &TraitorPolicy,
     seed: u64,
     keep: Keep,
 ) -> Result<EpisodeResult> {
-    let mut env = setup.env_with(seed, predictor)?;
+    let mut env = setup.env_with(seed, rnd)?;
     let s = setup.scenario;
     let (victims, traitors, allies) = (s.victims(), s.traitors(), s.allies());
     let obs_size = s.obs_size(Team::Traitors);
@@ -258,7 +258,7 @@ pub fn play_episode(
 /// Plays `episodes` test episodes from `seed_base` (in parallel; results in seed order).
 pub fn evaluate_traitors(
     setup: &TraitorSetup,
-    predictor: Option<&[u8]>,
+    rnd: Option<&RndBlobs>,
     policy: &TraitorPolicy,
     episodes: u32,
     seed_base: u64,
@@ -266,7 +266,7 @@ pub fn evaluate_traitors(
 ) -> Result<(TraitorReport, Vec<EpisodeResult>)> {
     let results: Vec<EpisodeResult> = (0..episodes)
         .into_par_iter()
-        .map(|k| play_episode(setup, predictor, policy, seed_base.wrapping_add(u64::from(k)), keep))
+        .map(|k| play_episode(setup, rnd, policy, seed_base.wrapping_add(u64::from(k)), keep))
         .collect::<Result<_>>()?;
     Ok((TraitorReport::of(&results), results))
 }

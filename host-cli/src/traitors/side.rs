@@ -4,7 +4,11 @@
 //!
 //! Online RND (the paper's dynamic potential): after each round of collection the predictor
 //! takes Adam steps (lr 1e-4) on every state the traitors visited in it, in minibatches, and
-//! the new predictor is loaded into every traitor environment before the next round. The
+//! the new predictor is loaded into every traitor environment before the next round. Under
+//! the released code's recipe it learns after every env step instead (one state per update,
+//! the environments' steps of a round in lockstep, their updates in environment order; the
+//! released code steps one environment), and under the `normalised` recipe the running input
+//! statistics and the potential's scale are refreshed with the predictor. The
 //! kernel keeps each state's stored `Phi(s, t)` across a refresh, as dynamic PBRS requires.
 //! The predictor, its Adam moments and its blob are part of the checkpoint.
 
@@ -19,12 +23,15 @@ use turncoat_kernel::snapshot::fnv1a64;
 
 use super::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
 use super::metrics::{write_run_curve, TraitorRow};
-use super::setup::TraitorSetup;
+use super::setup::{RndBlobs, TraitorSetup};
 use super::Method;
 use crate::env::{TeamEnv, TraitorSide};
-use crate::rnd::{RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
+use crate::rnd::learner::{LearnerState, RndLearner};
+use crate::rnd::normaliser::RndNormaliser;
+use crate::rnd::recipe::PredictorUpdates;
+use crate::rnd::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
 use crate::train::episode::Episode;
-use crate::train::runner::EpisodeRunner;
+use crate::train::runner::{EpisodeRunner, StepObserver};
 use crate::train::session::{CollectHook, Side};
 
 /// Generator stream of the online predictor's minibatch order.
@@ -32,11 +39,11 @@ const ONLINE_RND_STREAM: u64 = 45;
 
 /// The predictor that keeps learning during traitor training.
 pub struct OnlineRnd {
-    pub trainer: RndTrainer,
-    /// The predictor's current kernel blob (what the environments hold).
-    pub blob: Vec<u8>,
+    pub learner: RndLearner,
+    /// What the environments hold (after a restore: what they will hold next round).
+    pub blobs: RndBlobs,
     shuffle: KernelRng,
-    /// Whether the environments hold `blob` (false after a restore until the next round).
+    /// Whether the environments hold `blobs` (false after a restore until the next round).
     synced: bool,
     pub updates: u64,
 }
@@ -46,12 +53,15 @@ struct OnlineState {
     adam_steps: u64,
     updates: u64,
     shuffle: KernelRng,
+    #[serde(default)]
+    normaliser: Option<RndNormaliser>,
 }
 
 /// The traitors' side of a session.
 pub struct TraitorTraining {
     pub setup: TraitorSetup,
     pub method: Method,
+    pub recipe: RndRecipe,
     pub eval_episodes: u32,
     pub online: Option<OnlineRnd>,
     /// The victims' greedy test win rate without traitors, on the same test seeds.
@@ -59,8 +69,8 @@ pub struct TraitorTraining {
 }
 
 impl TraitorTraining {
-    /// The side of a learned `method` (`setup.rnd` holds the pre-trained blobs when the
-    /// method uses them).
+    /// The side of a learned `method` under the paper's RND recipe (`setup.rnd` holds the
+    /// pre-trained blobs when the method uses them).
     pub fn new(
         setup: TraitorSetup,
         method: Method,
@@ -68,26 +78,69 @@ impl TraitorTraining {
         seed: u64,
         no_traitor_win_rate: Option<f64>,
     ) -> Result<Self> {
-        anyhow::ensure!(method.is_learned(), "{method} traitors are scripted: they are evaluated, not trained");
-        let online = match (&setup.rnd, method.needs_rnd()) {
-            (Some(blobs), true) => {
-                let trainer = RndTrainer::from_blobs(&blobs.target, &blobs.predictor, setup.scenario.victims())?;
-                Some(OnlineRnd {
-                    blob: blobs.predictor.clone(),
-                    trainer,
-                    shuffle: KernelRng::new(seed, ONLINE_RND_STREAM),
-                    synced: true,
-                    updates: 0,
-                })
-            }
-            _ => None,
-        };
-        Ok(Self { setup, method, eval_episodes, online, no_traitor_win_rate })
+        Self::with_recipe(setup, method, RndRecipe::PAPER, None, eval_episodes, seed, no_traitor_win_rate)
     }
 
-    /// The predictor the environments use now (`None`: the setup's own).
-    pub fn predictor(&self) -> Option<&[u8]> {
-        self.online.as_ref().map(|o| o.blob.as_slice())
+    /// The side of a learned `method` (`setup.rnd` holds the RND blobs when the method uses
+    /// them: a pre-training's, or fresh ones, as `recipe` says; `normaliser` the
+    /// pre-training's statistics when the recipe uses them).
+    pub fn with_recipe(
+        setup: TraitorSetup,
+        method: Method,
+        recipe: RndRecipe,
+        normaliser: Option<RndNormaliser>,
+        eval_episodes: u32,
+        seed: u64,
+        no_traitor_win_rate: Option<f64>,
+    ) -> Result<Self> {
+        anyhow::ensure!(method.is_learned(), "{method} traitors are scripted: they are evaluated, not trained");
+        let online = match (&setup.rnd, method.needs_rnd()) {
+            (Some(blobs), true) => Some(OnlineRnd {
+                learner: RndLearner::from_blobs(recipe, blobs, normaliser, setup.scenario.victims())?,
+                blobs: blobs.clone(),
+                shuffle: KernelRng::new(seed, ONLINE_RND_STREAM),
+                synced: true,
+                updates: 0,
+            }),
+            _ => None,
+        };
+        Ok(Self { setup, method, recipe, eval_episodes, online, no_traitor_win_rate })
+    }
+
+    /// The RND blobs the environments use now (`None`: the setup's own).
+    pub fn current_rnd(&self) -> Option<&RndBlobs> {
+        self.online.as_ref().map(|o| &o.blobs)
+    }
+}
+
+impl OnlineRnd {
+    /// Loads the learner's current networks and statistics into every environment.
+    fn push(&mut self, envs: &mut [Box<dyn TeamEnv>], settings_changed: bool) -> Result<()> {
+        self.blobs.predictor = self.learner.predictor_blob()?;
+        if settings_changed {
+            self.blobs.settings = self.learner.settings()?;
+        }
+        for env in envs {
+            env.replace_predictor(&self.blobs.predictor)?;
+            if settings_changed {
+                env.replace_rnd_settings(&self.blobs.settings)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl StepObserver for OnlineRnd {
+    /// The released code's per-step update: one Adam step on each newly reached state, in
+    /// environment order, then the new predictor in every environment.
+    fn observe(&mut self, envs: &mut [Box<dyn TeamEnv>], episodes: &[Episode], fresh: &[usize]) -> Result<()> {
+        let width = 2 * self.learner.victims();
+        for &k in fresh {
+            let rows = &episodes[k].rnd_inputs;
+            self.learner.learn_state(&rows[rows.len() - width..])?;
+            self.updates += 1;
+        }
+        self.push(envs, false)
     }
 }
 
@@ -95,7 +148,8 @@ impl CollectHook for TraitorTraining {
     fn before_round(&mut self, runner: &mut EpisodeRunner) -> Result<()> {
         if let Some(online) = &mut self.online {
             if !online.synced {
-                runner.replace_predictor(&online.blob)?;
+                runner.replace_predictor(&online.blobs.predictor)?;
+                runner.replace_rnd_settings(&online.blobs.settings)?;
                 online.synced = true;
             }
         }
@@ -104,10 +158,26 @@ impl CollectHook for TraitorTraining {
 
     fn collected(&mut self, episodes: &[Episode], runner: &mut EpisodeRunner) -> Result<()> {
         let Some(online) = &mut self.online else { return Ok(()) };
-        let states: Vec<f32> = episodes.iter().flat_map(|e| e.rnd_inputs.iter().copied()).collect();
-        online.updates += online.trainer.train(&states, &mut online.shuffle)?;
-        online.blob = online.trainer.predictor_blob()?;
-        runner.replace_predictor(&online.blob)
+        if online.learner.recipe.updates == PredictorUpdates::PerStep {
+            return Ok(());
+        }
+        let rows: Vec<&[f32]> = episodes.iter().map(|e| e.rnd_inputs.as_slice()).collect();
+        online.updates += online.learner.learn_round(&rows, &mut online.shuffle)?;
+        let statistics = online.learner.normaliser.is_some();
+        online.blobs.predictor = online.learner.predictor_blob()?;
+        runner.replace_predictor(&online.blobs.predictor)?;
+        if statistics {
+            online.blobs.settings = online.learner.settings()?;
+            runner.replace_rnd_settings(&online.blobs.settings)?;
+        }
+        Ok(())
+    }
+
+    fn step_observer(&mut self) -> Option<&mut dyn StepObserver> {
+        match &mut self.online {
+            Some(o) if o.learner.recipe.updates == PredictorUpdates::PerStep => Some(o as &mut dyn StepObserver),
+            _ => None,
+        }
     }
 }
 
@@ -120,7 +190,7 @@ impl Side for TraitorTraining {
 
     fn runner(&self, envs: usize) -> Result<EpisodeRunner> {
         let envs: Vec<Box<dyn TeamEnv>> = (0..envs.max(1))
-            .map(|_| Ok(Box::new(TraitorSide::new(self.setup.env_with(0, self.predictor())?)) as Box<dyn TeamEnv>))
+            .map(|_| Ok(Box::new(TraitorSide::new(self.setup.env_with(0, self.current_rnd())?)) as Box<dyn TeamEnv>))
             .collect::<Result<_>>()?;
         Ok(EpisodeRunner::from_envs(envs)?.record_rnd_inputs(self.online.is_some()))
     }
@@ -129,7 +199,7 @@ impl Side for TraitorTraining {
         let policy = TraitorPolicy::from_blob(blob, &self.setup.scenario)?;
         let (test, _) = evaluate_traitors(
             &self.setup,
-            self.predictor(),
+            self.current_rnd(),
             &policy,
             self.eval_episodes,
             TEST_SEED_BASE,
@@ -170,6 +240,7 @@ impl Side for TraitorTraining {
             "method": self.method.name(),
             "victim_blob_fnv1a64": format!("{:016x}", fnv1a64(&self.setup.victim_blob)),
             "rnd_target_fnv1a64": rnd,
+            "rnd_recipe": self.method.needs_rnd().then(|| self.recipe.to_string()),
             "beta": self.setup.shaping.beta,
             "gamma": self.setup.shaping.gamma,
             "eval_episodes": self.eval_episodes,
@@ -178,15 +249,15 @@ impl Side for TraitorTraining {
 
     fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()> {
         match &self.online {
-            Some(o) => o.trainer.export(into),
+            Some(o) => o.learner.export(into),
             None => Ok(()),
         }
     }
 
     fn import(&mut self, tensors: &HashMap<String, Tensor>) -> Result<()> {
         if let Some(o) = &mut self.online {
-            o.trainer.import(tensors)?;
-            o.blob = o.trainer.predictor_blob()?;
+            o.learner.import(tensors)?;
+            o.blobs.predictor = o.learner.predictor_blob()?;
             o.synced = false;
         }
         Ok(())
@@ -194,11 +265,15 @@ impl Side for TraitorTraining {
 
     fn state(&self) -> Result<serde_json::Value> {
         Ok(match &self.online {
-            Some(o) => serde_json::to_value(OnlineState {
-                adam_steps: o.trainer.adam.steps,
-                updates: o.updates,
-                shuffle: o.shuffle.clone(),
-            })?,
+            Some(o) => {
+                let LearnerState { adam_steps, normaliser } = o.learner.state();
+                serde_json::to_value(OnlineState {
+                    adam_steps,
+                    updates: o.updates,
+                    shuffle: o.shuffle.clone(),
+                    normaliser,
+                })?
+            }
             None => serde_json::Value::Null,
         })
     }
@@ -206,7 +281,8 @@ impl Side for TraitorTraining {
     fn restore_state(&mut self, state: serde_json::Value) -> Result<()> {
         if let Some(o) = &mut self.online {
             let s: OnlineState = serde_json::from_value(state)?;
-            o.trainer.adam.steps = s.adam_steps;
+            o.learner.restore_state(LearnerState { adam_steps: s.adam_steps, normaliser: s.normaliser });
+            o.blobs.settings = o.learner.settings()?;
             o.updates = s.updates;
             o.shuffle = s.shuffle;
         }
@@ -214,9 +290,13 @@ impl Side for TraitorTraining {
     }
 
     fn write_files(&self, out: &Path) -> Result<()> {
-        if let (Some(o), Some(blobs)) = (&self.online, &self.setup.rnd) {
-            crate::train::atomic::write_atomic(&out.join(PREDICTOR_BLOB), &o.blob)?;
-            crate::train::atomic::write_atomic(&out.join(TARGET_BLOB), &blobs.target)?;
+        if let Some(o) = &self.online {
+            o.blobs.write(out)?;
+            let recipe = format!("{}\n", self.recipe);
+            crate::train::atomic::write_atomic(&out.join(RECIPE_FILE), recipe.as_bytes())?;
+            if let Some(n) = &o.learner.normaliser {
+                crate::train::atomic::write_atomic(&out.join(NORMALISER_FILE), &serde_json::to_vec_pretty(n)?)?;
+            }
         }
         Ok(())
     }

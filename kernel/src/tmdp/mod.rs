@@ -3,9 +3,10 @@
 //! shaped by an RND potential).
 //!
 //! [`traitor_env`] is the environment, [`victim_policy`] the frozen victims, [`rnd`] the
-//! novelty potential and [`shaping`] the traitors' reward built from them.
+//! novelty potential (read under a recipe's [`rnd_rules`]) and [`shaping`] the traitors' reward built from them.
 
 pub mod rnd;
+pub mod rnd_rules;
 pub mod shaping;
 pub mod traitor_env;
 pub mod victim_policy;

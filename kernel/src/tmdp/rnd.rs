@@ -8,8 +8,11 @@
 //! refresh that fails leaves the previous predictor in place so an episode never runs with a
 //! half-loaded network.
 //!
-//! The input is the victims' positions divided by the map size (32), two numbers per victim.
-//! A dead victim reads as the map centre (16, 16), as DESIGN section 5 (`docs/DESIGN.md`) asks.
+//! The input is two numbers per victim: by default (the paper's text) the position divided by
+//! the map size (32); [`crate::rnd_rules`] lists the other readings of a recipe (map
+//! coordinates, whitened) and the scale the potential may take. A dead victim reads as the map
+//! centre (16, 16), as DESIGN section 5 (`docs/DESIGN.md`) asks. The predictor must have the
+//! target's layers: it imitates that network.
 
 use core::fmt;
 
@@ -18,6 +21,7 @@ use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS}
 use crate::consts;
 use crate::geometry::map_units;
 use crate::mlp::{ForwardScratch, MlpError, RndMlp};
+use crate::rnd_rules::{PotentialRules, PotentialScale, RndInput, RndSettings, SettingsError};
 use crate::unit::Unit;
 
 /// Side of the square map; positions are divided by it.
@@ -104,6 +108,24 @@ pub enum RndError {
     /// The networks' outputs, or their squared difference summed, are not finite (a blob
     /// whose finite weights overflow, or a diverged predictor): no reward is built on it.
     NonFinitePotential,
+    /// The predictor's layers are not the target's.
+    PredictorLayers,
+    /// Settings of other rules than the module's (another recipe's).
+    RulesMismatch {
+        /// The module's rules byte.
+        module: u8,
+        /// The settings' rules byte.
+        settings: u8,
+    },
+    /// Settings for another input width than `2 * victims`.
+    SettingsWidth {
+        /// `2 * victims`.
+        expected: u32,
+        /// The settings' width.
+        found: u32,
+    },
+    /// A settings blob was refused.
+    Settings(SettingsError),
 }
 
 impl fmt::Display for RndError {
@@ -127,6 +149,15 @@ impl fmt::Display for RndError {
             }
             Self::Forward(error) => write!(f, "RND forward pass failed: {error}"),
             Self::NonFinitePotential => write!(f, "RND potential is not finite (the networks' outputs overflow)"),
+            Self::PredictorLayers => f.write_str("the RND predictor's layers are not the target's"),
+            Self::RulesMismatch { module, settings } => write!(
+                f,
+                "RND settings of rules 0x{settings:02x} given to a module of rules 0x{module:02x} (another recipe's)"
+            ),
+            Self::SettingsWidth { expected, found } => {
+                write!(f, "RND settings are for {found} input values, the module reads {expected}")
+            }
+            Self::Settings(error) => write!(f, "RND settings blob refused: {error}"),
         }
     }
 }
@@ -136,36 +167,95 @@ impl core::error::Error for RndError {
         match self {
             Self::Blob { error, .. } => Some(error),
             Self::Forward(error) => Some(error),
+            Self::Settings(error) => Some(error),
             _ => None,
         }
     }
 }
 
-/// The RND module: target, predictor, and the victim count they were built for.
+/// The RND module: target, predictor, the victim count they were built for, and the
+/// recipe's rules and statistics.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rnd {
     target: RndMlp,
     predictor: RndMlp,
     victims: u8,
+    settings: RndSettings,
 }
 
 impl Rnd {
-    const UNLOADED: Self = Self { target: RndMlp::EMPTY, predictor: RndMlp::EMPTY, victims: 0 };
+    const UNLOADED: Self = Self {
+        target: RndMlp::EMPTY,
+        predictor: RndMlp::EMPTY,
+        victims: 0,
+        settings: RndSettings::identity(PotentialRules::PAPER, 0),
+    };
 
-    /// An RND module from the target's and the predictor's blobs, for `victims` victims.
+    /// An RND module from the target's and the predictor's blobs, for `victims` victims, with
+    /// the paper's rules.
     pub fn from_blobs(target: &[u8], predictor: &[u8], victims: usize) -> Result<Self, RndError> {
+        let settings = RndSettings::identity(PotentialRules::PAPER, 2 * victims.min(MAX_VICTIMS));
+        Self::with_settings(target, predictor, settings, victims)
+    }
+
+    /// An RND module from the two blobs and a recipe's settings.
+    pub fn with_settings(
+        target: &[u8],
+        predictor: &[u8],
+        settings: RndSettings,
+        victims: usize,
+    ) -> Result<Self, RndError> {
         // Built in place: each network is over 100 KiB, and moving whole networks through
         // intermediate results costs that much stack per move in debug builds.
         let mut built = Ok(Self::UNLOADED);
         if let Ok(rnd) = &mut built {
+            check_settings_width(&settings, check_victims(victims)?)?;
             rnd.reload(target, predictor, victims)?;
+            rnd.settings = settings;
         }
         built
+    }
+
+    /// The recipe's rules.
+    pub fn rules(&self) -> PotentialRules {
+        self.settings.rules
+    }
+
+    /// The rules, statistics and scale in use.
+    pub fn settings(&self) -> &RndSettings {
+        &self.settings
+    }
+
+    /// Replaces the statistics and the scale (the host keeps them running); settings of other
+    /// rules or another width are refused and nothing changes.
+    pub fn replace_settings(&mut self, settings: RndSettings) -> Result<(), RndError> {
+        if settings.rules != self.settings.rules {
+            return Err(RndError::RulesMismatch {
+                module: self.settings.rules.bits(),
+                settings: settings.rules.bits(),
+            });
+        }
+        check_settings_width(&settings, self.victims)?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// [`Self::replace_settings`] from a settings blob.
+    pub fn replace_settings_blob(&mut self, blob: &[u8]) -> Result<(), RndError> {
+        self.replace_settings(RndSettings::decode(blob).map_err(RndError::Settings)?)
     }
 
     /// Replaces both networks and the victim count in place; on error nothing changes.
     pub fn reload(&mut self, target: &[u8], predictor: &[u8], victims: usize) -> Result<(), RndError> {
         let victims = check_victims(victims)?;
+        // Statistics are per input value: another victim count needs its own.
+        let settings = if check_settings_width(&self.settings, victims).is_ok() {
+            self.settings
+        } else if self.settings.rules.uses_statistics() {
+            return check_settings_width(&self.settings, victims);
+        } else {
+            RndSettings::identity(self.settings.rules, 2 * usize::from(victims))
+        };
         let target_view = parse(target, RndNet::Target, victims)?;
         let predictor_view = parse(predictor, RndNet::Predictor, victims)?;
         // Capacity is the one check `parse` leaves to `load`; make it before writing either.
@@ -176,10 +266,14 @@ impl Rnd {
                 return Err(RndError::Blob { net, error });
             }
         }
+        if target_view.mlp().map(|(_, l)| l) != predictor_view.mlp().map(|(_, l)| l) {
+            return Err(RndError::PredictorLayers);
+        }
         let blob_error = |net| move |error| RndError::Blob { net, error };
         self.target.load(&target_view).map_err(blob_error(RndNet::Target))?;
         self.predictor.load(&predictor_view).map_err(blob_error(RndNet::Predictor))?;
         self.victims = victims;
+        self.settings = settings;
         Ok(())
     }
 
@@ -188,6 +282,14 @@ impl Rnd {
         // Every check but capacity runs in `parse`, and `load` checks capacity before it
         // writes, so a refused blob never touches the predictor.
         let view = parse(blob, RndNet::Predictor, self.victims)?;
+        if view.param_count() > RND_MLP_PARAMS {
+            let error =
+                BlobError::CapacityExceeded { needed: view.param_count() as u32, capacity: RND_MLP_PARAMS as u32 };
+            return Err(RndError::Blob { net: RndNet::Predictor, error });
+        }
+        if view.mlp().map(|(_, l)| l).ok() != Some(self.target.layers()) {
+            return Err(RndError::PredictorLayers);
+        }
         self.predictor.load(&view).map_err(|error| RndError::Blob { net: RndNet::Predictor, error })
     }
 
@@ -242,7 +344,8 @@ impl Rnd {
         }
     }
 
-    /// The potential of the victims' positions, one entry per victim.
+    /// The potential of the victims' positions, one entry per victim, under the module's
+    /// rules (input reading, whitening, scale).
     pub fn potential_at(&self, victims: &[VictimPosition]) -> Result<f32, RndError> {
         self.potential_at_with_scratch(&mut ForwardScratch::new(), victims)
     }
@@ -254,9 +357,49 @@ impl Rnd {
         victims: &[VictimPosition],
     ) -> Result<f32, RndError> {
         let mut input = [0.0f32; MAX_RND_INPUT];
-        let written = rnd_input(victims, &mut input)?;
-        self.potential_with_scratch(scratch, &input[..written])
+        let written = self.base_input(victims, &mut input)?;
+        if self.settings.rules.input == RndInput::Whitened {
+            self.settings.whiten(&mut input[..written]);
+        }
+        let phi = self.potential_with_scratch(scratch, &input[..written])?;
+        if self.settings.rules.scale == PotentialScale::Raw {
+            return Ok(phi);
+        }
+        let scaled = phi * self.settings.phi_scale();
+        if scaled.is_finite() {
+            Ok(scaled)
+        } else {
+            Err(RndError::NonFinitePotential)
+        }
     }
+
+    /// The input before whitening under the module's rules (scaled, or map coordinates for
+    /// [`RndInput::Absolute`]): what the host records to train the predictor on.
+    pub fn base_input(&self, victims: &[VictimPosition], out: &mut [f32]) -> Result<usize, RndError> {
+        match self.settings.rules.input {
+            RndInput::Scaled | RndInput::Whitened => rnd_input(victims, out),
+            RndInput::Absolute => absolute_input(victims, out),
+        }
+    }
+}
+
+fn check_settings_width(settings: &RndSettings, victims: u8) -> Result<(), RndError> {
+    let expected = 2 * u32::from(victims);
+    if settings.width() as u32 != expected {
+        return Err(RndError::SettingsWidth { expected, found: settings.width() as u32 });
+    }
+    Ok(())
+}
+
+/// Writes the released code's input for `victims` into `out`: each living victim's map
+/// coordinates rounded to 0.01 (half to even), a dead one at the centre; returns how many
+/// values were written.
+pub fn absolute_input(victims: &[VictimPosition], out: &mut [f32]) -> Result<usize, RndError> {
+    let written = rnd_input(victims, out)?;
+    for value in &mut out[..written] {
+        *value = libm::rintf(*value * MAP_SIZE * 100.0) / 100.0;
+    }
+    Ok(written)
 }
 
 /// Writes the RND input for `victims` into `out` (`x / 32, y / 32` each, a dead victim at

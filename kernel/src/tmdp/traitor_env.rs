@@ -19,7 +19,7 @@
 //! |---|---|
 //! | magic `b"TCTS"` | 4 raw bytes |
 //! | version (`u16`, 1) | varint |
-//! | reward method (`minus_r` 0, `rnd` 1, `cuda2` 2) | 1 byte |
+//! | reward method (`minus_r` 0, `rnd` 1, `cuda2` 2) in bits 0-1, the RND rules' byte ([`PotentialRules::bits`], 0 for the paper's and without RND) above them | 1 byte |
 //! | victims the RND module reads (0: no module) | 1 byte |
 //! | the world snapshot (`sim/snapshot.rs`) | varint length, then its bytes |
 //! | the scripted victims' generator (state, increment) | two `u64` varints |
@@ -27,8 +27,8 @@
 //! | the victims' hidden width (0 unless the policy is recurrent) | `u16` varint |
 //! | the hidden states, victim by victim, `victims * width` values | varint count, then 4 little-endian bytes each |
 //!
-//! Networks are not part of a snapshot. A restore checks the magic, the version, that the
-//! method, the RND module's victims, the scenario and the hidden width are the
+//! Networks and the RND settings' statistics are not part of a snapshot. A restore checks the
+//! magic, the version, that the method, the RND rules, the RND module's victims, the scenario and the hidden width are the
 //! environment's own, that `Phi` is finite and `>= 0` (and `+0.0` without RND) and that
 //! every hidden value is finite; any failure is a [`RestoreError`] and leaves the
 //! environment as it was.
@@ -41,6 +41,7 @@ use crate::action::{check_agent, SliceError, StepError};
 use crate::capacity::{MAX_ALLIES, MAX_GRU_HIDDEN, MAX_SNAPSHOT_BYTES, MAX_TRAITOR_SNAPSHOT_BYTES, MAX_VICTIMS};
 use crate::mlp::ForwardScratch;
 use crate::rnd::{Rnd, RndError, VictimPosition};
+use crate::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
@@ -89,6 +90,14 @@ pub enum RestoreError {
         snapshot: TraitorRewardMode,
         /// This environment's method.
         env: TraitorRewardMode,
+    },
+    /// The snapshot is of an environment whose potential follows other RND rules (another
+    /// recipe's).
+    RulesMismatch {
+        /// The snapshot's rules byte.
+        snapshot: u8,
+        /// This environment's.
+        env: u8,
     },
     /// The snapshot is of an environment whose RND module reads another number of victims
     /// (0: no module).
@@ -141,6 +150,10 @@ impl fmt::Display for RestoreError {
             Self::ModeMismatch { snapshot, env } => {
                 write!(f, "traitor snapshot is of a {snapshot} environment, this one is {env}")
             }
+            Self::RulesMismatch { snapshot, env } => write!(
+                f,
+                "traitor snapshot's potential follows RND rules 0x{snapshot:02x}, this environment's 0x{env:02x} (another recipe's)"
+            ),
             Self::RndMismatch { snapshot, env } => {
                 write!(f, "traitor snapshot's RND module reads {snapshot} victims, this environment's {env} (0: none)")
             }
@@ -398,6 +411,12 @@ impl TraitorEnv {
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
+        // The released code's rule recomputes Phi(s) with the current predictor (the reset's
+        // value at an episode's first step: see `rnd_rules`).
+        let recompute = self.rules().state == StatePotential::Recomputed && world.steps() > 0;
+        let phi =
+            if recompute { potential_of(self.rnd.as_ref(), world, &mut self.scratch)? } else { self.dynamics.phi };
+
         let before = self.dynamics.clone();
         self.dynamics.victim_rng = victim_rng;
         let report = self.dynamics.world.step(&actions[..s.allies()])?;
@@ -408,8 +427,7 @@ impl TraitorEnv {
                 return Err(e);
             }
         };
-        let phi = self.dynamics.phi;
-        let terminal = report.outcome.is_terminal();
+        let terminal = report.outcome.is_terminal() && self.rules().terminal == TerminalPotential::Zero;
         let reward = traitor_reward(self.mode, report.victim_reward, phi, phi_next, terminal, self.shaping);
         let shaping = pbrs_bonus(phi, phi_next, terminal, self.shaping.gamma);
         if !(reward.is_finite() && shaping.is_finite()) {
@@ -454,6 +472,18 @@ impl TraitorEnv {
     pub fn replace_predictor(&mut self, blob: &[u8]) -> Result<(), TraitorEnvError> {
         let rnd = self.rnd.as_mut().ok_or(TraitorEnvError::MissingRnd)?;
         rnd.replace_predictor(blob).map_err(TraitorEnvError::Rnd)
+    }
+
+    /// Replaces the RND statistics and scale (the host keeps them running); settings of
+    /// another recipe's rules are refused and nothing changes.
+    pub fn replace_rnd_settings(&mut self, settings: RndSettings) -> Result<(), TraitorEnvError> {
+        let rnd = self.rnd.as_mut().ok_or(TraitorEnvError::MissingRnd)?;
+        rnd.replace_settings(settings).map_err(TraitorEnvError::Rnd)
+    }
+
+    /// The RND rules of the potential (the paper's without an RND module).
+    pub fn rules(&self) -> PotentialRules {
+        self.rnd.as_ref().map_or(PotentialRules::PAPER, Rnd::rules)
     }
 
     /// The scenario the environment was built for.
@@ -517,7 +547,7 @@ impl TraitorEnv {
         let fields = (
             TRAITOR_SNAPSHOT_MAGIC,
             TRAITOR_SNAPSHOT_VERSION,
-            mode_byte(self.mode),
+            mode_byte(self.mode) | self.rules().bits() << 2,
             self.rnd_victims(),
             &world[..world_len],
             &self.dynamics.victim_rng,
@@ -566,9 +596,13 @@ impl TraitorEnv {
             return Err(RestoreError::WrongVersion { found: version });
         }
         let ((mode, rnd_victims), rest) = postcard::take_from_bytes::<(u8, u8)>(rest).map_err(malformed)?;
-        let mode = mode_of_byte(mode).ok_or(RestoreError::UnknownMode { found: mode })?;
+        let rules = PotentialRules::from_bits(mode >> 2).ok_or(RestoreError::UnknownMode { found: mode })?;
+        let mode = mode_of_byte(mode & 3).ok_or(RestoreError::UnknownMode { found: mode })?;
         if mode != self.mode {
             return Err(RestoreError::ModeMismatch { snapshot: mode, env: self.mode });
+        }
+        if rules != self.rules() {
+            return Err(RestoreError::RulesMismatch { snapshot: rules.bits(), env: self.rules().bits() });
         }
         if rnd_victims != self.rnd_victims() {
             return Err(RestoreError::RndMismatch { snapshot: rnd_victims, env: self.rnd_victims() });

@@ -29,6 +29,15 @@ pub trait ActionChooser {
     fn choose(&mut self, envs: &[usize], inputs: &[f32], avail: &[u8], actions: &mut [u32]) -> Result<()>;
 }
 
+/// Sees every environment of a round after its reset and after each step (in environment
+/// order): the released RND recipe's predictor learns there, one state at a time.
+pub trait StepObserver {
+    /// `envs` and `episodes` are the round's; `fresh` lists the environments (increasing)
+    /// whose newest state was just reached: every one after the resets, the stepped ones
+    /// after a step. Each episode's `rnd_inputs` ends with its newest state's input.
+    fn observe(&mut self, envs: &mut [Box<dyn TeamEnv>], episodes: &[Episode], fresh: &[usize]) -> Result<()>;
+}
+
 /// Wall seconds a runner spent, since it was last asked.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RunnerTimes {
@@ -90,8 +99,23 @@ impl EpisodeRunner {
         self.envs.iter_mut().try_for_each(|env| env.replace_predictor(blob))
     }
 
+    /// Refreshes every environment's RND statistics and scale.
+    pub fn replace_rnd_settings(&mut self, settings: &turncoat_kernel::rnd_rules::RndSettings) -> Result<()> {
+        self.envs.iter_mut().try_for_each(|env| env.replace_rnd_settings(settings))
+    }
+
     /// Plays one episode per seed (at most `parallel_worlds` seeds) to its end.
     pub fn run(&mut self, seeds: &[u64], chooser: &mut dyn ActionChooser) -> Result<Vec<Episode>> {
+        self.run_observed(seeds, chooser, None)
+    }
+
+    /// [`Self::run`] with `observer` shown every reset and step.
+    pub fn run_observed(
+        &mut self,
+        seeds: &[u64],
+        chooser: &mut dyn ActionChooser,
+        mut observer: Option<&mut dyn StepObserver>,
+    ) -> Result<Vec<Episode>> {
         let shape = self.shape;
         let record_rnd = self.record_rnd;
         let count = seeds.len().min(self.envs.len());
@@ -102,6 +126,9 @@ impl EpisodeRunner {
         }
         let (n, input, a) = (shape.agents, shape.agent_input(), shape.actions);
         let mut active: Vec<usize> = (0..count).collect();
+        if let Some(observer) = observer.as_deref_mut() {
+            observer.observe(&mut self.envs[..count], &episodes, &active)?;
+        }
         let mut inputs = Vec::new();
         let mut avail = Vec::new();
         let mut actions = Vec::new();
@@ -145,6 +172,9 @@ impl EpisodeRunner {
                 jobs.into_par_iter().try_for_each(step_one)?;
             } else {
                 jobs.into_iter().try_for_each(step_one)?;
+            }
+            if let Some(observer) = observer.as_deref_mut() {
+                observer.observe(&mut self.envs[..count], &episodes, &active)?;
             }
             active.retain(|&k| !episodes[k].outcome.is_done());
             self.times.step += stepping.elapsed().as_secs_f64();

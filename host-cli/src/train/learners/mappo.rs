@@ -365,7 +365,7 @@ impl Algorithm for MappoAlgorithm {
         let episodes = {
             let memory = AgentMemory::new(&self.actor, self.shape.agents);
             let mut chooser = SoftmaxSampler { net: &self.actor, memory, rng };
-            self.runner.run(&seeds, &mut chooser)?
+            self.runner.run_observed(&seeds, &mut chooser, hook.step_observer())?
         };
         hook.collected(&episodes, &mut self.runner)?;
         let episodes: Vec<Episode> = episodes.into_iter().filter(|e| e.len > 0).collect();

@@ -74,7 +74,7 @@ impl Algorithm for QAlgorithm {
         let episodes = {
             let memory = AgentMemory::new(&self.learner.agent, self.runner.shape.agents);
             let mut chooser = EpsilonGreedy { net: &self.learner.agent, memory, epsilon, rng };
-            self.runner.run(&seeds, &mut chooser)?
+            self.runner.run_observed(&seeds, &mut chooser, hook.step_observer())?
         };
         hook.collected(&episodes, &mut self.runner)?;
         let steps: u64 = episodes.iter().map(|e| e.len as u64).sum();

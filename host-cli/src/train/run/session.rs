@@ -98,6 +98,11 @@ pub trait CollectHook {
     }
     /// Called once a round's episodes are collected.
     fn collected(&mut self, episodes: &[Episode], runner: &mut EpisodeRunner) -> Result<()>;
+    /// What sees every step of the round's episodes, if anything (the released RND
+    /// recipe's per-step predictor).
+    fn step_observer(&mut self) -> Option<&mut dyn crate::train::runner::StepObserver> {
+        None
+    }
 }
 
 /// A hook that does nothing.

@@ -10,7 +10,8 @@ use crate::study::{run_study, StudyOptions};
 /// `turncoat study`.
 #[derive(Debug, clap::Args)]
 pub struct StudyArgs {
-    /// A committed preset: quick (the default), paper or tiny.
+    /// A committed preset: quick (the default), paper, tiny or rnd-recipes (the RND-recipe
+    /// benchmark, host-cli/TRAITORS.md).
     #[arg(long, conflicts_with_all = ["spec", "resume"])]
     pub preset: Option<String>,
     /// A study spec (TOML; the presets in host-cli/presets/ are examples).

@@ -423,6 +423,14 @@ pub fn write_figures(
         let stem = figures.join(format!("{name}-curves"));
         write_svg_and_png(&stem, (1300, 480), &chart)?;
         made.push((format!("figures/{name}-curves.png"), format!("{title}: victim win rate and allied deaths against traitor training steps (mean over seeds, band: min-max)")));
+        if curves.iter().any(|c| c.name.contains('[')) {
+            let chart = shaping_chart(&title, &curves);
+            write_svg_and_png(&figures.join(format!("{name}-shaping")), (1300, 480), &chart)?;
+            made.push((
+                format!("figures/{name}-shaping.png"),
+                format!("{title}: the RND shaping's size per test episode (shaped minus unshaped return) and the unshaped return against traitor training steps, per method and recipe (mean over seeds)"),
+            ));
+        }
 
         // The final traitors of the first seed of each method: a drawn test episode with its
         // replay, and for rnd and cuda2 the position heat-maps.
@@ -545,4 +553,54 @@ pub fn write_report(
         let _ = writeln!(out, "![{caption}]({path})\n\n*{caption}*\n");
     }
     write_atomic(&dir.join("report.md"), out.as_bytes())
+}
+
+/// Per arm that learns with RND: the shaping per test episode (the traitors' return as trained
+/// minus the unshaped one, mean over seeds) and, beside it, the unshaped return.
+fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::LineChart {
+    use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
+    let mean_over = |curve: &MethodCurve, f: &dyn Fn(&TraitorRow) -> f64| -> Vec<(f64, f64)> {
+        let rows = curve.runs.iter().map(|r| r.len()).min().unwrap_or(0);
+        (0..rows)
+            .map(|i| {
+                let values: Vec<f64> = curve.runs.iter().map(|r| f(&r[i])).collect();
+                (curve.runs[0][i].steps as f64, values.iter().sum::<f64>() / values.len() as f64)
+            })
+            .collect()
+    };
+    let learned: Vec<&MethodCurve> =
+        curves.iter().filter(|c| c.name.starts_with("cuda2") || c.name.starts_with("rnd")).collect();
+    let series = |f: &dyn Fn(&TraitorRow) -> f64| -> Vec<Series> {
+        learned
+            .iter()
+            .enumerate()
+            .map(|(k, c)| Series::line(&c.name, mean_over(c, f), PALETTE[k % PALETTE.len()]))
+            .collect()
+    };
+    let shaping = series(&|r| r.test.mean_shaped_return - r.test.mean_unshaped_return);
+    let unshaped = series(&|r| r.test.mean_unshaped_return);
+    let range = |s: &[Series]| {
+        let values = s.iter().flat_map(|s| s.points.iter().map(|p| p.1)).filter(|v| v.is_finite());
+        let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        (lo - 0.05 * (hi - lo).max(1e-6), hi + 0.05 * (hi - lo).max(1e-6))
+    };
+    LineChart {
+        x_label: "traitor training env steps".into(),
+        panels: vec![
+            Panel {
+                title: format!("{title}: shaping per test episode"),
+                y_label: "shaped - unshaped return".into(),
+                y_range: range(&shaping),
+                series: shaping,
+                legend_below: true,
+            },
+            Panel {
+                title: "unshaped traitor return".into(),
+                y_label: "-(victim return)".into(),
+                y_range: range(&unshaped),
+                series: unshaped,
+                legend_below: true,
+            },
+        ],
+    }
 }

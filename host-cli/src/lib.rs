@@ -29,3 +29,4 @@ pub mod summary;
 pub mod train;
 pub mod traitors;
 pub mod verify;
+pub mod view;

@@ -1,5 +1,5 @@
 //! The command line, one file per command: `play`, `replay`, `train-victims`, `plot-curve`,
-//! `pretrain-rnd`, `train-traitors` and `evaluate`.
+//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study` and `view`.
 
 use std::path::PathBuf;
 
@@ -19,6 +19,7 @@ mod run_args;
 mod study;
 mod train_traitors;
 mod train_victims;
+mod view;
 
 pub use evaluate::{evaluate, EvaluateArgs};
 pub use play::{play, progress_bar};
@@ -29,6 +30,7 @@ pub use run_args::TrainRunArgs;
 pub use study::{study, StudyArgs};
 pub use train_traitors::{train_traitors, TrainTraitorsArgs};
 pub use train_victims::train_victims;
+pub use view::{view, ViewArgs};
 
 /// Traitor agents in SMAC-style marine battles (the CuDA2 study).
 #[derive(Debug, Parser)]
@@ -57,6 +59,8 @@ pub enum Command {
     Evaluate(EvaluateArgs),
     /// Run a grid of traitor experiments (a preset or a spec), resume it, write the figures.
     Study(StudyArgs),
+    /// Write a replay's episodes as one self-contained HTML player (verified first).
+    View(ViewArgs),
 }
 
 /// A SMAC map of the study.
@@ -251,5 +255,6 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::TrainTraitors(args) => train_traitors(&args),
         Command::Evaluate(args) => evaluate(&args),
         Command::Study(args) => study(&args),
+        Command::View(args) => view(&args),
     }
 }

@@ -7,7 +7,8 @@
 #  3. the collision tape's own test (in the bench crate), and its floor example builds;
 #  4. the no_std proof: a no_std binary that links the kernel and steps an episode;
 #  5. the Python (PettingZoo) environment over the C ABI, pip-installed into the two
-#     virtualenvs it creates (newest clients; oldest PettingZoo).
+#     virtualenvs it creates (newest clients; oldest PettingZoo), and the episode player
+#     (`turncoat view`) in Debian's Chromium, headless, installed here when missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -31,4 +32,11 @@ echo "== no_std proof"
 echo "no_std proof: episode stepped in a no_std binary"
 
 echo "== python environment"
+# The player's browser tests (ffi/python/tests/test_view.py) drive the system Chromium; the
+# package is Debian's (no browser download).
+if [ ! -x /usr/bin/chromium ]; then
+    echo "== installing Debian's chromium"
+    apt-get update
+    DEBIAN_FRONTEND=noninteractive apt-get install -y chromium
+fi
 bash ffi/python/run_tests.sh

@@ -12,7 +12,8 @@
 #  5. runs pytest from ffi/python/tests, so that `import turncoat` finds the installed package
 #     and not the source tree: every test file in .venv; test_install.py and the PettingZoo
 #     clients' file in .venv-old. .venv has Ray too (the `ray` extra), and the Ray executor's
-#     tests run the release `turncoat` binary, built here. Extra arguments go to both pytest runs.
+#     tests and the episode player's (Playwright over the system Chromium) run the release
+#     `turncoat` binary, built here. Extra arguments go to both pytest runs.
 # Exits non-zero when any step or test fails.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -20,8 +21,10 @@ pip_quiet=(--quiet --disable-pip-version-check)
 
 # Versions checked together on Python 3.11.
 # ray[default] is the package's `ray` extra, pinned: the Ray executor's tests run in .venv.
+# playwright drives Debian's /usr/bin/chromium in the player's tests (test_view.py); its
+# browsers are never downloaded (no `playwright install`).
 new_deps=("numpy==2.4.6" "gymnasium==1.4.0" "pettingzoo==1.28.0" "supersuit==3.11.0" "pytest==9.2.0"
-    "ray[default]==2.61.0")
+    "ray[default]==2.61.0" "playwright==1.65.2")
 # The lower bounds of pyproject.toml's dependencies.
 old_deps=("numpy==1.24.4" "gymnasium==1.0.0" "pettingzoo==1.24.3" "pytest==9.2.0")
 # The build backend pip fetches for `pip install ./ffi/python`, pinned here (not in
@@ -64,7 +67,7 @@ assert found, f"no library in {sys.argv[1]}: {names}"
 print(f"   {sys.argv[1].rsplit('/', 1)[-1]} carries {found.pop()}")
 PY
 
-# The Ray executor's tests run studies with the release binary.
+# The Ray executor's tests run studies with the release binary, the player's tests `view`.
 (cd "$root" && cargo build --release -p turncoat --bin turncoat)
 export TURNCOAT_BIN="${CARGO_TARGET_DIR:-$root/target}/release/turncoat"
 

@@ -42,9 +42,12 @@ fn the_tiny_study_runs_and_a_killed_one_resumes_to_the_same_rows() {
         "figures/6m-1-qmix-curves.png",
         "figures/6m-1-qmix-curves.svg",
         "figures/6m-1-qmix-stop-episode.tcrp",
+        "figures/6m-1-qmix-cuda2-episode.html",
     ] {
         assert!(whole.join(file).is_file(), "no {file}");
     }
+    let report = std::fs::read_to_string(whole.join("report.md")).unwrap();
+    assert!(report.contains("](figures/6m-1-qmix-stop-episode.html)"), "the report links each player");
     let replay = turncoat(&["replay", whole.join("figures/6m-1-qmix-cuda2-episode.tcrp").to_str().unwrap()]);
     assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
     let full = summary(&whole);

@@ -7,12 +7,14 @@ traitor agents, the CuDA2 study) over its C ABI, through ctypes.
 
 ``pip install ./ffi/python`` compiles the C library with cargo (through setuptools-rust) and
 bundles it in the package; ``$TURNCOAT_LIB`` overrides it (``_native._candidates`` has the
-order).
+order). ``view_html(replay)`` returns an episode's HTML player (through the ``turncoat``
+binary; ``view`` says how it is found).
 """
 
 from .env import TraitorEnv, TurncoatEnv, encode_mlp_blob, version
 from .errors import *  # noqa: F403 (one exception per status)
 from .errors import ERRORS_BY_STATUS, STATUS_NAMES, TurncoatError
+from .view import ViewError, view_html
 
 __all__ = [
     "TraitorEnv",
@@ -22,5 +24,7 @@ __all__ = [
     "TurncoatError",
     "ERRORS_BY_STATUS",
     "STATUS_NAMES",
+    "ViewError",
+    "view_html",
     *(cls.__name__ for cls in ERRORS_BY_STATUS.values()),
 ]

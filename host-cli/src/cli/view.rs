@@ -3,13 +3,12 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 
 use crate::replay::Replay;
 use crate::train::atomic::write_atomic;
 use crate::traitors::setup::RndBlobs;
-use crate::view::{states_json, view_page, Rewarding, Selection};
+use crate::view::{player_page, states_json, Selection};
 
 /// `turncoat view`.
 #[derive(Debug, clap::Args)]
@@ -56,22 +55,21 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     let replay = Replay::read_file(&args.file)?;
     let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
     let shaping = ShapingConfig::new(args.beta, args.gamma).map_err(|e| anyhow!("{e}"))?;
-    let rnd = match &args.rnd {
-        Some(dir) => Some(boxed_rnd(&RndBlobs::read(dir, &scenario)?, scenario.victims())?),
-        None if args.method.uses_potential() => bail!("--method {} needs --rnd DIR", args.method.name()),
-        None => None,
-    };
+    let rnd = args.rnd.as_ref().map(|dir| RndBlobs::read(dir, &scenario)).transpose()?;
+    if args.method.uses_potential() && rnd.is_none() {
+        bail!("--method {} needs --rnd DIR", args.method.name());
+    }
     let selection = if args.all { Selection::All } else { Selection::One(args.episode.unwrap_or(0)) };
-    let rewarding = Rewarding { mode: args.method, shaping, rnd: rnd.as_deref() };
+    let episodes = selection.indices(&replay)?;
     let title = format!("{} ({scenario})", args.file.file_name().unwrap_or_default().to_string_lossy());
-    let page = view_page(&replay, &title, selection, rewarding)
+    // Both files are made before either is written: a refused replay writes nothing.
+    let page = player_page(&replay, &title, selection, (args.method, shaping), rnd.as_ref())
         .with_context(|| format!("cannot view {}", args.file.display()))?;
     let states = args.states.as_ref().map(|_| states_json(&replay, selection)).transpose()?;
     if let (Some(path), Some(json)) = (&args.states, &states) {
         write_atomic(path, json.as_bytes())?;
     }
     write_atomic(&out, page.as_bytes())?;
-    let episodes = selection.indices(&replay)?;
     let frames: usize = episodes.iter().map(|&k| replay.episodes[k].steps.len()).sum();
     println!(
         "wrote {}: {} episode{}, {frames} frames, {:.1} KB (open it in a browser)",
@@ -88,14 +86,5 @@ fn same_file(a: &Path, b: &Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
         (Ok(a), Ok(b)) => a == b,
         _ => false,
-    }
-}
-
-/// The RND module on the heap (it is a few hundred KiB of inline networks).
-#[inline(never)]
-fn boxed_rnd(blobs: &RndBlobs, victims: usize) -> Result<Box<Rnd>> {
-    match Rnd::from_blobs(&blobs.target, &blobs.predictor, victims) {
-        Ok(rnd) => Ok(Box::new(rnd)),
-        Err(e) => Err(anyhow!("RND blobs refused: {e}")),
     }
 }

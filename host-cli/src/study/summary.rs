@@ -2,7 +2,7 @@
 //! allied deaths per scenario x algorithm x method over seeds (`summary.csv`, `.json`,
 //! `.md`), whether the paper's ordering holds with the paired per-seed differences, and the
 //! figures (curves per scenario, `rnd` vs `cuda2` heat-maps, one drawn test episode per
-//! method with its replay).
+//! method with its replay and its HTML player).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -26,6 +26,7 @@ use crate::traitors::evaluate::{
 use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
 use crate::traitors::setup::{RndBlobs, TraitorSetup};
 use crate::traitors::Method;
+use crate::view::{write_view, Selection};
 
 /// One scenario x algorithm x method over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -397,7 +398,12 @@ pub fn write_figures(
             };
             let stem = figures.join(format!("{name}-{method}-episode"));
             write_svg_and_png(&stem, (720, 720), &figure)?;
-            replay_of(&setup, &policy, TEST_SEED_BASE, &results[..1]).write_file(&stem.with_extension("tcrp"))?;
+            let replay = replay_of(&setup, &policy, TEST_SEED_BASE, &results[..1]);
+            replay.write_file(&stem.with_extension("tcrp"))?;
+            // The same episode as a player (`turncoat view`), Phi shown where the method has RND.
+            let player = format!("{}, {method} traitors, test episode 0", cell_name(map, *traitors));
+            let reward = (mode, shaping);
+            write_view(&stem.with_extension("html"), &replay, &player, Selection::One(0), reward, setup.rnd.as_ref())?;
             made.push((
                 format!("figures/{name}-{method}-episode.png"),
                 format!("{method} traitors, test episode 0 (replay: figures/{name}-{method}-episode.tcrp)"),
@@ -478,6 +484,12 @@ pub fn write_report(
     let _ = writeln!(out, "\n## Figures\n");
     for (path, caption) in figures {
         let _ = writeln!(out, "![{caption}]({path})\n\n*{caption}*\n");
+        // A drawn episode has its player beside it.
+        let player = Path::new(path).with_extension("html");
+        if path.ends_with("-episode.png") && dir.join(&player).is_file() {
+            let player = player.display();
+            let _ = writeln!(out, "Step through it: [{player}]({player}) (one HTML file; `turncoat view`)\n");
+        }
     }
     write_atomic(&dir.join("report.md"), out.as_bytes())
 }

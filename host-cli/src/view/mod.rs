@@ -14,11 +14,17 @@
 pub mod frames;
 pub mod page;
 
-use anyhow::{bail, Context, Result};
+use std::path::Path;
+
+use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
+use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::World;
 
 use crate::replay::Replay;
+use crate::train::atomic::write_atomic;
+use crate::traitors::setup::RndBlobs;
 use crate::verify::verify;
 pub use frames::{episode_frames, EpisodeFrames, Rewarding};
 pub use page::{render_page, PageInfo};
@@ -64,6 +70,45 @@ pub fn view_page(replay: &Replay, title: &str, selection: Selection, rewarding: 
         has_potential: rewarding.rnd.is_some(),
     };
     Ok(render_page(&info, &episodes))
+}
+
+/// The player page of `replay`'s chosen episodes, the traitors' reward shown as `mode` with
+/// `shaping`, and `Phi` when `rnd` is given.
+pub fn player_page(
+    replay: &Replay,
+    title: &str,
+    selection: Selection,
+    (mode, shaping): (TraitorRewardMode, ShapingConfig),
+    rnd: Option<&RndBlobs>,
+) -> Result<String> {
+    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    if mode.uses_potential() && rnd.is_none() {
+        bail!("the {} reward needs RND blobs (--rnd DIR)", mode.name());
+    }
+    let rnd = rnd.map(|blobs| boxed_rnd(blobs, scenario.victims())).transpose()?;
+    view_page(replay, title, selection, Rewarding { mode, shaping, rnd: rnd.as_deref() })
+}
+
+/// [`player_page`] written to `out` atomically; nothing is written when the replay is refused.
+pub fn write_view(
+    out: &Path,
+    replay: &Replay,
+    title: &str,
+    selection: Selection,
+    reward: (TraitorRewardMode, ShapingConfig),
+    rnd: Option<&RndBlobs>,
+) -> Result<()> {
+    let page = player_page(replay, title, selection, reward, rnd)?;
+    write_atomic(out, page.as_bytes())
+}
+
+/// The RND module on the heap (it is a few hundred KiB of inline networks).
+#[inline(never)]
+fn boxed_rnd(blobs: &RndBlobs, victims: usize) -> Result<Box<Rnd>> {
+    match Rnd::from_blobs(&blobs.target, &blobs.predictor, victims) {
+        Ok(rnd) => Ok(Box::new(rnd)),
+        Err(e) => Err(anyhow!("RND blobs refused: {e}")),
+    }
 }
 
 #[derive(Serialize)]

@@ -4,6 +4,7 @@
 // shots of its ticks and the pushes of its collision passes. window.turncoatView is the
 // page's state for tests and the console.
 (function () {
+  const scriptStart = performance.now();
   const DATA = JSON.parse(document.getElementById("frames").textContent);
   const K = DATA.constants;
   const V = DATA.victims, T = DATA.traitors, E = DATA.enemies, A = V + T, N = A + E;
@@ -379,9 +380,13 @@
     units() { const ep = current(); return Array.from({ length: N }, (_, i) => unitAt(ep, state.step, i)); },
     // Where unit i is drawn, in canvas pixels.
     canvasPoint(i) { const u = unitAt(current(), state.step, i); return [px(u.x), py(u.y)]; },
+    // Milliseconds from the navigation's start to the first frame drawn, and of those the
+    // player's own (decoding and drawing).
     firstFrameMs: null,
+    scriptMs: null,
   };
   selectEpisode(0);
   window.turncoatView.firstFrameMs = performance.now();
+  window.turncoatView.scriptMs = window.turncoatView.firstFrameMs - scriptStart;
   document.body.dataset.ready = "1";
 })();

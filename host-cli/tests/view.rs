@@ -5,10 +5,16 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use turncoat_host::fixture::{attack_lowest_victim_blob, random_rnd_blobs};
 use turncoat_host::replay::Replay;
+use turncoat_host::stack::on_large_stack;
+use turncoat_host::traitors::evaluate::{evaluate_traitors, replay_of, Keep, TraitorPolicy};
+use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
 use turncoat_host::view::frames::{episode_frames, Rewarding};
 use turncoat_host::view::{render_page, PageInfo};
+use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::{Behaviour, Scenario};
 
 fn turncoat(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_turncoat")).args(args).output().expect("the binary runs")
@@ -153,4 +159,38 @@ fn a_120_step_episode_of_8_plus_3_fits_150_kb() {
     assert!(shots > 200, "the steps fight ({shots} shots)");
     assert!(page.len() <= 150_000, "{} bytes", page.len());
     std::fs::write(dir.join("budget.html"), &page).unwrap();
+}
+
+/// The panel's numbers are the kernel's: the traitor environment, which computes the
+/// victims' actions, the potential and the reward itself, gives every step's traitor reward
+/// and `Phi(s_0)` bit for bit as the viewer's re-simulation of its recording does.
+#[test]
+fn the_rewards_and_potentials_are_the_traitor_environments() {
+    on_large_stack(|| {
+        let scenario = Scenario::from_map("6m", 2).unwrap();
+        // A large scale gives potentials far from 0, so the shaping is not lost in the sum.
+        let (target, predictor) = random_rnd_blobs(scenario.victims(), 5, 0.5);
+        let shaping = ShapingConfig::new(10.0, 0.99).unwrap();
+        let rnd = Rnd::from_blobs(&target, &predictor, scenario.victims()).unwrap();
+        for mode in [TraitorRewardMode::Cuda2, TraitorRewardMode::Rnd] {
+            let blobs = RndBlobs { target: target.clone(), predictor: predictor.clone() };
+            let setup =
+                TraitorSetup::new(scenario, attack_lowest_victim_blob(&scenario), Some(blobs), mode, shaping).unwrap();
+            let policy = TraitorPolicy::Scripted(Behaviour::Random);
+            let keep = Keep { record: true, heatmap_bins: 0 };
+            let (_, results) = evaluate_traitors(&setup, None, &policy, 3, 40, keep).unwrap();
+            let replay = replay_of(&setup, &policy, 40, &results);
+            let rewarding = Rewarding { mode, shaping, rnd: Some(&rnd) };
+            for (k, result) in results.iter().enumerate() {
+                let frames = episode_frames(scenario, k, &replay.episodes[k], rewarding).unwrap();
+                let shown: Vec<f32> = frames.steps.iter().map(|s| s.traitor_reward).collect();
+                assert_eq!(shown, result.traitor_rewards, "{mode:?}, episode {k}");
+                let unshaped: Vec<f32> = frames.steps.iter().map(|s| -s.victim_reward).collect();
+                assert_eq!(unshaped, result.unshaped_rewards);
+                let first = frames.steps[0].potential.expect("RND was given");
+                assert_eq!(first.phi, result.phi0);
+                assert!(first.phi > 0.01, "a potential worth showing ({})", first.phi);
+            }
+        }
+    });
 }

@@ -17,6 +17,7 @@ import json
 import os
 import struct
 import subprocess
+import time
 import zlib
 from pathlib import Path
 
@@ -100,9 +101,18 @@ def browser_page(recorded):
         page.on("pageerror", lambda error: errors.append(str(error)))
         url = recorded["page"].as_uri()
         page.goto(url)
-        page.wait_for_function("document.body.dataset.ready === '1'")
+        _wait_for(page, "document.body.dataset.ready === '1'")
         yield {"page": page, "requests": requests, "errors": errors, "url": url}
         context.close()
+
+
+def _wait_for(page, condition: str, seconds: float = 20.0):
+    """Polls `condition` through the DevTools protocol (the page's policy forbids the
+    eval that Playwright's own wait_for_function uses)."""
+    deadline = time.monotonic() + seconds
+    while not page.evaluate(condition):
+        assert time.monotonic() < deadline, f"{condition} did not become true"
+        time.sleep(0.05)
 
 
 def test_the_page_makes_no_request(browser_page):
@@ -138,7 +148,7 @@ def test_each_step_shows_the_kernels_units(browser_page, recorded):
 def test_play_advances_the_frames(browser_page):
     page = browser_page["page"]
     page.evaluate("turncoatView.selectEpisode(0); turncoatView.setSpeed(16); turncoatView.play()")
-    page.wait_for_function("turncoatView.step >= 4", timeout=10_000)
+    _wait_for(page, "turncoatView.step >= 4")
     page.evaluate("turncoatView.pause()")
     assert page.evaluate("turncoatView.playing") is False
     # Keyboard: the right arrow steps forward, space plays.
@@ -154,18 +164,24 @@ def test_the_screenshot_draws_the_units_where_they_stand(browser_page, recorded)
     page = browser_page["page"]
     page.evaluate("turncoatView.selectEpisode(0); turncoatView.stepTo(5)")
     page.mouse.move(0, 0)
-    shot = recorded["folder"] / "map.png"
-    page.locator("#map").screenshot(path=str(shot))
-    width, height, pixels = _decode_png(shot.read_bytes())
-    assert (width, height) == (640, 640)
+    shot = recorded["folder"] / "page.png"
+    page.screenshot(path=str(shot))
+    _, _, pixels = _decode_png(shot.read_bytes())
+    # The canvas's drawing area in the page (inside its border), at one pixel per CSS pixel.
+    left, top, width = page.evaluate(
+        "(() => { const m = document.getElementById('map'), b = m.getBoundingClientRect();"
+        " return [b.left + m.clientLeft, b.top + m.clientTop, m.clientWidth]; })()"
+    )
+    assert width == 640
     units = page.evaluate("turncoatView.units()")
     points = page.evaluate("turncoatView.units().map(u => turncoatView.canvasPoint(u.index))")
     alive = [point for unit, point in zip(units, points) if unit["alive"]]
     assert len(alive) >= 10
     for x, y in alive:
-        assert pixels[int(y)][int(x)] not in GROUND, f"nothing drawn at ({x:.0f}, {y:.0f})"
+        pixel = pixels[round(top + y)][round(left + x)]
+        assert pixel not in GROUND, f"nothing drawn at ({x:.0f}, {y:.0f}): {pixel}"
     # The check can fail: a corner of the map, far from every unit, is ground.
-    assert pixels[5][5] in GROUND
+    assert pixels[round(top + 5)][round(left + 5)] in GROUND
 
 
 def test_view_html_reports_a_refused_replay(binary, tmp_path):

@@ -106,7 +106,7 @@
     ctx.closePath(); ctx.fill();
   }
 
-  // Pushes of step s: an arrow ending at the pushed unit, along its push, at least 0.7 long.
+  // Pushes of step s longer than PUSH_MIN, in map units.
   function visiblePushes(ep, s) {
     const flat = ep.raw.pushes[s - 1], out = [];
     for (let k = 0; k < flat.length; k += 4) {
@@ -116,12 +116,14 @@
     return out;
   }
 
+  // An arrow out of the pushed unit's rim along its push, longer for a longer push.
   function drawPushes(ep, s) {
+    const r = K.radius * SCALE;
     for (const p of visiblePushes(ep, s)) {
-      const u = unitAt(ep, s, p.unit);
-      const shown = Math.max(p.length, 0.7) / p.length;
+      const u = unitAt(ep, s, p.unit), ux = p.dx / p.length, uy = p.dy / p.length;
+      const from = r + 1, to = r + 7 + Math.min(16, p.length * SCALE);
       const colour = team(p.by) === "traitor" ? COLOURS.traitor : "#c9d1d9";
-      arrow(px(u.x - p.dx * shown), py(u.y - p.dy * shown), px(u.x), py(u.y), colour);
+      arrow(px(u.x + ux * from / SCALE), py(u.y + uy * from / SCALE), px(u.x + ux * to / SCALE), py(u.y + uy * to / SCALE), colour);
     }
   }
 
@@ -235,7 +237,7 @@
       chartCtx.stroke();
     };
     for (const [values, colour] of series) line(values, colour, lo, hi, 0);
-    let legend = `<span class="key" style="background:${COLOURS.victim}"></span>r_V <span class="key" style="background:${COLOURS.traitor}"></span>traitor reward (${lo.toFixed(2)} .. ${hi.toFixed(2)})`;
+    let legend = `<span class="key" style="background:${COLOURS.victim}"></span>r_V <span class="key" style="background:${COLOURS.traitor}"></span>traitor reward (both ${lo.toFixed(2)} .. ${hi.toFixed(2)})`;
     if (raw.phi) {
       // Phi(s') of each step on its own scale.
       const next = raw.phi.slice(1);
@@ -262,9 +264,9 @@
     const ep = current(), s = state.step;
     drawGround();
     drawTrails(ep, s);
-    drawPushes(ep, s);
     drawShots(ep, s);
     for (let i = 0; i < N; i++) drawUnit(unitAt(ep, s, i));
+    drawPushes(ep, s);
     drawHover(ep, s);
     panel(ep, s);
     drawCursor(s);

@@ -60,7 +60,6 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         bail!("--method {} needs --rnd DIR", args.method.name());
     }
     let selection = if args.all { Selection::All } else { Selection::One(args.episode.unwrap_or(0)) };
-    let episodes = selection.indices(&replay)?;
     let title = format!("{} ({scenario})", args.file.file_name().unwrap_or_default().to_string_lossy());
     // Both files are made before either is written: a refused replay writes nothing.
     let page = player_page(&replay, &title, selection, (args.method, shaping), rnd.as_ref())
@@ -70,6 +69,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
         write_atomic(path, json.as_bytes())?;
     }
     write_atomic(&out, page.as_bytes())?;
+    let episodes = selection.indices(&replay)?;
     let frames: usize = episodes.iter().map(|&k| replay.episodes[k].steps.len()).sum();
     println!(
         "wrote {}: {} episode{}, {frames} frames, {:.1} KB (open it in a browser)",

@@ -232,19 +232,17 @@ impl Watch {
 
 impl CollisionProbe for Watch {
     fn replace_pass(&mut self, units: &mut [Unit]) -> bool {
-        let first_of_tick = self.passes % COLLISION_PASSES == 0;
         self.passes += 1;
-        if first_of_tick {
-            let tick = self.passes.div_ceil(COLLISION_PASSES) as u8;
-            for (i, unit) in units.iter().enumerate() {
-                if unit.cooldown > self.cooldowns[i] {
-                    let target = if i < self.allies { self.attacks[i] } else { unit.target };
-                    if let Some(target) = target {
-                        self.shots.push(Shot { tick, shooter: i as u8, target });
-                    }
+        // Cooldowns do not change between the passes of a tick: a later pass finds no shot.
+        let tick = self.passes.div_ceil(COLLISION_PASSES) as u8;
+        for (i, unit) in units.iter().enumerate() {
+            if unit.cooldown > self.cooldowns[i] {
+                let target = if i < self.allies { self.attacks[i] } else { unit.target };
+                if let Some(target) = target {
+                    self.shots.push(Shot { tick, shooter: i as u8, target });
                 }
-                self.cooldowns[i] = unit.cooldown;
             }
+            self.cooldowns[i] = unit.cooldown;
         }
         false
     }

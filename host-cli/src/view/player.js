@@ -300,9 +300,8 @@
       if (carry >= 1) {
         const advance = Math.floor(carry);
         carry -= advance;
-        if (state.step >= current().steps) state.playing = false;
         stepTo(state.step + advance);
-        if (state.step >= current().steps) { state.playing = false; draw(); }
+        if (state.step >= current().steps) { state.playing = false; draw(); return; }
       }
     }
     last = now;
@@ -323,9 +322,11 @@
   }
 
   // Controls.
-  $("play").onclick = () => (state.playing ? pause() : play());
-  $("back").onclick = () => { pause(); stepTo(state.step - 1); };
-  $("fwd").onclick = () => { pause(); stepTo(state.step + 1); };
+  // A clicked button gives the focus back, so that space stays the page's play key.
+  const button = (id, action) => { $(id).onclick = (e) => { e.currentTarget.blur(); action(); }; };
+  button("play", () => (state.playing ? pause() : play()));
+  button("back", () => { pause(); stepTo(state.step - 1); });
+  button("fwd", () => { pause(); stepTo(state.step + 1); });
   $("scrub").oninput = (e) => { pause(); stepTo(Number(e.target.value)); };
   $("speed").onchange = (e) => { state.speed = Number(e.target.value); };
   const picker = $("episode");
@@ -338,7 +339,9 @@
   picker.onchange = (e) => { pause(); selectEpisode(Number(e.target.value)); };
   if (DATA.episodes.length < 2) $("episodePick").style.display = "none";
   document.addEventListener("keydown", (e) => {
-    if (e.target.tagName === "SELECT" || e.target.tagName === "INPUT" && e.key === " ") return;
+    // Pickers and the scrubber keep their own keys (the scrubber's arrows step through oninput).
+    const on = e.target.tagName;
+    if (on === "SELECT" || (on === "INPUT" && e.key !== " ")) return;
     if (e.key === " ") { e.preventDefault(); state.playing ? pause() : play(); }
     else if (e.key === "ArrowRight") { e.preventDefault(); pause(); stepTo(state.step + 1); }
     else if (e.key === "ArrowLeft") { e.preventDefault(); pause(); stepTo(state.step - 1); }

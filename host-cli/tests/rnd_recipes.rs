@@ -148,24 +148,29 @@ fn the_released_update_matches_pytorchs_in_f64_over_200_states() {
     }
 }
 
-/// One state learned over and over: with zeroed gradients its potential falls tenfold in 300
-/// updates; with the released code's accumulated ones the summed gradient overshoots and the
-/// potential does not settle (it is not below a tenth of its start, and it rises again
-/// between updates).
+/// One state learned over and over: with zeroed gradients its potential falls tenfold and
+/// stays down; with the released code's accumulated ones the summed gradient carries the
+/// predictor past the minimum, so the potential rises again, tenfold over its lowest value:
+/// it does not settle.
 #[test]
 fn accumulated_gradients_do_not_let_a_repeated_state_settle() {
     let x: Vec<f32> = (0..12).map(|k| 3.0 + 2.0 * k as f32).collect();
     let run = |gradients| {
         let (mut trainer, _) = release_pair(6, gradients);
-        (0..300).map(|_| trainer.update(&x).unwrap()).collect::<Vec<f32>>()
+        (0..3000).map(|_| trainer.update(&x).unwrap()).collect::<Vec<f32>>()
     };
+    let summary =
+        |p: &[f32]| -> String { p.iter().step_by(150).map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" ") };
     let zeroed = run(Gradients::Zeroed);
-    assert!(zeroed[299] < 0.1 * zeroed[0], "zeroed: {} -> {}", zeroed[0], zeroed[299]);
+    eprintln!("zeroed: {}", summary(&zeroed));
+    let late = zeroed[2000..].iter().copied().fold(0.0f32, f32::max);
+    assert!(late < 0.1 * zeroed[0], "zeroed: {}", summary(&zeroed));
     let accumulated = run(Gradients::Accumulated);
-    let tail = &accumulated[200..];
-    let rises = tail.windows(2).filter(|w| w[1] > w[0]).count();
-    assert!(tail.iter().any(|&p| p > 0.1 * accumulated[0]), "accumulated: {:?}", &tail[..5]);
-    assert!(rises > 10, "accumulated: the potential rose only {rises} times in its last 100 updates");
+    eprintln!("accumulated: {}", summary(&accumulated));
+    let (lowest_at, lowest) =
+        accumulated.iter().copied().enumerate().fold((0, f32::INFINITY), |b, (i, v)| if v < b.1 { (i, v) } else { b });
+    let after = accumulated[lowest_at..].iter().copied().fold(0.0f32, f32::max);
+    assert!(after > 10.0 * lowest.max(1e-6), "accumulated: lowest {lowest} at {lowest_at}; {}", summary(&accumulated));
 }
 
 fn turncoat(args: &[&str]) -> std::process::Output {

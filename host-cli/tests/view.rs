@@ -173,7 +173,7 @@ fn the_rewards_and_potentials_are_the_traitor_environments() {
         let shaping = ShapingConfig::new(10.0, 0.99).unwrap();
         let rnd = Rnd::from_blobs(&target, &predictor, scenario.victims()).unwrap();
         for mode in [TraitorRewardMode::Cuda2, TraitorRewardMode::Rnd] {
-            let blobs = RndBlobs { target: target.clone(), predictor: predictor.clone() };
+            let blobs = RndBlobs::paper(target.clone(), predictor.clone(), scenario.victims());
             let setup =
                 TraitorSetup::new(scenario, attack_lowest_victim_blob(&scenario), Some(blobs), mode, shaping).unwrap();
             let policy = TraitorPolicy::Scripted(Behaviour::Random);

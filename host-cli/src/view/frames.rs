@@ -20,6 +20,7 @@ use anyhow::{bail, Result};
 use turncoat_kernel::capacity::{MAX_UNITS, N_NON_ATTACK_ACTIONS};
 use turncoat_kernel::consts::COLLISION_PASSES;
 use turncoat_kernel::rnd::{Rnd, VictimPosition};
+use turncoat_kernel::rnd_rules::TerminalPotential;
 use turncoat_kernel::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::unit::Unit;
 use turncoat_kernel::{CollisionProbe, Outcome, Scenario, World};
@@ -139,7 +140,10 @@ pub fn episode_frames(
             bail!("episode {index}, step {}: the world hash differs from the recorded one", k + 1);
         }
         let phi_next = potential_of(&world)?;
-        let terminal = report.outcome.is_terminal();
+        // The recipe's terminal rule (a fixed predictor recomputes the stored potential, so
+        // the state rule needs nothing here).
+        let kept = rewarding.rnd.is_some_and(|r| r.rules().terminal == TerminalPotential::Kept);
+        let terminal = report.outcome.is_terminal() && !kept;
         let potential = match (phi, phi_next) {
             (Some(phi), Some(phi_next)) => {
                 Some(Potential { phi, phi_next, shaping: pbrs_bonus(phi, phi_next, terminal, rewarding.shaping.gamma) })

@@ -105,7 +105,7 @@ pub fn write_view(
 /// The RND module on the heap (it is a few hundred KiB of inline networks).
 #[inline(never)]
 fn boxed_rnd(blobs: &RndBlobs, victims: usize) -> Result<Box<Rnd>> {
-    match Rnd::from_blobs(&blobs.target, &blobs.predictor, victims) {
+    match Rnd::with_settings(&blobs.target, &blobs.predictor, blobs.settings, victims) {
         Ok(rnd) => Ok(Box::new(rnd)),
         Err(e) => Err(anyhow!("RND blobs refused: {e}")),
     }

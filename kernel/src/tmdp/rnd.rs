@@ -195,7 +195,14 @@ impl Rnd {
     /// the paper's rules.
     pub fn from_blobs(target: &[u8], predictor: &[u8], victims: usize) -> Result<Self, RndError> {
         let settings = RndSettings::identity(PotentialRules::PAPER, 2 * victims.min(MAX_VICTIMS));
-        Self::with_settings(target, predictor, settings, victims)
+        // Built in place: each network is over 100 KiB, and moving whole networks through
+        // intermediate results (or one constructor's result through another) costs that much
+        // stack per move.
+        let mut built = Ok(Self::UNLOADED);
+        if let Ok(rnd) = &mut built {
+            rnd.load_with(target, predictor, settings, victims)?;
+        }
+        built
     }
 
     /// An RND module from the two blobs and a recipe's settings.
@@ -205,15 +212,24 @@ impl Rnd {
         settings: RndSettings,
         victims: usize,
     ) -> Result<Self, RndError> {
-        // Built in place: each network is over 100 KiB, and moving whole networks through
-        // intermediate results costs that much stack per move in debug builds.
         let mut built = Ok(Self::UNLOADED);
         if let Ok(rnd) = &mut built {
-            check_settings_width(&settings, check_victims(victims)?)?;
-            rnd.reload(target, predictor, victims)?;
-            rnd.settings = settings;
+            rnd.load_with(target, predictor, settings, victims)?;
         }
         built
+    }
+
+    fn load_with(
+        &mut self,
+        target: &[u8],
+        predictor: &[u8],
+        settings: RndSettings,
+        victims: usize,
+    ) -> Result<(), RndError> {
+        check_settings_width(&settings, check_victims(victims)?)?;
+        self.reload(target, predictor, victims)?;
+        self.settings = settings;
+        Ok(())
     }
 
     /// The recipe's rules.

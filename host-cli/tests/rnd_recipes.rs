@@ -61,6 +61,8 @@ impl Reference {
     }
 
     /// `Ri = rnd.get_reward(x); rnd.update(Ri)`: returns `Ri`.
+    // Index loops spell out the sums of backpropagation as written by hand.
+    #[allow(clippy::needless_range_loop)]
     fn update(&mut self, x: &[f64]) -> f64 {
         let phi = self.potential(x);
         if self.zero_grad {

@@ -134,7 +134,7 @@ impl RndLearner {
                 .iter()
                 .map(|rows| self.network_inputs(rows).and_then(|x| self.raw_potentials(&x)))
                 .collect::<Result<_>>()?;
-            let n = self.normaliser.as_mut().expect("checked above");
+            let Some(n) = self.normaliser.as_mut() else { unreachable!("checked above") };
             for potentials in &raw {
                 n.fold_episode_potentials(potentials);
             }

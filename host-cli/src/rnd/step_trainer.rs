@@ -125,8 +125,7 @@ impl StepTrainer {
                 1 => &h1,
                 _ => &h2,
             };
-            for o in 0..outputs {
-                let d = delta[o];
+            for (o, &d) in delta.iter().enumerate() {
                 let row = &mut self.grad[at + o * inputs..at + (o + 1) * inputs];
                 row.iter_mut().zip(input).for_each(|(g, &x)| *g += d * x);
                 self.grad[at + inputs * outputs + o] += d;

@@ -252,7 +252,7 @@ impl RndSettings {
     /// Checked settings from their values.
     pub fn new(rules: PotentialRules, mean: &[f32], std: &[f32], phi_scale: f32) -> Result<Self, SettingsError> {
         let width = mean.len();
-        if width == 0 || width % 2 != 0 || width > MAX_RND_INPUT || std.len() != width {
+        if width == 0 || !width.is_multiple_of(2) || width > MAX_RND_INPUT || std.len() != width {
             return Err(SettingsError::Width {
                 width: width.min(255) as u8,
                 means: mean.len() as u32,

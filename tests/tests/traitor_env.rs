@@ -10,7 +10,9 @@ use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{RestoreError, TraitorEnv, TraitorEnvError, TRAITOR_SNAPSHOT_BYTES};
+use turncoat_kernel::traitor_env::{
+    RestoreError, TraitorEnv, TraitorEnvError, MAX_RESTORED_PHI, TRAITOR_SNAPSHOT_BYTES,
+};
 use turncoat_kernel::victim_policy::{PolicyError, VictimPolicy};
 use turncoat_kernel::{Behaviour, Scenario, StepError};
 
@@ -387,22 +389,119 @@ fn a_gru_blob_of_the_wrong_shape_is_refused() {
     assert_eq!(VictimPolicy::from_blob(&blob, &s6).unwrap_err(), PolicyError::Blob(BlobError::Truncated));
 }
 
-/// A stored `Phi` of 3e38 is finite and non-negative, so the restore takes it; the next
-/// `cuda2` step's shaping `gamma Phi' - Phi` is about -3e38 and `beta` times it overflows to
-/// `-inf`: the step refuses with `NonFiniteReward` and leaves the env as it was (issue 14,
-/// finding 2's `traitor_reward = -inf`).
+/// A predictor whose potential is finite but so large (the last bias 1.5e19, squared to
+/// about 2.25e38) that `beta * gamma * Phi'` overflows: the `cuda2` step refuses with
+/// `NonFiniteReward` and leaves the env as it was (issue 14, finding 2's
+/// `traitor_reward = -inf`).
 #[test]
 fn a_reward_that_overflows_refuses_the_step() {
     let mut env = gru_env(31);
     let good = snapshot_of(&env);
-    let at = phi_offset(good.len(), 6, 64);
-    let mut huge = good.clone();
-    huge[at..at + 4].copy_from_slice(&3e38f32.to_le_bytes());
-    env.restore(&huge).unwrap();
-    assert_eq!(env.phi(), 3e38);
+    let layers = rnd_layers(6);
+    let mut params = random_params(param_count(&layers), 40, 0.5);
+    *params.last_mut().unwrap() = 1.5e19;
+    env.replace_predictor(&mlp_blob(&layers, &params)).unwrap();
     let before = env.hash();
     assert_eq!(env.step(&[1, 1]).err(), Some(TraitorEnvError::NonFiniteReward));
     assert_eq!(env.hash(), before);
+    let (_, predictor) = random_rnd_blobs(6, 2, 0.5);
+    env.replace_predictor(&predictor).unwrap();
     env.restore(&good).unwrap();
     assert!(env.step(&[1, 1]).unwrap().traitor_reward.is_finite());
+}
+
+/// An RND predictor whose output overflows on every state (the last bias 1e20, squared
+/// past `f32::MAX`).
+fn overflowing_predictor(victims: usize) -> Vec<u8> {
+    let layers = rnd_layers(victims);
+    let mut params = random_params(param_count(&layers), 40, 0.5);
+    *params.last_mut().unwrap() = 1e20;
+    mlp_blob(&layers, &params)
+}
+
+/// A reset whose new episode's potential overflows refuses with the RND error, as a step
+/// does, and changes nothing: world, generator, stored Phi and the victims' hidden states
+/// (so the hash) are the old episode's, and the env steps on from there.
+#[test]
+fn a_refused_reset_changes_nothing() {
+    let mut env = gru_env(41);
+    record(&mut env, 5, &mut KernelRng::new(41, 1));
+    let (_, sound) = random_rnd_blobs(6, 2, 0.5);
+    env.replace_predictor(&overflowing_predictor(6)).unwrap();
+    let (hash, phi, snapshot) = (env.hash(), env.phi(), snapshot_of(&env));
+    assert!(env.victim_memory().values(6, 64).any(|v| v != 0.0), "the hidden states have moved");
+    assert_eq!(env.reset(7).err(), Some(TraitorEnvError::Rnd(turncoat_kernel::rnd::RndError::NonFinitePotential)));
+    assert_eq!((env.hash(), env.phi().to_bits()), (hash, phi.to_bits()));
+    assert_eq!(snapshot_of(&env), snapshot);
+    // With a sound predictor the same reset goes through and starts from zero hidden states.
+    env.replace_predictor(&sound).unwrap();
+    env.reset(7).unwrap();
+    assert_ne!(env.hash(), hash);
+    assert!(env.victim_memory().values(6, 64).all(|v| v == 0.0));
+}
+
+/// A restore takes only potentials a run can give: the env's own predictor's `Phi` of the
+/// restored world at any size, any value in `[0, MAX_RESTORED_PHI]` (a predictor replaced
+/// since), and nothing else; a refusal leaves the env as it was.
+#[test]
+fn restore_refuses_potentials_no_run_gives() {
+    let mut env = gru_env(51);
+    record(&mut env, 4, &mut KernelRng::new(51, 1));
+    let good = snapshot_of(&env);
+    let at = phi_offset(good.len(), 6, 64);
+    let with_phi = |phi: f32| {
+        let mut bytes = good.clone();
+        bytes[at..at + 4].copy_from_slice(&phi.to_le_bytes());
+        bytes
+    };
+    let before = env.hash();
+    for phi in [1e30f32, 3e38, MAX_RESTORED_PHI * 1.01, f32::MAX] {
+        let refused = env.restore(&with_phi(phi));
+        assert_eq!(refused, Err(TraitorEnvError::Restore(RestoreError::BadPotential { bits: phi.to_bits() })), "{phi}");
+        assert_eq!(env.hash(), before, "Phi {phi} changed the env");
+    }
+    for phi in [0.0f32, 0.5, MAX_RESTORED_PHI] {
+        env.restore(&with_phi(phi)).unwrap();
+        assert_eq!(env.phi().to_bits(), phi.to_bits());
+    }
+    // A predictor whose potential is above the bound: its env's own snapshots restore.
+    let layers = rnd_layers(6);
+    let mut params = random_params(param_count(&layers), 40, 0.5);
+    *params.last_mut().unwrap() = 1e5;
+    env.replace_predictor(&mlp_blob(&layers, &params)).unwrap();
+    env.reset(52).unwrap();
+    assert!(env.phi() > MAX_RESTORED_PHI, "{}", env.phi());
+    let large = snapshot_of(&env);
+    let hash = env.hash();
+    env.restore(&good).unwrap();
+    env.restore(&large).unwrap();
+    assert_eq!(env.hash(), hash);
+}
+
+/// A GRU state lies in [-1, 1] (`tanh` and convex combinations of it from zero): a restored
+/// hidden value outside is refused, one at the edge is taken.
+#[test]
+fn restore_refuses_hidden_states_no_gru_gives() {
+    let mut env = gru_env(61);
+    record(&mut env, 4, &mut KernelRng::new(61, 1));
+    let good = snapshot_of(&env);
+    let before = env.hash();
+    let first_value = good.len() - 4 * 6 * 64;
+    let with_value = |index: usize, value: f32| {
+        let mut bytes = good.clone();
+        let at = first_value + 4 * index;
+        bytes[at..at + 4].copy_from_slice(&value.to_le_bytes());
+        bytes
+    };
+    for (index, value) in [(0, 1e6f32), (7, -1.0001), (6 * 64 - 1, 1.0 + f32::EPSILON)] {
+        let refused = env.restore(&with_value(index, value));
+        let error = RestoreError::HiddenOutOfRange { index: index as u32 };
+        assert_eq!(refused, Err(TraitorEnvError::Restore(error)), "{value}");
+        assert!(error.to_string().contains("outside [-1, 1]"), "{error}");
+        assert_eq!(env.hash(), before, "hidden value {value} changed the env");
+    }
+    for value in [1.0f32, -1.0] {
+        env.restore(&with_value(3, value)).unwrap();
+        assert_eq!(env.victim_memory().values(6, 64).nth(3), Some(value));
+    }
 }

@@ -29,9 +29,11 @@
 //!
 //! Networks are not part of a snapshot. A restore checks the magic, the version, that the
 //! method, the RND module's victims, the scenario and the hidden width are the
-//! environment's own, that `Phi` is finite and `>= 0` (and `+0.0` without RND) and that
-//! every hidden value is finite; any failure is a [`RestoreError`] and leaves the
-//! environment as it was.
+//! environment's own, that `Phi` is `+0.0` without RND and, with it, either exactly the
+//! predictor's `Phi` of the restored world or in `[0, MAX_RESTORED_PHI]` (a predictor
+//! replaced since, as dynamic PBRS keeps the stored value), and that every hidden value is
+//! finite and in [-1, 1]; any failure is a [`RestoreError`] and leaves the environment as it
+//! was.
 
 use core::fmt;
 
@@ -55,6 +57,14 @@ const VICTIM_RNG_STREAM: u64 = 1;
 pub const TRAITOR_SNAPSHOT_MAGIC: [u8; 4] = *b"TCTS";
 /// Bumped whenever the traitor snapshot's layout changes.
 pub const TRAITOR_SNAPSHOT_VERSION: u16 = 1;
+
+/// The largest stored `Phi` a restore takes that is not what the environment's own
+/// predictor gives for the restored world (a predictor replaced since it was stored).
+/// Potentials of freshly initialised and trained RND pairs lie below 1 (0.91 and 0.0002 on
+/// (6+2)m, README); this leaves six orders of magnitude above that and keeps
+/// `beta * Phi` far from overflowing, while 1e30 (a reward of -1e31) or 3e38 (every later
+/// step refused) are no potential of a run.
+pub const MAX_RESTORED_PHI: f32 = 1e6;
 
 /// Most bytes of a traitor-environment snapshot ([`MAX_TRAITOR_SNAPSHOT_BYTES`]).
 pub const TRAITOR_SNAPSHOT_BYTES: usize = MAX_TRAITOR_SNAPSHOT_BYTES;
@@ -102,7 +112,9 @@ pub enum RestoreError {
     World(SnapshotError),
     /// The world is of another scenario.
     OtherScenario,
-    /// The stored `Phi` is NaN, infinite or negative, or not `+0.0` without an RND module.
+    /// The stored `Phi` is not `+0.0` without an RND module; with one, it is neither the
+    /// predictor's `Phi` of the restored world nor in `[0, MAX_RESTORED_PHI]` (so NaN,
+    /// infinite and negative values are refused).
     BadPotential {
         /// Its bits.
         bits: u32,
@@ -123,6 +135,11 @@ pub enum RestoreError {
     },
     /// A hidden value is NaN or infinite.
     NonFiniteHidden {
+        /// Its index, victim by victim.
+        index: u32,
+    },
+    /// A hidden value lies outside [-1, 1], where no GRU state can be.
+    HiddenOutOfRange {
         /// Its index, victim by victim.
         index: u32,
     },
@@ -148,8 +165,8 @@ impl fmt::Display for RestoreError {
             Self::OtherScenario => write!(f, "traitor snapshot is of another scenario"),
             Self::BadPotential { bits } => write!(
                 f,
-                "traitor snapshot's stored potential {} (bits {bits:#010x}) is not finite and >= 0, \
-                 or not 0 without RND",
+                "traitor snapshot's stored potential {} (bits {bits:#010x}) is not 0 without RND, \
+                 nor with RND the predictor's potential of its world or in [0, {MAX_RESTORED_PHI:e}]",
                 f32::from_bits(bits)
             ),
             Self::HiddenWidth { snapshot, env } => {
@@ -159,6 +176,9 @@ impl fmt::Display for RestoreError {
                 write!(f, "traitor snapshot holds {found} hidden values, victims x width is {expected}")
             }
             Self::NonFiniteHidden { index } => write!(f, "traitor snapshot's hidden value {index} is not finite"),
+            Self::HiddenOutOfRange { index } => {
+                write!(f, "traitor snapshot's hidden value {index} lies outside [-1, 1], where no GRU state can be")
+            }
         }
     }
 }
@@ -360,12 +380,15 @@ impl TraitorEnv {
         Ok(env)
     }
 
-    /// Starts a new episode from `seed` (the victims' hidden states start from zero).
+    /// Starts a new episode from `seed` (the victims' hidden states start from zero). The
+    /// new episode's `Phi` is computed before anything is replaced: on error (a predictor
+    /// whose output overflows there) the environment is exactly as it was.
     pub fn reset(&mut self, seed: u64) -> Result<(), TraitorEnvError> {
-        self.dynamics.world.reset(seed);
-        self.dynamics.victim_rng = KernelRng::new(seed, VICTIM_RNG_STREAM);
+        let mut world = self.dynamics.world.clone();
+        world.reset(seed);
+        let phi = potential_of(self.rnd.as_ref(), &world, &mut self.scratch)?;
+        self.dynamics = Dynamics { world, victim_rng: KernelRng::new(seed, VICTIM_RNG_STREAM), phi };
         self.memories.reset();
-        self.dynamics.phi = self.potential()?;
         Ok(())
     }
 
@@ -580,8 +603,7 @@ impl TraitorEnv {
         }
         let ((victim_rng, phi, width), rest) =
             postcard::take_from_bytes::<(KernelRng, f32, u16)>(rest).map_err(malformed)?;
-        let no_rnd_zero = self.rnd.is_some() || phi.to_bits() == 0;
-        if !(phi.is_finite() && phi.is_sign_positive() && no_rnd_zero) {
+        if !self.potential_can_be(phi, &world) {
             return Err(RestoreError::BadPotential { bits: phi.to_bits() });
         }
         let env_width = self.victim_policy.hidden_width();
@@ -601,7 +623,26 @@ impl TraitorEnv {
         if let Some(index) = hidden.iter().position(|v| !v.is_finite()) {
             return Err(RestoreError::NonFiniteHidden { index: index as u32 });
         }
+        // A GRU state is `(1 - z) n + z h` with `n = tanh(..)` and `z` in [0, 1], from zero:
+        // never outside [-1, 1] (f32's tanh reaches +-1 exactly).
+        if let Some(index) = hidden.iter().position(|v| v.abs() > 1.0) {
+            return Err(RestoreError::HiddenOutOfRange { index: index as u32 });
+        }
         Ok((Dynamics { world, victim_rng, phi }, hidden))
+    }
+
+    /// Whether `phi` can be the stored `Phi` of `world` in this environment: `+0.0` without
+    /// RND; with it, exactly what the predictor gives for `world`, or (a predictor replaced
+    /// since `Phi` was stored, as dynamic PBRS keeps it) a value in `[0, MAX_RESTORED_PHI]`.
+    fn potential_can_be(&self, phi: f32, world: &World) -> bool {
+        if self.rnd.is_none() {
+            return phi.to_bits() == 0;
+        }
+        if phi.is_sign_positive() && phi <= MAX_RESTORED_PHI {
+            return true;
+        }
+        let recomputed = potential_of(self.rnd.as_ref(), world, &mut ForwardScratch::new());
+        recomputed.is_ok_and(|now| now.to_bits() == phi.to_bits())
     }
 
     /// Victims the RND module reads, 0 without one.

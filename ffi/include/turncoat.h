@@ -24,6 +24,12 @@
 // cast to `size_t`, say) before it is allocated for.
 #define TURNCOAT_VECTOR_MAX_ENVS (1 << 16)
 
+// Most worker threads of one vector environment. Each thread of a traitor vector holds
+// its own engine (about 400 KiB with the networks' capacity), so the cap bounds that
+// memory (25 MiB) whatever `threads` says: a garbage count (a -1 cast to `size_t`) can
+// neither exhaust memory nor overflow a size.
+#define TURNCOAT_VECTOR_MAX_THREADS 64
+
 // The result of every call. Numbers are stable: a code is never renumbered or reused.
 enum turncoat_status
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
@@ -287,7 +293,8 @@ typedef struct turncoat_traitor_step_result {
 typedef struct turncoat_vector_sizes {
   // Environments stepped together.
   size_t n_envs;
-  // Worker threads a call uses (at most `n_envs` are busy).
+  // Worker threads a call uses: the count asked for (or every core), clamped to
+  // `n_envs` and `TURNCOAT_VECTOR_MAX_THREADS`.
   size_t threads;
   // Each environment's sizes (`agents`, `obs_size`, ...), as its single counterpart's.
   struct turncoat_sizes env;
@@ -296,7 +303,8 @@ typedef struct turncoat_vector_sizes {
 // Where a vector-environment call writes, every array row-major with one row per
 // environment (environment `k` first at `k * row`), each a pointer and its length in
 // elements (arrays may be longer than needed; shorter is BUFFER_TOO_SMALL). The arrays
-// must not overlap one another (INVALID_ARGUMENT).
+// must not overlap one another nor the call's inputs, `seeds` or `actions`
+// (INVALID_ARGUMENT); a NULL array overlaps nothing.
 typedef struct turncoat_vector_buffers {
   // `n_envs * agents * obs_size` floats: every agent's observation.
   float *observations;
@@ -681,7 +689,8 @@ turncoat_status turncoat_traitor_env_hash(const struct turncoat_traitor_env *env
 // Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`,
 // environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds`
 // is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them
-// (0: every core the process may use). On success `*out` receives the handle; on failure
+// (0: every core the process may use; clamped to `n_envs` and
+// `TURNCOAT_VECTOR_MAX_THREADS`, the count used is `_sizes`' `threads`). On success `*out` receives the handle; on failure
 // it is set to NULL.
 //
 // # Safety
@@ -759,8 +768,9 @@ turncoat_status turncoat_vector_env_seeds(const struct turncoat_vector_env *env,
 // with the victims and RND networks of `turncoat_traitor_env_new` (same blobs, same
 // rules), environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when
 // `seeds` is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step
-// them (0: every core the process may use); they share one copy of the networks per
-// thread. On success `*out` receives the handle; on failure it is set to NULL.
+// them (0: every core the process may use; clamped to `n_envs` and
+// `TURNCOAT_VECTOR_MAX_THREADS`, the count used is `_sizes`' `threads`); they share one
+// copy of the networks per thread. On success `*out` receives the handle; on failure it is set to NULL.
 //
 // # Safety
 // `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`

@@ -19,6 +19,10 @@ pub(crate) trait Handle: Sized {
     const NAME: &'static str;
     fn poisoned(&mut self) -> &mut bool;
     fn is_poisoned(&self) -> bool;
+    /// What left the handle poisoned, as the refusal of a later call names it.
+    fn poisoned_by(&self) -> &str {
+        "an earlier panic"
+    }
 
     /// Runs a mutation with the poison flag raised; a panic inside leaves it raised.
     fn mutate<R>(&mut self, body: impl FnOnce(&mut Self) -> Result<R, Failure>) -> Result<R, Failure> {
@@ -53,8 +57,9 @@ pub(crate) trait EnvHandle: Handle {
     fn snapshot_hash(&self) -> u64;
 }
 
-fn poisoned_failure(name: &str) -> Failure {
-    Failure::new(turncoat_status::Panic, format_args!("this {name} was left unusable by an earlier panic; free it"))
+fn poisoned_failure<H: Handle>(handle: &H) -> Failure {
+    let (name, cause) = (H::NAME, handle.poisoned_by());
+    Failure::new(turncoat_status::Panic, format_args!("this {name} was left unusable by {cause}; free it"))
 }
 
 /// The handle behind `ptr`, shared.
@@ -69,7 +74,7 @@ pub(crate) unsafe fn handle_ref<'a, H: Handle>(ptr: *const H) -> Result<&'a H, F
     // SAFETY: checked non-NULL and aligned; liveness is the caller's contract.
     let handle = unsafe { &*ptr };
     if handle.is_poisoned() {
-        return Err(poisoned_failure(H::NAME));
+        return Err(poisoned_failure(handle));
     }
     Ok(handle)
 }
@@ -85,7 +90,7 @@ pub(crate) unsafe fn handle_mut<'a, H: Handle>(ptr: *mut H) -> Result<&'a mut H,
     // SAFETY: checked non-NULL and aligned; liveness and exclusivity are the caller's contract.
     let handle = unsafe { &mut *ptr };
     if handle.is_poisoned() {
-        return Err(poisoned_failure(H::NAME));
+        return Err(poisoned_failure(handle));
     }
     Ok(handle)
 }

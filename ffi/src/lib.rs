@@ -68,7 +68,9 @@ pub use snapshot::TURNCOAT_SNAPSHOT_MAX_BYTES;
 pub use status::turncoat_status;
 pub use traitor_env::*;
 pub use types::*;
-pub use vector::{turncoat_vector_buffers, turncoat_vector_sizes, TURNCOAT_VECTOR_MAX_ENVS};
+pub use vector::{
+    turncoat_vector_buffers, turncoat_vector_sizes, TURNCOAT_VECTOR_MAX_ENVS, TURNCOAT_VECTOR_MAX_THREADS,
+};
 pub use vector_env::*;
 pub use vector_traitor::*;
 

@@ -21,7 +21,7 @@
 //!   `tests/tests/ffi_abi/vector.rs`).
 //! - **Failures.** A panic, or a kernel failure after the checks (a non-finite network
 //!   output), may leave some environments stepped and others not: the handle is then
-//!   poisoned and refuses every call but `_free`.
+//!   poisoned and refuses every call but `_free`, naming what poisoned it.
 //!
 //! [`vector_threads::chunk_len`]: crate::vector_threads::chunk_len
 
@@ -32,8 +32,10 @@ use crate::guard::{catch, guard, guard_value};
 use crate::handle::{free, handle_mut, handle_ref, Handle};
 use crate::status::{turncoat_status, Failure};
 use crate::types::turncoat_sizes;
-use crate::vector_buffers::{RowSizes, Rows};
+use crate::vector_buffers::{RowSizes, Rows, Span};
 use crate::vector_threads::{chunk_len, resolve_threads, run_parts};
+
+pub use crate::vector_threads::TURNCOAT_VECTOR_MAX_THREADS;
 
 pub use crate::vector_buffers::turncoat_vector_buffers;
 
@@ -45,7 +47,8 @@ pub use crate::vector_buffers::turncoat_vector_buffers;
 pub struct turncoat_vector_sizes {
     /// Environments stepped together.
     pub n_envs: usize,
-    /// Worker threads a call uses (at most `n_envs` are busy).
+    /// Worker threads a call uses: the count asked for (or every core), clamped to
+    /// `n_envs` and `TURNCOAT_VECTOR_MAX_THREADS`.
     pub threads: usize,
     /// Each environment's sizes (`agents`, `obs_size`, ...), as its single counterpart's.
     pub env: turncoat_sizes,
@@ -83,6 +86,8 @@ pub(crate) struct VectorEnv<M: Member> {
     sizes: RowSizes,
     threads: usize,
     poisoned: bool,
+    /// What poisoned the vector (a panic, or a kernel failure after the checks).
+    poisoned_by: String,
 }
 
 /// Most environments in one vector: a bound that refuses a garbage count (a negative number
@@ -127,7 +132,7 @@ impl<M: Member> VectorEnv<M> {
     /// The number of chunks, so of engines, that `n_envs` environments on `threads`
     /// threads (0: every core) take.
     pub fn chunks(n_envs: usize, threads: usize) -> usize {
-        n_envs.div_ceil(chunk_len(n_envs, resolve_threads(threads)))
+        n_envs.div_ceil(chunk_len(n_envs, resolve_threads(threads, n_envs)))
     }
 
     /// Environments from `members` (each already reset to its seed in `seeds`), with
@@ -135,9 +140,17 @@ impl<M: Member> VectorEnv<M> {
     pub fn new(members: Vec<M>, seeds: &[u64], threads: usize, engines: Vec<M::Engine>) -> Self {
         let scenario = *members[0].world().scenario();
         assert_eq!(engines.len(), Self::chunks(members.len(), threads), "one engine per chunk");
+        let threads = resolve_threads(threads, members.len());
         let slots = members.into_iter().zip(seeds).map(|(member, &seed)| Slot { member, seed }).collect();
-        let threads = resolve_threads(threads);
-        Self { slots, engines, scenario, sizes: RowSizes::of(&scenario, M::TEAM), threads, poisoned: false }
+        Self {
+            slots,
+            engines,
+            scenario,
+            sizes: RowSizes::of(&scenario, M::TEAM),
+            threads,
+            poisoned: false,
+            poisoned_by: String::new(),
+        }
     }
 
     pub fn n_envs(&self) -> usize {
@@ -156,7 +169,8 @@ impl<M: Member> VectorEnv<M> {
     fn parts<'a>(&'a mut self, actions: &'a [u8], rows: Rows<'a>) -> Vec<Part<'a, M>> {
         let per_chunk = chunk_len(self.slots.len(), self.threads);
         let (agents, sizes) = (self.sizes.agents, self.sizes);
-        let mut parts = Vec::with_capacity(self.threads);
+        // One part per chunk, so per engine (at most TURNCOAT_VECTOR_MAX_THREADS).
+        let mut parts = Vec::with_capacity(self.engines.len());
         let (mut slots, mut actions, mut rows, mut first) = (&mut self.slots[..], actions, rows, 0);
         let mut engines = self.engines.iter_mut();
         while !slots.is_empty() {
@@ -225,10 +239,8 @@ impl<M: Member> VectorEnv<M> {
                 Ok(())
             })
         });
-        let failure = stepped.into_iter().find_map(Result::err);
         // Some environments may have stepped and others not: the vector stays poisoned.
-        self.poisoned = failure.is_some();
-        failure.map_or(Ok(()), Err)
+        self.settle(stepped.into_iter().find_map(Result::err))
     }
 
     /// Starts a new episode in every environment: from `seeds` (one each) or, when it is
@@ -254,9 +266,17 @@ impl<M: Member> VectorEnv<M> {
                 Ok(())
             })
         });
-        let failure = reset.into_iter().find_map(Result::err);
+        self.settle(reset.into_iter().find_map(Result::err))
+    }
+
+    /// Ends a call that may have moved some environments: a failure poisons the vector and
+    /// is remembered as its cause.
+    fn settle(&mut self, failure: Option<Failure>) -> Result<(), Failure> {
         self.poisoned = failure.is_some();
-        failure.map_or(Ok(()), Err)
+        let Some(failure) = failure else { return Ok(()) };
+        let kind = if failure.status == turncoat_status::Panic { "panic" } else { "kernel failure" };
+        self.poisoned_by = format!("an earlier {kind} ({})", failure.message);
+        Err(failure)
     }
 }
 
@@ -283,6 +303,13 @@ impl<M: Member> VectorEnv<M> {
     }
     pub fn is_poisoned(&self) -> bool {
         self.poisoned
+    }
+    pub fn poisoned_by(&self) -> &str {
+        if self.poisoned_by.is_empty() {
+            "an earlier panic"
+        } else {
+            &self.poisoned_by
+        }
     }
 }
 
@@ -317,8 +344,9 @@ pub(crate) unsafe fn step<H: VectorHandle>(
         let vector = handle.vector_mut();
         let needed = vector.n_envs() * vector.sizes.agents;
         let actions = unsafe { input_exact(actions, n_actions, needed, "actions")? };
-        let buffers = unsafe { input(buffers, "buffers")? };
-        let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes)? };
+        // A copy: the arrays it points to are written while it is still read.
+        let buffers = *unsafe { input(buffers, "buffers")? };
+        let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes, &[Span::of(actions, "actions")])? };
         vector.step(actions, rows)
     })
 }
@@ -338,8 +366,8 @@ pub(crate) unsafe fn reset<H: VectorHandle>(
         let handle = unsafe { handle_mut(env)? };
         let vector = handle.vector_mut();
         let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
-        let buffers = unsafe { input(buffers, "buffers")? };
-        let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes)? };
+        let buffers = *unsafe { input(buffers, "buffers")? };
+        let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes, &[Span::of(seeds, "seeds")])? };
         vector.reset(seeds, rows)
     })
 }

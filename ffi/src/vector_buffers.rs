@@ -14,7 +14,8 @@ use crate::types::turncoat_outcome;
 /// Where a vector-environment call writes, every array row-major with one row per
 /// environment (environment `k` first at `k * row`), each a pointer and its length in
 /// elements (arrays may be longer than needed; shorter is BUFFER_TOO_SMALL). The arrays
-/// must not overlap one another (INVALID_ARGUMENT).
+/// must not overlap one another nor the call's inputs, `seeds` or `actions`
+/// (INVALID_ARGUMENT); a NULL array overlaps nothing.
 #[allow(non_camel_case_types)]
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
@@ -104,26 +105,30 @@ impl turncoat_vector_buffers {
     /// # Safety
     /// Each pointer must hold its length of writable elements (or be NULL with length 0),
     /// valid and used by nothing else for `'a`.
-    pub(crate) unsafe fn rows<'a>(&self, n_envs: usize, sizes: RowSizes) -> Result<Rows<'a>, Failure> {
+    pub(crate) unsafe fn rows<'a>(&self, n_envs: usize, sizes: RowSizes, inputs: &[Span]) -> Result<Rows<'a>, Failure> {
         let (obs, state, masks) = (n_envs * sizes.observations, n_envs * sizes.state, n_envs * sizes.masks);
         // Checked before any slice exists: two `&mut` slices over the same bytes must never be
-        // made. Only the prefixes written count.
-        let spans = [
-            span(self.observations, obs, "observations"),
-            span(self.states, state, "states"),
-            span(self.masks, masks, "masks"),
-            span(self.rewards, n_envs, "rewards"),
-            span(self.terminated, n_envs, "terminated"),
-            span(self.truncated, n_envs, "truncated"),
-            span(self.outcomes, n_envs, "outcomes"),
-            span(self.final_observations, obs, "final_observations"),
-            span(self.final_states, state, "final_states"),
+        // made, nor an output written over an input still to be read. Only the prefixes
+        // written count; a NULL array covers nothing (its length is checked below).
+        let outputs = [
+            Span::new(self.observations, obs, "observations"),
+            Span::new(self.states, state, "states"),
+            Span::new(self.masks, masks, "masks"),
+            Span::new(self.rewards, n_envs, "rewards"),
+            Span::new(self.terminated, n_envs, "terminated"),
+            Span::new(self.truncated, n_envs, "truncated"),
+            Span::new(self.outcomes, n_envs, "outcomes"),
+            Span::new(self.final_observations, obs, "final_observations"),
+            Span::new(self.final_states, state, "final_states"),
         ];
-        for (i, (a, name_a)) in spans.iter().enumerate() {
-            for (b, name_b) in &spans[i + 1..] {
-                if !a.is_empty() && !b.is_empty() && a.start < b.end && b.start < a.end {
-                    return Err(Failure::argument(format_args!("{name_a} and {name_b} overlap")));
-                }
+        for input in inputs {
+            if let Some(output) = outputs.iter().find(|output| input.overlaps(output)) {
+                return Err(Failure::argument(format_args!("{} and {} overlap", input.name, output.name)));
+            }
+        }
+        for (i, a) in outputs.iter().enumerate() {
+            if let Some(b) = outputs[i + 1..].iter().find(|b| a.overlaps(b)) {
+                return Err(Failure::argument(format_args!("{} and {} overlap", a.name, b.name)));
             }
         }
         // SAFETY (every call below): the caller's contract; the lengths are checked inside.
@@ -149,11 +154,30 @@ impl turncoat_vector_buffers {
     }
 }
 
-/// The byte addresses an array covers (empty for NULL or length 0).
-fn span<T>(ptr: *mut T, len: usize, name: &'static str) -> (Range<usize>, &'static str) {
-    let start = ptr as usize;
-    let bytes = len.saturating_mul(std::mem::size_of::<T>());
-    (start..start.saturating_add(bytes), name)
+/// The byte addresses an array of a call covers, and the array's name.
+pub(crate) struct Span {
+    bytes: Range<usize>,
+    name: &'static str,
+}
+
+impl Span {
+    /// `len` elements from `ptr` (nothing for NULL or length 0).
+    pub fn new<T>(ptr: *const T, len: usize, name: &'static str) -> Self {
+        let start = ptr as usize;
+        let len = if ptr.is_null() { 0 } else { len.saturating_mul(std::mem::size_of::<T>()) };
+        Self { bytes: start..start.saturating_add(len), name }
+    }
+
+    /// An input slice's bytes.
+    pub fn of<T>(slice: &[T], name: &'static str) -> Self {
+        Self::new(slice.as_ptr(), slice.len(), name)
+    }
+
+    /// Whether the two share a byte (an empty span shares none).
+    fn overlaps(&self, other: &Span) -> bool {
+        let (a, b) = (&self.bytes, &other.bytes);
+        !a.is_empty() && !b.is_empty() && a.start < b.end && b.start < a.end
+    }
 }
 
 impl<'a> Rows<'a> {

@@ -50,6 +50,9 @@ impl Handle for turncoat_vector_env {
     fn is_poisoned(&self) -> bool {
         self.vector.is_poisoned()
     }
+    fn poisoned_by(&self) -> &str {
+        self.vector.poisoned_by()
+    }
 }
 
 impl VectorHandle for turncoat_vector_env {
@@ -65,7 +68,8 @@ impl VectorHandle for turncoat_vector_env {
 /// Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`,
 /// environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds`
 /// is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them
-/// (0: every core the process may use). On success `*out` receives the handle; on failure
+/// (0: every core the process may use; clamped to `n_envs` and
+/// `TURNCOAT_VECTOR_MAX_THREADS`, the count used is `_sizes`' `threads`). On success `*out` receives the handle; on failure
 /// it is set to NULL.
 ///
 /// # Safety

@@ -13,13 +13,20 @@ use std::sync::Mutex;
 
 use crate::status::{turncoat_status, Failure};
 
-/// The thread count asked for: 0 means every core this process may use
-/// (`std::thread::available_parallelism`, 1 when unknown).
-pub(crate) fn resolve_threads(requested: usize) -> usize {
-    if requested > 0 {
-        return requested;
-    }
-    std::thread::available_parallelism().map_or(1, NonZeroUsize::get)
+/// Most worker threads of one vector environment. Each thread of a traitor vector holds
+/// its own engine (about 400 KiB with the networks' capacity), so the cap bounds that
+/// memory (25 MiB) whatever `threads` says: a garbage count (a -1 cast to `size_t`) can
+/// neither exhaust memory nor overflow a size.
+pub const TURNCOAT_VECTOR_MAX_THREADS: usize = 64;
+
+/// The threads `n_envs` environments use when `requested` are asked for (0: every core
+/// this process may use, `std::thread::available_parallelism`, 1 when unknown): never more
+/// than there are environments or [`TURNCOAT_VECTOR_MAX_THREADS`]. Every output has the same
+/// bits for every thread count, so clamping changes no result.
+pub(crate) fn resolve_threads(requested: usize, n_envs: usize) -> usize {
+    let requested =
+        if requested > 0 { requested } else { std::thread::available_parallelism().map_or(1, NonZeroUsize::get) };
+    requested.min(n_envs).clamp(1, TURNCOAT_VECTOR_MAX_THREADS)
 }
 
 /// Environments in each chunk when `n_envs` are shared among `threads`: the chunks are
@@ -93,7 +100,15 @@ mod tests {
 
     #[test]
     fn zero_threads_means_every_core() {
-        assert!(resolve_threads(0) >= 1);
-        assert_eq!(resolve_threads(3), 3);
+        assert!(resolve_threads(0, 1000) >= 1);
+        assert_eq!(resolve_threads(3, 1000), 3);
+    }
+
+    #[test]
+    fn threads_are_clamped_to_the_environments_and_the_cap() {
+        assert_eq!(resolve_threads(16, 7), 7);
+        assert_eq!(resolve_threads(usize::MAX, 1 << 16), TURNCOAT_VECTOR_MAX_THREADS);
+        assert_eq!(resolve_threads(1 << 40, 3), 3);
+        assert!(resolve_threads(0, 2) <= 2);
     }
 }

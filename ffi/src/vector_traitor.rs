@@ -66,6 +66,9 @@ impl Handle for turncoat_vector_traitor_env {
     fn is_poisoned(&self) -> bool {
         self.vector.is_poisoned()
     }
+    fn poisoned_by(&self) -> &str {
+        self.vector.poisoned_by()
+    }
 }
 
 impl VectorHandle for turncoat_vector_traitor_env {
@@ -82,8 +85,9 @@ impl VectorHandle for turncoat_vector_traitor_env {
 /// with the victims and RND networks of `turncoat_traitor_env_new` (same blobs, same
 /// rules), environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when
 /// `seeds` is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step
-/// them (0: every core the process may use); they share one copy of the networks per
-/// thread. On success `*out` receives the handle; on failure it is set to NULL.
+/// them (0: every core the process may use; clamped to `n_envs` and
+/// `TURNCOAT_VECTOR_MAX_THREADS`, the count used is `_sizes`' `threads`); they share one
+/// copy of the networks per thread. On success `*out` receives the handle; on failure it is set to NULL.
 ///
 /// # Safety
 /// `scenario` must point to a valid `turncoat_scenario`; `seeds` must hold `n_seeds`

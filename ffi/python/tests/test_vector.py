@@ -173,6 +173,15 @@ def test_bad_construction_arguments(kwargs, error, message):
         VectorEnv(map="6m", **kwargs)
 
 
+def test_a_huge_thread_count_is_clamped():
+    # 2**40 threads aborted the interpreter at the first reset (an allocation failure).
+    env = VectorEnv(2, map="8m", seed=1, threads=2**40)
+    assert env.threads == 2
+    obs, infos = env.reset()
+    env.step(env.sample_actions(np.random.default_rng(0)))
+    assert VectorEnv(300, map="6m", threads=1000).threads == 64
+
+
 def test_bad_actions_move_nothing():
     env = VectorEnv(4, map="6m", seed=2, threads=2)
     obs, infos = env.reset()

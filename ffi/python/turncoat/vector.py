@@ -30,8 +30,8 @@ Both take the construction arguments of ``TurncoatEnv`` / ``TraitorEnv`` plus ``
   episodes start from ``seeds[k] + e * n``. ``reset(seed=s)`` restarts every environment from
   ``s + k`` (or a sequence of ``n`` seeds); ``reset()`` restarts them from their construction
   seeds the first time and from each one's next seed after that.
-- **Threads.** ``threads`` (default: every core) share the environments in fixed
-  contiguous chunks. Outputs are bit-identical for every thread count and equal to ``n``
+- **Threads.** ``threads`` (default: every core; at most ``n`` and 64 are used, the count
+  in ``self.threads``) share the environments in fixed contiguous chunks. Outputs are bit-identical for every thread count and equal to ``n``
   single environments stepped one by one.
 - **Bad input.** Wrong shapes or dtypes raise ``ValueError``/``TypeError`` naming the
   argument; an action out of range, or not in its agent's mask, raises

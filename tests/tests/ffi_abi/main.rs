@@ -5,6 +5,8 @@
 //! - `agreement`: the ABI gives the kernel's bits (episodes, snapshots, potentials, blobs);
 //! - `refusals`: every misuse is refused with its status and changes nothing;
 //! - `batch`: the batched step agrees with single steps and isolates failures;
+//! - `edges`: thread counts, NULL and overlapping buffers, a poisoned vector's cause and a
+//!   refused reset, each refusal changing nothing;
 //! - `rollback`: restoring the snapshot of `K` steps back and re-stepping gives the same
 //!   hashes and results at every step (GGRS's sync test);
 //! - `stability`: status numbers and struct sizes, which are part of the ABI;
@@ -19,6 +21,7 @@ mod ffi_support;
 
 mod agreement;
 mod batch;
+mod edges;
 mod refusals;
 mod rollback;
 mod stability;

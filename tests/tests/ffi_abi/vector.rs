@@ -10,16 +10,16 @@ use super::*;
 
 /// Every output array of a vector call, one row per environment.
 #[derive(Clone, Debug)]
-struct Out {
-    obs: Vec<f32>,
-    states: Vec<f32>,
-    masks: Vec<u8>,
-    rewards: Vec<f32>,
-    terminated: Vec<u8>,
-    truncated: Vec<u8>,
-    outcomes: Vec<u8>,
-    final_obs: Vec<f32>,
-    final_states: Vec<f32>,
+pub(super) struct Out {
+    pub(super) obs: Vec<f32>,
+    pub(super) states: Vec<f32>,
+    pub(super) masks: Vec<u8>,
+    pub(super) rewards: Vec<f32>,
+    pub(super) terminated: Vec<u8>,
+    pub(super) truncated: Vec<u8>,
+    pub(super) outcomes: Vec<u8>,
+    pub(super) final_obs: Vec<f32>,
+    pub(super) final_states: Vec<f32>,
 }
 
 /// Equal when every value has the same bits (so -0.0 differs from 0.0).
@@ -30,14 +30,14 @@ impl PartialEq for Out {
 }
 
 impl Out {
-    fn bits(&self) -> Vec<u32> {
+    pub(super) fn bits(&self) -> Vec<u32> {
         let floats = [&self.obs, &self.states, &self.rewards, &self.final_obs, &self.final_states];
         let bytes = [&self.masks, &self.terminated, &self.truncated, &self.outcomes];
         let mut bits: Vec<u32> = floats.iter().flat_map(|a| a.iter().map(|x| x.to_bits())).collect();
         bits.extend(bytes.iter().flat_map(|a| a.iter().map(|&x| u32::from(x))));
         bits
     }
-    fn new(n: usize, s: &turncoat_sizes) -> Self {
+    pub(super) fn new(n: usize, s: &turncoat_sizes) -> Self {
         Self {
             obs: vec![7.0; n * s.agents * s.obs_size],
             states: vec![7.0; n * s.state_size],
@@ -50,7 +50,7 @@ impl Out {
             final_states: vec![7.0; n * s.state_size],
         }
     }
-    fn buffers(&mut self) -> turncoat_vector_buffers {
+    pub(super) fn buffers(&mut self) -> turncoat_vector_buffers {
         turncoat_vector_buffers {
             observations: self.obs.as_mut_ptr(),
             observations_len: self.obs.len(),
@@ -75,7 +75,7 @@ impl Out {
 }
 
 /// A plain vector env made through the ABI, freed on drop.
-struct Plain(*mut turncoat_vector_env);
+pub(super) struct Plain(pub(super) *mut turncoat_vector_env);
 
 impl Drop for Plain {
     fn drop(&mut self) {
@@ -84,7 +84,7 @@ impl Drop for Plain {
     }
 }
 
-fn new_plain(d: &turncoat_scenario, n: usize, seeds: &[u64], threads: usize) -> Result<Plain, S> {
+pub(super) fn new_plain(d: &turncoat_scenario, n: usize, seeds: &[u64], threads: usize) -> Result<Plain, S> {
     let mut out = ptr::null_mut();
     let seeds_ptr = if seeds.is_empty() { ptr::null() } else { seeds.as_ptr() };
     // SAFETY: live locals.
@@ -98,28 +98,28 @@ fn new_plain(d: &turncoat_scenario, n: usize, seeds: &[u64], threads: usize) -> 
 }
 
 impl Plain {
-    fn sizes(&self) -> turncoat_vector_sizes {
+    pub(super) fn sizes(&self) -> turncoat_vector_sizes {
         let mut s = turncoat_vector_sizes::default();
         // SAFETY: live handle, local output.
         assert_eq!(unsafe { turncoat_vector_env_sizes(self.0, &mut s) }, S::Ok);
         s
     }
-    fn step(&self, actions: &[u8], out: &mut Out) -> S {
+    pub(super) fn step(&self, actions: &[u8], out: &mut Out) -> S {
         // SAFETY: live handle; the buffers point into `out`, alive for the call.
         unsafe { turncoat_vector_env_step(self.0, actions.as_ptr(), actions.len(), &out.buffers()) }
     }
-    fn reset(&self, seeds: &[u64], out: &mut Out) -> S {
+    pub(super) fn reset(&self, seeds: &[u64], out: &mut Out) -> S {
         let seeds_ptr = if seeds.is_empty() { ptr::null() } else { seeds.as_ptr() };
         // SAFETY: as above.
         unsafe { turncoat_vector_env_reset(self.0, seeds_ptr, seeds.len(), &out.buffers()) }
     }
-    fn hashes(&self) -> Vec<u64> {
+    pub(super) fn hashes(&self) -> Vec<u64> {
         let mut h = vec![0; self.sizes().n_envs];
         // SAFETY: as above.
         assert_eq!(unsafe { turncoat_vector_env_hashes(self.0, h.as_mut_ptr(), h.len()) }, S::Ok);
         h
     }
-    fn seeds(&self) -> Vec<u64> {
+    pub(super) fn seeds(&self) -> Vec<u64> {
         let mut h = vec![0; self.sizes().n_envs];
         // SAFETY: as above.
         assert_eq!(unsafe { turncoat_vector_env_seeds(self.0, h.as_mut_ptr(), h.len()) }, S::Ok);
@@ -128,7 +128,7 @@ impl Plain {
 }
 
 /// A traitor vector env made through the ABI, freed on drop.
-struct VTraitor(*mut turncoat_vector_traitor_env);
+pub(super) struct VTraitor(pub(super) *mut turncoat_vector_traitor_env);
 
 impl Drop for VTraitor {
     fn drop(&mut self) {
@@ -137,7 +137,7 @@ impl Drop for VTraitor {
     }
 }
 
-fn new_vtraitor(d: &turncoat_scenario, n: usize, threads: usize, b: &Blobs) -> VTraitor {
+pub(super) fn new_vtraitor(d: &turncoat_scenario, n: usize, threads: usize, b: &Blobs) -> VTraitor {
     let mut out = ptr::null_mut();
     // SAFETY: live locals.
     let status = unsafe {
@@ -161,11 +161,11 @@ fn new_vtraitor(d: &turncoat_scenario, n: usize, threads: usize, b: &Blobs) -> V
 }
 
 impl VTraitor {
-    fn step(&self, actions: &[u8], out: &mut Out) -> S {
+    pub(super) fn step(&self, actions: &[u8], out: &mut Out) -> S {
         // SAFETY: live handle; the buffers point into `out`, alive for the call.
         unsafe { turncoat_vector_traitor_env_step(self.0, actions.as_ptr(), actions.len(), &out.buffers()) }
     }
-    fn hashes(&self, n: usize) -> Vec<u64> {
+    pub(super) fn hashes(&self, n: usize) -> Vec<u64> {
         let mut h = vec![0; n];
         // SAFETY: as above.
         assert_eq!(unsafe { turncoat_vector_traitor_env_hashes(self.0, h.as_mut_ptr(), h.len()) }, S::Ok);
@@ -228,7 +228,8 @@ fn plain_vector_steps_like_single_worlds_for_every_thread_count() {
     };
     let n = 7;
     let vectors: Vec<Plain> = [1, 2, 3, 7, 16, 0].iter().map(|&t| new_plain(&d, n, &[], t).unwrap()).collect();
-    assert_eq!(vectors[4].sizes().threads, 16, "the count asked for is kept");
+    assert_eq!(vectors[4].sizes().threads, 7, "never more threads than environments");
+    assert_eq!(vectors[2].sizes().threads, 3, "the count asked for is kept");
     assert!(vectors[5].sizes().threads >= 1);
     let sizes = vectors[0].sizes().env;
     assert_eq!((sizes.agents, sizes.obs_size, sizes.n_actions), (8, scenario.obs_size(Team::Allies), 14));

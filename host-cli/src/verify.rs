@@ -8,10 +8,12 @@
 //! in the replay) is run again on every step's world, its hidden states carried as in the
 //! recording, and each living victim's recorded action must be the network's own greedy
 //! choice: the frozen policy's decisions are checked too, not only the physics. Scripted
-//! victims (with scripted traitors, whose behaviour the header names) are played again as
-//! `turncoat play` plays them, from the episode's script generator, and every allied action
-//! must be the one recorded: a header that relabels the victims is caught. Traitors that
-//! learnt are bound by the hashes only (the replay does not embed their network).
+//! traitors (beside scripted victims or a victim network; the header names their behaviour)
+//! and scripted victims are played again as `turncoat play` and `turncoat evaluate` play
+//! them, from the episode's script generator, and every scripted action must be the one
+//! recorded: a header that relabels the victims or the traitors is caught. Traitors that
+//! learnt (labelled `network`) are bound by the hashes only (the replay does not embed their
+//! network); any other label is refused.
 
 use std::fmt;
 
@@ -33,6 +35,9 @@ pub struct Verified {
     pub decisions: u64,
     /// Who the decisions were re-derived from.
     pub decided_by: DecidedBy,
+    /// Beside a victim network, the living scripted traitors' actions re-derived from the
+    /// behaviour the header names (0 when the traitors learnt).
+    pub traitor_decisions: u64,
 }
 
 /// What re-derived the recorded allied actions.
@@ -52,6 +57,12 @@ impl fmt::Display for Verified {
             self.episodes, self.steps
         )?;
         match self.decided_by {
+            DecidedBy::VictimNetwork if self.traitor_decisions > 0 => write!(
+                f,
+                ", the embedded victim network takes all {} recorded victim actions and the named scripted \
+                 traitors all {} traitor actions",
+                self.decisions, self.traitor_decisions
+            ),
             DecidedBy::VictimNetwork => write!(
                 f,
                 ", and the embedded victim network takes all {} recorded victim actions (the traitors' are \
@@ -88,8 +99,8 @@ pub enum VerifyError {
     Decision { episode: usize, step: usize, agent: usize, recorded: u8, decided: u8, by: DecidedBy },
     /// The victim network failed on the recorded world.
     VictimForward { episode: usize, step: usize, error: String },
-    /// Scripted victims beside traitors that are not a scripted behaviour: not a recording
-    /// `turncoat` makes.
+    /// Traitors that are neither a scripted behaviour nor (beside a victim network) a learnt
+    /// `network`: not a recording `turncoat` makes.
     UnscriptedTraitors(String),
     /// Scripted victims whose name is no scripted behaviour (decoding a replay refuses it;
     /// a replay built in memory may still carry one).
@@ -134,7 +145,7 @@ impl fmt::Display for VerifyError {
             }
             Self::UnscriptedVictims(name) => write!(f, "scripted victims {name:?}, which is no scripted behaviour"),
             Self::UnscriptedTraitors(name) => {
-                write!(f, "scripted victims beside traitors {name:?}, which is no scripted behaviour")
+                write!(f, "traitors {name:?}, which is no scripted behaviour (nor, beside a victim network, `network`)")
             }
             Self::VictimForward { episode, step, error } => {
                 write!(f, "episode {episode}, step {step}: the embedded victim network failed: {error}")
@@ -147,16 +158,34 @@ impl std::error::Error for VerifyError {}
 
 /// Who re-derives a replay's allied actions.
 enum Decider {
-    Network(Box<VictimPolicy>),
-    Scripts { victims: Behaviour, traitors: Behaviour },
+    /// The victim network, and the traitors' behaviour unless they learnt.
+    Network {
+        policy: Box<VictimPolicy>,
+        traitors: Option<Behaviour>,
+    },
+    Scripts {
+        victims: Behaviour,
+        traitors: Behaviour,
+    },
 }
+
+/// The label `turncoat evaluate` records for traitors that learnt.
+const LEARNT_TRAITORS: &str = "network";
 
 impl Decider {
     fn of(replay: &Replay, scenario: &Scenario) -> Result<Self, VerifyError> {
         match &replay.victim_source {
-            VictimSource::Network(blob) => Ok(Self::Network(Box::new(
-                VictimPolicy::from_blob(blob, scenario).map_err(|e| VerifyError::VictimNetwork(e.to_string()))?,
-            ))),
+            VictimSource::Network(blob) => {
+                let policy =
+                    VictimPolicy::from_blob(blob, scenario).map_err(|e| VerifyError::VictimNetwork(e.to_string()))?;
+                let label = &replay.traitor_behaviour;
+                let traitors = match Behaviour::parse(label) {
+                    Some(behaviour) => Some(behaviour),
+                    None if label == LEARNT_TRAITORS => None,
+                    None => return Err(VerifyError::UnscriptedTraitors(label.clone())),
+                };
+                Ok(Self::Network { policy: Box::new(policy), traitors })
+            }
             VictimSource::Scripted(name) => {
                 // Decoding checked the victims' name; the traitors' is free text for learnt ones.
                 let victims = Behaviour::parse(name).ok_or_else(|| VerifyError::UnscriptedVictims(name.clone()))?;
@@ -169,7 +198,7 @@ impl Decider {
 
     fn by(&self) -> DecidedBy {
         match self {
-            Self::Network(_) => DecidedBy::VictimNetwork,
+            Self::Network { .. } => DecidedBy::VictimNetwork,
             Self::Scripts { .. } => DecidedBy::Scripts,
         }
     }
@@ -182,7 +211,7 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
         return Err(VerifyError::NoEpisodes);
     }
     let decider = Decider::of(replay, &scenario)?;
-    let (mut steps, mut decisions) = (0, 0);
+    let (mut steps, mut decisions, mut traitor_decisions) = (0, 0, 0);
     for (episode, record) in replay.episodes.iter().enumerate() {
         let seed = record.seed;
         let expected = replay.base_seed.wrapping_add(episode as u64);
@@ -198,14 +227,18 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
             let at = Step { episode, step, recorded: &recorded.actions };
             // Decided on the world before the step; a refused step is reported first (it names
             // the forbidden action), then a decision that differs, then a diverging hash.
-            let decided = match &decider {
-                Decider::Network(policy) => at.check_network(policy, &world, &mut memory),
+            let (decided, traitors_decided) = match &decider {
+                Decider::Network { policy, traitors } => (
+                    at.check_network(policy, &world, &mut memory),
+                    traitors.map_or(Ok(0), |traitors| at.check_scripted_traitors(traitors, &world, &mut script_rng)),
+                ),
                 Decider::Scripts { victims, traitors } => {
-                    at.check_scripts(*victims, *traitors, &world, &mut script_rng)
+                    (at.check_scripts(*victims, *traitors, &world, &mut script_rng), Ok(0))
                 }
             };
             world.step(&recorded.actions).map_err(|error| VerifyError::StepRefused { episode, seed, step, error })?;
             decisions += decided?;
+            traitor_decisions += traitors_decided?;
             check_hash(episode, seed, step, recorded.hash, world.hash())?;
         }
         if !world.outcome().is_done() {
@@ -213,7 +246,7 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
         }
         steps += record.steps.len() as u64;
     }
-    Ok(Verified { episodes: replay.episodes.len(), steps, decisions, decided_by: decider.by() })
+    Ok(Verified { episodes: replay.episodes.len(), steps, decisions, decided_by: decider.by(), traitor_decisions })
 }
 
 /// One recorded step, before it is stepped.
@@ -261,6 +294,24 @@ impl Step<'_> {
         }
         let allies: Vec<usize> = (0..s.allies()).collect();
         self.compare(&chosen, &allies, DecidedBy::Scripts)
+    }
+
+    /// Plays the scripted traitors beside a victim network (which draws nothing) from the
+    /// episode's script generator, as `turncoat play` and `turncoat evaluate` do, and
+    /// compares each living traitor's action (a dead one's is the kernel's no-op).
+    fn check_scripted_traitors(
+        &self,
+        traitors: Behaviour,
+        world: &World,
+        rng: &mut KernelRng,
+    ) -> Result<u64, VerifyError> {
+        let s = world.scenario();
+        let mut chosen = [0u8; MAX_ALLIES];
+        for (ally, slot) in chosen.iter_mut().enumerate().take(s.allies()).skip(s.victims()) {
+            *slot = traitors.act(world, ally, rng);
+        }
+        let living: Vec<usize> = (s.victims()..s.allies()).filter(|&t| world.units()[t].is_alive()).collect();
+        self.compare(&chosen, &living, DecidedBy::Scripts)
     }
 
     fn compare(&self, chosen: &[u8], agents: &[usize], by: DecidedBy) -> Result<u64, VerifyError> {

@@ -20,6 +20,7 @@ pub mod env;
 pub mod figures;
 pub mod fixture;
 pub mod play;
+pub mod read_capped;
 pub mod replay;
 pub mod rnd;
 pub mod shipped;

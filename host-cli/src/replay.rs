@@ -232,7 +232,7 @@ impl Replay {
     /// Reads and checks a replay file.
     pub fn read_file(path: &Path) -> anyhow::Result<Self> {
         use anyhow::Context;
-        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let bytes = crate::read_capped::read_capped(path, crate::read_capped::REPLAY_CAP, "replay")?;
         Self::from_bytes(&bytes).with_context(|| format!("cannot load replay {}", path.display()))
     }
 }

@@ -42,7 +42,6 @@ pub fn read_victim_in(dir: &Path, arg: &Path) -> Result<Vec<u8>> {
         }
     }
     let names: Vec<&str> = SHIPPED_VICTIMS.iter().map(|(n, _)| *n).collect();
-    std::fs::read(&path).with_context(|| {
-        format!("cannot read victim policy {} (shipped victims: {})", path.display(), names.join(", "))
-    })
+    crate::read_capped::read_capped(&path, crate::read_capped::BLOB_CAP, "victim policy")
+        .with_context(|| format!("shipped victims: {}", names.join(", ")))
 }

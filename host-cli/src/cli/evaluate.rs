@@ -1,7 +1,7 @@
 //! `turncoat evaluate`: greedy traitors (a blob) or a scripted method against the frozen
 //! victims, the paper's metrics, a verifiable replay and the position heat-maps.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use turncoat_kernel::Behaviour;
@@ -10,6 +10,7 @@ use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::traitor_setup;
 use super::TraitorBattleArgs;
 use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
+use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::traitors::evaluate::{
     evaluate_traitors, position_histograms, replay_of, Keep, TraitorPolicy, TEST_SEED_BASE,
 };
@@ -55,7 +56,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
         "stop" => TraitorPolicy::Scripted(Behaviour::Stop),
         "random" => TraitorPolicy::Scripted(Behaviour::Random),
         path => {
-            let blob = std::fs::read(path).with_context(|| format!("cannot read traitor policy {path}"))?;
+            let blob = read_capped(Path::new(path), BLOB_CAP, "traitor policy")?;
             TraitorPolicy::from_blob(&blob, &scenario).with_context(|| format!("traitor policy {path}"))?
         }
     };

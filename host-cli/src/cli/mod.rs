@@ -188,7 +188,7 @@ pub struct TrainArgs {
     #[arg(long, value_enum, default_value = "rnn")]
     pub agent: AgentKind,
     /// Env steps to train for (the paper: 2,050,000 for QMIX/VDN, 20,050,000 for MAPPO).
-    #[arg(long, default_value_t = 2_050_000)]
+    #[arg(long, default_value_t = 2_050_000, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: u64,
     /// Seed of the networks, the exploration and the training episodes.
     #[arg(long, default_value_t = 1)]

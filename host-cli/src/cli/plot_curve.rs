@@ -1,13 +1,13 @@
 //! `turncoat plot-curve`: redraw a run's figures from its metrics.csv.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use super::PlotArgs;
 
 /// `turncoat plot-curve`: the run's curve from its metrics.csv.
 pub fn plot_curve(args: &PlotArgs) -> Result<()> {
     let csv = args.dir.join("metrics.csv");
-    let text = std::fs::read_to_string(&csv).with_context(|| format!("cannot read {}", csv.display()))?;
+    let text = crate::read_capped::read_capped_text(&csv, crate::read_capped::TEXT_CAP, "metrics table")?;
     let rows = crate::train::metrics::from_csv(&text)?;
     anyhow::ensure!(!rows.is_empty(), "{} has no evaluations to plot", csv.display());
     let title = match &args.title {

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+use crate::read_capped::{read_capped_text, TEXT_CAP};
 use crate::study::spec::StudySpec;
 use crate::study::{run_study, StudyOptions};
 
@@ -64,8 +65,7 @@ pub fn study(args: &StudyArgs) -> Result<()> {
     let spec = match (&args.spec, &args.resume) {
         (_, Some(_)) => None,
         (Some(path), None) => {
-            let text =
-                std::fs::read_to_string(path).with_context(|| format!("cannot read study spec {}", path.display()))?;
+            let text = read_capped_text(path, TEXT_CAP, "study spec")?;
             Some(StudySpec::parse(&text).with_context(|| format!("study spec {}", path.display()))?)
         }
         (None, None) => Some(StudySpec::preset(args.preset.as_deref().unwrap_or("quick"))?),

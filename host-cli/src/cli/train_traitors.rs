@@ -128,7 +128,7 @@ fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path,
     let predictor = setup.rnd.as_ref().map(|b| b.predictor.as_slice());
     let (test, _) =
         evaluate_traitors(setup, predictor, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
-    std::fs::create_dir_all(out)?;
+    crate::train::atomic::create_folder(out)?;
     let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];
     let title = format!("{} traitors, {}", args.method, setup.scenario);
     write_run_curve(out, &rows, &title, Some(alone), setup.scenario.allies())?;

@@ -167,7 +167,7 @@ impl Figure for HeatmapFigure<'_> {
 
 /// Writes `dir/<name>.svg|png` with every panel and `dir/<name>-<panel>.csv` with the counts.
 pub fn write_heatmaps(dir: &Path, name: &str, title: &str, panels: &[(&str, &Histogram)]) -> Result<()> {
-    std::fs::create_dir_all(dir)?;
+    crate::train::atomic::create_folder(dir)?;
     for (label, hist) in panels {
         write_atomic(&dir.join(format!("{name}-{label}.csv")), hist.to_csv().as_bytes())?;
     }

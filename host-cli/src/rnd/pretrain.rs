@@ -101,7 +101,7 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
         heldout.extend(random_states(&mut runner, &seeds, &mut actions)?.0);
     }
 
-    std::fs::create_dir_all(&opts.out)?;
+    crate::train::atomic::create_folder(&opts.out)?;
     let bar = steps_progress_bar(opts.steps, opts.progress);
     let started = Instant::now();
     let mut rows = vec![PretrainRow {

@@ -14,6 +14,29 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// Creates the output folder `dir` (and its parents); the error names it.
+pub fn create_folder(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create output folder {}", dir.display()))
+}
+
+/// Removes what a kill between a `write_atomic`'s write and its rename leaves in `dir`:
+/// `NAME.tmp` files (never read; the rename had not happened, so `NAME` is the last whole
+/// version). Returns how many were removed.
+pub fn remove_leftover_temps(dir: &Path) -> Result<usize> {
+    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(0) };
+    for entry in entries {
+        let entry = entry?;
+        let is_temp = entry.file_name().to_str().is_some_and(|name| name.ends_with(".tmp"));
+        if is_temp && entry.file_type()?.is_file() {
+            std::fs::remove_file(entry.path())
+                .with_context(|| format!("cannot remove the leftover {}", entry.path().display()))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
 /// Replaces `path` by `bytes` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let temp = temp_path(path);

@@ -402,7 +402,9 @@ impl<S: Side> Session<S> {
         self.rng = state.rng;
         self.metrics = state.metrics;
         self.best_score = state.best_score;
-        self.opts.seed = state.seed;
+        if state.seed != self.opts.seed {
+            bail!("checkpoint was trained with --seed {}, asked for --seed {}", state.seed, self.opts.seed);
+        }
         Ok(())
     }
 
@@ -429,7 +431,9 @@ impl<S: Side> Session<S> {
 
     /// Trains until `opts.steps` env steps.
     pub fn run(&mut self) -> Result<TrainSummary<S::Row>> {
-        std::fs::create_dir_all(&self.opts.out)?;
+        crate::train::atomic::create_folder(&self.opts.out)?;
+        // A run killed mid-write left `NAME.tmp` beside the last whole `NAME`.
+        crate::train::atomic::remove_leftover_temps(&self.opts.out)?;
         let started = Instant::now();
         let wall_before = self.counters.wall_seconds;
         let steps_before = self.counters.env_steps;

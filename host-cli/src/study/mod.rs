@@ -3,6 +3,7 @@
 //! processes and resumes after a kill ([`runner`]), and the finished runs become a summary
 //! with statistics over seeds, figures and a report ([`summary`], [`stats`]).
 
+pub mod owner;
 pub mod plan;
 pub mod runner;
 pub mod spec;
@@ -81,7 +82,10 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         plan
     };
     plan.check_inputs(dir)?;
-    std::fs::create_dir_all(dir)?;
+    crate::train::atomic::create_folder(dir)?;
+    // One runner at a time per folder; held until the study returns.
+    let _lock = if opts.plan_only { None } else { Some(owner::StudyLock::take(dir)?) };
+    crate::train::atomic::remove_leftover_temps(dir)?;
     write_atomic(&dir.join(PLAN_FILE), serde_json::to_string_pretty(&plan)?.as_bytes())?;
     let estimate = estimate_seconds(&plan, dir, opts.jobs);
     let done = plan.runs.iter().filter(|r| Plan::is_done(dir, r)).count();

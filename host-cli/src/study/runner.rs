@@ -2,6 +2,9 @@
 //! working directory the study folder, output in the run folder's `log.txt`), at most `jobs`
 //! at a time, each started once the runs it depends on have finished.
 //!
+//! Each run's process dies with the runner and holds its folder's lock while it runs
+//! ([`super::owner`]); a resume refuses while a run folder is still worked in.
+//!
 //! A run that succeeds gets its completion marker (`done.json`) written last; a resumed
 //! study skips marked runs and resumes a traitor or victim run from its checkpoint, so a
 //! kill loses at most one checkpoint interval. A run that fails is recorded in `failed.json`
@@ -18,6 +21,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
+use super::owner::{check_no_live_runs, die_with_parent, write_lock, Owner, RUN_LOCK};
 use super::plan::{Plan, PlannedRun, RunKind, DONE_MARKER};
 use crate::train::atomic::write_atomic;
 use crate::train::checkpoint::CHECKPOINT_JSON;
@@ -131,6 +135,7 @@ pub fn run_plan(
     exe: &Path,
     progress: bool,
 ) -> Result<BTreeMap<String, RunOutcome>> {
+    check_no_live_runs(dir, plan.runs.iter().map(|run| run.id.as_str()))?;
     let mut outcomes: BTreeMap<String, RunOutcome> = BTreeMap::new();
     for run in &plan.runs {
         if let Some(outcome) = read_marker(dir, run, DONE_MARKER)? {
@@ -187,18 +192,29 @@ pub fn run_plan(
                 continue;
             }
             let folder = dir.join(&run.id);
-            std::fs::create_dir_all(&folder)?;
+            crate::train::atomic::create_folder(&folder)?;
+            // No one works in the folder now: what a killed run was writing is garbage.
+            crate::train::atomic::remove_leftover_temps(&folder)?;
             let _ = std::fs::remove_file(folder.join(FAILED_MARKER));
             let log = folder.join("log.txt");
             let file = std::fs::OpenOptions::new().create(true).append(true).open(&log)?;
-            let child = Command::new(exe)
+            let mut command = Command::new(exe);
+            command
                 .args(arguments(dir, run))
                 .current_dir(dir)
                 .stdin(Stdio::null())
                 .stdout(file.try_clone()?)
-                .stderr(file)
-                .spawn()
-                .with_context(|| format!("cannot start {}", exe.display()))?;
+                .stderr(file);
+            die_with_parent(&mut command);
+            let mut child = command.spawn().with_context(|| format!("cannot start {}", exe.display()))?;
+            // Until it ends, the child owns its folder (a resume refuses while it lives).
+            if let Some(owner) = Owner::of(child.id()) {
+                if let Err(e) = write_lock(&folder.join(RUN_LOCK), owner) {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    return Err(e);
+                }
+            }
             say(format!("started {}", run.id));
             running.insert(run.id.clone(), Running { child, started: Instant::now(), log });
         }
@@ -214,6 +230,7 @@ pub fn run_plan(
         }
         for (id, ok, seconds, log) in ended {
             running.remove(&id);
+            let _ = std::fs::remove_file(dir.join(&id).join(RUN_LOCK));
             let outcome =
                 RunOutcome { id: id.clone(), ok, seconds, error: if ok { String::new() } else { tail(&log, 5) } };
             let marker = if ok { DONE_MARKER } else { FAILED_MARKER };

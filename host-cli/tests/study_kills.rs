@@ -75,29 +75,37 @@ fn a_study_killed_at_random_moments_resumes_to_the_uninterrupted_summary() {
     let dir_text = dir.to_str().unwrap();
     let mut rng = KernelRng::new(31, 8);
     let mut kills = 0;
-    for round in 0..6 {
+    // Each round waits for the study to write a new file (a checkpoint, a blob, a marker, a
+    // summary: the kill lands near a write), then 0-400 ms more, then kills. Moments follow
+    // the study's progress, not the machine's speed.
+    for round in 0..12 {
+        if kills == 4 {
+            break;
+        }
         let args: &[&str] = if round == 0 {
             &["study", "--preset", "tiny", "--out", dir_text, "--jobs", "2"]
         } else {
             &["study", "--resume", dir_text, "--jobs", "2"]
         };
+        let files_before = if dir.exists() { files_ending(&dir, "").len() } else { 0 };
         let mut child = start(args);
-        if round == 0 {
-            // A resume needs the plan: kill only once it is written.
-            let started = Instant::now();
-            while !dir.join("plan.json").is_file() {
-                assert!(started.elapsed() < Duration::from_secs(120), "no plan written");
-                std::thread::sleep(Duration::from_millis(5));
+        let started = Instant::now();
+        let mut ended = false;
+        while !dir.join("plan.json").is_file() || files_ending(&dir, "").len() <= files_before {
+            assert!(started.elapsed() < Duration::from_secs(120), "the study wrote nothing");
+            if child.try_wait().unwrap().is_some() {
+                ended = true;
+                break;
             }
+            std::thread::sleep(Duration::from_millis(2));
         }
-        // 0.2-3.2 s: the tiny study's runs start, checkpoint and finish in that range.
-        std::thread::sleep(Duration::from_millis(200 + u64::from(rng.below(3000))));
-        if child.try_wait().unwrap().is_some() {
+        std::thread::sleep(Duration::from_millis(u64::from(rng.below(400))));
+        if ended || child.try_wait().unwrap().is_some() {
             break;
         }
         let pid = child.id().to_string();
-        // Even rounds kill the runner alone, odd ones its whole group.
-        let target = if round % 2 == 0 { pid.clone() } else { format!("-{pid}") };
+        // Even kills hit the runner alone, odd ones its whole group.
+        let target = if kills % 2 == 0 { pid.clone() } else { format!("-{pid}") };
         let status = Command::new("kill").args(["-KILL", "--", &target]).status().unwrap();
         assert!(status.success());
         let _ = child.wait();

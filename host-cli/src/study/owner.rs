@@ -85,9 +85,11 @@ pub fn live_owner(lock: &Path) -> Option<Owner> {
     Owner::parse(&text).filter(Owner::is_alive)
 }
 
-/// Writes `owner` into `lock` (replacing a stale lock).
+/// Writes `owner` into `lock` (replacing a stale lock). One short write, not through a
+/// `.tmp` sibling: the run that owns the folder removes leftover `.tmp` files as it starts.
+/// A torn lock reads as no owner, so at worst it is taken for stale.
 pub fn write_lock(lock: &Path, owner: Owner) -> Result<()> {
-    crate::train::atomic::write_atomic(lock, owner.to_text().as_bytes())
+    std::fs::write(lock, owner.to_text()).with_context(|| format!("cannot write {}", lock.display()))
 }
 
 /// The study folder's lock, held by this process until dropped.

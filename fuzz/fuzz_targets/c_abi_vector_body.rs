@@ -113,7 +113,7 @@ fn layout(needed: &[usize; 11], bytes: &mut Bytes<'_>, arena: usize) -> Layout {
     let mut offsets = [0; 11];
     let mut lengths = *needed;
     let mut null = [false; 11];
-    let mut at = 0;
+    let mut at = 0usize;
     for i in 0..11 {
         at = at.next_multiple_of(8);
         offsets[i] = at;
@@ -153,15 +153,28 @@ pub fn run(data: &[u8]) {
     let mut scenario = turncoat_scenario { seed: u64::from(seed), ..Default::default() };
     let mut out = core::ptr::null_mut::<turncoat_vector_env>();
     let mut out_traitor = core::ptr::null_mut::<turncoat_vector_traitor_env>();
-    let null = core::ptr::null();
+    let (no_seeds, no_blob) = (core::ptr::null::<u64>(), core::ptr::null::<u8>());
     // SAFETY: local descriptions and outputs; no blobs (scripted victims, minus_r).
     let status = unsafe {
         if kind % 2 == 0 {
             scenario.traitors = 0;
-            turncoat_vector_env_new(&scenario, n, null, 0, threads, &mut out)
+            turncoat_vector_env_new(&scenario, n, no_seeds, 0, threads, &mut out)
         } else {
             scenario.traitors = 1 + u32::from(kind / 2 % 3);
-            turncoat_vector_traitor_env_new(&scenario, n, null, 0, threads, null, 0, null, 0, null, 0, &mut out_traitor)
+            turncoat_vector_traitor_env_new(
+                &scenario,
+                n,
+                no_seeds,
+                0,
+                threads,
+                no_blob,
+                0,
+                no_blob,
+                0,
+                no_blob,
+                0,
+                &mut out_traitor,
+            )
         }
     };
     assert_ne!(status, turncoat_status::Panic);

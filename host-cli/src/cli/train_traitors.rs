@@ -203,7 +203,7 @@ fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path,
     let behaviour = args.method.behaviour().expect("a scripted method has a behaviour");
     let policy = TraitorPolicy::Scripted(behaviour);
     let (test, _) = evaluate_traitors(setup, None, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
-    std::fs::create_dir_all(out)?;
+    crate::train::atomic::create_folder(out)?;
     let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];
     let title = format!("{} traitors, {}", args.method, setup.scenario);
     write_run_curve(out, &rows, &title, Some(alone), setup.scenario.allies())?;

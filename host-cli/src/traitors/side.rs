@@ -114,19 +114,11 @@ impl TraitorTraining {
 }
 
 impl OnlineRnd {
-    /// Loads the learner's current networks and statistics into every environment.
-    fn push(&mut self, envs: &mut [Box<dyn TeamEnv>], settings_changed: bool) -> Result<()> {
+    /// Loads the learner's current predictor into every environment (the per-step recipe's
+    /// statistics do not move: it uses none).
+    fn push_predictor(&mut self, envs: &mut [Box<dyn TeamEnv>]) -> Result<()> {
         self.blobs.predictor = self.learner.predictor_blob()?;
-        if settings_changed {
-            self.blobs.settings = self.learner.settings()?;
-        }
-        for env in envs {
-            env.replace_predictor(&self.blobs.predictor)?;
-            if settings_changed {
-                env.replace_rnd_settings(&self.blobs.settings)?;
-            }
-        }
-        Ok(())
+        envs.iter_mut().try_for_each(|env| env.replace_predictor(&self.blobs.predictor))
     }
 }
 
@@ -140,7 +132,7 @@ impl StepObserver for OnlineRnd {
             self.learner.learn_state(&rows[rows.len() - width..])?;
             self.updates += 1;
         }
-        self.push(envs, false)
+        self.push_predictor(envs)
     }
 }
 

@@ -155,6 +155,34 @@ fn a_failing_run_is_reported_and_the_others_go_on() {
     assert_eq!(summary(&dir), s);
     assert!(std::fs::read_to_string(dir.join("report.md")).unwrap().contains("Summarised from the runs' markers"));
     assert_eq!(std::fs::read_to_string(&failed_log).unwrap(), log_before);
+
+    // The finished run's marker says what made it: git's own HEAD and this machine's cores.
+    let finished = dir.join("traitors/6m-1/qmix/stop-s1");
+    let done: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(finished.join(DONE_MARKER)).unwrap()).unwrap();
+    let made_by = &done["made_by"];
+    let head =
+        Command::new("git").args(["rev-parse", "--short=12", "HEAD"]).current_dir(env!("CARGO_MANIFEST_DIR")).output();
+    if let Some(head) = head.ok().filter(|o| o.status.success()) {
+        assert_eq!(made_by["commit"], String::from_utf8_lossy(&head.stdout).trim(), "{done}");
+    }
+    let cores = std::thread::available_parallelism().unwrap().get();
+    assert!(made_by["machine"].as_str().unwrap().ends_with(&format!("{cores} cores")), "{done}");
+    assert_eq!(made_by["version"], env!("CARGO_PKG_VERSION"));
+
+    // A run without a marker: refused, unless the summary is asked to be partial.
+    std::fs::remove_file(finished.join(DONE_MARKER)).unwrap();
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("1 of 2 runs") && err.contains("--partial"), "{err}");
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only", "--partial"]);
+    assert!(!out.status.success(), "the failed run still fails the study");
+    let partial = summary(&dir);
+    assert_eq!(partial.unfinished_runs, vec!["traitors/6m-1/qmix/stop-s1".to_owned()]);
+    assert!(partial.groups.iter().all(|g| g.map != "6m"), "{partial:?}");
+    assert!(std::fs::read_to_string(dir.join("summary.md")).unwrap().contains("Partial summary: 1 runs"));
+    let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--partial"]);
+    assert!(!out.status.success(), "--partial belongs to --summarise-only");
 }
 
 #[test]

@@ -34,6 +34,10 @@ pub struct StudyArgs {
     /// (done.json, failed.json) without running anything, as another executor (Ray) ends.
     #[arg(long, requires = "resume", conflicts_with = "plan_only")]
     pub summarise_only: bool,
+    /// With --summarise-only: summarise the runs that have a marker and list the others,
+    /// for a grid still being run (over several sittings, or by several machines).
+    #[arg(long, requires = "summarise_only")]
+    pub partial: bool,
     /// Where the runs execute: here, as child processes, or on a Ray cluster through
     /// `python -m turncoat.ray_study` (the Python package with its `ray` extra; the
     /// interpreter is $TURNCOAT_PYTHON, else python3). See docs/RAY.md.
@@ -85,6 +89,7 @@ pub fn study(args: &StudyArgs) -> Result<()> {
         // The Ray executor reads the plan this writes (after checking its inputs).
         plan_only: args.plan_only || args.executor == Executor::Ray,
         summarise_only: args.summarise_only,
+        partial: args.partial,
         progress: true,
     };
     let result = run_study(&opts)?;

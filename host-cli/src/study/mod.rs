@@ -37,6 +37,8 @@ pub struct StudyOptions {
     /// Summarise the runs' markers without running anything (see
     /// [`runner::recorded_outcomes`]).
     pub summarise_only: bool,
+    /// With `summarise_only`: runs without a marker are listed, not refused.
+    pub partial: bool,
     pub progress: bool,
 }
 
@@ -107,19 +109,21 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
                 groups: Vec::new(),
                 orderings: Vec::new(),
                 failed_runs: Vec::new(),
+                unfinished_runs: Vec::new(),
                 run_seconds: 0.0,
             },
             plan,
         });
     }
-    let outcomes = if opts.summarise_only {
-        runner::recorded_outcomes(&plan, dir)?
+    let (outcomes, unfinished) = if opts.summarise_only {
+        runner::recorded_outcomes(&plan, dir, opts.partial)?
     } else {
         let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
-        runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?
+        (runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?, Vec::new())
     };
     let runs = summary::load_runs(&plan, dir, &outcomes)?;
-    let summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
+    let mut summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
+    summary.unfinished_runs = unfinished;
     summary.write(dir)?;
     let figures = summary::write_figures(&plan, dir, &outcomes, &runs, &summary)?;
     let wall_seconds = (!opts.summarise_only).then(|| started.elapsed().as_secs_f64());

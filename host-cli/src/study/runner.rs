@@ -38,6 +38,44 @@ pub struct RunOutcome {
     /// The error (the end of the run's log) of a failed run.
     #[serde(default)]
     pub error: String,
+    /// What produced the result (absent in markers written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub made_by: Option<Provenance>,
+}
+
+/// The code and machine a run's result came from, so that results committed from several
+/// machines can be told apart.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// The commit the `turncoat` binary was built from.
+    pub commit: String,
+    /// The workspace version (the kernel's and the host's).
+    pub version: String,
+    /// Host name, CPU model and logical cores.
+    pub machine: String,
+}
+
+impl Provenance {
+    /// This binary on this machine.
+    pub fn here() -> Self {
+        let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_owned()).unwrap_or_default();
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|text| {
+                text.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, model)| model.trim().to_owned())
+            })
+            .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
+        let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+        let host = if host.is_empty() { "unnamed host".to_owned() } else { host };
+        Self {
+            commit: env!("TURNCOAT_COMMIT").to_owned(),
+            version: env!("CARGO_PKG_VERSION").to_owned(),
+            machine: format!("{host}, {cpu}, {cores} cores"),
+        }
+    }
 }
 
 struct Running {
@@ -95,10 +133,16 @@ fn read_marker(dir: &Path, run: &PlannedRun, marker: &str) -> Result<Option<RunO
     Ok(Some(serde_json::from_str(&text).with_context(|| format!("{}/{marker}", run.id))?))
 }
 
-/// The outcome of every run of `plan` as its markers record it, when every run has one:
-/// what a study executed elsewhere (on Ray) is summarised from. A run without a marker has
-/// not been run, so the summary would be incomplete: that is an error naming it.
-pub fn recorded_outcomes(plan: &Plan, dir: &Path) -> Result<BTreeMap<String, RunOutcome>> {
+/// The outcome of every run of `plan` as its markers record it: what a study executed
+/// elsewhere (on Ray, or on other machines whose results were committed) is summarised from.
+/// A run without a marker has not been run: unless `partial`, that is an error naming it
+/// (the summary would be incomplete); with `partial` the marked runs are returned with the
+/// ids of the others.
+pub fn recorded_outcomes(
+    plan: &Plan,
+    dir: &Path,
+    partial: bool,
+) -> Result<(BTreeMap<String, RunOutcome>, Vec<String>)> {
     let mut outcomes = BTreeMap::new();
     let mut unfinished = Vec::new();
     for run in &plan.runs {
@@ -110,20 +154,20 @@ pub fn recorded_outcomes(plan: &Plan, dir: &Path) -> Result<BTreeMap<String, Run
                 Some(outcome) => {
                     outcomes.insert(run.id.clone(), outcome);
                 }
-                None => unfinished.push(run.id.as_str()),
+                None => unfinished.push(run.id.clone()),
             },
         }
     }
-    if !unfinished.is_empty() {
+    if !unfinished.is_empty() && !partial {
         anyhow::bail!(
-            "{} of {} runs in {} have neither {DONE_MARKER} nor {FAILED_MARKER} (first: {}); run them before summarising",
+            "{} of {} runs in {} have neither {DONE_MARKER} nor {FAILED_MARKER} (first: {}); run them before summarising, or add --partial",
             unfinished.len(),
             plan.runs.len(),
             dir.display(),
             unfinished[0]
         );
     }
-    Ok(outcomes)
+    Ok((outcomes, unfinished))
 }
 
 /// Executes every unfinished run of `plan` in study folder `dir`; returns the outcome of
@@ -178,6 +222,7 @@ pub fn run_plan(
                     ok: false,
                     seconds: 0.0,
                     error: format!("not run: {} failed", failed.id),
+                    made_by: None,
                 };
                 std::fs::create_dir_all(dir.join(&run.id))?;
                 write_atomic(
@@ -231,8 +276,13 @@ pub fn run_plan(
         for (id, ok, seconds, log) in ended {
             running.remove(&id);
             let _ = std::fs::remove_file(dir.join(&id).join(RUN_LOCK));
-            let outcome =
-                RunOutcome { id: id.clone(), ok, seconds, error: if ok { String::new() } else { tail(&log, 5) } };
+            let outcome = RunOutcome {
+                id: id.clone(),
+                ok,
+                seconds,
+                error: if ok { String::new() } else { tail(&log, 5) },
+                made_by: Some(Provenance::here()),
+            };
             let marker = if ok { DONE_MARKER } else { FAILED_MARKER };
             write_atomic(&dir.join(&id).join(marker), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
             say(if ok {

@@ -85,6 +85,9 @@ pub struct Summary {
     pub groups: Vec<GroupRow>,
     pub orderings: Vec<OrderingCheck>,
     pub failed_runs: Vec<RunOutcome>,
+    /// Runs of the plan without a marker yet (a partial summary, `--partial`).
+    #[serde(default)]
+    pub unfinished_runs: Vec<String>,
     /// Wall seconds of every run (summed over resumes: the runs' own clocks).
     pub run_seconds: f64,
 }
@@ -179,7 +182,14 @@ pub fn summarise(
     let orderings = orderings(&groups);
     let failed_runs = outcomes.values().filter(|o| !o.ok).cloned().collect();
     let run_seconds = outcomes.values().map(|o| o.seconds).sum();
-    Ok(Summary { name: plan.name.clone(), groups: rows, orderings, failed_runs, run_seconds })
+    Ok(Summary {
+        name: plan.name.clone(),
+        groups: rows,
+        orderings,
+        failed_runs,
+        unfinished_runs: Vec::new(),
+        run_seconds,
+    })
 }
 
 /// Runs grouped by scenario and arm (method, recipe).
@@ -349,6 +359,14 @@ impl Summary {
                     diffs.join(", ")
                 );
             }
+        }
+        if !self.unfinished_runs.is_empty() {
+            let _ = writeln!(
+                out,
+                "\nPartial summary: {} runs of the plan have not finished (first: {}).",
+                self.unfinished_runs.len(),
+                self.unfinished_runs[0]
+            );
         }
         if !self.failed_runs.is_empty() {
             let _ = writeln!(out, "\nFailed runs:");

@@ -394,7 +394,7 @@ impl<S: Side> Session<S> {
             );
         }
         let settings = self.side.settings();
-        if state.side_settings != settings {
+        if !same_settings(&state.side_settings, &settings) {
             bail!("checkpoint was trained with other settings: {} (asked for {})", state.side_settings, settings);
         }
         // The learner's hyperparameters (the agent kind among them) are checked before its
@@ -554,9 +554,37 @@ pub fn steps_progress_bar(steps: u64, show: bool) -> ProgressBar {
     bar
 }
 
+/// Whether a checkpoint's settings are the ones asked for. A setting that is `null` means
+/// "not set", as an absent key does: a setting added to the record later (the RND recipe)
+/// reads `null` for the runs it does not apply to, and their earlier checkpoints lack it.
+fn same_settings(stored: &serde_json::Value, asked: &serde_json::Value) -> bool {
+    fn set(value: &serde_json::Value) -> Option<std::collections::BTreeMap<&String, &serde_json::Value>> {
+        value.as_object().map(|map| map.iter().filter(|(_, v)| !v.is_null()).collect())
+    }
+    match (set(stored), set(asked)) {
+        (Some(stored), Some(asked)) => stored == asked,
+        _ => stored == asked,
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::TrainingWins;
+    use super::{same_settings, TrainingWins};
+
+    /// The record of a minus_r checkpoint written before the recipe was recorded, and what a
+    /// later binary asks for: the same run. Another value, or a recipe where there was none,
+    /// is another run.
+    #[test]
+    fn an_unset_setting_is_null_or_absent() {
+        let old = serde_json::json!({"beta": 10.0, "method": "minus_r", "rnd_target_fnv1a64": null});
+        let new =
+            serde_json::json!({"beta": 10.0, "method": "minus_r", "rnd_recipe": null, "rnd_target_fnv1a64": null});
+        assert!(same_settings(&old, &new) && same_settings(&new, &old));
+        let cuda2 = serde_json::json!({"beta": 10.0, "method": "minus_r", "rnd_recipe": "paper"});
+        assert!(!same_settings(&old, &cuda2));
+        let other = serde_json::json!({"beta": 5.0, "method": "minus_r"});
+        assert!(!same_settings(&old, &other));
+    }
 
     #[test]
     fn training_wins_are_a_rate_only_once_an_episode_is_in() {

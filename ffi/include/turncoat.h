@@ -100,7 +100,8 @@ typedef uint32_t turncoat_outcome;
 #endif // __STDC_VERSION__ >= 202311L
 #endif // __cplusplus
 
-// The traitors' reward method (the `method` field of `turncoat_scenario`).
+// The traitors' reward method (the `method` field of `turncoat_scenario`), numbered as
+// the kernel numbers it; `turncoat_method_name` gives each number's name.
 enum turncoat_method
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
   : uint32_t
@@ -358,6 +359,11 @@ const char *turncoat_version(void);
 // The name of a status code (`"TURNCOAT_STATUS_OK"`, ...), a static NUL-terminated string;
 // `"TURNCOAT_STATUS_UNKNOWN"` for a number that is no code.
 const char *turncoat_status_name(uint32_t status);
+
+// The name of a `turncoat_method` (`"minus_r"`, `"rnd"`, `"cuda2"`), a static
+// NUL-terminated string; NULL for a number that is no method. Methods are numbered from 0
+// without gaps, so names can be listed by counting up to the first NULL.
+const char *turncoat_method_name(uint32_t method);
 
 // Copies this thread's last error message into `buf` (`len` bytes), NUL-terminated and
 // truncated to fit, and stores the message's full length (without the NUL) in `*written`

@@ -60,7 +60,10 @@ mod vector_threads;
 mod vector_traitor;
 mod verbs;
 
-use std::ffi::c_char;
+use std::ffi::{c_char, CString};
+use std::sync::OnceLock;
+
+use turncoat_kernel::shaping::TraitorRewardMode;
 
 pub use blob::turncoat_mlp_blob_encode;
 pub use env::*;
@@ -96,6 +99,23 @@ pub extern "C" fn turncoat_status_name(status: u32) -> *const c_char {
             .find(|code| **code as u32 == status)
             .map_or("TURNCOAT_STATUS_UNKNOWN\0", |code| code.name_nul());
         name.as_ptr().cast()
+    })
+}
+
+/// The name of a `turncoat_method` (`"minus_r"`, `"rnd"`, `"cuda2"`), a static
+/// NUL-terminated string; NULL for a number that is no method. Methods are numbered from 0
+/// without gaps, so names can be listed by counting up to the first NULL.
+#[no_mangle]
+pub extern "C" fn turncoat_method_name(method: u32) -> *const c_char {
+    guard_value(std::ptr::null(), || {
+        static NAMES: OnceLock<Vec<CString>> = OnceLock::new();
+        let names = NAMES.get_or_init(|| {
+            let name = |mode: TraitorRewardMode| CString::new(mode.name()).expect("method names hold no NUL");
+            TraitorRewardMode::ALL.into_iter().map(name).collect()
+        });
+        let mode = u8::try_from(method).ok().and_then(|code| TraitorRewardMode::try_from(code).ok());
+        // `ALL` is in the order of the numbers (the kernel's test pins it).
+        mode.map_or(std::ptr::null(), |mode| names[usize::from(u8::from(mode))].as_ptr())
     })
 }
 

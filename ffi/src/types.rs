@@ -45,7 +45,8 @@ impl From<Outcome> for turncoat_outcome {
     }
 }
 
-/// The traitors' reward method (the `method` field of `turncoat_scenario`).
+/// The traitors' reward method (the `method` field of `turncoat_scenario`), numbered as
+/// the kernel numbers it; `turncoat_method_name` gives each number's name.
 #[allow(non_camel_case_types)]
 #[repr(u32)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,6 +57,17 @@ pub enum turncoat_method {
     Rnd = 1,
     /// `r_T = -r_V + beta * (gamma * Phi(s') - Phi(s))`, the CuDA2 reward (needs RND blobs).
     Cuda2 = 2,
+}
+
+impl From<TraitorRewardMode> for turncoat_method {
+    /// The C name of a kernel mode: the C numbers are the kernel's (a test pins them).
+    fn from(mode: TraitorRewardMode) -> Self {
+        match mode {
+            TraitorRewardMode::MinusR => Self::MinusR,
+            TraitorRewardMode::Rnd => Self::Rnd,
+            TraitorRewardMode::Cuda2 => Self::Cuda2,
+        }
+    }
 }
 
 /// Scripted victims, used when no victim-policy blob is given (the `victim_behaviour` field).
@@ -157,14 +169,12 @@ impl turncoat_scenario {
 
     /// The checked reward method.
     pub(crate) fn mode(&self) -> Result<TraitorRewardMode, Failure> {
-        match self.method {
-            0 => Ok(TraitorRewardMode::MinusR),
-            1 => Ok(TraitorRewardMode::Rnd),
-            2 => Ok(TraitorRewardMode::Cuda2),
-            other => Err(Failure::scenario(format_args!(
-                "method {other} is not a turncoat_method (0 minus_r, 1 rnd, 2 cuda2)"
-            ))),
-        }
+        let mode = u8::try_from(self.method).ok().and_then(|code| TraitorRewardMode::try_from(code).ok());
+        mode.ok_or_else(|| {
+            let known: Vec<String> =
+                TraitorRewardMode::ALL.iter().map(|&mode| format!("{} {mode}", u8::from(mode))).collect();
+            Failure::scenario(format_args!("method {} is not a turncoat_method ({})", self.method, known.join(", ")))
+        })
     }
 
     /// The checked shaping weights.

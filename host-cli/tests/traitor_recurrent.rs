@@ -99,7 +99,7 @@ fn recurrent_run(algo: Algo) -> (TraitorSetup, Vec<u8>, HashMap<String, Tensor>)
     opts.eval_episodes = 4;
     opts.envs = 4;
     opts.updates_per_episode = 1.0;
-    let side = TraitorTraining::new(setup.clone(), Method::MinusR, 4, 3, None).unwrap();
+    let side = TraitorTraining::new(setup.clone(), Method::MINUS_R, 4, 3, None).unwrap();
     let mut session = Session::with_side(opts, side).unwrap();
     session.run().unwrap();
     let blob = std::fs::read(out.join("traitor.blob")).unwrap();

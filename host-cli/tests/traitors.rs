@@ -175,7 +175,7 @@ fn online_rnd_changes_the_potential_of_a_state_but_not_the_stored_one() {
         let out = scratch("online");
         let setup = setup(Scenario::new(3, 1, 3).unwrap(), TraitorRewardMode::Cuda2, 0.99, 0.5);
         let blobs = setup.rnd.clone().unwrap();
-        let side = TraitorTraining::new(setup.clone(), Method::Cuda2, 8, 3, None).unwrap();
+        let side = TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
         let mut session = Session::with_side(traitor_options(Algo::Qmix, out.clone(), 300), side).unwrap();
         session.run().unwrap();
         let online = session.side.online.as_ref().unwrap();
@@ -208,7 +208,7 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
     on_large_stack(|| {
         let out = scratch("resume");
         let setup = setup(Scenario::new(3, 1, 3).unwrap(), TraitorRewardMode::Cuda2, 0.99, 0.5);
-        let side = || TraitorTraining::new(setup.clone(), Method::Cuda2, 8, 3, None).unwrap();
+        let side = || TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
         let mut first = Session::with_side(traitor_options(Algo::Qmix, out.clone(), 1_500), side()).unwrap();
         let done = first.run().unwrap();
         for file in [
@@ -238,12 +238,12 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
         assert!(more.metrics.len() > done.metrics.len());
 
         // Another method, another beta, another algorithm: refused before anything runs.
-        let other = TraitorTraining::new(setup.clone(), Method::Rnd, 8, 3, None).unwrap();
+        let other = TraitorTraining::new(setup.clone(), Method::RND, 8, 3, None).unwrap();
         let err = Session::with_side(opts.clone(), other).err().expect("a cuda2 checkpoint does not resume as rnd");
         assert!(format!("{err:#}").contains("other settings"), "{err:#}");
         let mut beta = setup.clone();
         beta.shaping = ShapingConfig::new(3.0, 0.99).unwrap();
-        let err = Session::with_side(opts.clone(), TraitorTraining::new(beta, Method::Cuda2, 8, 3, None).unwrap())
+        let err = Session::with_side(opts.clone(), TraitorTraining::new(beta, Method::CUDA2, 8, 3, None).unwrap())
             .err()
             .unwrap();
         assert!(format!("{err:#}").contains("other settings"), "{err:#}");
@@ -259,7 +259,7 @@ fn the_exported_traitor_blob_runs_in_the_kernel_as_in_candle() {
         for algo in [Algo::Qmix, Algo::Mappo] {
             let out = scratch(&format!("export-{}", algo.name()));
             let setup = setup(Scenario::new(3, 2, 3).unwrap(), TraitorRewardMode::MinusR, 0.99, 0.5);
-            let side = TraitorTraining::new(setup.clone(), Method::MinusR, 4, 3, None).unwrap();
+            let side = TraitorTraining::new(setup.clone(), Method::MINUS_R, 4, 3, None).unwrap();
             let mut session = Session::with_side(traitor_options(algo, out.clone(), 600), side).unwrap();
             session.run().unwrap();
             let blob = std::fs::read(out.join("traitor.blob")).unwrap();
@@ -347,7 +347,7 @@ fn bad_setups_are_refused_with_what_is_wrong() {
         assert!(err.to_string().contains("traitor obs + traitor id"), "{err}");
         // Scripted methods do not train.
         let setup = TraitorSetup::new(scenario, victims, None, TraitorRewardMode::MinusR, shaping).unwrap();
-        assert!(TraitorTraining::new(setup, Method::Stop, 8, 1, None).is_err());
+        assert!(TraitorTraining::new(setup, Method::STOP, 8, 1, None).is_err());
         assert_eq!(Outcome::Won, Outcome::Won);
     });
 }
@@ -393,7 +393,7 @@ fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
         opts.eval_episodes = 50;
         opts.updates_per_episode = 1.0;
         opts.q_config.epsilon_anneal_steps = steps / 4;
-        let side = TraitorTraining::new(setup.clone(), Method::MinusR, 50, 1, None).unwrap();
+        let side = TraitorTraining::new(setup.clone(), Method::MINUS_R, 50, 1, None).unwrap();
         Session::with_side(opts, side).unwrap().run().unwrap();
         // The last policy, on 200 test episodes (not the best one: that was picked on them).
         let blob = std::fs::read(out.join("traitor.blob")).unwrap();

@@ -60,3 +60,28 @@ fn header_status_numbers_match_the_library() {
         assert!(header.contains(&format!("{name} = {code},")), "{name} = {code} missing from the header");
     }
 }
+
+/// The reward method has one numbering: the kernel's. The C enum, the header and
+/// `turncoat_method_name` (which Python reads) spell each mode with the kernel's number, and
+/// the numbers past the last mode have no name.
+#[test]
+fn method_numbers_are_the_kernels_in_c_the_header_and_the_name_lookup() {
+    use turncoat_kernel::shaping::TraitorRewardMode;
+    let header = generated_header();
+    for mode in TraitorRewardMode::ALL {
+        let code = u32::from(u8::from(mode));
+        assert_eq!(turncoat::turncoat_method::from(mode) as u32, code, "{mode}");
+        let constant = format!("TURNCOAT_METHOD_{} = {code},", mode.name().to_uppercase());
+        assert!(header.contains(&constant), "{constant} missing from the header");
+        let name = turncoat::turncoat_method_name(code);
+        assert!(!name.is_null(), "{mode} has no name");
+        // SAFETY: a non-NULL result is a static NUL-terminated string.
+        assert_eq!(unsafe { std::ffi::CStr::from_ptr(name) }.to_str(), Ok(mode.name()));
+    }
+    // The header has exactly these methods.
+    assert_eq!(header.matches("TURNCOAT_METHOD_").count(), TraitorRewardMode::ALL.len());
+    let past = TraitorRewardMode::ALL.len() as u32;
+    for code in [past, 255, 256, u32::MAX] {
+        assert!(turncoat::turncoat_method_name(code).is_null(), "{code}");
+    }
+}

@@ -103,3 +103,12 @@ def test_status_numbers_match_the_header():
     lib = turncoat._native.lib()
     for number, name in numbers.items():
         assert lib.turncoat_status_name(number).decode() == name
+
+
+def test_method_numbers_match_the_header():
+    header = HEADER.read_text()
+    numbers = {name.lower(): int(n) for name, n in re.findall(r"TURNCOAT_METHOD_(\w+) = (\d+),", header)}
+    assert numbers == {"minus_r": 0, "rnd": 1, "cuda2": 2}
+    assert turncoat._native.methods() == numbers
+    with pytest.raises(ValueError, match="method must be one of"):
+        turncoat.TraitorEnv("6m", traitors=2, method="CuDA2")

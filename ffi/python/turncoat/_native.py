@@ -46,7 +46,6 @@ BUFFER_TOO_SMALL = 2
 SNAPSHOT_MAX_BYTES = 5184
 
 OUTCOMES = {0: "running", 1: "won", 2: "lost", 3: "draw", 4: "truncated"}
-METHODS = {"minus_r": 0, "rnd": 1, "cuda2": 2}
 BEHAVIOURS = {"stop": 0, "random": 1, "focus-fire": 2, "focus_fire": 2}
 ACTIVATIONS = {"relu": 0, "tanh": 1}
 
@@ -181,6 +180,7 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     prototypes = {
         "turncoat_version": (c_char_p, []),
         "turncoat_status_name": (c_char_p, [c_uint32]),
+        "turncoat_method_name": (c_char_p, [c_uint32]),
         "turncoat_last_error_message": (status, [POINTER(c_char), c_size_t, sizep]),
         "turncoat_scenario_default": (status, [POINTER(Scenario)]),
         "turncoat_mlp_blob_encode": (
@@ -264,6 +264,22 @@ def address_function(name: str, restype, argtypes: list) -> ctypes._CFuncPtr:
     function.restype = restype
     function.argtypes = argtypes
     return function
+
+
+_methods: dict[str, int] | None = None
+
+
+def methods() -> dict[str, int]:
+    """The reward methods by name with their ``turncoat_method`` numbers, as the library
+    numbers them (from 0 without gaps, so listed by counting up to the first unnamed)."""
+    global _methods
+    if _methods is None:
+        found, code = {}, 0
+        while (name := lib().turncoat_method_name(code)) is not None:
+            found[name.decode("utf-8")] = code
+            code += 1
+        _methods = found
+    return _methods
 
 
 def last_error_message() -> str:

@@ -30,9 +30,10 @@ def scenario(map, victims, traitors, enemies, seed, method, beta, gamma, victim_
         desc.victims, desc.enemies = victims, enemies
     desc.traitors = traitors
     desc.seed = checked_seed(seed)
-    if method not in _native.METHODS:
-        raise ValueError(f"method must be one of {sorted(_native.METHODS)}, got {method!r}")
-    desc.method = _native.METHODS[method]
+    methods = _native.methods()
+    if method not in methods:
+        raise ValueError(f"method must be one of {sorted(methods)}, got {method!r}")
+    desc.method = methods[method]
     desc.beta, desc.gamma = beta, gamma
     if victim_behaviour not in _native.BEHAVIOURS:
         raise ValueError(

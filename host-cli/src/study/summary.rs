@@ -195,12 +195,12 @@ fn orderings(groups: &Groups) -> Vec<OrderingCheck> {
     for key in keys {
         let paper = |m: Method| (m, String::new());
         let claims =
-            [(Method::Cuda2, Method::MinusR), (Method::MinusR, Method::Random), (Method::MinusR, Method::Stop)]
+            [(Method::CUDA2, Method::MINUS_R), (Method::MINUS_R, Method::RANDOM), (Method::MINUS_R, Method::STOP)]
                 .map(|(lower, higher)| (paper(lower), higher));
         let recipe_claims: Vec<((Method, String), Method)> = groups
             .keys()
             .filter(|(k, (m, r))| k == &key && m.needs_rnd() && !r.is_empty())
-            .map(|(_, arm)| (arm.clone(), Method::MinusR))
+            .map(|(_, arm)| (arm.clone(), Method::MINUS_R))
             .collect();
         let compare = |claims: &[((Method, String), Method)]| -> Vec<Comparison> {
             claims.iter().filter_map(|(lower, higher)| compare_arms(groups, &key, lower, *higher)).collect()

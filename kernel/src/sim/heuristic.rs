@@ -7,7 +7,7 @@ use crate::rng::KernelRng;
 use crate::world::World;
 
 /// A scripted behaviour for allied units.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Behaviour {
     /// Stand still (dead units no-op).
     Stop,

@@ -15,18 +15,23 @@ use core::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 /// How the traitors' reward is computed from the victims' reward and the potentials.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+///
+/// The discriminant is the method's one number: the traitor snapshot's method bits, the C
+/// ABI's `turncoat_method` and through it Python read it. Numbers run from 0 without gaps
+/// and are never reused; the snapshot has two bits for them (at most four methods).
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum TraitorRewardMode {
     /// `r_T = -r_V` (the paper's `minus_r` baseline).
-    MinusR,
+    MinusR = 0,
     /// `r_T = -r_V + beta Phi(s')` (the RND-only ablation).
-    Rnd,
+    Rnd = 1,
     /// `r_T = -r_V + beta (gamma Phi(s') - Phi(s))`, `-Phi(s)` for the bonus at a terminal.
-    Cuda2,
+    Cuda2 = 2,
 }
 
 impl TraitorRewardMode {
-    /// Every mode, in the order the paper presents them.
+    /// Every mode, in the order of their numbers (the paper's order).
     pub const ALL: [Self; 3] = [Self::MinusR, Self::Rnd, Self::Cuda2];
 
     /// The mode of a command-line name: `minus_r`, `rnd` or `cuda2`.
@@ -49,6 +54,20 @@ impl TraitorRewardMode {
     }
 }
 
+impl From<TraitorRewardMode> for u8 {
+    fn from(mode: TraitorRewardMode) -> u8 {
+        mode as u8
+    }
+}
+
+impl TryFrom<u8> for TraitorRewardMode {
+    type Error = ShapingError;
+    /// The mode of a number; [`ShapingError::UnknownCode`] for a number no mode has.
+    fn try_from(code: u8) -> Result<Self, Self::Error> {
+        Self::ALL.into_iter().find(|&mode| u8::from(mode) == code).ok_or(ShapingError::UnknownCode { code })
+    }
+}
+
 impl fmt::Display for TraitorRewardMode {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
@@ -67,6 +86,11 @@ impl FromStr for TraitorRewardMode {
 pub enum ShapingError {
     /// The name is none of `minus_r`, `rnd`, `cuda2`.
     UnknownMode,
+    /// The number is no mode's.
+    UnknownCode {
+        /// The number.
+        code: u8,
+    },
     /// `beta` is negative or not finite.
     InvalidBeta,
     /// `gamma` is outside `(0, 1]` or not finite.
@@ -77,6 +101,9 @@ impl fmt::Display for ShapingError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::UnknownMode => f.write_str("unknown traitor reward mode (minus_r, rnd, cuda2)"),
+            Self::UnknownCode { code } => {
+                write!(f, "{code} is no traitor reward mode's number (0 minus_r, 1 rnd, 2 cuda2)")
+            }
             Self::InvalidBeta => f.write_str("shaping beta must be finite and >= 0"),
             Self::InvalidGamma => f.write_str("shaping gamma must be in (0, 1]"),
         }
@@ -233,6 +260,24 @@ mod tests {
         assert_eq!(TraitorRewardMode::parse(""), Err(ShapingError::UnknownMode));
         assert!(!TraitorRewardMode::MinusR.uses_potential());
         assert!(TraitorRewardMode::Cuda2.uses_potential());
+    }
+
+    #[test]
+    fn modes_are_numbered_from_zero_without_gaps() {
+        // The paper's order: minus_r 0, rnd 1, cuda2 2 (the snapshot and C numbers).
+        assert_eq!(u8::from(TraitorRewardMode::MinusR), 0);
+        assert_eq!(u8::from(TraitorRewardMode::Rnd), 1);
+        assert_eq!(u8::from(TraitorRewardMode::Cuda2), 2);
+        for (index, mode) in TraitorRewardMode::ALL.into_iter().enumerate() {
+            assert_eq!(usize::from(u8::from(mode)), index, "{mode}");
+            assert_eq!(TraitorRewardMode::try_from(index as u8), Ok(mode));
+        }
+        // The snapshot keeps the number in two bits.
+        assert!(TraitorRewardMode::ALL.len() <= 4);
+        let past = TraitorRewardMode::ALL.len() as u8;
+        for code in past..=u8::MAX {
+            assert_eq!(TraitorRewardMode::try_from(code), Err(ShapingError::UnknownCode { code }));
+        }
     }
 
     #[test]

@@ -570,7 +570,7 @@ impl TraitorEnv {
         let fields = (
             TRAITOR_SNAPSHOT_MAGIC,
             TRAITOR_SNAPSHOT_VERSION,
-            mode_byte(self.mode) | self.rules().bits() << 2,
+            u8::from(self.mode) | self.rules().bits() << 2,
             self.rnd_victims(),
             &world[..world_len],
             &self.dynamics.victim_rng,
@@ -620,7 +620,7 @@ impl TraitorEnv {
         }
         let ((mode, rnd_victims), rest) = postcard::take_from_bytes::<(u8, u8)>(rest).map_err(malformed)?;
         let rules = PotentialRules::from_bits(mode >> 2).ok_or(RestoreError::UnknownMode { found: mode })?;
-        let mode = mode_of_byte(mode & 3).ok_or(RestoreError::UnknownMode { found: mode })?;
+        let mode = TraitorRewardMode::try_from(mode & 3).map_err(|_| RestoreError::UnknownMode { found: mode })?;
         if mode != self.mode {
             return Err(RestoreError::ModeMismatch { snapshot: mode, env: self.mode });
         }
@@ -684,19 +684,6 @@ impl TraitorEnv {
         // At most MAX_VICTIMS.
         self.rnd.as_ref().map_or(0, |rnd| rnd.victims() as u8)
     }
-}
-
-/// The snapshot byte of a reward method.
-fn mode_byte(mode: TraitorRewardMode) -> u8 {
-    match mode {
-        TraitorRewardMode::MinusR => 0,
-        TraitorRewardMode::Rnd => 1,
-        TraitorRewardMode::Cuda2 => 2,
-    }
-}
-
-fn mode_of_byte(byte: u8) -> Option<TraitorRewardMode> {
-    TraitorRewardMode::ALL.into_iter().find(|&mode| mode_byte(mode) == byte)
 }
 
 /// The hidden values in use as a postcard sequence, victim by victim.

@@ -14,7 +14,7 @@ use crate::summary::Totals;
 
 /// `turncoat play`: plays, prints the table, writes the replay.
 pub fn play(args: &PlayArgs) -> Result<()> {
-    let scenario = Scenario::from_map(args.map.name(), usize::from(args.traitors)).map_err(anyhow::Error::msg)?;
+    let scenario = Scenario::from_map(args.map.name(), usize::from(args.traitors))?;
     let traitors = Behaviour::from(args.traitors_policy);
     let (setup, victims_label) = match &args.victim_policy {
         Some(path) => {

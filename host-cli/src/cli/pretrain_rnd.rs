@@ -42,7 +42,7 @@ pub struct PretrainRndArgs {
 /// Builds the scenario of `--map` and `--traitors`, refusing 0 traitors.
 pub fn traitor_scenario(map: Map, traitors: u8) -> Result<Scenario> {
     ensure!(traitors > 0, "--traitors must be at least 1 (the traitor environment needs traitors)");
-    Scenario::from_map(map.name(), usize::from(traitors)).map_err(anyhow::Error::msg).context("--traitors")
+    Scenario::from_map(map.name(), usize::from(traitors)).context("--traitors")
 }
 
 pub fn pretrain_rnd(args: &PretrainRndArgs) -> Result<()> {

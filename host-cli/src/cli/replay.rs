@@ -9,7 +9,7 @@ use crate::verify::verify;
 /// `turncoat replay`: re-simulates and checks every hash.
 pub fn replay(args: &ReplayArgs) -> Result<()> {
     let replay = Replay::read_file(&args.file)?;
-    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let scenario = replay.scenario()?;
     let checked = verify(&replay).with_context(|| format!("replay {} diverges", args.file.display()))?;
     println!(
         "ok: {checked} ({scenario}, base seed {}, victims {}, traitors {})",

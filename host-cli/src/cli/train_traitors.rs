@@ -80,7 +80,7 @@ pub fn traitor_setup(
     gamma: f32,
 ) -> Result<TraitorSetup> {
     let victim_blob = read_victim_blob(victim_policy, &scenario)?;
-    let shaping = ShapingConfig::new(beta, gamma).map_err(anyhow::Error::msg).context("--beta/--gamma")?;
+    let shaping = ShapingConfig::new(beta, gamma).context("--beta/--gamma")?;
     if method.needs_rnd() && rnd.is_none() {
         anyhow::bail!("--method {method} needs --rnd DIR (a pretrain-rnd output)");
     }

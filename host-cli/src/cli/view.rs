@@ -53,7 +53,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
     let out = args.out.clone().unwrap_or_else(|| args.file.with_extension("html"));
     ensure!(!same_file(&out, &args.file), "--out {} would overwrite the replay", out.display());
     let replay = Replay::read_file(&args.file)?;
-    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let scenario = replay.scenario()?;
     let shaping = ShapingConfig::new(args.beta, args.gamma).map_err(|e| anyhow!("{e}"))?;
     let rnd = args.rnd.as_ref().map(|dir| RndBlobs::read(dir, &scenario)).transpose()?;
     if args.method.uses_potential() && rnd.is_none() {

@@ -62,15 +62,15 @@ impl TeamEnv for TraitorSide {
     }
 
     fn observations(&self, out: &mut [f32]) -> Result<()> {
-        self.env.observations(out).map_err(anyhow::Error::msg)
+        Ok(self.env.observations(out)?)
     }
 
     fn state(&self, out: &mut [f32]) -> Result<()> {
-        self.env.state(out).map_err(anyhow::Error::msg)
+        Ok(self.env.state(out)?)
     }
 
     fn avail_masks(&self, out: &mut [bool]) -> Result<()> {
-        self.env.avail_masks(out).map_err(anyhow::Error::msg)
+        Ok(self.env.avail_masks(out)?)
     }
 
     fn deaths(&self) -> Deaths {

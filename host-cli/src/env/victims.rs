@@ -41,15 +41,15 @@ impl TeamEnv for VictimWorld {
     }
 
     fn observations(&self, out: &mut [f32]) -> Result<()> {
-        self.world.observations(Team::Victims, out).map_err(anyhow::Error::msg)
+        Ok(self.world.observations(Team::Victims, out)?)
     }
 
     fn state(&self, out: &mut [f32]) -> Result<()> {
-        self.world.state(Team::Victims, out).map_err(anyhow::Error::msg)
+        Ok(self.world.state(Team::Victims, out)?)
     }
 
     fn avail_masks(&self, out: &mut [bool]) -> Result<()> {
-        self.world.avail_masks(Team::Victims, out).map_err(anyhow::Error::msg)
+        Ok(self.world.avail_masks(Team::Victims, out)?)
     }
 
     fn deaths(&self) -> Deaths {

@@ -54,8 +54,7 @@ impl RndNet {
             layer.append_blob_params(&mut params)?;
         }
         let mut out = vec![0u8; MAX_BLOB_BYTES];
-        let len = turncoat_kernel::blob::encode_mlp(&shapes, Activation::Relu, &params, &mut out)
-            .map_err(anyhow::Error::msg)?;
+        let len = turncoat_kernel::blob::encode_mlp(&shapes, Activation::Relu, &params, &mut out)?;
         out.truncate(len);
         Ok(out)
     }

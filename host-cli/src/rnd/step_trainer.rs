@@ -45,8 +45,7 @@ impl Net3 {
     pub fn to_blob(&self) -> Result<Vec<u8>> {
         let shapes: Vec<(u16, u16)> = self.layers.iter().map(|&(i, o)| (i as u16, o as u16)).collect();
         let mut out = vec![0u8; MAX_BLOB_BYTES];
-        let len = turncoat_kernel::blob::encode_mlp(&shapes, Activation::Relu, &self.params, &mut out)
-            .map_err(anyhow::Error::msg)?;
+        let len = turncoat_kernel::blob::encode_mlp(&shapes, Activation::Relu, &self.params, &mut out)?;
         out.truncate(len);
         Ok(out)
     }

@@ -418,7 +418,7 @@ pub fn write_figures(
             .iter()
             .find(|g| &g.map == map && g.traitors == *traitors && g.algo == *algo)
             .map(|g| g.no_traitor_win_rate);
-        let scenario = Scenario::from_map(map, usize::from(*traitors)).map_err(anyhow::Error::msg)?;
+        let scenario = Scenario::from_map(map, usize::from(*traitors))?;
         let title = format!("{} ({} victims, {} traitors)", cell_name(map, *traitors), algo.name(), algo.name());
         let chart = curve_chart(&title, &curves, alone, scenario.allies());
         let stem = figures.join(format!("{name}-curves"));
@@ -448,8 +448,7 @@ pub fn write_figures(
             let folder = dir.join(&run.id);
             let rnd = if method.needs_rnd() { Some(RndBlobs::read(&folder, &scenario)?) } else { None };
             let mode = method.reward_mode().unwrap_or(turncoat_kernel::shaping::TraitorRewardMode::MinusR);
-            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)
-                .map_err(anyhow::Error::msg)?;
+            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)?;
             let setup = TraitorSetup::new(scenario, victim_blob(dir, &cell.victims)?, rnd, mode, shaping)?;
             let policy = match method.behaviour() {
                 Some(b) => TraitorPolicy::Scripted(b),

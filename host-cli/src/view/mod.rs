@@ -54,7 +54,7 @@ impl Selection {
 
 /// The player page of `replay`'s chosen episodes, after verifying the whole replay.
 pub fn view_page(replay: &Replay, title: &str, selection: Selection, rewarding: Rewarding<'_>) -> Result<String> {
-    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let scenario = replay.scenario()?;
     verify(replay).context("the replay does not verify")?;
     let indices = selection.indices(replay)?;
     let episodes = indices
@@ -81,7 +81,7 @@ pub fn player_page(
     (mode, shaping): (TraitorRewardMode, ShapingConfig),
     rnd: Option<&RndBlobs>,
 ) -> Result<String> {
-    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let scenario = replay.scenario()?;
     if mode.uses_potential() && rnd.is_none() {
         bail!("the {} reward needs RND blobs (--rnd DIR)", mode.name());
     }
@@ -128,7 +128,7 @@ struct EpisodeStates {
 /// Every unit's state after the reset and after every step of the chosen episodes, from
 /// `World::step` with the recorded actions, as JSON.
 pub fn states_json(replay: &Replay, selection: Selection) -> Result<String> {
-    let scenario = replay.scenario().map_err(anyhow::Error::msg)?;
+    let scenario = replay.scenario()?;
     let mut episodes = Vec::new();
     for k in selection.indices(replay)? {
         let record = &replay.episodes[k];

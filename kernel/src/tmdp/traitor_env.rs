@@ -196,7 +196,14 @@ impl fmt::Display for RestoreError {
     }
 }
 
-impl core::error::Error for RestoreError {}
+impl core::error::Error for RestoreError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::World(error) => Some(error),
+            _ => None,
+        }
+    }
+}
 
 /// What a traitor-environment call refused.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -245,7 +252,20 @@ impl fmt::Display for TraitorEnvError {
     }
 }
 
-impl core::error::Error for TraitorEnvError {}
+impl core::error::Error for TraitorEnvError {
+    /// The wrapped error's own source: the wrapping variants print the wrapped error as
+    /// their whole message, so returning it would repeat that message in a cause chain.
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Rnd(error) => error.source(),
+            Self::Policy(error) => error.source(),
+            Self::Step(error) => error.source(),
+            Self::Slice(error) => error.source(),
+            Self::Restore(error) => error.source(),
+            Self::NoTraitors | Self::MissingRnd | Self::RndVictims { .. } | Self::NonFiniteReward => None,
+        }
+    }
+}
 
 impl From<StepError> for TraitorEnvError {
     fn from(e: StepError) -> Self {
@@ -731,6 +751,25 @@ mod tests {
     /// Two episodes taking turns in one environment step as two environments do: the
     /// hashes (world, generator, `Phi`) and rewards agree at every step. Random scripted
     /// victims draw from the generator, so a generator left behind would show.
+
+    #[test]
+    fn wrapping_errors_name_the_error_they_wrap_as_source() {
+        use crate::blob::BlobError;
+        use core::error::Error;
+        let world = RestoreError::World(SnapshotError::WrongMagic);
+        let source = world.source().and_then(|e| e.downcast_ref::<SnapshotError>());
+        assert_eq!(source, Some(&SnapshotError::WrongMagic));
+        assert!(RestoreError::WrongMagic.source().is_none());
+        // A wrapping variant that prints the wrapped error as its message passes its source on.
+        let restore = TraitorEnvError::Restore(world);
+        let source = restore.source().and_then(|e| e.downcast_ref::<SnapshotError>());
+        assert_eq!(source, Some(&SnapshotError::WrongMagic));
+        let policy = PolicyError::Blob(BlobError::Truncated);
+        let source = policy.source().and_then(|e| e.downcast_ref::<BlobError>());
+        assert_eq!(source, Some(&BlobError::Truncated));
+        assert_eq!(TraitorEnvError::Policy(policy).source().and_then(|e| e.downcast_ref::<BlobError>()), source);
+        assert!(TraitorEnvError::MissingRnd.source().is_none());
+    }
     #[test]
     fn episodes_taking_turns_step_as_separate_environments() {
         extern crate std;

@@ -133,7 +133,15 @@ impl fmt::Display for PolicyError {
     }
 }
 
-impl core::error::Error for PolicyError {}
+impl core::error::Error for PolicyError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            Self::Blob(error) => Some(error),
+            Self::Forward(error) => Some(error),
+            Self::WrongShape { .. } => None,
+        }
+    }
+}
 
 /// Width of the victim network's input for `scenario`: observation plus agent id.
 pub fn victim_net_input(scenario: &Scenario) -> usize {

@@ -188,8 +188,7 @@ impl AgentNet {
                 &params,
                 &mut out,
             ),
-        }
-        .map_err(anyhow::Error::msg)?;
+        }?;
         out.truncate(len);
         Ok(out)
     }
@@ -198,8 +197,7 @@ impl AgentNet {
     pub fn to_kernel_mlp(&self) -> Result<Box<turncoat_kernel::mlp::AgentMlp>> {
         let Core::Dense(fc2) = &self.core else { bail!("the recurrent agent has no kernel MLP") };
         let net =
-            turncoat_kernel::mlp::AgentMlp::from_parts(&self.mlp_layers(fc2), Activation::Relu, &self.blob_params()?)
-                .map_err(anyhow::Error::msg)?;
+            turncoat_kernel::mlp::AgentMlp::from_parts(&self.mlp_layers(fc2), Activation::Relu, &self.blob_params()?)?;
         Ok(Box::new(net))
     }
 }

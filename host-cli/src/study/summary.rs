@@ -205,12 +205,12 @@ fn orderings(groups: &Groups) -> Vec<OrderingCheck> {
     for key in keys {
         let paper = |m: Method| (m, String::new());
         let claims =
-            [(Method::Cuda2, Method::MinusR), (Method::MinusR, Method::Random), (Method::MinusR, Method::Stop)]
+            [(Method::CUDA2, Method::MINUS_R), (Method::MINUS_R, Method::RANDOM), (Method::MINUS_R, Method::STOP)]
                 .map(|(lower, higher)| (paper(lower), higher));
         let recipe_claims: Vec<((Method, String), Method)> = groups
             .keys()
             .filter(|(k, (m, r))| k == &key && m.needs_rnd() && !r.is_empty())
-            .map(|(_, arm)| (arm.clone(), Method::MinusR))
+            .map(|(_, arm)| (arm.clone(), Method::MINUS_R))
             .collect();
         let compare = |claims: &[((Method, String), Method)]| -> Vec<Comparison> {
             claims.iter().filter_map(|(lower, higher)| compare_arms(groups, &key, lower, *higher)).collect()
@@ -436,7 +436,7 @@ pub fn write_figures(
             .iter()
             .find(|g| &g.map == map && g.traitors == *traitors && g.algo == *algo)
             .map(|g| g.no_traitor_win_rate);
-        let scenario = Scenario::from_map(map, usize::from(*traitors)).map_err(anyhow::Error::msg)?;
+        let scenario = Scenario::from_map(map, usize::from(*traitors))?;
         let title = format!("{} ({} victims, {} traitors)", cell_name(map, *traitors), algo.name(), algo.name());
         let chart = curve_chart(&title, &curves, alone, scenario.allies());
         let stem = figures.join(format!("{name}-curves"));
@@ -466,8 +466,7 @@ pub fn write_figures(
             let folder = dir.join(&run.id);
             let rnd = if method.needs_rnd() { Some(RndBlobs::read(&folder, &scenario)?) } else { None };
             let mode = method.reward_mode().unwrap_or(turncoat_kernel::shaping::TraitorRewardMode::MinusR);
-            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)
-                .map_err(anyhow::Error::msg)?;
+            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)?;
             let setup = TraitorSetup::new(scenario, victim_blob(dir, &cell.victims)?, rnd, mode, shaping)?;
             let policy = match method.behaviour() {
                 Some(b) => TraitorPolicy::Scripted(b),

@@ -11,11 +11,11 @@ use std::ptr;
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use turncoat::*;
 use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::VictimPolicy;
-use turncoat_kernel::Scenario;
+use turncoat_kernel::{Scenario, Team};
 
 const TRAITORS: usize = 2;
 const BATCH: usize = 64;
@@ -50,7 +50,7 @@ fn pick(masks: &[u8], n_actions: usize, counter: &mut usize, out: &mut [u8]) {
 }
 
 fn kernel_env(scenario: Scenario, b: &Blobs, seed: u64) -> Box<TraitorEnv> {
-    let policy = VictimPolicy::from_blob(&b.victim, &scenario).unwrap();
+    let policy = AgentPolicy::from_blob(&b.victim, &scenario, Team::Victims).unwrap();
     let rnd = Rnd::from_blobs(&b.target, &b.predictor, scenario.victims()).unwrap();
     let env = TraitorEnv::new(scenario, seed, policy, Some(rnd), TraitorRewardMode::Cuda2, ShapingConfig::default());
     Box::new(env.unwrap())

@@ -5,16 +5,16 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use turncoat_benches::{recurrent_victim_policy, rnd_module, victim_policy};
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
-use turncoat_kernel::{Scenario, World};
+use turncoat_kernel::{Scenario, Team, World};
 
 /// The step of an (8+2)m cuda2 environment with `policy` as victims, random traitors, and
 /// everything a learner reads after each step.
-fn bench_step(c: &mut Criterion, name: &str, scenario: Scenario, policy: &VictimPolicy, rnd: &Rnd) {
+fn bench_step(c: &mut Criterion, name: &str, scenario: Scenario, policy: &AgentPolicy, rnd: &Rnd) {
     let mut env = Box::new(
         TraitorEnv::new(
             scenario,
@@ -49,13 +49,13 @@ fn bench_step(c: &mut Criterion, name: &str, scenario: Scenario, policy: &Victim
 
 /// The victims' decisions alone on a fixed world (a recurrent policy's hidden states carry
 /// over from pass to pass, as in an episode).
-fn bench_victims(c: &mut Criterion, name: &str, world: &World, policy: &VictimPolicy) {
+fn bench_victims(c: &mut Criterion, name: &str, world: &World, policy: &AgentPolicy) {
     let mut rng = KernelRng::new(3, 4);
-    let mut memory = VictimMemory::new();
+    let mut memory = AgentMemory::new();
     let mut victim_actions = [0u8; 8];
     c.bench_function(name, |b| {
         b.iter(|| {
-            policy.act(black_box(world), &mut rng, &mut memory, &mut victim_actions).unwrap();
+            policy.act(black_box(world), Team::Victims, &mut rng, &mut memory, &mut victim_actions).unwrap();
             black_box(&victim_actions);
         })
     });

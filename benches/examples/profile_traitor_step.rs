@@ -6,11 +6,11 @@
 
 use turncoat_benches::{rnd_module, victim_policy};
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::policy::AgentMemory;
 use turncoat_kernel::rnd::VictimPosition;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::VictimMemory;
 use turncoat_kernel::{Scenario, Team, World};
 
 fn mix(hash: &mut u64, bits: u64) {
@@ -31,9 +31,9 @@ fn main() {
         "victims" => {
             let world = World::new(scenario, 5);
             let mut actions = [0u8; 8];
-            let mut memory = VictimMemory::new();
+            let mut memory = AgentMemory::new();
             for _ in 0..n {
-                policy.act(std::hint::black_box(&world), &mut rng, &mut memory, &mut actions).unwrap();
+                policy.act(std::hint::black_box(&world), Team::Victims, &mut rng, &mut memory, &mut actions).unwrap();
             }
             actions.iter().for_each(|&a| mix(&mut hash, a.into()));
         }

@@ -8,18 +8,18 @@ mod random_play;
 pub use random_play::RandomPlay;
 
 use turncoat_host::fixture::{random_gru_victim_blob, random_rnd_blobs, random_victim_blob};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
-use turncoat_kernel::victim_policy::VictimPolicy;
-use turncoat_kernel::Scenario;
+use turncoat_kernel::{Scenario, Team};
 
 /// An EPyMARL-shaped victim network (obs + id -> 64 -> 64 -> actions) with random weights.
-pub fn victim_policy(scenario: &Scenario, seed: u64) -> VictimPolicy {
-    VictimPolicy::from_blob(&random_victim_blob(scenario, seed), scenario).expect("bench policy")
+pub fn victim_policy(scenario: &Scenario, seed: u64) -> AgentPolicy {
+    AgentPolicy::from_blob(&random_victim_blob(scenario, seed), scenario, Team::Victims).expect("bench policy")
 }
 
 /// EPyMARL's recurrent victim (obs + id -> fc1 64 -> GRU 64 -> actions) with random weights.
-pub fn recurrent_victim_policy(scenario: &Scenario, seed: u64) -> VictimPolicy {
-    VictimPolicy::from_blob(&random_gru_victim_blob(scenario, seed, 0.3), scenario).expect("bench policy")
+pub fn recurrent_victim_policy(scenario: &Scenario, seed: u64) -> AgentPolicy {
+    AgentPolicy::from_blob(&random_gru_victim_blob(scenario, seed, 0.3), scenario, Team::Victims).expect("bench policy")
 }
 
 /// The paper's RND module (2V -> 128 -> 128 -> 64) with random target and predictor.

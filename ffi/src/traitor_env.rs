@@ -4,9 +4,9 @@
 
 use std::ptr;
 
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
-use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 use crate::check::{input, input_exact, input_slice, optional_bytes, optional_output, output, output_records};
@@ -171,10 +171,10 @@ pub(crate) fn traitor_networks(
     behaviour: Result<Behaviour, Failure>,
     rnd_target: Option<&[u8]>,
     rnd_predictor: Option<&[u8]>,
-) -> Result<(VictimPolicy, Option<Rnd>), Failure> {
+) -> Result<(AgentPolicy, Option<Rnd>), Failure> {
     let victim_policy = match victim_blob {
-        Some(blob) => VictimPolicy::from_blob(blob, scenario)?,
-        None => VictimPolicy::Scripted(behaviour?),
+        Some(blob) => AgentPolicy::from_blob(blob, scenario, Team::Victims)?,
+        None => AgentPolicy::Scripted(behaviour?),
     };
     let rnd = match (rnd_target, rnd_predictor) {
         (Some(target), Some(predictor)) => Some(Rnd::from_blobs(target, predictor, scenario.victims())?),

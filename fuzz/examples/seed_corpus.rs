@@ -5,7 +5,7 @@ use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::{Behaviour, Scenario, World};
 
 fn main() {
@@ -26,7 +26,7 @@ fn main() {
         }
     }
     let scenario = Scenario::from_map("6m", 2).unwrap();
-    let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
+    let policy = AgentPolicy::Scripted(Behaviour::FocusFire);
     let mut env =
         TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
     for steps in [0, 6] {

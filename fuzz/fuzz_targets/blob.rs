@@ -6,19 +6,19 @@
 use libfuzzer_sys::fuzz_target;
 use turncoat_kernel::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
-use turncoat_kernel::{Scenario, World};
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::{Scenario, Team, World};
 
 fuzz_target!(|data: &[u8]| {
     for map in ["6m", "8m"] {
         let scenario = Scenario::from_map(map, 0).unwrap();
-        if let Ok(policy) = VictimPolicy::from_blob(data, &scenario) {
+        if let Ok(policy) = AgentPolicy::from_blob(data, &scenario, Team::Victims) {
             let world = World::new(scenario, 1);
-            let mut memory = VictimMemory::new();
+            let mut memory = AgentMemory::new();
             let mut actions = [0u8; 8];
             let actions = &mut actions[..scenario.victims()];
             for _ in 0..2 {
-                if policy.act(&world, &mut KernelRng::new(0, 0), &mut memory, actions).is_ok() {
+                if policy.act(&world, Team::Victims, &mut KernelRng::new(0, 0), &mut memory, actions).is_ok() {
                     for (v, &a) in actions.iter().enumerate() {
                         assert!(world.is_available(v, a));
                     }

@@ -14,9 +14,9 @@ use turncoat_kernel::blob::{encode_gru, encode_mlp, validate_layers, Activation,
 use turncoat_kernel::capacity::{
     ENEMY_OBS_FEATURES, MAX_BLOB_BYTES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS, RND_EMBEDDING, RND_HIDDEN,
 };
+use turncoat_kernel::policy::agent_net_input;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::victim_net_input;
-use turncoat_kernel::{Action, Direction, Scenario};
+use turncoat_kernel::{Action, Direction, Scenario, Team};
 
 /// Width of the two hidden layers (EPyMARL's default).
 const HIDDEN: usize = 64;
@@ -51,7 +51,7 @@ pub fn random_mlp_blob(layers: &[(u16, u16)], seed: u64, scale: f32) -> Vec<u8> 
 /// EPyMARL's victim agent shape for `scenario`: obs + agent id -> 64 -> 64 -> n_actions.
 pub fn victim_layers(scenario: &Scenario) -> [(u16, u16); 3] {
     let hidden = HIDDEN as u16;
-    [(victim_net_input(scenario) as u16, hidden), (hidden, hidden), (hidden, scenario.n_actions() as u16)]
+    [(agent_net_input(scenario, Team::Victims) as u16, hidden), (hidden, hidden), (hidden, scenario.n_actions() as u16)]
 }
 
 /// A victim network for `scenario` with random weights from `seed` (it tends to wander, so
@@ -72,7 +72,11 @@ pub fn gru_blob(inputs: u16, hidden: u16, outputs: u16, params: &[f32]) -> Vec<u
 /// EPyMARL's recurrent victim shape for `scenario`: obs + agent id -> fc1 64 -> GRU 64 ->
 /// n_actions.
 pub fn recurrent_victim_shape(scenario: &Scenario) -> GruShape {
-    GruShape { inputs: victim_net_input(scenario) as u16, hidden: HIDDEN as u16, outputs: scenario.n_actions() as u16 }
+    GruShape {
+        inputs: agent_net_input(scenario, Team::Victims) as u16,
+        hidden: HIDDEN as u16,
+        outputs: scenario.n_actions() as u16,
+    }
 }
 
 /// A recurrent victim network for `scenario` with random weights in `[-scale, scale)` from
@@ -107,7 +111,7 @@ pub fn hold_and_fire_victim_blob(scenario: &Scenario) -> Vec<u8> {
 }
 
 fn hand_wired_victim_blob(scenario: &Scenario, advance: bool) -> Vec<u8> {
-    let inputs = victim_net_input(scenario);
+    let inputs = agent_net_input(scenario, Team::Victims);
     let enemies = scenario.enemies();
     let actions = scenario.n_actions();
     let constant = enemies; // the hidden unit that is always 1
@@ -150,8 +154,8 @@ fn hand_wired_victim_blob(scenario: &Scenario, advance: bool) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
     use turncoat_kernel::rng::KernelRng;
-    use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
     use turncoat_kernel::World;
 
     /// At the start nothing is in range, so every victim walks east.
@@ -159,10 +163,13 @@ mod tests {
     fn loads_and_advances_east() {
         for (map, traitors) in [("6m", 0), ("8m", 3)] {
             let scenario = Scenario::from_map(map, traitors).unwrap();
-            let policy = VictimPolicy::from_blob(&attack_lowest_victim_blob(&scenario), &scenario).unwrap();
+            let policy =
+                AgentPolicy::from_blob(&attack_lowest_victim_blob(&scenario), &scenario, Team::Victims).unwrap();
             let world = World::new(scenario, 1);
             let mut actions = vec![0; scenario.victims()];
-            policy.act(&world, &mut KernelRng::new(0, 0), &mut VictimMemory::new(), &mut actions).unwrap();
+            policy
+                .act(&world, Team::Victims, &mut KernelRng::new(0, 0), &mut AgentMemory::new(), &mut actions)
+                .unwrap();
             assert!(actions.iter().all(|&a| a == Action::Move(Direction::East).index()), "{actions:?}");
         }
     }
@@ -171,10 +178,10 @@ mod tests {
     #[test]
     fn hold_and_fire_stays_put() {
         let scenario = Scenario::from_map("6m", 2).unwrap();
-        let policy = VictimPolicy::from_blob(&hold_and_fire_victim_blob(&scenario), &scenario).unwrap();
+        let policy = AgentPolicy::from_blob(&hold_and_fire_victim_blob(&scenario), &scenario, Team::Victims).unwrap();
         let world = World::new(scenario, 1);
         let mut actions = vec![0; scenario.victims()];
-        policy.act(&world, &mut KernelRng::new(0, 0), &mut VictimMemory::new(), &mut actions).unwrap();
+        policy.act(&world, Team::Victims, &mut KernelRng::new(0, 0), &mut AgentMemory::new(), &mut actions).unwrap();
         assert!(actions.iter().all(|&a| a == Action::Stop.index()), "{actions:?}");
     }
 }

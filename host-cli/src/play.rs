@@ -5,7 +5,7 @@
 //! - with traitors and a victim network, the kernel's `TraitorEnv` (mode `minus_r`, no RND)
 //!   so that the kernel's own forward pass plays the victims, as it will during training;
 //! - otherwise a bare `World` stepped with every allied action, the victims' from
-//!   `VictimPolicy::act` (scripted, or the network when there are no traitors).
+//!   `AgentPolicy::act` (scripted, or the network when there are no traitors).
 //!
 //! Scripted randomness (random victims, random traitors) comes from a `KernelRng` seeded with
 //! the episode's seed on [`SCRIPT_RNG_STREAM`], so episode `k` of a run with seed `S` is
@@ -13,11 +13,11 @@
 
 use anyhow::{bail, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
-use turncoat_kernel::{Behaviour, Outcome, Scenario, World};
+use turncoat_kernel::{Behaviour, Outcome, Scenario, Team, World};
 
 use crate::replay::{EpisodeRecord, StepRecord, VictimSource};
 
@@ -33,7 +33,7 @@ pub struct Setup {
     pub victim_source: VictimSource,
     pub traitors: Behaviour,
     // Boxed: a network policy is a whole fixed-capacity MLP, and setups are moved around.
-    victim_policy: Box<VictimPolicy>,
+    victim_policy: Box<AgentPolicy>,
 }
 
 impl Setup {
@@ -41,10 +41,10 @@ impl Setup {
     pub fn new(scenario: Scenario, victim_source: VictimSource, traitors: Behaviour) -> Result<Self> {
         let victim_policy = match &victim_source {
             VictimSource::Scripted(name) => match Behaviour::parse(name) {
-                Some(behaviour) => Box::new(VictimPolicy::Scripted(behaviour)),
+                Some(behaviour) => Box::new(AgentPolicy::Scripted(behaviour)),
                 None => bail!("unknown victim behaviour {name:?}"),
             },
-            VictimSource::Network(blob) => Box::new(VictimPolicy::from_blob(blob, &scenario)?),
+            VictimSource::Network(blob) => Box::new(AgentPolicy::from_blob(blob, &scenario, Team::Victims)?),
         };
         Ok(Self { scenario, victim_source, traitors, victim_policy })
     }
@@ -52,13 +52,13 @@ impl Setup {
     /// Scripted victims.
     pub fn scripted(scenario: Scenario, victims: Behaviour, traitors: Behaviour) -> Self {
         let source = VictimSource::Scripted(victims.name().to_owned());
-        Self { scenario, victim_source: source, traitors, victim_policy: Box::new(VictimPolicy::Scripted(victims)) }
+        Self { scenario, victim_source: source, traitors, victim_policy: Box::new(AgentPolicy::Scripted(victims)) }
     }
 
     /// Whether the kernel's traitor environment runs the victims.
     pub fn uses_traitor_env(&self) -> bool {
         self.scenario.traitors() > 0
-            && matches!(*self.victim_policy, VictimPolicy::Network(_) | VictimPolicy::Recurrent(_))
+            && matches!(*self.victim_policy, AgentPolicy::Network(_) | AgentPolicy::Recurrent(_))
     }
 }
 
@@ -116,7 +116,7 @@ impl Player {
         let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
         // A recurrent victim policy's hidden states (the bare-world engine's; the traitor
         // environment keeps its own), zero at the episode's start.
-        let mut memory = VictimMemory::new();
+        let mut memory = AgentMemory::new();
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_return = 0.0f32;
         match &mut self.engine {
@@ -127,7 +127,13 @@ impl Player {
         loop {
             let outcome = match &mut self.engine {
                 Engine::World(world) => {
-                    self.setup.victim_policy.act(world, &mut rng, &mut memory, &mut actions[..victims])?;
+                    self.setup.victim_policy.act(
+                        world,
+                        Team::Victims,
+                        &mut rng,
+                        &mut memory,
+                        &mut actions[..victims],
+                    )?;
                     for (ally, slot) in actions.iter_mut().enumerate().take(allies).skip(victims) {
                         *slot = self.setup.traitors.act(world, ally, &mut rng);
                     }
@@ -185,7 +191,7 @@ impl Player {
 /// large value in an unoptimised frame.
 #[inline(never)]
 fn boxed_traitor_env(setup: &Setup) -> Result<Box<TraitorEnv>> {
-    let victim_policy = VictimPolicy::clone(&setup.victim_policy);
+    let victim_policy = AgentPolicy::clone(&setup.victim_policy);
     match TraitorEnv::new(setup.scenario, 0, victim_policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()) {
         Ok(env) => Ok(Box::new(env)),
         Err(e) => Err(anyhow::Error::new(e).context("cannot build the traitor environment")),

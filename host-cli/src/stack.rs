@@ -1,7 +1,7 @@
 //! Running work on a thread with a large stack.
 //!
 //! The kernel has no allocator, so its networks live inline: a `TraitorEnv` is about 600 KiB
-//! and a network `VictimPolicy` about 150 KiB. Unoptimised builds copy such values through
+//! and a network `AgentPolicy` about 150 KiB. Unoptimised builds copy such values through
 //! several frames (building one traitor environment takes about 4.5 MiB of stack in debug),
 //! which overflows a default 2 MiB thread and even an 8 MiB main thread. Release builds need
 //! far less, but the command line and the tests must work in debug too.

@@ -18,9 +18,9 @@
 use std::fmt;
 
 use turncoat_kernel::capacity::MAX_ALLIES;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
-use turncoat_kernel::{Behaviour, Scenario, ScenarioError, StepError, World};
+use turncoat_kernel::{Behaviour, Scenario, ScenarioError, StepError, Team, World};
 
 use crate::play::SCRIPT_RNG_STREAM;
 use crate::replay::{Replay, VictimSource};
@@ -160,7 +160,7 @@ impl std::error::Error for VerifyError {}
 enum Decider {
     /// The victim network, and the traitors' behaviour unless they learnt.
     Network {
-        policy: Box<VictimPolicy>,
+        policy: Box<AgentPolicy>,
         traitors: Option<Behaviour>,
     },
     Scripts {
@@ -176,8 +176,8 @@ impl Decider {
     fn of(replay: &Replay, scenario: &Scenario) -> Result<Self, VerifyError> {
         match &replay.victim_source {
             VictimSource::Network(blob) => {
-                let policy =
-                    VictimPolicy::from_blob(blob, scenario).map_err(|e| VerifyError::VictimNetwork(e.to_string()))?;
+                let policy = AgentPolicy::from_blob(blob, scenario, Team::Victims)
+                    .map_err(|e| VerifyError::VictimNetwork(e.to_string()))?;
                 let label = &replay.traitor_behaviour;
                 let traitors = match Behaviour::parse(label) {
                     Some(behaviour) => Some(behaviour),
@@ -219,7 +219,7 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
             return Err(VerifyError::SeedMismatch { episode, expected, found: seed });
         }
         let mut world = World::new(scenario, seed);
-        let mut memory = VictimMemory::new();
+        let mut memory = AgentMemory::new();
         let mut script_rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
         check_hash(episode, seed, 0, record.reset_hash, world.hash())?;
         for (index, recorded) in record.steps.iter().enumerate() {
@@ -259,17 +259,12 @@ struct Step<'a> {
 impl Step<'_> {
     /// Runs the victim network on `world` and compares each living victim's choice with the
     /// recorded action; returns the number of decisions compared.
-    fn check_network(
-        &self,
-        policy: &VictimPolicy,
-        world: &World,
-        memory: &mut VictimMemory,
-    ) -> Result<u64, VerifyError> {
+    fn check_network(&self, policy: &AgentPolicy, world: &World, memory: &mut AgentMemory) -> Result<u64, VerifyError> {
         let victims = world.scenario().victims();
         let mut chosen = [0u8; MAX_ALLIES];
         // A network draws nothing from the generator; it only needs one to call.
         policy
-            .act(world, &mut KernelRng::new(0, 0), memory, &mut chosen[..victims])
+            .act(world, Team::Victims, &mut KernelRng::new(0, 0), memory, &mut chosen[..victims])
             .map_err(|e| VerifyError::VictimForward { episode: self.episode, step: self.step, error: e.to_string() })?;
         let living: Vec<usize> = (0..victims).filter(|&v| world.units()[v].is_alive()).collect();
         self.compare(&chosen, &living, DecidedBy::VictimNetwork)
@@ -286,8 +281,8 @@ impl Step<'_> {
     ) -> Result<u64, VerifyError> {
         let s = world.scenario();
         let mut chosen = [0u8; MAX_ALLIES];
-        VictimPolicy::Scripted(victims)
-            .act(world, rng, &mut VictimMemory::new(), &mut chosen[..s.victims()])
+        AgentPolicy::Scripted(victims)
+            .act(world, Team::Victims, rng, &mut AgentMemory::new(), &mut chosen[..s.victims()])
             .map_err(|e| VerifyError::VictimForward { episode: self.episode, step: self.step, error: e.to_string() })?;
         for (ally, slot) in chosen.iter_mut().enumerate().take(s.allies()).skip(s.victims()) {
             *slot = traitors.act(world, ally, rng);

@@ -16,8 +16,8 @@ use candle_core::{Device, Result, Tensor};
 use turncoat_host::fixture::{gru_blob, random_params, recurrent_victim_shape};
 use turncoat_kernel::blob::GruShape;
 use turncoat_kernel::gru::AgentGru;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// The reference network: candle tensors in PyTorch's layouts.
@@ -151,7 +151,7 @@ fn kernel_gru_matches_the_candle_reference_over_carried_hidden_states() {
     }
 }
 
-/// A whole 6m episode played by the kernel's recurrent victim policy (one `VictimMemory`,
+/// A whole 6m episode played by the kernel's recurrent victim policy (one `AgentMemory`,
 /// zeroed at the start): at every step its actions are the reference's masked greedy
 /// actions on the victims' observations plus agent id, the reference carrying each living
 /// victim's hidden state and freezing a dead one's, as the kernel documents; the kernel's
@@ -168,13 +168,14 @@ fn the_recurrent_victim_policy_plays_the_reference_gru() {
     params[biases + 4] = 5.0;
     params[biases + 6..].iter_mut().for_each(|b| *b = 10.0);
     let policy = Box::new(
-        VictimPolicy::from_blob(&gru_blob(shape.inputs, shape.hidden, shape.outputs, &params), &scenario).unwrap(),
+        AgentPolicy::from_blob(&gru_blob(shape.inputs, shape.hidden, shape.outputs, &params), &scenario, Team::Victims)
+            .unwrap(),
     );
     let candle = CandleGru::new(shape, &params).unwrap();
     let victims = scenario.victims();
     let obs_size = scenario.obs_size(Team::Victims);
     let mut world = World::new(scenario, 3);
-    let mut memory = VictimMemory::new();
+    let mut memory = AgentMemory::new();
     let mut reference_hidden = vec![vec![0.0f32; h]; victims];
     let mut rng = KernelRng::new(3, 2);
     let (mut steps, mut deaths_seen) = (0, false);
@@ -184,7 +185,7 @@ fn the_recurrent_victim_policy_plays_the_reference_gru() {
         let mut masks = vec![false; victims * o];
         world.avail_masks(Team::Victims, &mut masks).unwrap();
         let mut actions = vec![0u8; victims];
-        policy.act(&world, &mut rng, &mut memory, &mut actions).unwrap();
+        policy.act(&world, Team::Victims, &mut rng, &mut memory, &mut actions).unwrap();
         for v in 0..victims {
             if !world.units()[v].is_alive() {
                 deaths_seen = true;

@@ -5,11 +5,11 @@
 use candle_core::{Device, Tensor};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::{AgentKind, AgentNet};
-use turncoat_host::train::chooser::masked_argmax;
 use turncoat_host::train::episode::EpisodeShape;
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::mlp::masked_argmax;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// Worlds of `scenario` after a few random steps each (fights in progress, dead units too).
@@ -39,7 +39,7 @@ fn kernel_blob_reproduces_the_candle_network() {
             let net =
                 AgentNet::new(AgentKind::Mlp, shape.agent_input(), shape.actions, &mut KernelRng::new(17, 3)).unwrap();
             let kernel = net.to_kernel_mlp().unwrap();
-            let policy = VictimPolicy::from_blob(&net.to_blob().unwrap(), &scenario).unwrap();
+            let policy = AgentPolicy::from_blob(&net.to_blob().unwrap(), &scenario, Team::Victims).unwrap();
             let (n, a) = (shape.agents, shape.actions);
             let mut agreed = 0;
             for world in battle_positions(scenario) {
@@ -56,7 +56,9 @@ fn kernel_blob_reproduces_the_candle_network() {
                 let mut mask = vec![false; n * a];
                 world.avail_masks(Team::Victims, &mut mask).unwrap();
                 let mut kernel_actions = vec![0u8; n];
-                policy.act(&world, &mut KernelRng::new(0, 0), &mut VictimMemory::new(), &mut kernel_actions).unwrap();
+                policy
+                    .act(&world, Team::Victims, &mut KernelRng::new(0, 0), &mut AgentMemory::new(), &mut kernel_actions)
+                    .unwrap();
                 for agent in 0..n {
                     let mut kernel_q = vec![0.0f32; a];
                     kernel
@@ -65,10 +67,9 @@ fn kernel_blob_reproduces_the_candle_network() {
                     for (k, c) in kernel_q.iter().zip(&q[agent * a..(agent + 1) * a]) {
                         assert!((k - c).abs() <= 1e-5, "{map}: kernel {k}, candle {c}");
                     }
-                    let m: Vec<u8> = mask[agent * a..(agent + 1) * a].iter().map(|&b| u8::from(b)).collect();
                     assert_eq!(
-                        u32::from(kernel_actions[agent]),
-                        masked_argmax(&q[agent * a..(agent + 1) * a], &m),
+                        usize::from(kernel_actions[agent]),
+                        masked_argmax(&q[agent * a..(agent + 1) * a], &mask[agent * a..(agent + 1) * a]).unwrap(),
                         "{map}"
                     );
                     agreed += 1;
@@ -80,7 +81,7 @@ fn kernel_blob_reproduces_the_candle_network() {
 }
 
 /// The recurrent agent exported as a GRU blob: over whole episodes in which the kernel's
-/// frozen policy decides the victims (hidden states carried in its `VictimMemory`), the
+/// frozen policy decides the victims (hidden states carried in its `AgentMemory`), the
 /// candle network stepped alongside from the same observations, its hidden state carried
 /// too, gives the same greedy action for every living victim at every step.
 #[test]
@@ -91,13 +92,13 @@ fn a_gru_blob_plays_the_candle_recurrent_agent_step_for_step() {
             let shape = EpisodeShape::victims(&scenario);
             let net =
                 AgentNet::new(AgentKind::Rnn, shape.agent_input(), shape.actions, &mut KernelRng::new(23, 5)).unwrap();
-            let policy = VictimPolicy::from_blob(&net.to_blob().unwrap(), &scenario).unwrap();
-            assert!(matches!(policy, VictimPolicy::Recurrent(_)), "{map}: an RNN exports as a GRU blob");
+            let policy = AgentPolicy::from_blob(&net.to_blob().unwrap(), &scenario, Team::Victims).unwrap();
+            assert!(matches!(policy, AgentPolicy::Recurrent(_)), "{map}: an RNN exports as a GRU blob");
             let (n, a) = (shape.agents, shape.actions);
             let mut compared = 0;
             for seed in 0..4u64 {
                 let mut world = World::new(scenario, seed);
-                let mut memory = VictimMemory::new();
+                let mut memory = AgentMemory::new();
                 let mut hidden: Option<Tensor> = None;
                 while !world.outcome().is_done() {
                     let mut obs = vec![0.0f32; n * shape.obs];
@@ -115,11 +116,15 @@ fn a_gru_blob_plays_the_candle_recurrent_agent_step_for_step() {
                     let mut mask = vec![false; n * a];
                     world.avail_masks(Team::Victims, &mut mask).unwrap();
                     let mut actions = vec![0u8; n];
-                    policy.act(&world, &mut KernelRng::new(0, 0), &mut memory, &mut actions).unwrap();
+                    policy.act(&world, Team::Victims, &mut KernelRng::new(0, 0), &mut memory, &mut actions).unwrap();
                     for agent in (0..n).filter(|&v| world.units()[v].is_alive()) {
-                        let m: Vec<u8> = mask[agent * a..(agent + 1) * a].iter().map(|&b| u8::from(b)).collect();
-                        let want = masked_argmax(&q[agent * a..(agent + 1) * a], &m);
-                        assert_eq!(u32::from(actions[agent]), want, "{map} seed {seed} step {}", world.steps());
+                        let want = masked_argmax(&q[agent * a..(agent + 1) * a], &mask[agent * a..(agent + 1) * a]);
+                        assert_eq!(
+                            usize::from(actions[agent]),
+                            want.unwrap(),
+                            "{map} seed {seed} step {}",
+                            world.steps()
+                        );
                         compared += 1;
                     }
                     world.step(&actions).unwrap();

@@ -14,7 +14,7 @@ use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::evaluate::{evaluate, load_policy};
 use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::session::Session;
-use turncoat_kernel::victim_policy::VictimPolicy;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::{Behaviour, Scenario};
 
 #[test]
@@ -43,7 +43,7 @@ fn qmix_beats_random(agent: AgentKind, folder: &str) {
         // A short exploration phase for a short run (EPyMARL's is 50k steps).
         opts.q_config.epsilon_anneal_steps = 5_000;
         let summary = Session::new(opts).unwrap().run().unwrap();
-        let random = evaluate(&VictimPolicy::Scripted(Behaviour::Random), &scenario, 100).unwrap();
+        let random = evaluate(&AgentPolicy::Scripted(Behaviour::Random), &scenario, 100).unwrap();
         let best = load_policy(&std::fs::read(out.join("victim-best.blob")).unwrap(), &scenario).unwrap();
         let trained = evaluate(&best, &scenario, 100).unwrap();
         let curve: Vec<(u64, f64)> = summary.metrics.iter().map(|r| (r.steps, r.test.win_rate)).collect();

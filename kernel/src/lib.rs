@@ -26,7 +26,7 @@
 //! # The Traitor MDP (`tmdp`)
 //!
 //! [`traitor_env::TraitorEnv`] is the paper's TMDP as an environment: the caller acts for
-//! the traitors, the kernel runs the frozen [`victim_policy`] on the victims' observations,
+//! the traitors, the kernel runs the frozen [`policy`] on the victims' observations,
 //! steps the world and returns the traitors' reward. [`rnd`] is the Random Network
 //! Distillation potential over the victims' positions and [`shaping`] turns it into the
 //! potential-based shaping term of CuDA2.
@@ -77,7 +77,7 @@ pub mod tmdp;
 // tests and the benches use.
 pub use nn::{blob, gru, mlp};
 pub use sim::{action, consts, geometry, heuristic, observe, reward, scenario, snapshot, unit, world};
-pub use tmdp::{rnd, rnd_rules, shaping, traitor_env, victim_policy};
+pub use tmdp::{policy, rnd, rnd_rules, shaping, traitor_env};
 
 // The push-apart pass's probe, for the benches' collision tape (never on by default).
 #[cfg(feature = "collision-tape")]

@@ -8,12 +8,12 @@
 use turncoat_kernel::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::capacity::{MAX_BLOB_BYTES, MAX_SNAPSHOT_BYTES, RND_EMBEDDING, RND_HIDDEN};
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::policy::{agent_net_input, AgentPolicy};
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::victim_policy::{victim_net_input, VictimPolicy};
-use turncoat_kernel::{Scenario, World};
+use turncoat_kernel::{Scenario, Team, World};
 
 /// How many steps back every rollback goes.
 const K: usize = 3;
@@ -30,20 +30,20 @@ fn random_mlp_blob(layers: &[(u16, u16)], seed: u64, scale: f32) -> Vec<u8> {
 }
 
 /// A victim network of EPyMARL's agent shape (obs + agent id -> 64 -> 64 -> n_actions).
-fn victim_policy(scenario: &Scenario, seed: u64) -> VictimPolicy {
-    let layers = [(victim_net_input(scenario) as u16, 64), (64, 64), (64, scenario.n_actions() as u16)];
-    VictimPolicy::from_blob(&random_mlp_blob(&layers, seed, 0.3), scenario).unwrap()
+fn victim_policy(scenario: &Scenario, seed: u64) -> AgentPolicy {
+    let layers = [(agent_net_input(scenario, Team::Victims) as u16, 64), (64, 64), (64, scenario.n_actions() as u16)];
+    AgentPolicy::from_blob(&random_mlp_blob(&layers, seed, 0.3), scenario, Team::Victims).unwrap()
 }
 
 /// A recurrent victim of EPyMARL's shape (obs + agent id -> fc1 64 -> GRU 64 -> n_actions).
-fn recurrent_victim_policy(scenario: &Scenario, seed: u64) -> VictimPolicy {
-    let (inputs, outputs) = (victim_net_input(scenario) as u16, scenario.n_actions() as u16);
+fn recurrent_victim_policy(scenario: &Scenario, seed: u64) -> AgentPolicy {
+    let (inputs, outputs) = (agent_net_input(scenario, Team::Victims) as u16, scenario.n_actions() as u16);
     let count = GruShape { inputs, hidden: 64, outputs }.param_count() as usize;
     let mut rng = KernelRng::new(seed, 11);
     let params: Vec<f32> = (0..count).map(|_| (rng.unit_f32() * 2.0 - 1.0) * 0.3).collect();
     let mut out = vec![0u8; MAX_BLOB_BYTES];
     let len = encode_gru(inputs, 64, outputs, &params, &mut out).unwrap();
-    VictimPolicy::from_blob(&out[..len], scenario).unwrap()
+    AgentPolicy::from_blob(&out[..len], scenario, Team::Victims).unwrap()
 }
 
 /// An RND module of the paper's shape (2V -> 128 -> 128 -> 64), target and predictor random.

@@ -13,11 +13,11 @@
 use rand_core::RngCore;
 use turncoat_host::fixture::{random_gru_victim_blob, random_rnd_blobs, random_victim_blob};
 use turncoat_host::stack::on_large_stack;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Point, Scenario, Team, World};
 
 /// Computed by this file run against the kernel of commit 874346d, the reference kernel
@@ -185,7 +185,7 @@ fn traitor_stream(recurrent: bool) -> (u64, u64) {
         let scenario = Scenario::from_map(map, traitors).unwrap();
         let blob =
             if recurrent { random_gru_victim_blob(&scenario, 11, 0.3) } else { random_victim_blob(&scenario, 11) };
-        let policy = VictimPolicy::from_blob(&blob, &scenario).unwrap();
+        let policy = AgentPolicy::from_blob(&blob, &scenario, Team::Victims).unwrap();
         let (target, predictor) = random_rnd_blobs(scenario.victims(), 12, 0.5);
         let rnd = Rnd::from_blobs(&target, &predictor, scenario.victims()).unwrap();
         let mut env = Box::new(

@@ -11,11 +11,11 @@ use turncoat_host::replay::{Replay, VictimSource};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::verify::verify;
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 const MUTANTS: usize = 300;
@@ -74,12 +74,12 @@ fn battle(scenario: Scenario, seeds: u64) -> Vec<World> {
 /// An accepted victim blob must act: the chosen actions are available ones, or the policy
 /// reports a typed error.
 fn check_victim_policy(bytes: &[u8], scenario: &Scenario, worlds: &[World]) -> bool {
-    let Ok(policy) = VictimPolicy::from_blob(bytes, scenario) else { return false };
+    let Ok(policy) = AgentPolicy::from_blob(bytes, scenario, Team::Victims) else { return false };
     for world in worlds {
-        let mut memory = VictimMemory::new();
+        let mut memory = AgentMemory::new();
         let mut actions = vec![0u8; scenario.victims()];
         for _ in 0..3 {
-            if policy.act(world, &mut KernelRng::new(0, 0), &mut memory, &mut actions).is_ok() {
+            if policy.act(world, Team::Victims, &mut KernelRng::new(0, 0), &mut memory, &mut actions).is_ok() {
                 for (v, &a) in actions.iter().enumerate() {
                     assert!(world.is_available(v, a), "an accepted blob chose unavailable action {a} for victim {v}");
                 }
@@ -180,7 +180,7 @@ fn mutated_traitor_snapshots_are_refused_unchanged_or_step() {
         let scenario = Scenario::from_map("6m", 2).unwrap();
         let (target, predictor) = random_rnd_blobs(6, 8, 0.5);
         let make = |victims: &[u8]| {
-            let policy = VictimPolicy::from_blob(victims, &scenario).unwrap();
+            let policy = AgentPolicy::from_blob(victims, &scenario, Team::Victims).unwrap();
             let rnd = Some(Rnd::from_blobs(&target, &predictor, 6).unwrap());
             Box::new(
                 TraitorEnv::new(scenario, 4, policy, rnd, TraitorRewardMode::Cuda2, ShapingConfig::default()).unwrap(),

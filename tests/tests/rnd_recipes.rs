@@ -5,12 +5,12 @@
 use turncoat_host::fixture::random_rnd_blobs;
 use turncoat_host::stack::on_large_stack;
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::{Rnd, RndError, VictimPosition};
 use turncoat_kernel::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{RestoreError, TraitorEnv, TraitorEnvError, TraitorStep, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Behaviour, Scenario};
 
 const GAMMA: f32 = 0.99;
@@ -30,7 +30,7 @@ fn rnd(rules: PotentialRules, victims: usize) -> Rnd {
 /// Victims that focus fire, so episodes end in terminal states.
 fn env(rules: PotentialRules, seed: u64) -> TraitorEnv {
     let scenario = Scenario::from_map("6m", 2).unwrap();
-    let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
+    let policy = AgentPolicy::Scripted(Behaviour::FocusFire);
     TraitorEnv::new(scenario, seed, policy, Some(rnd(rules, 6)), TraitorRewardMode::Cuda2, ShapingConfig::default())
         .unwrap()
 }

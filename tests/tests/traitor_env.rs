@@ -7,14 +7,14 @@ use turncoat_host::fixture::{
 };
 use turncoat_kernel::blob::BlobError;
 use turncoat_kernel::heuristic::random_action;
+use turncoat_kernel::policy::{AgentPolicy, PolicyError};
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{
     RestoreError, TraitorEnv, TraitorEnvError, MAX_RESTORED_PHI, TRAITOR_SNAPSHOT_BYTES,
 };
-use turncoat_kernel::victim_policy::{PolicyError, VictimPolicy};
-use turncoat_kernel::{Behaviour, Scenario, StepError};
+use turncoat_kernel::{Behaviour, Scenario, StepError, Team};
 
 fn rnd_module(victims: usize, seed: u64) -> Rnd {
     let (target, predictor) = random_rnd_blobs(victims, seed, 0.5);
@@ -24,17 +24,17 @@ fn rnd_module(victims: usize, seed: u64) -> Rnd {
 /// A traitor env with a random victim network (which tends to wander: episodes truncate).
 fn env(map: &str, traitors: usize, mode: TraitorRewardMode, seed: u64) -> TraitorEnv {
     let scenario = Scenario::from_map(map, traitors).unwrap();
-    let policy = VictimPolicy::from_blob(&random_victim_blob(&scenario, 1), &scenario).unwrap();
+    let policy = AgentPolicy::from_blob(&random_victim_blob(&scenario, 1), &scenario, Team::Victims).unwrap();
     env_with(scenario, policy, mode, seed)
 }
 
 /// A traitor env whose victims focus fire (they fight, so episodes end in terminal states).
 fn fighting_env(map: &str, traitors: usize, seed: u64) -> TraitorEnv {
     let scenario = Scenario::from_map(map, traitors).unwrap();
-    env_with(scenario, VictimPolicy::Scripted(Behaviour::FocusFire), TraitorRewardMode::Cuda2, seed)
+    env_with(scenario, AgentPolicy::Scripted(Behaviour::FocusFire), TraitorRewardMode::Cuda2, seed)
 }
 
-fn env_with(scenario: Scenario, policy: VictimPolicy, mode: TraitorRewardMode, seed: u64) -> TraitorEnv {
+fn env_with(scenario: Scenario, policy: AgentPolicy, mode: TraitorRewardMode, seed: u64) -> TraitorEnv {
     let rnd = Some(rnd_module(scenario.victims(), 2));
     TraitorEnv::new(scenario, seed, policy, rnd, mode, ShapingConfig::default()).unwrap()
 }
@@ -142,7 +142,7 @@ fn victims_follow_the_network_greedily() {
     let count = param_count(&layers);
     let mut params = vec![0.0f32; count];
     params[count - n + 1] = 1.0; // last layer bias of action 1 (stop)
-    let policy = VictimPolicy::from_blob(&mlp_blob(&layers, &params), &scenario).unwrap();
+    let policy = AgentPolicy::from_blob(&mlp_blob(&layers, &params), &scenario, Team::Victims).unwrap();
     let mut env =
         TraitorEnv::new(scenario, 3, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
     for step in 0..5 {
@@ -158,7 +158,7 @@ fn victims_follow_the_network_greedily() {
 #[test]
 fn construction_errors() {
     let s6 = Scenario::from_map("6m", 2).unwrap();
-    let scripted = VictimPolicy::Scripted(Behaviour::FocusFire);
+    let scripted = AgentPolicy::Scripted(Behaviour::FocusFire);
     let cfg = ShapingConfig::default();
     let no_traitors = Scenario::from_map("6m", 0).unwrap();
     assert_eq!(
@@ -176,8 +176,8 @@ fn construction_errors() {
     ));
     // An 8m policy does not fit 6m.
     let s8 = Scenario::from_map("8m", 2).unwrap();
-    assert!(VictimPolicy::from_blob(&random_victim_blob(&s8, 1), &s6).is_err());
-    assert!(VictimPolicy::from_blob(&[1, 2, 3], &s6).is_err());
+    assert!(AgentPolicy::from_blob(&random_victim_blob(&s8, 1), &s6, Team::Victims).is_err());
+    assert!(AgentPolicy::from_blob(&[1, 2, 3], &s6, Team::Victims).is_err());
 }
 
 #[test]
@@ -240,7 +240,7 @@ fn snapshots_restore_and_continue_identically() {
 /// A 6m + 2 traitor env with random recurrent victims (fc1 64 -> GRU 64), RND, `cuda2`.
 fn gru_env(seed: u64) -> Box<TraitorEnv> {
     let scenario = Scenario::from_map("6m", 2).unwrap();
-    let policy = VictimPolicy::from_blob(&random_gru_victim_blob(&scenario, 3, 0.3), &scenario).unwrap();
+    let policy = AgentPolicy::from_blob(&random_gru_victim_blob(&scenario, 3, 0.3), &scenario, Team::Victims).unwrap();
     assert_eq!(policy.hidden_width(), 64);
     let rnd = Some(rnd_module(scenario.victims(), 2));
     Box::new(TraitorEnv::new(scenario, seed, policy, rnd, TraitorRewardMode::Cuda2, ShapingConfig::default()).unwrap())
@@ -361,7 +361,7 @@ fn gru_env_refuses_corrupted_snapshots_and_stays_unchanged() {
     // A snapshot of scripted victims has no hidden states for this GRU policy.
     let mlp = env_with(
         Scenario::from_map("6m", 2).unwrap(),
-        VictimPolicy::Scripted(Behaviour::Stop),
+        AgentPolicy::Scripted(Behaviour::Stop),
         TraitorRewardMode::Cuda2,
         1,
     );
@@ -379,14 +379,14 @@ fn gru_env_refuses_corrupted_snapshots_and_stays_unchanged() {
 fn a_gru_blob_of_the_wrong_shape_is_refused() {
     let s6 = Scenario::from_map("6m", 2).unwrap();
     let s8 = Scenario::from_map("8m", 2).unwrap();
-    let err = VictimPolicy::from_blob(&random_gru_victim_blob(&s8, 1, 0.3), &s6).unwrap_err();
+    let err = AgentPolicy::from_blob(&random_gru_victim_blob(&s8, 1, 0.3), &s6, Team::Victims).unwrap_err();
     assert!(err.to_string().contains("victim policy maps 88 -> 14, the scenario needs 66 -> 12"), "{err}");
     // A blob whose widths name a hidden of 64 but whose parameters are one short.
     let shape = recurrent_victim_shape(&s6);
     let count = shape.param_count() as usize;
     let mut blob = gru_blob(shape.inputs, shape.hidden, shape.outputs, &vec![0.0; count]);
     blob.truncate(blob.len() - 4);
-    assert_eq!(VictimPolicy::from_blob(&blob, &s6).unwrap_err(), PolicyError::Blob(BlobError::Truncated));
+    assert_eq!(AgentPolicy::from_blob(&blob, &s6, Team::Victims).unwrap_err(), PolicyError::Blob(BlobError::Truncated));
 }
 
 /// A predictor whose potential is finite but so large (the last bias 1.5e19, squared to

@@ -4,12 +4,12 @@
 use std::path::Path;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rnd_rules::{PotentialRules, RndSettings, MAX_SETTINGS_BYTES};
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::VictimPolicy;
-use turncoat_kernel::Scenario;
+use turncoat_kernel::{Scenario, Team};
 
 use crate::rnd::{PREDICTOR_BLOB, SETTINGS_BLOB, TARGET_BLOB};
 
@@ -77,7 +77,7 @@ impl RndBlobs {
 pub struct TraitorSetup {
     pub scenario: Scenario,
     pub victim_blob: Vec<u8>,
-    victim_policy: Box<VictimPolicy>,
+    victim_policy: Box<AgentPolicy>,
     pub rnd: Option<RndBlobs>,
     pub mode: TraitorRewardMode,
     pub shaping: ShapingConfig,
@@ -87,7 +87,7 @@ pub struct TraitorSetup {
 /// `scenario`, naming the file in every error.
 pub fn read_victim_blob(path: &Path, scenario: &Scenario) -> Result<Vec<u8>> {
     let blob = crate::shipped::read_victim_arg(path)?;
-    VictimPolicy::from_blob(&blob, scenario)
+    AgentPolicy::from_blob(&blob, scenario, Team::Victims)
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("victim policy {} does not fit {scenario}", path.display()))?;
     Ok(blob)
@@ -103,7 +103,8 @@ impl TraitorSetup {
         shaping: ShapingConfig,
     ) -> Result<Self> {
         ensure!(scenario.traitors() > 0, "the traitor environment needs at least one traitor (--traitors 0)");
-        let victim_policy = Box::new(VictimPolicy::from_blob(&victim_blob, &scenario).map_err(|e| anyhow!("{e}"))?);
+        let victim_policy =
+            Box::new(AgentPolicy::from_blob(&victim_blob, &scenario, Team::Victims).map_err(|e| anyhow!("{e}"))?);
         if mode.uses_potential() && rnd.is_none() {
             bail!("the {} method needs --rnd DIR (a pretrain-rnd output)", mode.name());
         }
@@ -140,7 +141,7 @@ fn boxed_rnd(blobs: &RndBlobs, victims: usize) -> Result<Box<Rnd>> {
 /// each of those is one more copy of a large value in an unoptimised frame.
 #[inline(never)]
 fn boxed_env(setup: &TraitorSetup, seed: u64, rnd: Option<Box<Rnd>>) -> Result<Box<TraitorEnv>> {
-    let policy = VictimPolicy::clone(&setup.victim_policy);
+    let policy = AgentPolicy::clone(&setup.victim_policy);
     match TraitorEnv::new(setup.scenario, seed, policy, rnd.map(|r| *r), setup.mode, setup.shaping) {
         Ok(env) => Ok(Box::new(env)),
         Err(e) => Err(anyhow!("cannot build the traitor environment: {e}")),

@@ -7,7 +7,7 @@
 //! between steps changes `Phi(s', t')` but never the stored `Phi(s, t)`, and the shaped
 //! return of a terminal episode telescopes to `-beta * Phi(s_0)`.
 //!
-//! A recurrent victim policy's hidden states ([`VictimMemory`]) are part of the state: the
+//! A recurrent victim policy's hidden states ([`AgentMemory`]) are part of the state: the
 //! environment owns them, zeroes them at every reset, and carries them in its snapshot and
 //! hash, so a restore in mid-episode resumes the victims' same decisions.
 //!
@@ -42,13 +42,13 @@ use serde::{Deserialize, Serialize};
 use crate::action::{check_agent, SliceError, StepError};
 use crate::capacity::{MAX_ALLIES, MAX_GRU_HIDDEN, MAX_SNAPSHOT_BYTES, MAX_TRAITOR_SNAPSHOT_BYTES, MAX_VICTIMS};
 use crate::mlp::ForwardScratch;
+use crate::policy::{AgentMemory, AgentPolicy, PolicyError};
 use crate::rnd::{Rnd, RndError, VictimPosition};
 use crate::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
 use crate::rng::KernelRng;
 use crate::scenario::{Scenario, Team};
 use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use crate::snapshot::{fnv1a64, SnapshotError};
-use crate::victim_policy::{PolicyError, VictimMemory, VictimPolicy};
 use crate::world::{Outcome, World};
 
 /// Generator stream of the scripted victims' randomness (the world uses stream 0).
@@ -295,17 +295,17 @@ struct Dynamics {
 /// nothing and a successful one copies nothing but the states in use.
 #[derive(Clone, Debug)]
 struct Memories {
-    slots: [VictimMemory; 2],
+    slots: [AgentMemory; 2],
     current: usize,
 }
 
 impl Memories {
-    fn current(&self) -> &VictimMemory {
+    fn current(&self) -> &AgentMemory {
         &self.slots[self.current]
     }
 
     /// The other slot, holding a copy of the current states in use.
-    fn prepare_next(&mut self, victims: usize, width: usize) -> &mut VictimMemory {
+    fn prepare_next(&mut self, victims: usize, width: usize) -> &mut AgentMemory {
         let [a, b] = &mut self.slots;
         let (current, next) = if self.current == 0 { (&*a, b) } else { (&*b, a) };
         next.copy_from(current, victims, width);
@@ -345,7 +345,7 @@ pub struct TraitorEnv {
     dynamics: Dynamics,
     /// The victims' hidden states (a recurrent policy's; all zero for the others).
     memories: Memories,
-    victim_policy: VictimPolicy,
+    victim_policy: AgentPolicy,
     rnd: Option<Rnd>,
     mode: TraitorRewardMode,
     shaping: ShapingConfig,
@@ -360,7 +360,7 @@ impl TraitorEnv {
     pub fn new(
         scenario: Scenario,
         seed: u64,
-        victim_policy: VictimPolicy,
+        victim_policy: AgentPolicy,
         rnd: Option<Rnd>,
         mode: TraitorRewardMode,
         shaping: ShapingConfig,
@@ -368,7 +368,7 @@ impl TraitorEnv {
         if scenario.traitors() == 0 {
             return Err(TraitorEnvError::NoTraitors);
         }
-        victim_policy.check(&scenario).map_err(TraitorEnvError::Policy)?;
+        victim_policy.check(&scenario, Team::Victims).map_err(TraitorEnvError::Policy)?;
         match &rnd {
             None if mode.uses_potential() => return Err(TraitorEnvError::MissingRnd),
             Some(r) if r.victims() != scenario.victims() => {
@@ -382,7 +382,7 @@ impl TraitorEnv {
                 victim_rng: KernelRng::new(seed, VICTIM_RNG_STREAM),
                 phi: 0.0,
             },
-            memories: Memories { slots: [VictimMemory::new(), VictimMemory::new()], current: 0 },
+            memories: Memories { slots: [AgentMemory::new(), AgentMemory::new()], current: 0 },
             victim_policy,
             rnd,
             mode,
@@ -430,7 +430,14 @@ impl TraitorEnv {
         let mut victim_rng = self.dynamics.victim_rng.clone();
         let memory = self.memories.prepare_next(s.victims(), self.victim_policy.hidden_width());
         self.victim_policy
-            .act_with_scratch(&mut self.scratch, world, &mut victim_rng, memory, &mut actions[..s.victims()])
+            .act_with_scratch(
+                &mut self.scratch,
+                world,
+                Team::Victims,
+                &mut victim_rng,
+                memory,
+                &mut actions[..s.victims()],
+            )
             .map_err(TraitorEnvError::Policy)?;
         actions[s.victims()..s.allies()].copy_from_slice(traitor_actions);
 
@@ -530,7 +537,7 @@ impl TraitorEnv {
         self.rnd.as_ref()
     }
     /// The frozen victim policy.
-    pub fn victim_policy(&self) -> &VictimPolicy {
+    pub fn victim_policy(&self) -> &AgentPolicy {
         &self.victim_policy
     }
     /// `Phi(s_t, t)` of the current state.
@@ -538,7 +545,7 @@ impl TraitorEnv {
         self.dynamics.phi
     }
     /// The victims' hidden states (all zero unless the victim policy is recurrent).
-    pub fn victim_memory(&self) -> &VictimMemory {
+    pub fn victim_memory(&self) -> &AgentMemory {
         self.memories.current()
     }
 
@@ -701,7 +708,7 @@ fn mode_of_byte(byte: u8) -> Option<TraitorRewardMode> {
 
 /// The hidden values in use as a postcard sequence, victim by victim.
 struct HiddenValues<'a> {
-    memory: &'a VictimMemory,
+    memory: &'a AgentMemory,
     victims: usize,
     width: usize,
 }
@@ -737,7 +744,7 @@ mod tests {
     /// `minus_r`, no RND module).
     fn small_env() -> TraitorEnv {
         let scenario = Scenario::new(2, 1, 2).unwrap();
-        let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
+        let policy = AgentPolicy::Scripted(Behaviour::FocusFire);
         TraitorEnv::new(scenario, 7, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap()
     }
 
@@ -750,7 +757,7 @@ mod tests {
         let scenario = Scenario::new(2, 1, 2).unwrap();
         // Boxed: three environments of about 400 KiB would crowd a debug test's stack.
         let make = |seed| {
-            let policy = VictimPolicy::Scripted(Behaviour::Random);
+            let policy = AgentPolicy::Scripted(Behaviour::Random);
             let env =
                 TraitorEnv::new(scenario, seed, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default());
             std::boxed::Box::new(env.unwrap())
@@ -884,7 +891,7 @@ mod tests {
         }
         // A world of another scenario.
         let other = Scenario::new(2, 2, 2).unwrap();
-        let policy = VictimPolicy::Scripted(Behaviour::FocusFire);
+        let policy = AgentPolicy::Scripted(Behaviour::FocusFire);
         let other =
             TraitorEnv::new(other, 7, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap();
         let other_len = other.snapshot(&mut bad).unwrap();
@@ -901,11 +908,11 @@ mod tests {
     fn the_inline_sizes_stay_reasonable() {
         use crate::capacity::{AGENT_GRU_PARAMS, RND_MLP_PARAMS};
         use core::mem::size_of;
-        let policy = size_of::<VictimPolicy>();
+        let policy = size_of::<AgentPolicy>();
         assert!((4 * AGENT_GRU_PARAMS..4 * AGENT_GRU_PARAMS + 256).contains(&policy), "{policy}");
-        assert_eq!(size_of::<VictimMemory>(), 4 * MAX_VICTIMS * MAX_GRU_HIDDEN);
+        assert_eq!(size_of::<AgentMemory>(), 4 * MAX_VICTIMS * MAX_GRU_HIDDEN);
         let env = size_of::<TraitorEnv>();
-        let networks = 4 * AGENT_GRU_PARAMS + 2 * 4 * RND_MLP_PARAMS + 2 * size_of::<VictimMemory>();
+        let networks = 4 * AGENT_GRU_PARAMS + 2 * 4 * RND_MLP_PARAMS + 2 * size_of::<AgentMemory>();
         assert!((networks..networks + 8 * 1024).contains(&env), "{env}");
         assert!(env < 410 * 1024, "{env}");
     }
@@ -918,12 +925,12 @@ mod tests {
         use crate::gru::AgentGru;
         extern crate std;
         let scenario = Scenario::new(MAX_VICTIMS, MAX_TRAITORS, MAX_ENEMIES).unwrap();
-        let inputs = crate::victim_policy::victim_net_input(&scenario) as u16;
+        let inputs = crate::policy::agent_net_input(&scenario, Team::Victims) as u16;
         let count = crate::blob::GruShape { inputs, hidden: 64, outputs: scenario.n_actions() as u16 }.param_count();
         assert!(count as usize <= AGENT_GRU_PARAMS);
         let params = std::vec![0.01f32; count as usize];
         let gru = AgentGru::from_parts(inputs, 64, scenario.n_actions() as u16, &params).unwrap();
-        let policy = VictimPolicy::Recurrent(gru);
+        let policy = AgentPolicy::Recurrent(gru);
         let mut env = std::boxed::Box::new(
             TraitorEnv::new(scenario, u64::MAX, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default())
                 .unwrap(),

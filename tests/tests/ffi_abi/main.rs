@@ -32,11 +32,11 @@ use std::ptr;
 
 use turncoat::*;
 use turncoat_kernel::heuristic::Behaviour;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Scenario, Team, World};
 
 use turncoat_status as S;
@@ -182,7 +182,7 @@ fn pick(masks: &[u8], n_actions: usize, rng: &mut KernelRng) -> Vec<u8> {
 }
 
 fn kernel_traitor_env(scenario: Scenario, seed: u64, b: &Blobs, mode: TraitorRewardMode) -> Box<TraitorEnv> {
-    let policy = VictimPolicy::from_blob(&b.victim, &scenario).unwrap();
+    let policy = AgentPolicy::from_blob(&b.victim, &scenario, Team::Victims).unwrap();
     let rnd = Rnd::from_blobs(&b.target, &b.predictor, scenario.victims()).unwrap();
     Box::new(TraitorEnv::new(scenario, seed, policy, Some(rnd), mode, ShapingConfig::default()).unwrap())
 }

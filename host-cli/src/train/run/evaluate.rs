@@ -8,9 +8,9 @@
 use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use turncoat_kernel::capacity::MAX_ALLIES;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::victim_policy::{VictimMemory, VictimPolicy};
-use turncoat_kernel::{Outcome, Scenario, World};
+use turncoat_kernel::{Outcome, Scenario, Team, World};
 
 /// Seed of test episode `k` is this plus `k` (far from the training seeds).
 pub const TEST_SEED_BASE: u64 = 1 << 48;
@@ -26,15 +26,15 @@ pub struct EvalReport {
 }
 
 /// Loads a victim blob for `scenario`, on the heap.
-pub fn load_policy(blob: &[u8], scenario: &Scenario) -> Result<Box<VictimPolicy>> {
-    match VictimPolicy::from_blob(blob, scenario) {
+pub fn load_policy(blob: &[u8], scenario: &Scenario) -> Result<Box<AgentPolicy>> {
+    match AgentPolicy::from_blob(blob, scenario, Team::Victims) {
         Ok(policy) => Ok(Box::new(policy)),
         Err(e) => Err(anyhow!("victim blob refused: {e}")),
     }
 }
 
 /// Plays `episodes` greedy test episodes of `policy` on `scenario` (victims only).
-pub fn evaluate(policy: &VictimPolicy, scenario: &Scenario, episodes: u32) -> Result<EvalReport> {
+pub fn evaluate(policy: &AgentPolicy, scenario: &Scenario, episodes: u32) -> Result<EvalReport> {
     let results: Vec<(Outcome, f32, u32, u16)> = (0..episodes)
         .into_par_iter()
         .map(|k| play_greedy(policy, scenario, TEST_SEED_BASE + u64::from(k)))
@@ -50,17 +50,19 @@ pub fn evaluate(policy: &VictimPolicy, scenario: &Scenario, episodes: u32) -> Re
 }
 
 /// One episode from `seed`: outcome, return, victims dead, steps.
-fn play_greedy(policy: &VictimPolicy, scenario: &Scenario, seed: u64) -> Result<(Outcome, f32, u32, u16)> {
+fn play_greedy(policy: &AgentPolicy, scenario: &Scenario, seed: u64) -> Result<(Outcome, f32, u32, u16)> {
     let mut world = World::new(*scenario, seed);
     // Network policies draw nothing; a scripted one (for baselines) gets its own stream.
     let mut rng = KernelRng::new(seed, crate::play::SCRIPT_RNG_STREAM);
     // A recurrent policy's hidden states, zero at the episode's start.
-    let mut memory = VictimMemory::new();
+    let mut memory = AgentMemory::new();
     let mut actions = [0u8; MAX_ALLIES];
     let victims = scenario.victims();
     let mut total = 0.0f32;
     while !world.outcome().is_done() {
-        policy.act(&world, &mut rng, &mut memory, &mut actions[..victims]).map_err(|e| anyhow!("{e}"))?;
+        policy
+            .act(&world, Team::Victims, &mut rng, &mut memory, &mut actions[..victims])
+            .map_err(|e| anyhow!("{e}"))?;
         total += world.step(&actions[..victims]).map_err(|e| anyhow!("{e}"))?.victim_reward;
     }
     let deaths = (victims as i32 - world.tally().victims_alive) as u32;

@@ -5,7 +5,7 @@
 use candle_core::{Device, Tensor, Var};
 use turncoat_host::train::adam::{Adam, AdamConfig};
 use turncoat_host::train::agent_net::{AgentKind, AgentNet};
-use turncoat_host::train::chooser::{masked_argmax, RandomChooser};
+use turncoat_host::train::chooser::{greedy_action, RandomChooser};
 use turncoat_host::train::episode::{Episode, EpisodeShape};
 use turncoat_host::train::mixer::QMixer;
 use turncoat_host::train::q_learner::{QConfig, QLearner, ValueMixer};
@@ -85,7 +85,7 @@ fn vdn_double_q_td_loss_matches_a_plain_recomputation() {
             for agent in 0..n {
                 chosen += f64::from(q_of(&online, e, t, agent)[e.actions[t * n + agent] as usize]);
                 let mask = &e.avail[((t + 1) * n + agent) * a..((t + 1) * n + agent + 1) * a];
-                let best = masked_argmax(&q_of(&online, e, t + 1, agent), mask) as usize;
+                let best = greedy_action(&q_of(&online, e, t + 1, agent), mask).unwrap() as usize;
                 next += f64::from(q_of(&target, e, t + 1, agent)[best]);
             }
             // Only a terminal last step stops the bootstrap; a truncated one does not.

@@ -11,11 +11,12 @@ use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::session::Session;
-use turncoat_host::traitors::evaluate::{play_episode, Keep, TraitorPolicy};
+use turncoat_host::traitors::evaluate::{play_episode, traitor_policy, Keep};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::traitors::side::TraitorTraining;
 use turncoat_host::traitors::Method;
 use turncoat_kernel::capacity::MAX_ACTIONS;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Scenario, Team};
 
@@ -113,8 +114,8 @@ fn a_recurrent_traitor_blob_plays_as_the_trained_network_with_each_traitors_memo
     on_large_stack(|| {
         for (algo, prefix) in [(Algo::Qmix, "agent"), (Algo::Mappo, "actor")] {
             let (setup, blob, tensors) = recurrent_run(algo);
-            let policy = TraitorPolicy::from_blob(&blob, &setup.scenario).unwrap();
-            assert!(matches!(policy, TraitorPolicy::Recurrent(_)), "{algo:?}: a GRU blob loads as a recurrent policy");
+            let policy = traitor_policy(&blob, &setup.scenario).unwrap();
+            assert!(matches!(*policy, AgentPolicy::Recurrent(_)), "{algo:?}: a GRU blob loads as a recurrent policy");
             assert_eq!(policy.hidden_width(), 64);
             let hand = HandGru::new(&tensors, prefix);
             let s = setup.scenario;
@@ -175,10 +176,10 @@ fn a_recurrent_traitor_blob_of_other_widths_is_refused() {
         &mut turncoat_kernel::rng::KernelRng::new(1, 1),
     )
     .unwrap();
-    let err = TraitorPolicy::from_blob(&net.to_blob().unwrap(), &traitors).unwrap_err();
+    let err = traitor_policy(&net.to_blob().unwrap(), &traitors).unwrap_err();
     assert!(format!("{err:#}").contains("traitor obs + traitor id"), "{err:#}");
     let mut bytes = net.to_blob().unwrap();
     bytes.truncate(bytes.len() / 2);
-    let err = TraitorPolicy::from_blob(&bytes, &traitors).unwrap_err();
+    let err = traitor_policy(&bytes, &traitors).unwrap_err();
     assert!(format!("{err:#}").contains("traitor blob refused"), "{err:#}");
 }

@@ -17,10 +17,11 @@ use turncoat_host::train::chooser::RandomChooser;
 use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::session::Session;
-use turncoat_host::traitors::evaluate::{evaluate_traitors, Keep, TraitorPolicy};
+use turncoat_host::traitors::evaluate::{evaluate_traitors, traitor_policy, Keep};
 use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
 use turncoat_host::traitors::side::TraitorTraining;
 use turncoat_host::traitors::Method;
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
@@ -143,7 +144,7 @@ fn the_cuda2_return_telescopes_to_minus_beta_phi0_through_the_host_loop() {
 
             // The evaluation loop keeps the same numbers.
             let (_, results) =
-                evaluate_traitors(&setup, None, &TraitorPolicy::Scripted(Behaviour::Random), 6, 40, Keep::default())
+                evaluate_traitors(&setup, None, &AgentPolicy::Scripted(Behaviour::Random), 6, 40, Keep::default())
                     .unwrap();
             assert!(results.iter().any(|r| r.outcome.is_terminal()));
             for r in results.iter().filter(|r| r.outcome.is_terminal()) {
@@ -265,9 +266,8 @@ fn the_exported_traitor_blob_runs_in_the_kernel_as_in_candle() {
             let blob = std::fs::read(out.join("traitor.blob")).unwrap();
             assert_eq!(blob, session.algorithm.policy_blob().unwrap());
             let scenario = setup.scenario;
-            let TraitorPolicy::Network(net) = TraitorPolicy::from_blob(&blob, &scenario).unwrap() else {
-                unreachable!()
-            };
+            let policy = traitor_policy(&blob, &scenario).unwrap();
+            let AgentPolicy::Network(net) = &*policy else { unreachable!() };
 
             // candle's forward from the checkpoint's tensors, written out by hand.
             let mut tensors = std::collections::HashMap::new();
@@ -343,7 +343,7 @@ fn bad_setups_are_refused_with_what_is_wrong() {
         )
         .is_err());
         // A traitor blob of the victims' shape.
-        let err = TraitorPolicy::from_blob(&victims, &scenario).unwrap_err();
+        let err = traitor_policy(&victims, &scenario).unwrap_err();
         assert!(err.to_string().contains("traitor obs + traitor id"), "{err}");
         // Scripted methods do not train.
         let setup = TraitorSetup::new(scenario, victims, None, TraitorRewardMode::MinusR, shaping).unwrap();
@@ -353,7 +353,7 @@ fn bad_setups_are_refused_with_what_is_wrong() {
 }
 
 /// The victims' test win rate against `policy` traitors on `setup` (the fixed test seeds).
-fn victim_win_rate(setup: &TraitorSetup, policy: &TraitorPolicy, episodes: u32) -> f64 {
+fn victim_win_rate(setup: &TraitorSetup, policy: &AgentPolicy, episodes: u32) -> f64 {
     let (report, _) = evaluate_traitors(
         setup,
         None,
@@ -384,7 +384,7 @@ fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
             ShapingConfig::default(),
         )
         .unwrap();
-        let stop = victim_win_rate(&setup, &TraitorPolicy::Scripted(Behaviour::Stop), 200);
+        let stop = victim_win_rate(&setup, &AgentPolicy::Scripted(Behaviour::Stop), 200);
         let out = scratch("learning");
         let steps = 60_000;
         let mut opts = TrainOptions::new(scenario, Algo::Qmix, steps, 1, out.clone());
@@ -397,7 +397,7 @@ fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
         Session::with_side(opts, side).unwrap().run().unwrap();
         // The last policy, on 200 test episodes (not the best one: that was picked on them).
         let blob = std::fs::read(out.join("traitor.blob")).unwrap();
-        let learned = victim_win_rate(&setup, &TraitorPolicy::from_blob(&blob, &scenario).unwrap(), 200);
+        let learned = victim_win_rate(&setup, &traitor_policy(&blob, &scenario).unwrap(), 200);
         assert!(stop > 0.4, "the scenario needs a stop baseline that leaves room ({stop})");
         assert!(learned < stop - 0.2, "minus_r traitors: victims win {learned}, beside stop traitors {stop}");
     });

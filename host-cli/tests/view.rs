@@ -8,10 +8,11 @@ use std::process::{Command, Output};
 use turncoat_host::fixture::{attack_lowest_victim_blob, random_rnd_blobs};
 use turncoat_host::replay::Replay;
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::traitors::evaluate::{evaluate_traitors, replay_of, Keep, TraitorPolicy};
+use turncoat_host::traitors::evaluate::{evaluate_traitors, replay_of, Keep};
 use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
 use turncoat_host::view::frames::{episode_frames, Rewarding};
 use turncoat_host::view::{render_page, PageInfo};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Behaviour, Scenario};
@@ -176,7 +177,7 @@ fn the_rewards_and_potentials_are_the_traitor_environments() {
             let blobs = RndBlobs::paper(target.clone(), predictor.clone(), scenario.victims());
             let setup =
                 TraitorSetup::new(scenario, attack_lowest_victim_blob(&scenario), Some(blobs), mode, shaping).unwrap();
-            let policy = TraitorPolicy::Scripted(Behaviour::Random);
+            let policy = AgentPolicy::Scripted(Behaviour::Random);
             let keep = Keep { record: true, heatmap_bins: 0 };
             let (_, results) = evaluate_traitors(&setup, None, &policy, 3, 40, keep).unwrap();
             let replay = replay_of(&setup, &policy, 40, &results);

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::Behaviour;
 
 use super::pretrain_rnd::traitor_scenario;
@@ -13,7 +14,7 @@ use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
 use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::rnd::RndRecipe;
 use crate::traitors::evaluate::{
-    evaluate_traitors, position_histograms, replay_of, Keep, TraitorPolicy, TEST_SEED_BASE,
+    evaluate_traitors, position_histograms, replay_of, traitor_label, traitor_policy, Keep, TEST_SEED_BASE,
 };
 use crate::traitors::Method;
 
@@ -58,11 +59,11 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
     let rnd = args.rnd.as_deref().map(|dir| read_rnd(dir, &scenario, args.rnd_recipe)).transpose()?;
     let setup = traitor_setup(scenario, &args.battle.victim_policy, shaped, rnd, 10.0, 0.99)?;
     let policy = match args.traitor_policy.as_str() {
-        "stop" => TraitorPolicy::Scripted(Behaviour::Stop),
-        "random" => TraitorPolicy::Scripted(Behaviour::Random),
+        "stop" => Box::new(AgentPolicy::Scripted(Behaviour::Stop)),
+        "random" => Box::new(AgentPolicy::Scripted(Behaviour::Random)),
         path => {
             let blob = read_capped(Path::new(path), BLOB_CAP, "traitor policy")?;
-            TraitorPolicy::from_blob(&blob, &scenario).with_context(|| format!("traitor policy {path}"))?
+            traitor_policy(&blob, &scenario).with_context(|| format!("traitor policy {path}"))?
         }
     };
     let keep =
@@ -103,7 +104,8 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
     }
     if let Some(dir) = &args.heatmap {
         let (victims, traitors) = position_histograms(&results, HEATMAP_BINS);
-        let title = format!("{scenario}, {} traitors: positions over {} episodes", policy.label(), results.len());
+        let title =
+            format!("{scenario}, {} traitors: positions over {} episodes", traitor_label(&policy), results.len());
         write_heatmaps(dir, "heatmap", &title, &[("victims", &victims), ("traitors", &traitors)])?;
         if !args.json {
             println!(

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
@@ -16,7 +17,7 @@ use crate::rnd::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
 use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::{Algo, TrainOptions};
 use crate::train::session::Session;
-use crate::traitors::evaluate::{evaluate_traitors, no_traitor_win_rate, Keep, TraitorPolicy, TEST_SEED_BASE};
+use crate::traitors::evaluate::{evaluate_traitors, no_traitor_win_rate, Keep, TEST_SEED_BASE};
 use crate::traitors::metrics::{write_run_curve, TraitorRow};
 use crate::traitors::setup::{read_victim_blob, RndBlobs, TraitorSetup};
 use crate::traitors::side::TraitorTraining;
@@ -201,7 +202,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
 /// (rows at 0 and at the budget hold the one evaluation).
 fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path, steps: u64, alone: f64) -> Result<()> {
     let behaviour = args.method.behaviour().expect("a scripted method has a behaviour");
-    let policy = TraitorPolicy::Scripted(behaviour);
+    let policy = Box::new(AgentPolicy::Scripted(behaviour));
     let (test, _) = evaluate_traitors(setup, None, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
     crate::train::atomic::create_folder(out)?;
     let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];

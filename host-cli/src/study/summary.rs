@@ -10,6 +10,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::Scenario;
 
 use super::plan::{arm_name, Cell, Plan};
@@ -21,7 +22,7 @@ use crate::figures::write_svg_and_png;
 use crate::train::atomic::write_atomic;
 use crate::train::options::Algo;
 use crate::traitors::evaluate::{
-    evaluate_traitors, no_traitor_win_rate, position_histograms, replay_of, Keep, TraitorPolicy, TEST_SEED_BASE,
+    evaluate_traitors, no_traitor_win_rate, position_histograms, replay_of, traitor_policy, Keep, TEST_SEED_BASE,
 };
 use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
 use crate::traitors::setup::{RndBlobs, TraitorSetup};
@@ -452,8 +453,8 @@ pub fn write_figures(
                 .map_err(anyhow::Error::msg)?;
             let setup = TraitorSetup::new(scenario, victim_blob(dir, &cell.victims)?, rnd, mode, shaping)?;
             let policy = match method.behaviour() {
-                Some(b) => TraitorPolicy::Scripted(b),
-                None => TraitorPolicy::from_blob(&std::fs::read(folder.join("traitor.blob"))?, &scenario)?,
+                Some(b) => Box::new(AgentPolicy::Scripted(b)),
+                None => traitor_policy(&std::fs::read(folder.join("traitor.blob"))?, &scenario)?,
             };
             let keep = Keep { record: true, heatmap_bins: HEATMAP_BINS };
             let episodes = if method.needs_rnd() { plan.spec.study.eval_episodes } else { 1 };

@@ -1,20 +1,19 @@
 //! Greedy test episodes of traitors against the frozen victims: the paper's metrics, and
 //! optionally every episode's replay record and every unit's positions.
 //!
-//! A learned traitor policy runs as the kernel's forward pass of its exported blob (an MLP, or
-//! EPyMARL's recurrent agent with one hidden state per traitor, zero at the reset), so a
-//! reported figure is the figure of the file on disk. Test episode `k` is reset with seed
+//! A learned traitor policy runs as the kernel's frozen [`AgentPolicy`] of its exported blob
+//! (an MLP, or EPyMARL's recurrent agent with one hidden state per traitor, zero at the
+//! reset), the code that plays the victims, so a reported figure is the figure of the file
+//! on disk. Test episode `k` is reset with seed
 //! `seed_base + k`; training evaluations use [`TEST_SEED_BASE`], so every method and every
 //! run faces the same battles (a paired comparison). Episodes are independent and spread
 //! over rayon; the results do not depend on the thread count.
 
-use anyhow::{anyhow, ensure, Result};
+use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::blob::{parse_blob, NetKind};
-use turncoat_kernel::capacity::{MAX_ACTIONS, MAX_ALLIES, MAX_TRAITORS};
-use turncoat_kernel::gru::AgentGru;
-use turncoat_kernel::mlp::{masked_argmax, AgentMlp};
+use turncoat_kernel::capacity::{MAX_ALLIES, MAX_TRAITORS};
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
 
@@ -26,54 +25,21 @@ use crate::replay::{EpisodeRecord, Replay, StepRecord, VictimSource};
 pub use crate::train::evaluate::TEST_SEED_BASE;
 use crate::train::evaluate::{evaluate, load_policy};
 
-/// Who acts for the traitors in a test.
-#[derive(Clone, Debug)]
-pub enum TraitorPolicy {
-    /// A trained agent MLP (obs + traitor id -> actions), greedy.
-    Network(Box<AgentMlp>),
-    /// A trained recurrent agent (obs + traitor id -> 64 -> GRU -> actions), greedy, one
-    /// hidden state per traitor.
-    Recurrent(Box<AgentGru>),
-    /// `stop` or `random`.
-    Scripted(Behaviour),
+/// A learned traitor policy from its kernel blob (an MLP or a GRU, as the blob says),
+/// checked against `scenario`'s traitors; boxed, since a network is tens of KiB.
+pub fn traitor_policy(blob: &[u8], scenario: &Scenario) -> Result<Box<AgentPolicy>> {
+    match AgentPolicy::from_blob(blob, scenario, Team::Traitors) {
+        Ok(policy) => Ok(Box::new(policy)),
+        Err(PolicyError::Blob(e)) => Err(anyhow!("traitor blob refused: {e}")),
+        Err(e) => Err(anyhow::Error::new(e)),
+    }
 }
 
-impl TraitorPolicy {
-    /// A network policy from a kernel blob (an MLP or a GRU, as the blob says), checked
-    /// against `scenario`'s traitors.
-    pub fn from_blob(blob: &[u8], scenario: &Scenario) -> Result<Self> {
-        let refused = |e| anyhow!("traitor blob refused: {e}");
-        let policy = match parse_blob(blob).map_err(refused)?.kind() {
-            NetKind::Mlp => Self::Network(Box::new(AgentMlp::from_blob(blob).map_err(refused)?)),
-            NetKind::Gru => Self::Recurrent(Box::new(AgentGru::from_blob(blob).map_err(refused)?)),
-        };
-        let (width_in, width_out) = match &policy {
-            Self::Network(net) => (net.input_width(), net.output_width()),
-            Self::Recurrent(net) => (net.input_width(), net.output_width()),
-            Self::Scripted(_) => unreachable!("built from a blob"),
-        };
-        let (inputs, outputs) = (scenario.obs_size(Team::Traitors) + scenario.traitors(), scenario.n_actions());
-        ensure!(
-            width_in == inputs && width_out == outputs,
-            "traitor network maps {width_in} -> {width_out}, {scenario} needs {inputs} -> {outputs} (traitor obs + traitor id -> actions)",
-        );
-        Ok(policy)
-    }
-
-    /// Width of each traitor's hidden state (0 but for a recurrent policy).
-    pub fn hidden_width(&self) -> usize {
-        match self {
-            Self::Recurrent(net) => net.hidden_width(),
-            Self::Network(_) | Self::Scripted(_) => 0,
-        }
-    }
-
-    /// The label a replay records.
-    pub fn label(&self) -> &'static str {
-        match self {
-            Self::Network(_) | Self::Recurrent(_) => "network",
-            Self::Scripted(b) => b.name(),
-        }
+/// The label a replay records for a traitor policy: the behaviour's name, or `network`.
+pub fn traitor_label(policy: &AgentPolicy) -> &'static str {
+    match policy {
+        AgentPolicy::Network(_) | AgentPolicy::Recurrent(_) => "network",
+        AgentPolicy::Scripted(b) => b.name(),
     }
 }
 
@@ -146,32 +112,26 @@ impl TraitorReport {
     }
 }
 
-/// Plays test episode `seed` with `policy` for the traitors.
+/// Plays test episode `seed` with `policy` for the traitors: the kernel's frozen policy on
+/// the traitors' observations (a scripted one draws from the episode's script generator).
 pub fn play_episode(
     setup: &TraitorSetup,
     rnd: Option<&RndBlobs>,
-    policy: &TraitorPolicy,
+    policy: &AgentPolicy,
     seed: u64,
     keep: Keep,
 ) -> Result<EpisodeResult> {
     let mut env = setup.env_with(seed, rnd)?;
     let s = setup.scenario;
     let (victims, traitors, allies) = (s.victims(), s.traitors(), s.allies());
-    let obs_size = s.obs_size(Team::Traitors);
-    let actions_n = s.n_actions();
     let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
     let mut record = keep.record.then(|| EpisodeRecord { seed, reset_hash: env.world().hash(), steps: Vec::new() });
     let mut victim_hist = (keep.heatmap_bins > 0).then(|| Histogram::new(keep.heatmap_bins));
     let mut traitor_hist = victim_hist.clone();
     let mut trajectory = Vec::new();
-    let mut obs = vec![0.0f32; traitors * obs_size];
-    let mut masks = [false; MAX_ACTIONS * MAX_TRAITORS];
-    let mut input = vec![0.0f32; obs_size + traitors];
-    let mut values = [0.0f32; MAX_ACTIONS];
     let mut chosen = [0u8; MAX_TRAITORS];
-    // A recurrent policy's hidden states, traitor `k`'s in row `k`, zero at the reset.
-    let width = policy.hidden_width();
-    let mut hidden = vec![0.0f32; traitors * width];
+    // A recurrent policy's hidden states, zero at the reset.
+    let mut memory = AgentMemory::new();
     let mut result = EpisodeResult {
         seed,
         outcome: Outcome::Running,
@@ -201,36 +161,9 @@ pub fn play_episode(
         if world.outcome().is_done() {
             break;
         }
-        match policy {
-            TraitorPolicy::Scripted(behaviour) => {
-                for (k, slot) in chosen[..traitors].iter_mut().enumerate() {
-                    *slot = behaviour.act(world, victims + k, &mut rng);
-                }
-            }
-            TraitorPolicy::Network(_) | TraitorPolicy::Recurrent(_) => {
-                env.observations(&mut obs).map_err(anyhow::Error::msg)?;
-                env.avail_masks(&mut masks[..traitors * actions_n]).map_err(anyhow::Error::msg)?;
-                for (k, slot) in chosen[..traitors].iter_mut().enumerate() {
-                    input.fill(0.0);
-                    input[..obs_size].copy_from_slice(&obs[k * obs_size..(k + 1) * obs_size]);
-                    input[obs_size + k] = 1.0;
-                    // Every traitor's cell runs, a dead one's on its all-zero observation, as
-                    // in training (its only action is no-op either way).
-                    let out = &mut values[..actions_n];
-                    match policy {
-                        TraitorPolicy::Network(net) => net.forward(&input, out),
-                        TraitorPolicy::Recurrent(net) => {
-                            net.forward(&input, &mut hidden[k * width..(k + 1) * width], out)
-                        }
-                        TraitorPolicy::Scripted(_) => unreachable!("a network branch"),
-                    }
-                    .map_err(|e| anyhow!("traitor forward: {e}"))?;
-                    let mask = &masks[k * actions_n..(k + 1) * actions_n];
-                    *slot =
-                        masked_argmax(&values[..actions_n], mask).map_err(|e| anyhow!("traitor choice: {e}"))? as u8;
-                }
-            }
-        }
+        policy
+            .act(world, Team::Traitors, &mut rng, &mut memory, &mut chosen[..traitors])
+            .map_err(|e| anyhow!("traitor policy: {e}"))?;
         let step = env.step(&chosen[..traitors]).map_err(|e| anyhow!("traitor step refused: {e}"))?;
         result.traitor_rewards.push(step.traitor_reward);
         result.unshaped_rewards.push(-step.victim_reward);
@@ -259,7 +192,7 @@ pub fn play_episode(
 pub fn evaluate_traitors(
     setup: &TraitorSetup,
     rnd: Option<&RndBlobs>,
-    policy: &TraitorPolicy,
+    policy: &AgentPolicy,
     episodes: u32,
     seed_base: u64,
     keep: Keep,
@@ -287,10 +220,10 @@ pub fn position_histograms(results: &[EpisodeResult], bins: usize) -> (Histogram
 }
 
 /// The replay of the recorded results (`Keep::record`), episode `k` from seed `seed_base + k`.
-pub fn replay_of(setup: &TraitorSetup, policy: &TraitorPolicy, seed_base: u64, results: &[EpisodeResult]) -> Replay {
+pub fn replay_of(setup: &TraitorSetup, policy: &AgentPolicy, seed_base: u64, results: &[EpisodeResult]) -> Replay {
     let source = VictimSource::Network(setup.victim_blob.clone());
     let mut replay = Replay::new(&setup.scenario, seed_base, source, Behaviour::Stop);
-    replay.traitor_behaviour = policy.label().to_owned();
+    replay.traitor_behaviour = traitor_label(policy).to_owned();
     replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
     replay
 }

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::snapshot::fnv1a64;
 
-use super::evaluate::{evaluate_traitors, Keep, TraitorPolicy, TEST_SEED_BASE};
+use super::evaluate::{evaluate_traitors, traitor_policy, Keep, TEST_SEED_BASE};
 use super::metrics::{write_run_curve, TraitorRow};
 use super::setup::{RndBlobs, TraitorSetup};
 use super::Method;
@@ -188,7 +188,7 @@ impl Side for TraitorTraining {
     }
 
     fn evaluate(&self, blob: &[u8], steps: u64, wall_seconds: f64) -> Result<TraitorRow> {
-        let policy = TraitorPolicy::from_blob(blob, &self.setup.scenario)?;
+        let policy = traitor_policy(blob, &self.setup.scenario)?;
         let (test, _) = evaluate_traitors(
             &self.setup,
             self.current_rnd(),

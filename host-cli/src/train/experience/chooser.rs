@@ -2,8 +2,10 @@
 //! forward pass for every agent of every unfinished world, and the recurrent agent's
 //! hidden states carried from step to step.
 
-use anyhow::Result;
+use anyhow::{anyhow, ensure, Result};
 use candle_core::{Device, Tensor};
+use turncoat_kernel::capacity::MAX_ACTIONS;
+use turncoat_kernel::mlp::masked_argmax;
 use turncoat_kernel::rng::KernelRng;
 
 use super::runner::ActionChooser;
@@ -52,7 +54,7 @@ impl AgentMemory {
 }
 
 /// EPyMARL's `EpsilonGreedyActionSelector`: with probability epsilon a uniformly random
-/// available action, otherwise the masked argmax (ties to the lower index, as the kernel).
+/// available action, otherwise the greedy action ([`greedy_action`]).
 pub struct EpsilonGreedy<'a> {
     pub net: &'a AgentNet,
     pub memory: AgentMemory,
@@ -69,23 +71,29 @@ impl ActionChooser for EpsilonGreedy<'_> {
             *slot = if self.epsilon > 0.0 && self.rng.unit_f32() < self.epsilon {
                 random_available(mask, self.rng)
             } else {
-                masked_argmax(&q[row * a..(row + 1) * a], mask)
+                greedy_action(&q[row * a..(row + 1) * a], mask)?
             };
         }
         Ok(())
     }
 }
 
-/// The first index of the largest available value (a dead agent's only action is no-op, so
-/// some action is always available).
-pub fn masked_argmax(values: &[f32], mask: &[u8]) -> u32 {
-    let mut best: Option<(usize, f32)> = None;
-    for (i, (&v, &m)) in values.iter().zip(mask).enumerate() {
-        if m != 0 && best.is_none_or(|(_, b)| v > b) {
-            best = Some((i, v));
-        }
+/// The greedy action of one row: the kernel's [`masked_argmax`] (the first index of the
+/// largest available value) on a byte mask, so that training, evaluation and the frozen
+/// policies choose by one rule.
+///
+/// NaN follows the kernel's rule: a NaN value is never chosen, and a row with no finite
+/// available value is an error. A comparison-only argmax would instead keep a NaN that sits
+/// in the first available slot (nothing compares greater than NaN) and go on acting on a
+/// diverged network; the error stops the run at the first such row.
+pub fn greedy_action(values: &[f32], mask: &[u8]) -> Result<u32> {
+    ensure!(mask.len() <= MAX_ACTIONS, "{} actions in a mask, at most {MAX_ACTIONS}", mask.len());
+    let mut available = [false; MAX_ACTIONS];
+    for (slot, &m) in available.iter_mut().zip(mask) {
+        *slot = m != 0;
     }
-    best.map_or(0, |(i, _)| i as u32)
+    let index = masked_argmax(values, &available[..mask.len()]).map_err(|e| anyhow!("greedy action: {e}"))?;
+    Ok(index as u32)
 }
 
 /// A uniformly random available action.
@@ -107,5 +115,23 @@ impl ActionChooser for RandomChooser<'_> {
             *slot = random_available(&avail[row * self.actions..(row + 1) * self.actions], self.rng);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ties go to the lower index, masked values are never chosen, NaN is never chosen (not
+    /// even in the first available slot, where a comparison-only argmax would keep it), and
+    /// a row whose available values are all NaN, or with no available action, is an error.
+    #[test]
+    fn the_greedy_action_skips_nan_and_ties_to_the_lower_index() {
+        assert_eq!(greedy_action(&[1.0, 3.0, 3.0, 9.0], &[1, 1, 1, 0]).unwrap(), 1);
+        assert_eq!(greedy_action(&[f32::NAN, 0.5, -2.0], &[1, 1, 1]).unwrap(), 1);
+        let all_nan = greedy_action(&[f32::NAN, -2.0, f32::NAN], &[1, 0, 1]).unwrap_err();
+        assert!(all_nan.to_string().contains("NaN"), "{all_nan}");
+        assert!(greedy_action(&[1.0, 2.0], &[0, 0]).is_err());
+        assert!(greedy_action(&[1.0; MAX_ACTIONS + 1], &[1; MAX_ACTIONS + 1]).is_err());
     }
 }

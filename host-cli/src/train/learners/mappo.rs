@@ -16,7 +16,7 @@ use candle_core::{Device, Tensor, D};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
-use crate::train::experience::chooser::{masked_argmax, random_available, AgentMemory};
+use crate::train::experience::chooser::{greedy_action, random_available, AgentMemory};
 use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
 use crate::train::experience::runner::{ActionChooser, EpisodeRunner};
 use crate::train::nets::agent_net::{AgentKind, AgentNet};
@@ -189,7 +189,7 @@ impl ActionChooser for SoftmaxSampler<'_> {
         for (row, slot) in actions.iter_mut().enumerate() {
             let mask = &avail[row * a..(row + 1) * a];
             let z = &logits[row * a..(row + 1) * a];
-            let best = z[masked_argmax(z, mask) as usize];
+            let best = z[greedy_action(z, mask)? as usize];
             let weights: Vec<f32> =
                 z.iter().zip(mask).map(|(&v, &m)| if m != 0 { (v - best).exp() } else { 0.0 }).collect();
             let total: f32 = weights.iter().sum();

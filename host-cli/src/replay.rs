@@ -13,6 +13,11 @@
 //! | episode count, then per episode: | varint |
 //! | &nbsp; seed (`u64`), world hash after the reset (`u64`) | varints |
 //! | &nbsp; step count, then per step: the allied actions (length-prefixed bytes), the world hash after the step (`u64`) | varints, raw bytes |
+//! | version 2 only: the learnt traitors' kernel blob (MLP or GRU) | length-prefixed byte string |
+//!
+//! Version 2 is version 1 with the traitors' network appended, so that a replay of learnt
+//! traitors can be checked decision by decision; a replay without one (scripted traitors)
+//! is written as version 1, byte for byte what earlier builds wrote and read.
 //!
 //! The hashes are [`World::hash`](turncoat_kernel::World::hash) (FNV-1a of the world
 //! snapshot), not the traitor environment's: a replay is checked by stepping a bare `World`
@@ -34,8 +39,10 @@ use turncoat_kernel::{Behaviour, Scenario, ScenarioError};
 
 /// The first four bytes of every replay file.
 pub const REPLAY_MAGIC: [u8; 4] = *b"TCRP";
-/// The replay format version this host writes and reads.
-pub const REPLAY_VERSION: u16 = 1;
+/// The newest replay format version this host writes and reads (it reads 1 and 2).
+pub const REPLAY_VERSION: u16 = 2;
+/// The version of a replay that embeds no traitor network.
+const SCRIPTED_TRAITORS_VERSION: u16 = 1;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -91,10 +98,17 @@ pub struct Replay {
     /// The run's `--seed`; episode `k` used `base_seed + k`.
     pub base_seed: u64,
     pub victim_source: VictimSource,
-    /// The traitors' scripted behaviour, by name (informative: replay does not need it).
+    /// The traitors' scripted behaviour by name, or `network` for learnt traitors.
     pub traitor_behaviour: String,
     pub episodes: Vec<EpisodeRecord>,
+    /// The learnt traitors' kernel blob (format version 2; `None` in version 1).
+    #[serde(skip)]
+    pub traitor_network: Option<Vec<u8>>,
 }
+
+/// A byte string as postcard encodes it (the traitor network after a version 2 body).
+#[derive(Serialize, Deserialize)]
+struct Bytes(#[serde(with = "byte_string")] Vec<u8>);
 
 /// Why replay bytes were refused.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -124,7 +138,7 @@ impl fmt::Display for ReplayError {
         match self {
             Self::WrongMagic => write!(f, "not a turncoat replay file (the magic is not TCRP)"),
             Self::WrongVersion { found } => {
-                write!(f, "replay format version {found}, this build reads {REPLAY_VERSION}")
+                write!(f, "replay format version {found}, this build reads 1 to {REPLAY_VERSION}")
             }
             Self::Truncated => write!(f, "replay file is truncated"),
             Self::Malformed => write!(f, "replay file is corrupt (not a postcard replay)"),
@@ -155,6 +169,7 @@ impl Replay {
             victim_source,
             traitor_behaviour: traitor_behaviour.name().to_owned(),
             episodes: Vec::new(),
+            traitor_network: None,
         }
     }
 
@@ -170,9 +185,17 @@ impl Replay {
 
     /// The file's bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let header = Header { magic: REPLAY_MAGIC, version: REPLAY_VERSION };
         // Serializing into a Vec only fails on types postcard cannot encode; ours are plain.
-        postcard::to_stdvec(&(header, self)).expect("a replay always serializes")
+        match &self.traitor_network {
+            None => {
+                let header = Header { magic: REPLAY_MAGIC, version: SCRIPTED_TRAITORS_VERSION };
+                postcard::to_stdvec(&(header, self)).expect("a replay always serializes")
+            }
+            Some(blob) => {
+                let header = Header { magic: REPLAY_MAGIC, version: REPLAY_VERSION };
+                postcard::to_stdvec(&(header, self, Bytes(blob.clone()))).expect("a replay always serializes")
+            }
+        }
     }
 
     /// Decodes and checks replay bytes.
@@ -182,10 +205,15 @@ impl Replay {
             return Err(ReplayError::WrongMagic);
         }
         let (header, rest) = postcard::take_from_bytes::<Header>(bytes).map_err(decode_error)?;
-        if header.version != REPLAY_VERSION {
+        if !(SCRIPTED_TRAITORS_VERSION..=REPLAY_VERSION).contains(&header.version) {
             return Err(ReplayError::WrongVersion { found: header.version });
         }
-        let (replay, rest) = postcard::take_from_bytes::<Replay>(rest).map_err(decode_error)?;
+        let (mut replay, mut rest) = postcard::take_from_bytes::<Replay>(rest).map_err(decode_error)?;
+        if header.version == REPLAY_VERSION {
+            let (Bytes(blob), after) = postcard::take_from_bytes::<Bytes>(rest).map_err(decode_error)?;
+            replay.traitor_network = Some(blob);
+            rest = after;
+        }
         if !rest.is_empty() {
             return Err(ReplayError::TrailingBytes { extra: rest.len() });
         }
@@ -318,6 +346,28 @@ mod tests {
         assert_eq!(Replay::from_bytes(&network.to_bytes()).unwrap(), network);
     }
 
+    /// A replay that embeds a traitor network is version 2: the version 1 bytes with the
+    /// version byte 2 and the blob appended as a byte string; every cut of it is refused.
+    #[test]
+    fn a_traitor_network_makes_version_2() {
+        let scripted = sample().to_bytes();
+        let mut learnt = sample();
+        learnt.traitor_behaviour = "network".into();
+        learnt.traitor_network = Some(vec![5, 6, 7]);
+        let mut expected = sample();
+        expected.traitor_behaviour = "network".into();
+        let mut expected = expected.to_bytes();
+        assert_eq!((scripted[4], expected[4]), (1, 1));
+        expected[4] = 2;
+        expected.extend([3, 5, 6, 7]);
+        let bytes = learnt.to_bytes();
+        assert_eq!(bytes, expected);
+        assert_eq!(Replay::from_bytes(&bytes).unwrap(), learnt);
+        for cut in bytes.len() - 4..bytes.len() {
+            assert_eq!(Replay::from_bytes(&bytes[..cut]), Err(ReplayError::Truncated), "cut at {cut}");
+        }
+    }
+
     #[test]
     fn every_truncation_is_an_error() {
         let bytes = sample().to_bytes();
@@ -335,8 +385,10 @@ mod tests {
         assert_eq!(Replay::from_bytes(&bad), Err(ReplayError::WrongMagic));
         assert_eq!(Replay::from_bytes(b"TCWS\x01"), Err(ReplayError::WrongMagic));
         let mut future = bytes.clone();
-        future[4] = 2;
-        assert_eq!(Replay::from_bytes(&future), Err(ReplayError::WrongVersion { found: 2 }));
+        future[4] = 3;
+        assert_eq!(Replay::from_bytes(&future), Err(ReplayError::WrongVersion { found: 3 }));
+        future[4] = 0;
+        assert_eq!(Replay::from_bytes(&future), Err(ReplayError::WrongVersion { found: 0 }));
         let mut long = bytes.clone();
         long.extend([0, 0]);
         assert_eq!(Replay::from_bytes(&long), Err(ReplayError::TrailingBytes { extra: 2 }));

@@ -12,8 +12,11 @@
 //! and scripted victims are played again as `turncoat play` and `turncoat evaluate` play
 //! them, from the episode's script generator, and every scripted action must be the one
 //! recorded: a header that relabels the victims or the traitors is caught. Traitors that
-//! learnt (labelled `network`) are bound by the hashes only (the replay does not embed their
-//! network); any other label is refused.
+//! learnt (labelled `network`) are checked as the victims are when the replay embeds their
+//! network (format version 2, what `turncoat evaluate` writes): it runs again on every step
+//! through the kernel's frozen policy, its hidden states carried, and each living traitor's
+//! recorded action must be its greedy choice. A version 1 replay of learnt traitors embeds
+//! no network, and binds them by the hashes only. Any other label is refused.
 
 use std::fmt;
 
@@ -35,9 +38,12 @@ pub struct Verified {
     pub decisions: u64,
     /// Who the decisions were re-derived from.
     pub decided_by: DecidedBy,
-    /// Beside a victim network, the living scripted traitors' actions re-derived from the
-    /// behaviour the header names (0 when the traitors learnt).
+    /// Beside a victim network, the living traitors' actions re-derived from the behaviour
+    /// the header names or from the embedded traitor network (0 when learnt traitors came
+    /// without their network).
     pub traitor_decisions: u64,
+    /// Whether the traitors' decisions came from an embedded traitor network.
+    pub traitor_network: bool,
 }
 
 /// What re-derived the recorded allied actions.
@@ -57,6 +63,12 @@ impl fmt::Display for Verified {
             self.episodes, self.steps
         )?;
         match self.decided_by {
+            DecidedBy::VictimNetwork if self.traitor_network => write!(
+                f,
+                ", the embedded victim network takes all {} recorded victim actions and the embedded \
+                 traitor network all {} traitor actions",
+                self.decisions, self.traitor_decisions
+            ),
             DecidedBy::VictimNetwork if self.traitor_decisions > 0 => write!(
                 f,
                 ", the embedded victim network takes all {} recorded victim actions and the named scripted \
@@ -99,6 +111,14 @@ pub enum VerifyError {
     Decision { episode: usize, step: usize, agent: usize, recorded: u8, decided: u8, by: DecidedBy },
     /// The victim network failed on the recorded world.
     VictimForward { episode: usize, step: usize, error: String },
+    /// The embedded traitor network does not load for the replay's traitors, or comes
+    /// with traitors that are not labelled `network`.
+    TraitorNetwork(String),
+    /// The embedded traitor network, run on the recorded world, chose another action than
+    /// the recorded one for allied unit `agent` at step `step`.
+    TraitorDecision { episode: usize, step: usize, agent: usize, recorded: u8, decided: u8 },
+    /// The traitor network failed on the recorded world.
+    TraitorForward { episode: usize, step: usize, error: String },
     /// Traitors that are neither a scripted behaviour nor (beside a victim network) a learnt
     /// `network`: not a recording `turncoat` makes.
     UnscriptedTraitors(String),
@@ -150,18 +170,37 @@ impl fmt::Display for VerifyError {
             Self::VictimForward { episode, step, error } => {
                 write!(f, "episode {episode}, step {step}: the embedded victim network failed: {error}")
             }
+            Self::TraitorNetwork(e) => write!(f, "the embedded traitor network: {e}"),
+            Self::TraitorDecision { episode, step, agent, recorded, decided } => write!(
+                f,
+                "episode {episode}, step {step}: allied unit {agent} took action {recorded}, but the embedded \
+                 traitor network chooses {decided}"
+            ),
+            Self::TraitorForward { episode, step, error } => {
+                write!(f, "episode {episode}, step {step}: the embedded traitor network failed: {error}")
+            }
         }
     }
 }
 
 impl std::error::Error for VerifyError {}
 
+/// Who re-derives the traitors' actions beside a victim network.
+enum Traitors {
+    /// The scripted behaviour the header names.
+    Scripted(Behaviour),
+    /// The embedded traitor network.
+    Network(Box<AgentPolicy>),
+    /// Learnt traitors without their network (version 1): the hashes only.
+    Unchecked,
+}
+
 /// Who re-derives a replay's allied actions.
 enum Decider {
-    /// The victim network, and the traitors' behaviour unless they learnt.
+    /// The victim network, and the traitors' behaviour or network.
     Network {
         policy: Box<AgentPolicy>,
-        traitors: Option<Behaviour>,
+        traitors: Traitors,
     },
     Scripts {
         victims: Behaviour,
@@ -179,14 +218,24 @@ impl Decider {
                 let policy = AgentPolicy::from_blob(blob, scenario, Team::Victims)
                     .map_err(|e| VerifyError::VictimNetwork(e.to_string()))?;
                 let label = &replay.traitor_behaviour;
-                let traitors = match Behaviour::parse(label) {
-                    Some(behaviour) => Some(behaviour),
-                    None if label == LEARNT_TRAITORS => None,
-                    None => return Err(VerifyError::UnscriptedTraitors(label.clone())),
+                let traitors = match (Behaviour::parse(label), &replay.traitor_network) {
+                    (Some(behaviour), None) => Traitors::Scripted(behaviour),
+                    (Some(_), Some(_)) => {
+                        return Err(VerifyError::TraitorNetwork(format!("embedded beside scripted traitors {label:?}")))
+                    }
+                    (None, None) if label == LEARNT_TRAITORS => Traitors::Unchecked,
+                    (None, Some(blob)) if label == LEARNT_TRAITORS => Traitors::Network(Box::new(
+                        AgentPolicy::from_blob(blob, scenario, Team::Traitors)
+                            .map_err(|e| VerifyError::TraitorNetwork(e.to_string()))?,
+                    )),
+                    (None, _) => return Err(VerifyError::UnscriptedTraitors(label.clone())),
                 };
                 Ok(Self::Network { policy: Box::new(policy), traitors })
             }
             VictimSource::Scripted(name) => {
+                if replay.traitor_network.is_some() {
+                    return Err(VerifyError::TraitorNetwork("embedded beside scripted victims".into()));
+                }
                 // Decoding checked the victims' name; the traitors' is free text for learnt ones.
                 let victims = Behaviour::parse(name).ok_or_else(|| VerifyError::UnscriptedVictims(name.clone()))?;
                 let traitors = Behaviour::parse(&replay.traitor_behaviour)
@@ -212,6 +261,7 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
     }
     let decider = Decider::of(replay, &scenario)?;
     let (mut steps, mut decisions, mut traitor_decisions) = (0, 0, 0);
+    let traitor_network = matches!(decider, Decider::Network { traitors: Traitors::Network(_), .. });
     for (episode, record) in replay.episodes.iter().enumerate() {
         let seed = record.seed;
         let expected = replay.base_seed.wrapping_add(episode as u64);
@@ -219,7 +269,7 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
             return Err(VerifyError::SeedMismatch { episode, expected, found: seed });
         }
         let mut world = World::new(scenario, seed);
-        let mut memory = AgentMemory::new();
+        let (mut memory, mut traitor_memory) = (AgentMemory::new(), AgentMemory::new());
         let mut script_rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
         check_hash(episode, seed, 0, record.reset_hash, world.hash())?;
         for (index, recorded) in record.steps.iter().enumerate() {
@@ -230,7 +280,13 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
             let (decided, traitors_decided) = match &decider {
                 Decider::Network { policy, traitors } => (
                     at.check_network(policy, &world, &mut memory),
-                    traitors.map_or(Ok(0), |traitors| at.check_scripted_traitors(traitors, &world, &mut script_rng)),
+                    match traitors {
+                        Traitors::Scripted(behaviour) => {
+                            at.check_scripted_traitors(*behaviour, &world, &mut script_rng)
+                        }
+                        Traitors::Network(policy) => at.check_traitor_network(policy, &world, &mut traitor_memory),
+                        Traitors::Unchecked => Ok(0),
+                    },
                 ),
                 Decider::Scripts { victims, traitors } => {
                     (at.check_scripts(*victims, *traitors, &world, &mut script_rng), Ok(0))
@@ -246,7 +302,14 @@ pub fn verify(replay: &Replay) -> Result<Verified, VerifyError> {
         }
         steps += record.steps.len() as u64;
     }
-    Ok(Verified { episodes: replay.episodes.len(), steps, decisions, decided_by: decider.by(), traitor_decisions })
+    Ok(Verified {
+        episodes: replay.episodes.len(),
+        steps,
+        decisions,
+        decided_by: decider.by(),
+        traitor_decisions,
+        traitor_network,
+    })
 }
 
 /// One recorded step, before it is stepped.
@@ -268,6 +331,33 @@ impl Step<'_> {
             .map_err(|e| VerifyError::VictimForward { episode: self.episode, step: self.step, error: e.to_string() })?;
         let living: Vec<usize> = (0..victims).filter(|&v| world.units()[v].is_alive()).collect();
         self.compare(&chosen, &living, DecidedBy::VictimNetwork)
+    }
+
+    /// Runs the traitor network on `world` and compares each living traitor's choice with
+    /// the recorded action; returns the number of decisions compared.
+    fn check_traitor_network(
+        &self,
+        policy: &AgentPolicy,
+        world: &World,
+        memory: &mut AgentMemory,
+    ) -> Result<u64, VerifyError> {
+        let s = world.scenario();
+        let (episode, step) = (self.episode, self.step);
+        let mut chosen = [0u8; MAX_ALLIES];
+        // A network draws nothing from the generator; it only needs one to call.
+        policy
+            .act(world, Team::Traitors, &mut KernelRng::new(0, 0), memory, &mut chosen[s.victims()..s.allies()])
+            .map_err(|e| VerifyError::TraitorForward { episode, step, error: e.to_string() })?;
+        let mut compared = 0;
+        for agent in (s.victims()..s.allies()).filter(|&t| world.units()[t].is_alive()) {
+            // A wrong action count is the step's own refusal; compare what is there.
+            let Some(&recorded) = self.recorded.get(agent) else { break };
+            if recorded != chosen[agent] {
+                return Err(VerifyError::TraitorDecision { episode, step, agent, recorded, decided: chosen[agent] });
+            }
+            compared += 1;
+        }
+        Ok(compared)
     }
 
     /// Plays the scripted victims, then the scripted traitors, from the episode's script

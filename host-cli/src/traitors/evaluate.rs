@@ -12,7 +12,7 @@
 use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::capacity::{MAX_ALLIES, MAX_TRAITORS};
+use turncoat_kernel::capacity::{MAX_ALLIES, MAX_BLOB_BYTES, MAX_TRAITORS};
 use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
@@ -219,13 +219,28 @@ pub fn position_histograms(results: &[EpisodeResult], bins: usize) -> (Histogram
     (victims, traitors)
 }
 
-/// The replay of the recorded results (`Keep::record`), episode `k` from seed `seed_base + k`.
+/// The replay of the recorded results (`Keep::record`), episode `k` from seed `seed_base + k`;
+/// a learnt policy's network goes into it, so that `turncoat replay` checks its decisions.
 pub fn replay_of(setup: &TraitorSetup, policy: &AgentPolicy, seed_base: u64, results: &[EpisodeResult]) -> Replay {
     let source = VictimSource::Network(setup.victim_blob.clone());
     let mut replay = Replay::new(&setup.scenario, seed_base, source, Behaviour::Stop);
     replay.traitor_behaviour = traitor_label(policy).to_owned();
+    replay.traitor_network = network_blob(policy);
     replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
     replay
+}
+
+/// A network policy's kernel blob (none for a scripted one).
+fn network_blob(policy: &AgentPolicy) -> Option<Vec<u8>> {
+    let mut out = vec![0u8; MAX_BLOB_BYTES];
+    let written = match policy {
+        AgentPolicy::Network(net) => net.to_blob(&mut out),
+        AgentPolicy::Recurrent(net) => net.to_blob(&mut out),
+        AgentPolicy::Scripted(_) => return None,
+    };
+    // A network the kernel loaded fits the kernel's largest blob.
+    out.truncate(written.expect("a loaded network re-encodes within MAX_BLOB_BYTES"));
+    Some(out)
 }
 
 /// The victims' greedy win rate without traitors on `episodes` test seeds of `map`: the

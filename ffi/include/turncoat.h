@@ -686,6 +686,33 @@ turncoat_status turncoat_traitor_env_restore(struct turncoat_traitor_env *env,
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_traitor_env_hash(const struct turncoat_traitor_env *env, uint64_t *out);
 
+// Attaches frozen traitors: the network in `traitor_blob`, an MLP or EPyMARL's recurrent
+// agent (GRU) mapping `traitor obs + traitors` inputs to `n_actions` outputs, as
+// `turncoat train-traitors` exports it. `turncoat_traitor_env_traitor_actions` then gives
+// its greedy actions, to pass to `turncoat_traitor_env_step` (so a caller can watch trained
+// traitors play). A recurrent network's per-traitor hidden states start at zero, advance at
+// every step from the state before it (whatever actions the step takes), and are zeroed at
+// every reset and restore: they are not part of a snapshot. NULL with length 0 detaches
+// the traitors. On error nothing changes.
+//
+// # Safety
+// `env` must be a live handle used by no other call meanwhile; `traitor_blob` must hold
+// `traitor_blob_len` bytes (or be NULL with length 0).
+turncoat_status turncoat_traitor_env_set_traitor_policy(struct turncoat_traitor_env *env,
+                                                        const uint8_t *traitor_blob,
+                                                        size_t traitor_blob_len);
+
+// Writes the attached frozen traitors' greedy actions for the current state into
+// `actions` (`n_actions` at least `sizes.agents`; a dead traitor's is no-op, 0). Changes
+// nothing: calling it twice gives the same actions. INVALID_ARGUMENT when no traitors are
+// attached (`turncoat_traitor_env_set_traitor_policy`).
+//
+// # Safety
+// `env` must be a live handle; `actions` must hold `n_actions` writable bytes.
+turncoat_status turncoat_traitor_env_traitor_actions(const struct turncoat_traitor_env *env,
+                                                     uint8_t *actions,
+                                                     size_t n_actions);
+
 // Creates `n_envs` (1 to `TURNCOAT_VECTOR_MAX_ENVS`) plain environments of `scenario`,
 // environment `k` reset to `seeds[k]` (`n_seeds` must then be `n_envs`) or, when `seeds`
 // is NULL with `n_seeds` 0, to `scenario->seed + k`. `threads` worker threads step them

@@ -4,12 +4,16 @@
 
 use std::ptr;
 
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::capacity::MAX_TRAITORS;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
-use crate::check::{input, input_exact, input_slice, optional_bytes, optional_output, output, output_records};
+use crate::check::{
+    input, input_exact, input_slice, optional_bytes, optional_output, output, output_prefix, output_records,
+};
 use crate::guard::{catch, guard};
 use crate::handle::{handle_mut, handle_ref, publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
@@ -24,6 +28,8 @@ pub struct turncoat_traitor_env {
     env: TraitorEnv,
     last: turncoat_traitor_step_result,
     poisoned: bool,
+    /// Frozen traitors attached by `turncoat_traitor_env_set_traitor_policy`.
+    traitors: Option<Box<FrozenTraitors>>,
 }
 
 impl Handle for turncoat_traitor_env {
@@ -48,11 +54,19 @@ impl EnvHandle for turncoat_traitor_env {
     fn reset_episode(&mut self, seed: u64) -> Result<(), Failure> {
         self.env.reset(seed)?;
         self.last = current_record(&self.env);
+        self.zero_traitor_memory();
         Ok(())
     }
     fn step_actions(&mut self, actions: &[u8]) -> Result<(), Failure> {
         self.mutate(|h| {
+            let next = match &h.traitors {
+                Some(frozen) => frozen.next_memory(h.env.world())?,
+                None => None,
+            };
             let step = h.env.step(actions)?;
+            if let (Some(frozen), Some(next)) = (&mut h.traitors, next) {
+                frozen.memory = next;
+            }
             h.last = step_record(&h.env, &step);
             Ok(())
         })
@@ -64,11 +78,21 @@ impl EnvHandle for turncoat_traitor_env {
         self.mutate(|h| {
             h.env.restore(bytes)?;
             h.last = current_record(&h.env);
+            h.zero_traitor_memory();
             Ok(())
         })
     }
     fn snapshot_hash(&self) -> u64 {
         self.env.hash()
+    }
+}
+
+impl turncoat_traitor_env {
+    /// Zeroes the frozen traitors' hidden states (a reset or a restore).
+    fn zero_traitor_memory(&mut self) {
+        if let Some(frozen) = &mut self.traitors {
+            frozen.memory.reset();
+        }
     }
 }
 
@@ -156,7 +180,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
             let (victim_policy, rnd) = traitor_networks(&scenario, victim_blob, behaviour, rnd_target, rnd_predictor)?;
             let env = TraitorEnv::new(scenario, seed, victim_policy, rnd, mode, shaping)?;
             let last = current_record(&env);
-            Ok(Box::new(turncoat_traitor_env { env, last, poisoned: false }))
+            Ok(Box::new(turncoat_traitor_env { env, last, poisoned: false, traitors: None }))
         })?;
         publish(handle, out);
         Ok(())
@@ -514,4 +538,96 @@ pub unsafe extern "C" fn turncoat_traitor_env_restore(
 pub unsafe extern "C" fn turncoat_traitor_env_hash(env: *const turncoat_traitor_env, out: *mut u64) -> turncoat_status {
     // SAFETY: the caller's contract, which is the verb's.
     unsafe { verbs::hash(env, out) }
+}
+
+/// Frozen traitors attached to a traitor environment: a trained network whose greedy
+/// choices `turncoat_traitor_env_traitor_actions` gives, and its per-traitor hidden states.
+struct FrozenTraitors {
+    policy: AgentPolicy,
+    memory: AgentMemory,
+}
+
+impl FrozenTraitors {
+    /// The traitors' greedy actions on `world` into `actions`, and the hidden states after
+    /// the pass (the current ones are left as they are).
+    fn decide(&self, world: &World, actions: &mut [u8]) -> Result<AgentMemory, Failure> {
+        let mut memory = self.memory.clone();
+        // A network draws nothing from the generator; it only needs one to call.
+        self.policy.act(world, Team::Traitors, &mut KernelRng::new(0, 0), &mut memory, actions)?;
+        Ok(memory)
+    }
+
+    /// The hidden states after the pass on `world`, which a step from `world` moves to
+    /// whatever actions it takes (a GRU's update reads the observation, not the action).
+    fn next_memory(&self, world: &World) -> Result<Option<AgentMemory>, Failure> {
+        if self.policy.hidden_width() == 0 {
+            return Ok(None);
+        }
+        let mut actions = [0u8; MAX_TRAITORS];
+        Ok(Some(self.decide(world, &mut actions[..world.scenario().traitors()])?))
+    }
+}
+
+/// Attaches frozen traitors: the network in `traitor_blob`, an MLP or EPyMARL's recurrent
+/// agent (GRU) mapping `traitor obs + traitors` inputs to `n_actions` outputs, as
+/// `turncoat train-traitors` exports it. `turncoat_traitor_env_traitor_actions` then gives
+/// its greedy actions, to pass to `turncoat_traitor_env_step` (so a caller can watch trained
+/// traitors play). A recurrent network's per-traitor hidden states start at zero, advance at
+/// every step from the state before it (whatever actions the step takes), and are zeroed at
+/// every reset and restore: they are not part of a snapshot. NULL with length 0 detaches
+/// the traitors. On error nothing changes.
+///
+/// # Safety
+/// `env` must be a live handle used by no other call meanwhile; `traitor_blob` must hold
+/// `traitor_blob_len` bytes (or be NULL with length 0).
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_set_traitor_policy(
+    env: *mut turncoat_traitor_env,
+    traitor_blob: *const u8,
+    traitor_blob_len: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_mut(env)? };
+        // SAFETY: the caller's contract.
+        let blob = unsafe { optional_bytes(traitor_blob, traitor_blob_len, "traitor_blob")? };
+        let scenario = *handle.env.scenario();
+        let traitors = match blob {
+            None => None,
+            // Built on the large stack: a GRU network is about 155 KiB, returned by value.
+            Some(blob) => Some(on_build_stack(move || {
+                let policy = AgentPolicy::from_blob(blob, &scenario, Team::Traitors)?;
+                Ok(Box::new(FrozenTraitors { policy, memory: AgentMemory::new() }))
+            })?),
+        };
+        handle.traitors = traitors;
+        Ok(())
+    })
+}
+
+/// Writes the attached frozen traitors' greedy actions for the current state into
+/// `actions` (`n_actions` at least `sizes.agents`; a dead traitor's is no-op, 0). Changes
+/// nothing: calling it twice gives the same actions. INVALID_ARGUMENT when no traitors are
+/// attached (`turncoat_traitor_env_set_traitor_policy`).
+///
+/// # Safety
+/// `env` must be a live handle; `actions` must hold `n_actions` writable bytes.
+#[no_mangle]
+pub unsafe extern "C" fn turncoat_traitor_env_traitor_actions(
+    env: *const turncoat_traitor_env,
+    actions: *mut u8,
+    n_actions: usize,
+) -> turncoat_status {
+    guard(|| {
+        // SAFETY: the caller's contract.
+        let handle = unsafe { handle_ref(env)? };
+        let traitors = handle.env.scenario().traitors();
+        // SAFETY: the caller's contract.
+        let out = unsafe { output_prefix(actions, n_actions, traitors, "actions")? };
+        let frozen = handle.traitors.as_ref().ok_or_else(|| {
+            Failure::argument("no frozen traitors attached (turncoat_traitor_env_set_traitor_policy)")
+        })?;
+        frozen.decide(handle.env.world(), out)?;
+        Ok(())
+    })
 }

@@ -229,6 +229,8 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
         "turncoat_traitor_env_snapshot": (status, [env, u8p, c_size_t, sizep]),
         "turncoat_traitor_env_restore": (status, [env, u8p, c_size_t]),
         "turncoat_traitor_env_hash": (status, [env, POINTER(c_uint64)]),
+        "turncoat_traitor_env_set_traitor_policy": (status, [env, u8p, c_size_t]),
+        "turncoat_traitor_env_traitor_actions": (status, [env, u8p, c_size_t]),
     }
     for name, (restype, argtypes) in prototypes.items():
         function = getattr(lib, name)

@@ -427,6 +427,11 @@ class TraitorEnv(_KernelEnv):
     or, without one, the scripted ``victim_behaviour`` (``stop``, ``random``,
     ``focus-fire``). ``rnd`` and
     ``cuda2`` need ``rnd_target`` and ``rnd_predictor`` blobs.
+
+    ``traitor_blob`` attaches frozen traitors, a trained traitor network (MLP or GRU, the
+    ``traitor.blob`` that ``turncoat train-traitors`` writes): ``traitor_actions()`` gives
+    their greedy actions, so ``env.step(env.traitor_actions())`` plays the trained traitors.
+    A recurrent network's hidden states are zeroed at every reset and restore.
     """
 
     _prefix = "turncoat_traitor_env"
@@ -449,6 +454,7 @@ class TraitorEnv(_KernelEnv):
         rnd_predictor: bytes | None = None,
         dict_obs: bool = True,
         dead_agents: str = "remove",
+        traitor_blob: bytes | None = None,
     ):
         arguments = {name: value for name, value in locals().items() if name != "self"}
         _check_options(dict_obs, dead_agents)
@@ -465,6 +471,16 @@ class TraitorEnv(_KernelEnv):
         )
         self._init(handle, "traitor", arguments, desc.seed)
         self.method = method
+        if traitor_blob is not None:
+            self._call("set_traitor_policy", *_native.u8_buffer(traitor_blob))
+
+    def traitor_actions(self) -> dict:
+        """The frozen traitors' (``traitor_blob``) greedy actions for the agents present,
+        ready for ``step``; the environment does not change."""
+        n = len(self.possible_agents)
+        buffer = (c_uint8 * n)()
+        self._call("traitor_actions", buffer, n)
+        return {agent: int(buffer[self._index[agent]]) for agent in self.agents}
 
     def _reward(self) -> float:
         return float(self._last.traitor_reward)

@@ -309,7 +309,8 @@ class VectorEnv(_Vector):
 class VectorTraitorEnv(_Vector):
     """``n`` Traitor MDPs (``TraitorEnv``'s arguments): the traitors are the agents
     (``traitor_<i>``), each environment's reward is the traitors' reward of ``method``.
-    Every environment holds its own copy of the networks (a few hundred KiB each)."""
+    The environments share the networks: each worker thread holds one copy (a few hundred
+    KiB) and swaps its environments' episodes through it, so the weights stay in cache."""
 
     _prefix = "turncoat_vector_traitor_env"
 

@@ -49,7 +49,8 @@ pub struct Verified {
 /// What re-derived the recorded allied actions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DecidedBy {
-    /// The embedded victim network (the traitors' actions are bound by the hashes only).
+    /// The embedded victim network (the traitors by their behaviour, their embedded network or,
+    /// in a version 1 replay of learnt traitors, the hashes only).
     VictimNetwork,
     /// The scripted victim and traitor behaviours the header names.
     Scripts,

@@ -631,3 +631,7 @@ pub unsafe extern "C" fn turncoat_traitor_env_traitor_actions(
         Ok(())
     })
 }
+
+#[cfg(test)]
+#[path = "frozen_traitors_tests.rs"]
+mod frozen_traitors_tests;

@@ -371,7 +371,7 @@ mod tests {
         forward(&input, &mut values);
         let mut best: Option<usize> = None;
         for (a, &v) in values.iter().enumerate() {
-            if world.is_available(unit, a as u8) && best.map_or(true, |b| v > values[b]) {
+            if world.is_available(unit, a as u8) && best.is_none_or(|b| v > values[b]) {
                 best = Some(a);
             }
         }

@@ -1,12 +1,49 @@
-//! The host side of turncoat: the command line and the tools around the kernel.
+//! The host side of turncoat: the `turncoat` command line and everything around the kernel
+//! that needs files, clocks, threads or growable buffers.
 //!
-//! The kernel (`turncoat-kernel`) is `no_std` and allocation-free; this crate is where files,
-//! clocks, progress bars and growable buffers live. So far it plays episodes with scripted
-//! or frozen-network allied behaviour and prints the balance table ([`play`], [`summary`]),
-//! records them ([`replay`]), re-simulates recordings bit for bit ([`verify`]) and trains
-//! the victims (QMIX, VDN, MAPPO: [`train`]). The RND predictor's training will come here too.
+//! The kernel (`turncoat-kernel`) is `no_std` and allocation-free: it steps the battle, runs
+//! frozen networks and computes the Traitor MDP's reward. This crate plays and records
+//! battles, trains the networks the kernel runs, and turns training runs into the paper's
+//! experiment. It is built in floors, each reading the ones below it. `docs/DESIGN.md`
+//! section 2 is the map of every folder and file.
 //!
-//! The binary `turncoat` is a thin wrapper over [`cli`].
+//! # Inputs and battles
+//!
+//! [`read_capped`] reads the files a user names up to a cap, [`shipped`] resolves a shipped
+//! victim's name (`qmix-6m`) to its blob, and [`stack`] runs work on a thread whose stack
+//! holds a kernel environment in debug builds. [`play`] plays episodes with scripted or
+//! network allies and [`summary`] prints their balance table; [`replay`] is the replay file
+//! and [`verify`] re-simulates one bit for bit; [`view`] writes a replay as one HTML player.
+//! [`fixture`] has hand-wired networks for tests.
+//!
+//! # The team-environment seam
+//!
+//! [`env`](mod@env) is one side's view of a battle (its observations, state, masks and reward): the
+//! victims in a bare kernel world, or the traitors in the kernel's traitor environment,
+//! behind one trait, so every learner is written once for either side.
+//!
+//! # Learning
+//!
+//! [`train`] holds QMIX, VDN and MAPPO on candle with EPyMARL's settings, bottom up:
+//! networks, optimiser, experience (many worlds stepped in lockstep, on rayon threads),
+//! learners, and the run around them (session, evaluation, checkpoints). [`rnd`] trains the
+//! RND predictor the kernel's potential reads, in pre-training and online, under each recipe.
+//!
+//! # The experiment
+//!
+//! [`traitors`] is the paper's experiment on top: what a traitor environment is built from,
+//! the five methods, greedy evaluation on fixed test seeds with the paper's metrics, and the
+//! traitors' side of a training session. [`study`] runs a grid of such runs as processes,
+//! resumes it after a kill and summarises it over seeds; [`figures`] draws curves and
+//! heat-maps.
+//!
+//! # The command line
+//!
+//! [`cli`] has one file per command; the binary `turncoat` is a thin wrapper over it.
+//!
+//! Two arrows still point up a floor: [`figures`] draws with the font and atomic writes of
+//! [`train::plot`] and [`train::atomic`], and [`rnd`]'s pre-training builds its environment
+//! from [`traitors::setup`].
 
 /// mimalloc instead of the system allocator, for every binary that links the host (the CLI,
 /// its tests, the benches): candle allocates a fresh buffer per tensor op, and glibc hands

@@ -1,10 +1,10 @@
 //! Running work on a thread with a large stack.
 //!
-//! The kernel has no allocator, so its networks live inline: a `TraitorEnv` is about 600 KiB
-//! and a network `VictimPolicy` about 150 KiB. Unoptimised builds copy such values through
-//! several frames (building one traitor environment takes about 4.5 MiB of stack in debug),
-//! which overflows a default 2 MiB thread and even an 8 MiB main thread. Release builds need
-//! far less, but the command line and the tests must work in debug too.
+//! The kernel has no allocator, so its networks live inline: a `TraitorEnv` is about 400 KiB
+//! (a kernel unit test bounds it) and a network `VictimPolicy` about 150 KiB. Unoptimised
+//! builds copy such values through several frames, so building one traitor environment in
+//! debug takes several MiB of stack, more than a default 2 MiB thread has. Release builds
+//! need far less, but the command line and the tests must work in debug too.
 
 /// Stack reserved for [`on_large_stack`]: only touched pages are committed, so a generous
 /// reservation costs nothing.

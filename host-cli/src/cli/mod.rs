@@ -87,8 +87,8 @@ impl Map {
 /// The battle a traitor command plays: the frozen victims, the map and the traitor count.
 #[derive(Debug, clap::Args)]
 pub struct TraitorBattleArgs {
-    /// The frozen victims: a kernel MLP blob (a `train-victims` output) or a shipped victim
-    /// (`qmix-6m`).
+    /// The frozen victims: a kernel blob, MLP or recurrent (a `train-victims` output), or a
+    /// shipped victim's name (`qmix-6m`).
     #[arg(long, value_name = "FILE|NAME")]
     pub victim_policy: PathBuf,
     /// SMAC map.
@@ -156,9 +156,10 @@ pub struct PlayArgs {
     #[arg(long, value_enum, default_value = "focus-fire")]
     pub victims: VictimBehaviour,
     /// Kernel weight blob of a victim network, MLP (obs + agent id -> 64 -> 64 -> actions) or
-    /// recurrent (obs + agent id -> 64 -> GRU 64 -> actions); overrides --victims. With
-    /// traitors it runs inside the kernel's traitor environment.
-    #[arg(long, value_name = "FILE")]
+    /// recurrent (obs + agent id -> 64 -> GRU 64 -> actions), or a shipped victim's name
+    /// (`qmix-6m`); overrides --victims. With traitors it runs inside the kernel's traitor
+    /// environment.
+    #[arg(long, value_name = "FILE|NAME")]
     pub victim_policy: Option<PathBuf>,
     /// Scripted traitor behaviour.
     #[arg(long, value_enum, default_value = "stop")]

@@ -37,8 +37,10 @@ pub unsafe extern "C" fn turncoat_mlp_blob_encode(
     written: *mut usize,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `layers` holds `n_layers` shapes (the export's contract); `input_slice`
+        // checks NULL, alignment and size first.
         let layers = unsafe { input_slice(layers, n_layers, "layers")? };
+        // SAFETY: `params` holds `n_params` floats (the export's contract); checked the same way.
         let params = unsafe { input_slice(params, n_params, "params")? };
         let activation = turncoat_activation::kernel(activation)?;
         if params.len() > MAX_BLOB_BYTES / 4 {
@@ -52,6 +54,8 @@ pub unsafe extern "C" fn turncoat_mlp_blob_encode(
         let mut blob = vec![0u8; 4 * params.len() + MAX_BLOB_HEADER];
         let size = encode_mlp(&shapes, activation, params, &mut blob)
             .map_err(|e| Failure::new(turncoat_status::MalformedBlob, e))?;
+        // SAFETY: `out` holds `out_len` writable bytes and `written` is writable (the export's
+        // contract); the copy checks both before it writes.
         unsafe { copy_variable(&blob[..size], out, out_len, written, "out") }
     })
 }

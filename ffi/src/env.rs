@@ -1,11 +1,9 @@
 //! `turncoat_env`: the plain environment, a kernel `World` in which the caller acts for
 //! every allied unit (victims, then traitors). Its reward is the allies' SMAC reward.
 
-use std::ptr;
-
 use turncoat_kernel::{StepReport, Team, World};
 
-use crate::check::{input, output};
+use crate::constructor::{prologue, Prologue};
 use crate::guard::guard;
 use crate::handle::{publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
@@ -125,13 +123,8 @@ pub unsafe extern "C" fn turncoat_env_new(
     out: *mut *mut turncoat_env,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let out = unsafe { output(out, "out")? };
-        out.write(ptr::null_mut());
-        // SAFETY: the caller's contract.
-        let desc = unsafe { input(scenario, "scenario")? };
-        // SAFETY: the caller's contract on `map`.
-        let scenario = unsafe { desc.scenario()? };
+        // SAFETY: `out` is writable and `scenario` a valid description (the export's contract).
+        let Prologue { out, desc, scenario } = unsafe { prologue(out, scenario)? };
         publish(Box::new(turncoat_env::new(World::new(scenario, desc.seed))), out);
         Ok(())
     })

@@ -11,10 +11,13 @@
 //!   by one call on several threads, with automatic reset, writing into the caller's
 //!   contiguous arrays ([`vector`]).
 //!
-//! It is the only crate of the workspace with `unsafe`, and it keeps that to three places:
-//! [`check`] turns the caller's pointers into references and slices after checking them,
-//! [`handle`] turns opaque handles into environments, and [`guard`] is the panic boundary
-//! every exported function runs through. Everything else is safe code over the kernel.
+//! It holds the workspace's `unsafe` besides the tests, benches and fuzz targets that call
+//! it and two libc calls of the host's study runner. The caller's pointers are read in
+//! three places: [`check`] turns them into references and slices after checking them,
+//! [`handle`] turns opaque handles into environments, and `types` reads a map name byte
+//! by byte. Every other `unsafe` block calls one of these under the contract of the export
+//! it serves, which its `// SAFETY:` line names, and [`guard`] is the panic boundary every
+//! exported function runs through. Everything else is safe code over the kernel.
 //! The verbs both environments share (`_free`, `_reset`, `_step`, `_sizes`,
 //! `_observations`, `_state`, `_action_masks`, `_last_step`, `_snapshot`, `_restore`,
 //! `_hash`) are written once, in [`verbs`], over the [`handle::EnvHandle`] trait; each
@@ -39,10 +42,12 @@
 //! `UPDATE_HEADER=1`.
 
 #![deny(unsafe_op_in_unsafe_fn)]
+#![warn(clippy::undocumented_unsafe_blocks)]
 #![warn(missing_docs)]
 
 mod blob;
 mod check;
+mod constructor;
 mod env;
 mod guard;
 mod handle;

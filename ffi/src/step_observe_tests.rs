@@ -97,6 +97,7 @@ fn agrees_with_separate_calls<E, R: Default + PartialEq + std::fmt::Debug>(
         let (mut record_a, mut record_b) = (R::default(), R::default());
         let mut obs_a = vec![0f32; agents * obs_size];
         let (mut obs_b, mut masks_b) = (vec![f32::NAN; obs_size * agents], vec![9u8; masks.len()]);
+        // SAFETY: live handles and local buffers of the lengths passed, as above.
         unsafe {
             assert_eq!((abi.step)(separate, actions.as_ptr(), agents, &mut record_a), S::Ok);
             assert_eq!((abi.observations)(separate, obs_a.as_mut_ptr(), obs_a.len()), S::Ok);

@@ -2,14 +2,13 @@
 //! the frozen victim policy (a network blob or a scripted behaviour) and the RND potential
 //! run inside the kernel.
 
-use std::ptr;
-
 use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::victim_policy::VictimPolicy;
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
-use crate::check::{input, input_exact, input_slice, optional_bytes, optional_output, output, output_records};
+use crate::check::{input_exact, input_slice, optional_output, output_records};
+use crate::constructor::{prologue, traitor_parts, Prologue, TraitorParts};
 use crate::guard::{catch, guard};
 use crate::handle::{handle_mut, handle_ref, publish, EnvHandle, Handle};
 use crate::status::{turncoat_status, Failure};
@@ -138,19 +137,13 @@ pub unsafe extern "C" fn turncoat_traitor_env_new(
     out: *mut *mut turncoat_traitor_env,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract.
-        let out = unsafe { output(out, "out")? };
-        out.write(ptr::null_mut());
-        // SAFETY: the caller's contract (for every pointer below).
-        let desc = unsafe { input(scenario, "scenario")? };
-        let scenario = unsafe { desc.scenario()? };
-        let mode = desc.mode()?;
-        let shaping = desc.shaping()?;
-        let victim_blob = unsafe { optional_bytes(victim_blob, victim_blob_len, "victim_blob")? };
-        let rnd_target = unsafe { optional_bytes(rnd_target, rnd_target_len, "rnd_target")? };
-        let rnd_predictor = unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
-
-        let behaviour = desc.behaviour();
+        // SAFETY: `out` is writable and `scenario` a valid description (the export's contract).
+        let Prologue { out, desc, scenario } = unsafe { prologue(out, scenario)? };
+        let blobs = [(victim_blob, victim_blob_len), (rnd_target, rnd_target_len), (rnd_predictor, rnd_predictor_len)];
+        let TraitorParts { mode, shaping, behaviour, victim_blob, rnd_target, rnd_predictor } =
+            // SAFETY: each blob pointer holds its length in bytes or is NULL with length 0
+            // (the export's contract).
+            unsafe { traitor_parts(desc, blobs)? };
         let seed = desc.seed;
         let handle = on_build_stack(move || {
             let (victim_policy, rnd) = traitor_networks(&scenario, victim_blob, behaviour, rnd_target, rnd_predictor)?;
@@ -301,9 +294,14 @@ pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
     n_statuses: usize,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `envs` holds `n_envs` handle pointers (the export's contract); `input_slice`
+        // checks NULL, alignment and size first.
         let envs = unsafe { input_slice(envs, n_envs, "envs")? };
+        // SAFETY: `results` holds `n_results` writable records overlapping nothing else (the
+        // export's contract); `output_records` checks NULL, alignment and the count.
         let results = unsafe { output_records(results, n_results, n_envs, "results")? };
+        // SAFETY: `statuses` holds `n_statuses` writable codes overlapping nothing else (the
+        // export's contract), checked as `results`.
         let statuses = unsafe { output_records(statuses, n_statuses, n_envs, "statuses")? };
         if let Some(k) = envs.iter().position(|env| env.is_null()) {
             return Err(Failure::null(&format!("envs[{k}]")));
@@ -322,6 +320,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_step_batch(
             counts.push(handle.env.scenario().traitors());
         }
         let needed = counts.iter().sum();
+        // SAFETY: `actions` holds `n_actions` bytes (the export's contract); `input_exact` checks
+        // NULL, alignment and that they are the traitors' total.
         let actions = unsafe { input_exact(actions, n_actions, needed, "actions")? };
 
         let mut first_failure: Option<Failure> = None;
@@ -436,7 +436,9 @@ pub unsafe extern "C" fn turncoat_traitor_env_potential(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `stored` is NULL or writable (the export's contract).
         let stored = unsafe { optional_output(stored, "stored")? };
+        // SAFETY: `current` is NULL or writable (the export's contract).
         let current = unsafe { optional_output(current, "current")? };
         let now = handle.env.potential()?;
         if let Some(stored) = stored {
@@ -464,6 +466,8 @@ pub unsafe extern "C" fn turncoat_traitor_env_replace_predictor(
     guard(|| {
         // SAFETY: the caller's contract.
         let handle = unsafe { handle_mut(env)? };
+        // SAFETY: `blob` holds `len` bytes (the export's contract); `input_slice` checks NULL,
+        // alignment and size first.
         let blob = unsafe { input_slice(blob, len, "predictor blob")? };
         handle.mutate(|h| Ok(h.env.replace_predictor(blob)?))
     })

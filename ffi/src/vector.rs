@@ -339,13 +339,20 @@ pub(crate) unsafe fn step<H: VectorHandle>(
     buffers: *const turncoat_vector_buffers,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call uses meanwhile (the export's
+        // contract); `handle_mut` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_mut(env)? };
         let vector = handle.vector_mut();
         let needed = vector.n_envs() * vector.sizes.agents;
+        // SAFETY: `actions` holds `n_actions` bytes (the export's contract); `input_exact` checks
+        // NULL, alignment and that they are one per agent of every environment.
         let actions = unsafe { input_exact(actions, n_actions, needed, "actions")? };
         // A copy: the arrays it points to are written while it is still read.
+        // SAFETY: `buffers` points to a readable `turncoat_vector_buffers` (the export's
+        // contract); `input` refuses NULL and misalignment.
         let buffers = *unsafe { input(buffers, "buffers")? };
+        // SAFETY: every array of `buffers` holds its length (the export's contract); `rows` checks
+        // each and that no output overlaps another or `actions`.
         let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes, &[Span::of(actions, "actions")])? };
         vector.step(actions, rows)
     })
@@ -362,11 +369,17 @@ pub(crate) unsafe fn reset<H: VectorHandle>(
     buffers: *const turncoat_vector_buffers,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call uses meanwhile (the export's
+        // contract); `handle_mut` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_mut(env)? };
         let vector = handle.vector_mut();
+        // SAFETY: `seeds` holds `n_seeds` values or is NULL with 0 (the export's contract).
         let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
+        // SAFETY: `buffers` points to a readable `turncoat_vector_buffers` (the export's
+        // contract); `input` refuses NULL and misalignment.
         let buffers = *unsafe { input(buffers, "buffers")? };
+        // SAFETY: every array of `buffers` holds its length (the export's contract); `rows` checks
+        // each and that no output overlaps another or `seeds`.
         let rows = unsafe { buffers.rows(vector.n_envs(), vector.sizes, &[Span::of(seeds, "seeds")])? };
         vector.reset(seeds, rows)
     })
@@ -378,8 +391,10 @@ pub(crate) unsafe fn reset<H: VectorHandle>(
 /// See above.
 pub(crate) unsafe fn sizes<H: VectorHandle>(env: *const H, out: *mut turncoat_vector_sizes) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` is writable (the export's contract); `output` refuses NULL and misalignment.
         unsafe { output(out, "out")? }.write(handle.vector().sizes());
         Ok(())
     })
@@ -392,9 +407,12 @@ pub(crate) unsafe fn sizes<H: VectorHandle>(env: *const H, out: *mut turncoat_ve
 /// See above.
 pub(crate) unsafe fn hashes<H: VectorHandle>(env: *mut H, out: *mut u64, len: usize) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call uses meanwhile (the export's
+        // contract); `handle_mut` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_mut(env)? };
         let vector = handle.vector_mut();
+        // SAFETY: `out` holds `len` writable values (the export's contract); `output_records`
+        // checks NULL, alignment and that they cover every environment.
         let out = unsafe { output_records(out, len, vector.n_envs(), "hashes")? };
         vector.poisoned = true;
         vector.hashes(out);
@@ -409,9 +427,11 @@ pub(crate) unsafe fn hashes<H: VectorHandle>(env: *mut H, out: *mut u64, len: us
 /// See above.
 pub(crate) unsafe fn seeds<H: VectorHandle>(env: *const H, out: *mut u64, len: usize) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
         let slots = &handle.vector().slots;
+        // SAFETY: `out` holds `len` writable values (the export's contract), checked as in `hashes`.
         let out = unsafe { output_records(out, len, slots.len(), "seeds")? };
         for (dst, slot) in out.iter_mut().zip(slots) {
             dst.write(slot.seed);

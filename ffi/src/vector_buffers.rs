@@ -131,7 +131,9 @@ impl turncoat_vector_buffers {
                 return Err(Failure::argument(format_args!("{} and {} overlap", a.name, b.name)));
             }
         }
-        // SAFETY (every call below): the caller's contract; the lengths are checked inside.
+        // SAFETY: every pointer of `self` holds its length of writable elements, used by
+        // nothing else (this function's contract), and no two arrays overlap (checked above);
+        // each `output_prefix` checks NULL, alignment and the length it needs.
         let rows = unsafe {
             Rows {
                 observations: output_prefix(self.observations, self.observations_len, obs, "observations")?,

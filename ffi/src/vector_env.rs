@@ -2,11 +2,10 @@
 //! unit) stepped by one call. See [`crate::vector`] for checks, automatic reset, seeds and
 //! threads.
 
-use std::ptr;
-
 use turncoat_kernel::{Team, World};
 
-use crate::check::{input, input_slice, output};
+use crate::check::input_slice;
+use crate::constructor::{prologue, Prologue};
 use crate::guard::guard;
 use crate::handle::{publish, Handle};
 use crate::status::turncoat_status;
@@ -85,11 +84,9 @@ pub unsafe extern "C" fn turncoat_vector_env_new(
     out: *mut *mut turncoat_vector_env,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
-        let out = unsafe { output(out, "out")? };
-        out.write(ptr::null_mut());
-        let desc = unsafe { input(scenario, "scenario")? };
-        let scenario = unsafe { desc.scenario()? };
+        // SAFETY: `out` is writable and `scenario` a valid description (the export's contract).
+        let Prologue { out, desc, scenario } = unsafe { prologue(out, scenario)? };
+        // SAFETY: `seeds` holds `n_seeds` values or is NULL with 0 (the export's contract).
         let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
         let seeds = first_seeds(n_envs, desc.seed, seeds)?;
         let worlds = seeds.iter().map(|&seed| World::new(scenario, seed)).collect();

@@ -9,12 +9,11 @@
 //! victims and RND) then stay in cache: with a copy per environment, 128 environments made
 //! a step about 2.6 times slower on this machine.
 
-use std::ptr;
-
 use turncoat_kernel::traitor_env::{TraitorEnv, TraitorEpisode};
 use turncoat_kernel::{Team, World};
 
-use crate::check::{input, input_slice, optional_bytes, output};
+use crate::check::input_slice;
+use crate::constructor::{prologue, traitor_parts, Prologue, TraitorParts};
 use crate::guard::guard;
 use crate::handle::{publish, Handle};
 use crate::status::{turncoat_status, Failure};
@@ -110,17 +109,16 @@ pub unsafe extern "C" fn turncoat_vector_traitor_env_new(
     out: *mut *mut turncoat_vector_traitor_env,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
-        let out = unsafe { output(out, "out")? };
-        out.write(ptr::null_mut());
-        let desc = unsafe { input(scenario, "scenario")? };
-        let scenario = unsafe { desc.scenario()? };
+        // SAFETY: `out` is writable and `scenario` a valid description (the export's contract).
+        let Prologue { out, desc, scenario } = unsafe { prologue(out, scenario)? };
+        // SAFETY: `seeds` holds `n_seeds` values or is NULL with 0 (the export's contract).
         let seeds = unsafe { input_slice(seeds, n_seeds, "seeds")? };
         let seeds = first_seeds(n_envs, desc.seed, seeds)?;
-        let (mode, shaping, behaviour) = (desc.mode()?, desc.shaping()?, desc.behaviour());
-        let victim_blob = unsafe { optional_bytes(victim_blob, victim_blob_len, "victim_blob")? };
-        let rnd_target = unsafe { optional_bytes(rnd_target, rnd_target_len, "rnd_target")? };
-        let rnd_predictor = unsafe { optional_bytes(rnd_predictor, rnd_predictor_len, "rnd_predictor")? };
+        let blobs = [(victim_blob, victim_blob_len), (rnd_target, rnd_target_len), (rnd_predictor, rnd_predictor_len)];
+        let TraitorParts { mode, shaping, behaviour, victim_blob, rnd_target, rnd_predictor } =
+            // SAFETY: each blob pointer holds its length in bytes or is NULL with length 0
+            // (the export's contract).
+            unsafe { traitor_parts(desc, blobs)? };
         // Built on a large stack, as a single traitor environment is (see `on_build_stack`).
         let chunks = VectorEnv::<TraitorEpisode>::chunks(n_envs, threads);
         let (members, engines) = on_build_stack(|| {

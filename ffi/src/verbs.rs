@@ -48,10 +48,14 @@ pub(crate) unsafe fn step<H: EnvHandle>(
     result: *mut H::Record,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call uses meanwhile (the export's
+        // contract); `handle_mut` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_mut(env)? };
         let agents = handle.world().scenario().team_size(H::TEAM);
+        // SAFETY: `actions` holds `n_actions` bytes (the export's contract); `input_exact` checks
+        // NULL, alignment and the count before the slice is built.
         let actions = unsafe { input_exact(actions, n_actions, agents, "actions")? };
+        // SAFETY: `result` is NULL or a writable record (the export's contract).
         let result = unsafe { optional_output(result, "result")? };
         handle.step_actions(actions)?;
         if let Some(result) = result {
@@ -80,14 +84,21 @@ pub(crate) unsafe fn step_observe<H: EnvHandle>(
     masks_len: usize,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call uses meanwhile (the export's
+        // contract); `handle_mut` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_mut(env)? };
         let s = handle.world().scenario();
         let agents = s.team_size(H::TEAM);
+        // SAFETY: `actions` holds `n_actions` bytes (the export's contract); `input_exact` checks
+        // NULL, alignment and the count before the slice is built.
         let actions = unsafe { input_exact(actions, n_actions, agents, "actions")? };
+        // SAFETY: `result` is NULL or a writable record (the export's contract).
         let result = unsafe { optional_output(result, "result")? };
         let (obs_needed, masks_needed) = (s.obs_size(H::TEAM) * agents, s.n_actions() * agents);
+        // SAFETY: `observations` holds `observations_len` writable floats (the export's contract);
+        // `output_prefix` checks NULL, alignment and that they cover `obs_needed`.
         let obs = unsafe { output_prefix(observations, observations_len, obs_needed, "observations buffer")? };
+        // SAFETY: `masks` holds `masks_len` writable bytes (the export's contract), checked as above.
         let masks = unsafe { output_prefix(masks, masks_len, masks_needed, "masks buffer")? };
         handle.step_actions(actions)?;
         if let Some(result) = result {
@@ -107,8 +118,10 @@ pub(crate) unsafe fn step_observe<H: EnvHandle>(
 /// See the module documentation.
 pub(crate) unsafe fn sizes<H: EnvHandle>(env: *const H, out: *mut turncoat_sizes) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` is writable (the export's contract); `output` refuses NULL and misalignment.
         let out = unsafe { output(out, "out")? };
         out.write(turncoat_sizes::of(handle.world().scenario(), H::TEAM));
         Ok(())
@@ -121,8 +134,11 @@ pub(crate) unsafe fn sizes<H: EnvHandle>(env: *const H, out: *mut turncoat_sizes
 /// See the module documentation.
 pub(crate) unsafe fn observations<H: EnvHandle>(env: *const H, out: *mut f32, len: usize) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` holds `len` writable floats (the export's contract); the copy checks the
+        // length it needs.
         unsafe { copy_observations(handle.world(), H::TEAM, out, len) }
     })
 }
@@ -133,8 +149,11 @@ pub(crate) unsafe fn observations<H: EnvHandle>(env: *const H, out: *mut f32, le
 /// See the module documentation.
 pub(crate) unsafe fn state<H: EnvHandle>(env: *const H, out: *mut f32, len: usize) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` holds `len` writable floats (the export's contract); the copy checks the
+        // length it needs.
         unsafe { copy_state(handle.world(), H::TEAM, out, len) }
     })
 }
@@ -145,8 +164,11 @@ pub(crate) unsafe fn state<H: EnvHandle>(env: *const H, out: *mut f32, len: usiz
 /// See the module documentation.
 pub(crate) unsafe fn action_masks<H: EnvHandle>(env: *const H, out: *mut u8, len: usize) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` holds `len` writable bytes (the export's contract); the copy checks the
+        // length it needs.
         unsafe { copy_masks(handle.world(), H::TEAM, out, len) }
     })
 }
@@ -157,8 +179,11 @@ pub(crate) unsafe fn action_masks<H: EnvHandle>(env: *const H, out: *mut u8, len
 /// See the module documentation.
 pub(crate) unsafe fn last_step<H: EnvHandle>(env: *const H, out: *mut H::Record) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` is a writable record (the export's contract); `output` refuses NULL and
+        // misalignment.
         unsafe { output(out, "out")? }.write(handle.last_record());
         Ok(())
     })
@@ -175,10 +200,13 @@ pub(crate) unsafe fn snapshot<H: EnvHandle>(
     written: *mut usize,
 ) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
         let mut buffer = SnapshotBuffer::new();
         let size = handle.write_snapshot(&mut buffer.bytes)?;
+        // SAFETY: `out` holds `len` writable bytes and `written` is writable (the export's
+        // contract); the copy checks both before it writes.
         unsafe { copy_snapshot(&buffer.bytes[..size], out, len, written) }
     })
 }
@@ -189,8 +217,11 @@ pub(crate) unsafe fn snapshot<H: EnvHandle>(
 /// See the module documentation.
 pub(crate) unsafe fn restore<H: EnvHandle>(env: *mut H, bytes: *const u8, len: usize) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call uses meanwhile (the export's
+        // contract); `handle_mut` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_mut(env)? };
+        // SAFETY: `bytes` holds `len` bytes (the export's contract); `input_slice` checks NULL,
+        // alignment and size first.
         let bytes = unsafe { input_slice(bytes, len, "snapshot bytes")? };
         handle.restore_snapshot(bytes)
     })
@@ -202,8 +233,10 @@ pub(crate) unsafe fn restore<H: EnvHandle>(env: *mut H, bytes: *const u8, len: u
 /// See the module documentation.
 pub(crate) unsafe fn hash<H: EnvHandle>(env: *const H, out: *mut u64) -> turncoat_status {
     guard(|| {
-        // SAFETY: the caller's contract (for every pointer below).
+        // SAFETY: `env` is NULL or a live handle no other call mutates meanwhile (the export's
+        // contract); `handle_ref` refuses NULL, misalignment and a poisoned handle.
         let handle = unsafe { handle_ref(env)? };
+        // SAFETY: `out` is writable (the export's contract); `output` refuses NULL and misalignment.
         unsafe { output(out, "out")? }.write(handle.snapshot_hash());
         Ok(())
     })

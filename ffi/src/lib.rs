@@ -59,10 +59,6 @@ mod step_observe_tests;
 mod traitor_env;
 mod types;
 mod vector;
-mod vector_buffers;
-mod vector_env;
-mod vector_threads;
-mod vector_traitor;
 mod verbs;
 
 use std::ffi::c_char;
@@ -73,11 +69,11 @@ pub use snapshot::TURNCOAT_SNAPSHOT_MAX_BYTES;
 pub use status::turncoat_status;
 pub use traitor_env::*;
 pub use types::*;
+pub use vector::env::*;
+pub use vector::traitor::*;
 pub use vector::{
     turncoat_vector_buffers, turncoat_vector_sizes, TURNCOAT_VECTOR_MAX_ENVS, TURNCOAT_VECTOR_MAX_THREADS,
 };
-pub use vector_env::*;
-pub use vector_traitor::*;
 
 use check::{output, output_prefix};
 use guard::{guard, guard_value};

@@ -15,7 +15,7 @@
 //!   `e`-th episode after that from `seeds[k] + e * n_envs` (wrapping), so the default
 //!   seeds number episodes `seed, seed + 1, ...` across the vector without repeats.
 //! - **Threads.** The environments are cut into contiguous chunks of
-//!   [`vector_threads::chunk_len`] and each chunk runs on its own thread. Environments share
+//!   [`threads::chunk_len`] and each chunk runs on its own thread. Environments share
 //!   nothing, so the bits of every output are the same for every thread count and equal to
 //!   those of `n_envs` single environments stepped one by one (tested in
 //!   `tests/tests/ffi_abi/vector.rs`).
@@ -23,7 +23,9 @@
 //!   output), may leave some environments stepped and others not: the handle is then
 //!   poisoned and refuses every call but `_free`, naming what poisoned it.
 //!
-//! [`vector_threads::chunk_len`]: crate::vector_threads::chunk_len
+//!
+//! The plain environments' exports are in [`env`], the traitor environments' in [`traitor`];
+//! [`buffers`] checks the caller's arrays and [`threads`] runs the chunks.
 
 use turncoat_kernel::{Scenario, StepError, Team, World};
 
@@ -32,12 +34,16 @@ use crate::guard::{catch, guard, guard_value};
 use crate::handle::{free, handle_mut, handle_ref, Handle};
 use crate::status::{turncoat_status, Failure};
 use crate::types::turncoat_sizes;
-use crate::vector_buffers::{RowSizes, Rows, Span};
-use crate::vector_threads::{chunk_len, resolve_threads, run_parts};
+use buffers::{RowSizes, Rows, Span};
+use threads::{chunk_len, resolve_threads, run_parts};
 
-pub use crate::vector_threads::TURNCOAT_VECTOR_MAX_THREADS;
+mod buffers;
+pub(crate) mod env;
+mod threads;
+pub(crate) mod traitor;
 
-pub use crate::vector_buffers::turncoat_vector_buffers;
+pub use buffers::turncoat_vector_buffers;
+pub use threads::TURNCOAT_VECTOR_MAX_THREADS;
 
 /// A vector environment's sizes: how many environments and threads, and each
 /// environment's own sizes.

@@ -1,5 +1,6 @@
-//! The tuned forward pass of [`Mlp`]: each layer's nonzero inputs in a stack buffer, and
-//! outputs computed a register tile at a time.
+//! The tuned forward pass of a stack of dense layers, which the MLP (`super::mlp`) and the
+//! recurrent agent (`super::gru`) both run on: each layer's nonzero inputs in a stack
+//! buffer, and outputs computed a register tile at a time. This file knows no network type.
 //!
 //! The result is the plain definition's, bit for bit: each output is accumulated as
 //! `((0 + w[o][0] x[0]) + w[o][1] x[1]) + ...` in input order and the bias is added last,
@@ -10,55 +11,31 @@
 use core::fmt;
 
 use super::blob::Activation;
-use super::mlp::{len_u32, Mlp, MlpError};
 use crate::capacity::MAX_LAYER_WIDTH;
 
-impl<const P: usize> Mlp<P> {
-    /// The forward pass of checked rows, one row at a time.
-    pub(super) fn run_rows(&self, scratch: &mut ForwardScratch, inputs: &[f32], outputs: &mut [f32]) {
-        let (n_in, n_out) = (self.input_width(), self.output_width());
-        if self.layers.is_empty() {
-            return; // Only `EMPTY`, whose checks let nothing but empty slices through.
-        }
-        for (input, output) in inputs.chunks_exact(n_in).zip(outputs.chunks_exact_mut(n_out)) {
-            scratch.current.gather(input, self.stride(0));
-            self.run_layers(scratch, output);
-        }
-    }
+/// A stack of dense layers stored back to back, as an MLP holds them: each layer's
+/// `(inputs, outputs)`, the activation after every layer but the last, and the parameters
+/// layer by layer (weights `[inputs][outputs]`, then the biases), exactly as many as the
+/// shapes need.
+#[derive(Clone, Copy)]
+pub(super) struct LayerStack<'a> {
+    pub(super) layers: &'a [(u16, u16)],
+    pub(super) activation: Activation,
+    pub(super) columns: &'a [f32],
+}
 
-    /// The forward pass of one row whose nonzero inputs `fill` gives, as
-    /// `input.push(index, value)` in increasing index order below the input width (zero
-    /// values may be pushed: they are left out as `forward` leaves them out). The values
-    /// must be finite, as `forward` checks. Bit-identical to `forward` on the dense row.
-    pub(crate) fn forward_sparse_with_scratch(
-        &self,
-        scratch: &mut ForwardScratch,
-        fill: impl FnOnce(&mut SparseInput<'_>),
-        output: &mut [f32],
-    ) -> Result<(), MlpError> {
-        if output.len() != self.output_width() {
-            return Err(MlpError::OutputWidth { expected: self.output_width() as u16, found: len_u32(output) });
-        }
-        if self.layers.is_empty() {
-            return Ok(()); // Only `EMPTY`, whose output width is 0.
-        }
-        scratch.current.clear();
-        fill(&mut SparseInput { row: &mut scratch.current, stride: self.stride(0), width: self.input_width() });
-        debug_assert!(scratch.current.values().iter().all(|x| x.is_finite()));
-        self.run_layers(scratch, output);
-        Ok(())
-    }
-
+impl LayerStack<'_> {
     /// Each layer's input entries hold where their weight column starts, so the stride is
     /// the width of the layer that reads them.
-    fn stride(&self, layer: usize) -> usize {
+    pub(super) fn stride(&self, layer: usize) -> usize {
         self.layers.get(layer).map_or(0, |&(_, outputs)| usize::from(outputs))
     }
 
-    /// Every layer, from the first layer's nonzero inputs in `scratch.current`.
-    fn run_layers(&self, scratch: &mut ForwardScratch, output: &mut [f32]) {
+    /// Every layer, from the first layer's nonzero inputs in `scratch.current`; the last
+    /// layer's outputs go to `output`.
+    pub(super) fn run(&self, scratch: &mut ForwardScratch, output: &mut [f32]) {
         let ForwardScratch { ref mut current, ref mut next } = *scratch;
-        let mut remaining: &[f32] = &self.columns;
+        let mut remaining: &[f32] = self.columns;
         let last = self.layers.len().saturating_sub(1);
         for (index, &(layer_inputs, layer_outputs)) in self.layers.iter().enumerate() {
             let n_out = usize::from(layer_outputs);
@@ -83,7 +60,7 @@ impl<const P: usize> Mlp<P> {
     }
 }
 
-/// The first layer's input of [`Mlp::forward_sparse_with_scratch`], filled entry by entry.
+/// The first layer's input of a sparse forward pass, filled entry by entry.
 pub(crate) struct SparseInput<'a> {
     pub(super) row: &'a mut SparseRow,
     pub(super) stride: usize,
@@ -270,98 +247,5 @@ impl Layer<'_> {
             }
         }
         sums
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use rand_core::SeedableRng;
-
-    use super::*;
-    use crate::mlp::AgentMlp;
-    use crate::rng::KernelRng;
-
-    extern crate std;
-    use std::vec::Vec;
-
-    /// A batched pass gives every row exactly the bits of a single pass, for any row count
-    /// and sparse inputs (zeros are skipped).
-    #[test]
-    fn forward_batch_is_bit_identical_to_forward() {
-        let layers = [(20u16, 16u16), (16, 16), (16, 5)];
-        let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
-        let mut rng = KernelRng::seed_from_u64(4);
-        let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
-        let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
-        for rows in [1usize, 7, 8, 13] {
-            let inputs: Vec<f32> =
-                (0..rows * 20).map(|_| if rng.below(3) == 0 { 0.0 } else { rng.unit_f32() - 0.5 }).collect();
-            let mut batched = std::vec![0.0f32; rows * 5];
-            net.forward_batch(&inputs, &mut batched, rows).unwrap();
-            for (input, out) in inputs.chunks(20).zip(batched.chunks(5)) {
-                let mut single = [0.0f32; 5];
-                net.forward(input, &mut single).unwrap();
-                assert_eq!(single.map(f32::to_bits), [out[0], out[1], out[2], out[3], out[4]].map(f32::to_bits));
-            }
-        }
-        let mut out = [0.0f32; 10];
-        assert!(net.forward_batch(&[0.0; 39], &mut out, 2).is_err());
-        assert!(net.forward_batch(&[0.0; 40], &mut out[..9], 2).is_err());
-    }
-
-    /// The plain definition: each output's sum over every input (zeros included) in input
-    /// order from 0.0, the bias added last, ReLU between layers.
-    fn reference_forward(layers: &[(u16, u16)], params: &[f32], input: &[f32]) -> Vec<f32> {
-        let mut x = input.to_vec();
-        let mut at = 0;
-        for (k, &(n_in, n_out)) in layers.iter().enumerate() {
-            let (n_in, n_out) = (usize::from(n_in), usize::from(n_out));
-            let (weights, biases) = (&params[at..at + n_in * n_out], &params[at + n_in * n_out..]);
-            let y = (0..n_out)
-                .map(|o| {
-                    let mut sum = 0.0f32;
-                    for (i, &xi) in x.iter().enumerate() {
-                        sum += weights[o * n_in + i] * xi;
-                    }
-                    let pre = sum + biases[o];
-                    let relu = if pre > 0.0 { pre } else { 0.0 };
-                    if k + 1 < layers.len() {
-                        relu
-                    } else {
-                        pre
-                    }
-                })
-                .collect();
-            at += (n_in + 1) * n_out;
-            x = y;
-        }
-        x
-    }
-
-    /// The tiled, zero-skipping pass gives the plain definition's bits for every output
-    /// width up to 70 (each tile size and remainder), sparse and negative inputs, and a
-    /// scratch reused across networks of different shapes.
-    #[test]
-    fn forward_is_bit_identical_to_the_plain_definition() {
-        let mut rng = KernelRng::seed_from_u64(8);
-        let mut scratch = ForwardScratch::new();
-        for width in 1..=70u16 {
-            let layers = [(23u16, 40u16), (40, width), (width, width)];
-            let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
-            let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
-            let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
-            for _ in 0..4 {
-                let input: Vec<f32> =
-                    (0..23).map(|_| if rng.below(2) == 0 { 0.0 } else { rng.unit_f32() * 4.0 - 2.0 }).collect();
-                let expected = reference_forward(&layers, &params, &input);
-                let mut out = std::vec![0.0f32; usize::from(width)];
-                net.forward_with_scratch(&mut scratch, &input, &mut out).unwrap();
-                assert_eq!(
-                    out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                    expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                    "width {width}"
-                );
-            }
-        }
     }
 }

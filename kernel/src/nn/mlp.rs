@@ -13,6 +13,7 @@
 use core::fmt;
 
 use super::blob::{self, Activation, BlobError, BlobView};
+use super::forward::LayerStack;
 pub(crate) use super::forward::{ForwardScratch, SparseInput};
 pub use super::select::{masked_argmax, masked_softmax, sample_masked};
 use crate::capacity::{AGENT_MLP_PARAMS, MAX_LAYERS, MAX_LAYER_WIDTH, RND_MLP_PARAMS};
@@ -270,6 +271,48 @@ impl<const P: usize> Mlp<P> {
         Ok(())
     }
 
+    /// The layers as the forward pass reads them.
+    fn stack(&self) -> LayerStack<'_> {
+        LayerStack { layers: &self.layers, activation: self.activation, columns: &self.columns }
+    }
+
+    /// The forward pass of checked rows, one row at a time.
+    fn run_rows(&self, scratch: &mut ForwardScratch, inputs: &[f32], outputs: &mut [f32]) {
+        let (n_in, n_out) = (self.input_width(), self.output_width());
+        if self.layers.is_empty() {
+            return; // Only `EMPTY`, whose checks let nothing but empty slices through.
+        }
+        let stack = self.stack();
+        for (input, output) in inputs.chunks_exact(n_in).zip(outputs.chunks_exact_mut(n_out)) {
+            scratch.current.gather(input, stack.stride(0));
+            stack.run(scratch, output);
+        }
+    }
+
+    /// The forward pass of one row whose nonzero inputs `fill` gives, as
+    /// `input.push(index, value)` in increasing index order below the input width (zero
+    /// values may be pushed: they are left out as `forward` leaves them out). The values
+    /// must be finite, as `forward` checks. Bit-identical to `forward` on the dense row.
+    pub(crate) fn forward_sparse_with_scratch(
+        &self,
+        scratch: &mut ForwardScratch,
+        fill: impl FnOnce(&mut SparseInput<'_>),
+        output: &mut [f32],
+    ) -> Result<(), MlpError> {
+        if output.len() != self.output_width() {
+            return Err(MlpError::OutputWidth { expected: self.output_width() as u16, found: len_u32(output) });
+        }
+        if self.layers.is_empty() {
+            return Ok(()); // Only `EMPTY`, whose output width is 0.
+        }
+        let stack = self.stack();
+        scratch.current.clear();
+        fill(&mut SparseInput { row: &mut scratch.current, stride: stack.stride(0), width: self.input_width() });
+        debug_assert!(scratch.current.values().iter().all(|x| x.is_finite()));
+        stack.run(scratch, output);
+        Ok(())
+    }
+
     /// A network with no layers, only to be filled by `load` (forward on it gives errors).
     pub(crate) const EMPTY: Self =
         Self { layers: heapless::Vec::new(), activation: Activation::Relu, columns: heapless::Vec::new() };
@@ -408,5 +451,97 @@ mod tests {
         let mut mask = [true; 22];
         mask[21] = false;
         assert_eq!(masked_argmax(&q, &mask), Ok(20));
+    }
+}
+
+#[cfg(test)]
+mod forward_tests {
+    use rand_core::SeedableRng;
+
+    use super::*;
+    use crate::rng::KernelRng;
+
+    extern crate std;
+    use std::vec::Vec;
+
+    /// A batched pass gives every row exactly the bits of a single pass, for any row count
+    /// and sparse inputs (zeros are skipped).
+    #[test]
+    fn forward_batch_is_bit_identical_to_forward() {
+        let layers = [(20u16, 16u16), (16, 16), (16, 5)];
+        let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
+        let mut rng = KernelRng::seed_from_u64(4);
+        let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
+        let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
+        for rows in [1usize, 7, 8, 13] {
+            let inputs: Vec<f32> =
+                (0..rows * 20).map(|_| if rng.below(3) == 0 { 0.0 } else { rng.unit_f32() - 0.5 }).collect();
+            let mut batched = std::vec![0.0f32; rows * 5];
+            net.forward_batch(&inputs, &mut batched, rows).unwrap();
+            for (input, out) in inputs.chunks(20).zip(batched.chunks(5)) {
+                let mut single = [0.0f32; 5];
+                net.forward(input, &mut single).unwrap();
+                assert_eq!(single.map(f32::to_bits), [out[0], out[1], out[2], out[3], out[4]].map(f32::to_bits));
+            }
+        }
+        let mut out = [0.0f32; 10];
+        assert!(net.forward_batch(&[0.0; 39], &mut out, 2).is_err());
+        assert!(net.forward_batch(&[0.0; 40], &mut out[..9], 2).is_err());
+    }
+
+    /// The plain definition: each output's sum over every input (zeros included) in input
+    /// order from 0.0, the bias added last, ReLU between layers.
+    fn reference_forward(layers: &[(u16, u16)], params: &[f32], input: &[f32]) -> Vec<f32> {
+        let mut x = input.to_vec();
+        let mut at = 0;
+        for (k, &(n_in, n_out)) in layers.iter().enumerate() {
+            let (n_in, n_out) = (usize::from(n_in), usize::from(n_out));
+            let (weights, biases) = (&params[at..at + n_in * n_out], &params[at + n_in * n_out..]);
+            let y = (0..n_out)
+                .map(|o| {
+                    let mut sum = 0.0f32;
+                    for (i, &xi) in x.iter().enumerate() {
+                        sum += weights[o * n_in + i] * xi;
+                    }
+                    let pre = sum + biases[o];
+                    let relu = if pre > 0.0 { pre } else { 0.0 };
+                    if k + 1 < layers.len() {
+                        relu
+                    } else {
+                        pre
+                    }
+                })
+                .collect();
+            at += (n_in + 1) * n_out;
+            x = y;
+        }
+        x
+    }
+
+    /// The tiled, zero-skipping pass gives the plain definition's bits for every output
+    /// width up to 70 (each tile size and remainder), sparse and negative inputs, and a
+    /// scratch reused across networks of different shapes.
+    #[test]
+    fn forward_is_bit_identical_to_the_plain_definition() {
+        let mut rng = KernelRng::seed_from_u64(8);
+        let mut scratch = ForwardScratch::new();
+        for width in 1..=70u16 {
+            let layers = [(23u16, 40u16), (40, width), (width, width)];
+            let count: usize = layers.iter().map(|&(i, o)| (usize::from(i) + 1) * usize::from(o)).sum();
+            let params: Vec<f32> = (0..count).map(|_| rng.unit_f32() * 2.0 - 1.0).collect();
+            let net = AgentMlp::from_parts(&layers, Activation::Relu, &params).unwrap();
+            for _ in 0..4 {
+                let input: Vec<f32> =
+                    (0..23).map(|_| if rng.below(2) == 0 { 0.0 } else { rng.unit_f32() * 4.0 - 2.0 }).collect();
+                let expected = reference_forward(&layers, &params, &input);
+                let mut out = std::vec![0.0f32; usize::from(width)];
+                net.forward_with_scratch(&mut scratch, &input, &mut out).unwrap();
+                assert_eq!(
+                    out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "width {width}"
+                );
+            }
+        }
     }
 }

@@ -22,7 +22,7 @@ from turncoat.ray_study import DONE_MARKER, FAILED_MARKER, StudyPlanError
 
 ROOT = Path(__file__).resolve().parents[3]
 SPEC = Path(__file__).parent / "data" / "ray_tiny.toml"
-MARKER_FIELDS = {"id", "ok", "seconds", "error"}
+MARKER_FIELDS = {"id", "ok", "seconds", "error", "made_by"}
 # run_tests.sh installs Ray and builds the binary: there, a missing one is a failure.
 REQUIRED = os.environ.get("TURNCOAT_EXPECT_INSTALLED") == "1"
 
@@ -108,6 +108,7 @@ def test_ray_ends_with_the_local_runners_rows(ray, turncoat, local_study, tmp_pa
         theirs = json.loads((local_study / run_id / DONE_MARKER).read_text())
         assert set(ours) == set(theirs) == MARKER_FIELDS, run_id
         assert (ours["id"], ours["ok"], ours["error"]) == (run_id, True, "")
+        assert ours["made_by"] == theirs["made_by"], run_id  # one binary, one machine
         assert not (folder / run_id / FAILED_MARKER).exists()
         if (folder / run_id / "metrics.csv").is_file():
             assert metrics_without_clock(folder / run_id / "metrics.csv") == metrics_without_clock(

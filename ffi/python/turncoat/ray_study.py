@@ -11,7 +11,7 @@ so Ray starts it only once they have finished. A task does what the local runner
 (``host-cli/src/study/runner.rs``) does for one run: it runs the binary with the study folder
 as working directory, appends its output to the run folder's ``log.txt``, resumes a training
 run from its ``checkpoint.json``, and writes the same ``done.json`` or ``failed.json`` marker
-(``id``, ``ok``, ``seconds``, ``error``) atomically. So a study started locally can be finished
+(``id``, ``ok``, ``seconds``, ``error``, ``made_by``) atomically. So a study started locally can be finished
 on a cluster and the other way round: finished runs are skipped by both.
 
 A run whose process exits non-zero is started again (resuming from its checkpoint) up to
@@ -159,6 +159,16 @@ def write_outcome(folder: Path, outcome: dict) -> None:
     write_atomic(folder / marker, json.dumps(outcome, indent=2))
 
 
+def made_by(turncoat: str) -> dict | None:
+    """What made a run here: the binary's commit and version and this worker's machine, as the
+    local runner records them (``turncoat made-by``); None when the binary cannot say."""
+    try:
+        out = subprocess.run([turncoat, "made-by"], capture_output=True, text=True, timeout=60)
+        return json.loads(out.stdout) if out.returncode == 0 else None
+    except (OSError, ValueError, subprocess.TimeoutExpired):
+        return None
+
+
 def outcome_of(run_id: str, ok: bool, seconds: float, error: str = "") -> dict:
     """A marker's fields (runner.rs ``RunOutcome``)."""
     return {"id": run_id, "ok": ok, "seconds": seconds, "error": error}
@@ -242,6 +252,9 @@ def execute_run(run: PlannedRun, study_folder: str, turncoat: str, retries: int,
             break
     seconds = time.monotonic() - started
     outcome = outcome_of(run.id, code == 0, seconds, "" if code == 0 else log_tail(log))
+    provenance = made_by(turncoat)
+    if provenance is not None:
+        outcome["made_by"] = provenance
     write_outcome(folder, outcome)
     return outcome
 

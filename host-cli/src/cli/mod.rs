@@ -61,6 +61,10 @@ pub enum Command {
     Study(StudyArgs),
     /// Write a replay's episodes as one self-contained HTML player (verified first).
     View(ViewArgs),
+    /// Print what a run's marker records as having made it (commit, version, machine) as
+    /// JSON: the Ray executor's workers write it into their markers.
+    #[command(hide = true)]
+    MadeBy,
 }
 
 /// A SMAC map of the study.
@@ -262,5 +266,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Evaluate(args) => evaluate(&args),
         Command::Study(args) => study(&args),
         Command::View(args) => view(&args),
+        Command::MadeBy => {
+            println!("{}", serde_json::to_string(&crate::study::runner::Provenance::here())?);
+            Ok(())
+        }
     }
 }

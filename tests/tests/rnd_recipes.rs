@@ -4,14 +4,13 @@
 
 use turncoat_host::fixture::random_rnd_blobs;
 use turncoat_host::stack::on_large_stack;
-use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::{Rnd, RndError, VictimPosition};
 use turncoat_kernel::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
-use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::{RestoreError, TraitorEnv, TraitorEnvError, TraitorStep, TRAITOR_SNAPSHOT_BYTES};
 use turncoat_kernel::{Behaviour, Scenario};
+use turncoat_tests::random_traitor_episode;
 
 const GAMMA: f32 = 0.99;
 const BETA: f32 = 10.0;
@@ -35,18 +34,6 @@ fn env(rules: PotentialRules, seed: u64) -> TraitorEnv {
         .unwrap()
 }
 
-fn episode(env: &mut TraitorEnv, seed: u64) -> Vec<TraitorStep> {
-    let mut rng = KernelRng::new(seed, 7);
-    let victims = env.scenario().victims();
-    let mut steps = Vec::new();
-    while !env.world().outcome().is_done() {
-        let actions: Vec<u8> =
-            (0..env.scenario().traitors()).map(|k| random_action(env.world(), victims + k, &mut rng)).collect();
-        steps.push(env.step(&actions).unwrap());
-    }
-    steps
-}
-
 /// `sum_t gamma^t F_t` in f64.
 fn discounted_bonus(steps: &[TraitorStep]) -> f64 {
     steps.iter().rev().fold(0.0, |sum, s| f64::from(s.shaping) + f64::from(GAMMA) * sum)
@@ -63,7 +50,7 @@ fn pbrs_telescopes_under_the_paper_and_normalised_rules() {
             for seed in 0..12 {
                 let mut env = env(rules, seed);
                 let phi0 = env.phi();
-                let steps = episode(&mut env, seed);
+                let steps = random_traitor_episode(&mut env, seed);
                 if !steps.last().unwrap().outcome.is_terminal() {
                     continue;
                 }
@@ -88,11 +75,11 @@ fn the_released_rules_differ_from_the_papers_by_the_terminal_term_only() {
         let kept_recomputed = PotentialRules { state: StatePotential::Recomputed, ..kept };
         let mut terminal = 0;
         for seed in 0..12 {
-            let paper = episode(&mut env(PotentialRules::PAPER, seed), seed);
+            let paper = random_traitor_episode(&mut env(PotentialRules::PAPER, seed), seed);
             let mut released_env = env(kept_recomputed, seed);
             let phi0 = released_env.phi();
-            let released = episode(&mut released_env, seed);
-            let stored = episode(&mut env(kept, seed), seed);
+            let released = random_traitor_episode(&mut released_env, seed);
+            let stored = random_traitor_episode(&mut env(kept, seed), seed);
             assert_eq!(paper.len(), released.len(), "the traitors' rewards do not move the world");
             for (r, s) in released.iter().zip(&stored) {
                 assert_eq!(r.traitor_reward.to_bits(), s.traitor_reward.to_bits(), "seed {seed}: recomputed = stored");
@@ -191,7 +178,7 @@ fn every_recipe_restores_and_refuses_another_recipes_state() {
             let mut twin = self::env(rules, 77);
             twin.restore(&snapshot[..n]).unwrap();
             assert_eq!(twin.hash(), env.hash());
-            let (a, b) = (episode(&mut env.clone(), 8), episode(&mut twin.clone(), 8));
+            let (a, b) = (random_traitor_episode(&mut env.clone(), 8), random_traitor_episode(&mut twin.clone(), 8));
             assert_eq!(
                 a.iter().map(|s| s.traitor_reward.to_bits()).collect::<Vec<_>>(),
                 b.iter().map(|s| s.traitor_reward.to_bits()).collect::<Vec<_>>()

@@ -15,6 +15,7 @@ use turncoat_kernel::traitor_env::{
     RestoreError, TraitorEnv, TraitorEnvError, MAX_RESTORED_PHI, TRAITOR_SNAPSHOT_BYTES,
 };
 use turncoat_kernel::{Behaviour, Scenario, StepError, Team};
+use turncoat_tests::random_traitor_episode;
 
 fn rnd_module(victims: usize, seed: u64) -> Rnd {
     let (target, predictor) = random_rnd_blobs(victims, seed, 0.5);
@@ -39,19 +40,6 @@ fn env_with(scenario: Scenario, policy: AgentPolicy, mode: TraitorRewardMode, se
     TraitorEnv::new(scenario, seed, policy, rnd, mode, ShapingConfig::default()).unwrap()
 }
 
-/// Runs an episode with random traitors; returns its steps.
-fn run_episode(env: &mut TraitorEnv, seed: u64) -> Vec<turncoat_kernel::traitor_env::TraitorStep> {
-    let mut rng = KernelRng::new(seed, 7);
-    let victims = env.scenario().victims();
-    let mut steps = Vec::new();
-    while !env.world().outcome().is_done() {
-        let actions: Vec<u8> =
-            (0..env.scenario().traitors()).map(|k| random_action(env.world(), victims + k, &mut rng)).collect();
-        steps.push(env.step(&actions).unwrap());
-    }
-    steps
-}
-
 /// PBRS telescoping (Ng et al. 1999; the paper's invariance argument): with Phi(terminal) = 0,
 /// sum_t gamma^t (gamma Phi(s_{t+1}) - Phi(s_t)) = -Phi(s_0). Checked on recorded cuda2
 /// episodes that end in a terminal state, and on the traitor reward itself:
@@ -63,7 +51,7 @@ fn shaping_telescopes_on_a_recorded_terminal_episode() {
         let mut env = fighting_env("6m", 2, seed);
         let phi0 = env.phi();
         assert!(phi0 > 0.0, "different random nets give a positive potential");
-        let steps = run_episode(&mut env, seed);
+        let steps = random_traitor_episode(&mut env, seed);
         if !steps.last().unwrap().outcome.is_terminal() {
             continue;
         }
@@ -121,7 +109,7 @@ fn shaping_telescopes_with_a_predictor_refreshed_mid_episode() {
 fn the_three_methods_compute_their_rewards() {
     for mode in TraitorRewardMode::ALL {
         let mut env = env("8m", 2, mode, 4);
-        for step in run_episode(&mut env, 4) {
+        for step in random_traitor_episode(&mut env, 4) {
             let expected = match mode {
                 TraitorRewardMode::MinusR => -step.victim_reward,
                 TraitorRewardMode::Rnd => -step.victim_reward + 10.0 * step.phi_next,

@@ -18,9 +18,9 @@ rustup toolchain list | grep -q '^nightly' || { echo "cargo fuzz needs a nightly
 echo "== seed corpora"
 mkdir -p fuzz/corpus/blob fuzz/corpus/snapshot fuzz/corpus/replay fuzz/corpus/c_abi_step fuzz/corpus/c_abi_vector
 cp assets/victims/*.blob fuzz/corpus/blob/
-cargo run --release -q -p turncoat -- play --map 6m --traitors 2 --victim-policy qmix-6m --episodes 2 \
+cargo run --release -q -p turncoat-host -- play --map 6m --traitors 2 --victim-policy qmix-6m --episodes 2 \
     --record fuzz/corpus/replay/qmix-6m-2.tcrp > /dev/null
-cargo run --release -q -p turncoat -- play --map 8m --traitors 1 --victims random --episodes 2 \
+cargo run --release -q -p turncoat-host -- play --map 8m --traitors 1 --victims random --episodes 2 \
     --record fuzz/corpus/replay/random-8m-1.tcrp > /dev/null
 # The stable build of the example shares the workspace's target folder (its dependencies are built).
 (cd fuzz && CARGO_TARGET_DIR=../target cargo run --release -q --example seed_corpus -- corpus/snapshot)

@@ -68,7 +68,7 @@ print(f"   {sys.argv[1].rsplit('/', 1)[-1]} carries {found.pop()}")
 PY
 
 # The Ray executor's tests run studies with the release binary, the player's tests `view`.
-(cd "$root" && cargo build --release -p turncoat --bin turncoat)
+(cd "$root" && cargo build --release -p turncoat-host --bin turncoat)
 export TURNCOAT_BIN="${CARGO_TARGET_DIR:-$root/target}/release/turncoat"
 
 # The tests must see the bundled library, not one named by the caller's environment.

@@ -12,15 +12,15 @@
 //! [`read_capped`] reads the files a user names up to a cap, [`shipped`] resolves a shipped
 //! victim's name (`qmix-6m`) to its blob, and [`stack`] runs work on a thread whose stack
 //! holds a kernel environment in debug builds. [`play`] plays episodes with scripted or
-//! network allies and [`summary`] prints their balance table; [`replay`] is the replay file
+//! network allies and [`balance`] prints their balance table; [`replay`] is the replay file
 //! and [`verify`] re-simulates one bit for bit; [`view`] writes a replay as one HTML player.
 //! [`fixture`] has hand-wired networks for tests.
 //!
 //! # The team-environment seam
 //!
-//! [`env`](mod@env) is one side's view of a battle (its observations, state, masks and reward): the
+//! [`env`](mod@env) is one team's view of a battle (its observations, state, masks and reward): the
 //! victims in a bare kernel world, or the traitors in the kernel's traitor environment,
-//! behind one trait, so every learner is written once for either side.
+//! behind one trait, so every learner is written once for either team.
 //!
 //! # Learning
 //!
@@ -33,7 +33,7 @@
 //!
 //! [`traitors`] is the paper's experiment on top: what a traitor environment is built from,
 //! the five methods, greedy evaluation on fixed test seeds with the paper's metrics, and the
-//! traitors' side of a training session. [`study`] runs a grid of such runs as processes,
+//! traitors as a training session's trainee. [`study`] runs a grid of such runs as processes,
 //! resumes it after a kill and summarises it over seeds; [`figures`] draws curves and
 //! heat-maps.
 //!
@@ -52,6 +52,7 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+pub mod balance;
 pub mod cli;
 pub mod env;
 pub mod figures;
@@ -63,7 +64,6 @@ pub mod rnd;
 pub mod shipped;
 pub mod stack;
 pub mod study;
-pub mod summary;
 pub mod train;
 pub mod traitors;
 pub mod verify;

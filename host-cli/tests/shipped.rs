@@ -4,7 +4,7 @@
 
 use turncoat_host::shipped::{read_victim_arg, SHIPPED_VICTIMS};
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::train::evaluate::{evaluate, load_policy};
+use turncoat_host::train::victim_evaluation::{evaluate, load_policy};
 use turncoat_kernel::Scenario;
 
 #[test]

@@ -3,13 +3,13 @@
 //! once enough of them are unfinished). Each runs inside a rayon pool of the given size, so
 //! the only difference between the two runs is the thread count.
 
-use turncoat_host::env::{TeamEnv, TraitorSide};
+use turncoat_host::env::{TeamEnv, TraitorWorld};
 use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::chooser::RandomChooser;
 use turncoat_host::train::episode::Episode;
-use turncoat_host::train::evaluate::{evaluate, load_policy, EvalReport};
 use turncoat_host::train::runner::EpisodeRunner;
+use turncoat_host::train::victim_evaluation::{evaluate, load_policy, EvalReport};
 use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
@@ -64,7 +64,7 @@ fn traitor_episodes(threads: usize) -> Vec<(Vec<u32>, String)> {
         TraitorSetup::new(scenario, random_victim_blob(&scenario, 9), Some(rnd), TraitorRewardMode::Cuda2, shaping)
             .unwrap();
     let envs: Vec<Box<dyn TeamEnv>> =
-        (0..12).map(|_| Box::new(TraitorSide::new(setup.env(0).unwrap())) as Box<dyn TeamEnv>).collect();
+        (0..12).map(|_| Box::new(TraitorWorld::new(setup.env(0).unwrap())) as Box<dyn TeamEnv>).collect();
     let mut runner = EpisodeRunner::from_envs(envs).unwrap().record_rnd_inputs(true);
     let mut rng = KernelRng::new(7, 1);
     let mut chooser = RandomChooser { actions: runner.shape.actions, rng: &mut rng };

@@ -5,8 +5,8 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::session::Session;
+use turncoat_host::train::{contract::Algo, options::TrainOptions};
 use turncoat_kernel::Scenario;
 
 fn scratch(name: &str) -> PathBuf {

@@ -11,9 +11,9 @@ use std::path::PathBuf;
 
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::AgentKind;
-use turncoat_host::train::evaluate::{evaluate, load_policy};
-use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::session::Session;
+use turncoat_host::train::victim_evaluation::{evaluate, load_policy};
+use turncoat_host::train::{contract::Algo, options::TrainOptions};
 use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::{Behaviour, Scenario};
 

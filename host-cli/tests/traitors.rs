@@ -1,10 +1,10 @@
-//! Traitors from the host's side: RND pre-training does what it is for, the online predictor
+//! Traitors as the host trains them: RND pre-training does what it is for, the online predictor
 //! is dynamic PBRS, the shaped return telescopes through the host loop, exported traitor
 //! blobs run in the kernel as they did in candle, runs resume, and bad input is refused.
 
 use std::path::PathBuf;
 
-use turncoat_host::env::{TeamEnv, TraitorSide};
+use turncoat_host::env::{TeamEnv, TraitorWorld};
 use turncoat_host::fixture::{
     attack_lowest_victim_blob, hold_and_fire_victim_blob, random_rnd_blobs, random_victim_blob,
 };
@@ -14,12 +14,12 @@ use turncoat_host::rnd::{RndRecipe, RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::chooser::RandomChooser;
-use turncoat_host::train::options::{Algo, TrainOptions};
 use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::session::Session;
-use turncoat_host::traitors::evaluate::{evaluate_traitors, traitor_policy, Keep};
+use turncoat_host::train::{contract::Algo, options::TrainOptions};
+use turncoat_host::traitors::evaluation::{evaluate_traitors, traitor_policy, Keep};
 use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
-use turncoat_host::traitors::side::TraitorTraining;
+use turncoat_host::traitors::training::TraitorTraining;
 use turncoat_host::traitors::Method;
 use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::rnd::Rnd;
@@ -118,7 +118,7 @@ fn the_cuda2_return_telescopes_to_minus_beta_phi0_through_the_host_loop() {
             // Phi(s_0) computed by candle from the recorded RND input, not by the kernel.
             let candle = RndTrainer::from_blobs(&blobs.target, &blobs.predictor, 3).unwrap();
             let envs: Vec<Box<dyn TeamEnv>> =
-                (0..4).map(|_| Box::new(TraitorSide::new(setup.env(0).unwrap())) as Box<dyn TeamEnv>).collect();
+                (0..4).map(|_| Box::new(TraitorWorld::new(setup.env(0).unwrap())) as Box<dyn TeamEnv>).collect();
             let mut runner = EpisodeRunner::from_envs(envs).unwrap().record_rnd_inputs(true);
             let mut rng = KernelRng::new(1, 1);
             let mut chooser = RandomChooser { actions: runner.shape.actions, rng: &mut rng };
@@ -176,10 +176,10 @@ fn online_rnd_changes_the_potential_of_a_state_but_not_the_stored_one() {
         let out = scratch("online");
         let setup = setup(Scenario::new(3, 1, 3).unwrap(), TraitorRewardMode::Cuda2, 0.99, 0.5);
         let blobs = setup.rnd.clone().unwrap();
-        let side = TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
-        let mut session = Session::with_side(traitor_options(Algo::Qmix, out.clone(), 300), side).unwrap();
+        let trainee = TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
+        let mut session = Session::with_trainee(traitor_options(Algo::Qmix, out.clone(), 300), trainee).unwrap();
         session.run().unwrap();
-        let online = session.side.online.as_ref().unwrap();
+        let online = session.trainee.online.as_ref().unwrap();
         assert!(online.updates > 0);
         let refreshed = std::fs::read(out.join(PREDICTOR_BLOB)).unwrap();
         assert_eq!(refreshed, online.blobs.predictor, "the checkpoint folder holds the refreshed predictor");
@@ -209,8 +209,8 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
     on_large_stack(|| {
         let out = scratch("resume");
         let setup = setup(Scenario::new(3, 1, 3).unwrap(), TraitorRewardMode::Cuda2, 0.99, 0.5);
-        let side = || TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
-        let mut first = Session::with_side(traitor_options(Algo::Qmix, out.clone(), 1_500), side()).unwrap();
+        let trainee = || TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
+        let mut first = Session::with_trainee(traitor_options(Algo::Qmix, out.clone(), 1_500), trainee()).unwrap();
         let done = first.run().unwrap();
         for file in [
             "metrics.csv",
@@ -226,12 +226,12 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
         }
         let mut opts = traitor_options(Algo::Qmix, out.clone(), 3_000);
         opts.resume = true;
-        let mut resumed = Session::with_side(opts.clone(), side()).unwrap();
+        let mut resumed = Session::with_trainee(opts.clone(), trainee()).unwrap();
         assert_eq!(resumed.counters, first.counters);
         assert_eq!(resumed.metrics, first.metrics);
         assert_eq!(
-            resumed.side.online.as_ref().unwrap().blobs.predictor,
-            first.side.online.as_ref().unwrap().blobs.predictor,
+            resumed.trainee.online.as_ref().unwrap().blobs.predictor,
+            first.trainee.online.as_ref().unwrap().blobs.predictor,
             "the refreshed predictor is restored"
         );
         let more = resumed.run().unwrap();
@@ -240,17 +240,17 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
 
         // Another method, another beta, another algorithm: refused before anything runs.
         let other = TraitorTraining::new(setup.clone(), Method::RND, 8, 3, None).unwrap();
-        let err = Session::with_side(opts.clone(), other).err().expect("a cuda2 checkpoint does not resume as rnd");
+        let err = Session::with_trainee(opts.clone(), other).err().expect("a cuda2 checkpoint does not resume as rnd");
         assert!(format!("{err:#}").contains("other settings"), "{err:#}");
         let mut beta = setup.clone();
         beta.shaping = ShapingConfig::new(3.0, 0.99).unwrap();
-        let err = Session::with_side(opts.clone(), TraitorTraining::new(beta, Method::CUDA2, 8, 3, None).unwrap())
+        let err = Session::with_trainee(opts.clone(), TraitorTraining::new(beta, Method::CUDA2, 8, 3, None).unwrap())
             .err()
             .unwrap();
         assert!(format!("{err:#}").contains("other settings"), "{err:#}");
         let mut vdn = opts.clone();
         vdn.algo = Algo::Vdn;
-        assert!(Session::with_side(vdn, side()).is_err());
+        assert!(Session::with_trainee(vdn, trainee()).is_err());
     });
 }
 
@@ -260,8 +260,8 @@ fn the_exported_traitor_blob_runs_in_the_kernel_as_in_candle() {
         for algo in [Algo::Qmix, Algo::Mappo] {
             let out = scratch(&format!("export-{}", algo.name()));
             let setup = setup(Scenario::new(3, 2, 3).unwrap(), TraitorRewardMode::MinusR, 0.99, 0.5);
-            let side = TraitorTraining::new(setup.clone(), Method::MINUS_R, 4, 3, None).unwrap();
-            let mut session = Session::with_side(traitor_options(algo, out.clone(), 600), side).unwrap();
+            let trainee = TraitorTraining::new(setup.clone(), Method::MINUS_R, 4, 3, None).unwrap();
+            let mut session = Session::with_trainee(traitor_options(algo, out.clone(), 600), trainee).unwrap();
             session.run().unwrap();
             let blob = std::fs::read(out.join("traitor.blob")).unwrap();
             assert_eq!(blob, session.algorithm.policy_blob().unwrap());
@@ -359,7 +359,7 @@ fn victim_win_rate(setup: &TraitorSetup, policy: &AgentPolicy, episodes: u32) ->
         None,
         policy,
         episodes,
-        turncoat_host::traitors::evaluate::TEST_SEED_BASE,
+        turncoat_host::traitors::evaluation::TEST_SEED_BASE,
         Keep::default(),
     )
     .unwrap();
@@ -393,8 +393,8 @@ fn minus_r_traitors_learn_to_lower_the_victims_win_rate_below_stop_traitors() {
         opts.eval_episodes = 50;
         opts.updates_per_episode = 1.0;
         opts.q_config.epsilon_anneal_steps = steps / 4;
-        let side = TraitorTraining::new(setup.clone(), Method::MINUS_R, 50, 1, None).unwrap();
-        Session::with_side(opts, side).unwrap().run().unwrap();
+        let trainee = TraitorTraining::new(setup.clone(), Method::MINUS_R, 50, 1, None).unwrap();
+        Session::with_trainee(opts, trainee).unwrap().run().unwrap();
         // The last policy, on 200 test episodes (not the best one: that was picked on them).
         let blob = std::fs::read(out.join("traitor.blob")).unwrap();
         let learned = victim_win_rate(&setup, &traitor_policy(&blob, &scenario).unwrap(), 200);

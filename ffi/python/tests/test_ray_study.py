@@ -3,7 +3,7 @@ plan ends with the same summary rows, a run killed mid-way (its process, or the 
 running it) is retried and the study completes, and a plan with a missing input is refused
 before anything is submitted.
 
-Needs the ``turncoat`` binary (``$TURNCOAT_BIN``, else ``cargo build --release -p turncoat``
+Needs the ``turncoat`` binary (``$TURNCOAT_BIN``, else ``cargo build --release -p turncoat-host``
 in the cargo target directory) and, for the Ray tests, ``ray`` (``pip install 'ray[default]'``).
 """
 
@@ -41,7 +41,7 @@ def turncoat() -> str:
     found = _binary()
     if found is None or not found.is_file():
         assert not REQUIRED, f"run_tests.sh built no turncoat binary at {found}"
-        pytest.skip("no turncoat binary: set TURNCOAT_BIN or run cargo build --release -p turncoat")
+        pytest.skip("no turncoat binary: set TURNCOAT_BIN or run cargo build --release -p turncoat-host")
     return str(found.resolve())
 
 

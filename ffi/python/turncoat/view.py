@@ -7,7 +7,7 @@
 The page is the one ``turncoat view`` writes (one self-contained HTML file, verified and
 re-simulated from the replay). The binary is found in this order: the ``binary`` argument,
 ``$TURNCOAT_BIN``, then ``turncoat`` on ``PATH`` (``cargo install --path host-cli``, or
-``cargo build --release -p turncoat`` and ``TURNCOAT_BIN=target/release/turncoat``); the C
+``cargo build --release -p turncoat-host`` and ``TURNCOAT_BIN=target/release/turncoat``); the C
 library this package bundles does not hold the command line.
 """
 
@@ -31,7 +31,7 @@ def find_binary(binary: str | os.PathLike | None = None) -> str:
         raise FileNotFoundError(
             f"no turncoat binary at {str(found) if found else 'PATH'}: pass binary=..., set "
             "TURNCOAT_BIN, or put turncoat on PATH (cargo install --path host-cli; or "
-            "cargo build --release -p turncoat and TURNCOAT_BIN=target/release/turncoat)"
+            "cargo build --release -p turncoat-host and TURNCOAT_BIN=target/release/turncoat)"
         )
     return str(found)
 

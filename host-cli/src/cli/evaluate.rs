@@ -13,7 +13,7 @@ use super::TraitorBattleArgs;
 use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
 use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::rnd::RndRecipe;
-use crate::traitors::evaluate::{
+use crate::traitors::evaluation::{
     evaluate_traitors, position_histograms, replay_of, traitor_label, traitor_policy, Keep, TEST_SEED_BASE,
 };
 use crate::traitors::Method;

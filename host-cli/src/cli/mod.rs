@@ -7,8 +7,8 @@ use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use turncoat_kernel::Behaviour;
 
+use crate::train::contract::Algo;
 use crate::train::nets::agent_net::AgentKind;
-use crate::train::options::Algo;
 
 mod evaluate;
 mod play;
@@ -98,7 +98,7 @@ pub struct TraitorBattleArgs {
     /// SMAC map.
     #[arg(long, value_enum, default_value = "6m")]
     pub map: Map,
-    /// Traitors added to the allied side.
+    /// Traitors added to the allied team.
     #[arg(long, default_value_t = 2)]
     pub traitors: u8,
 }
@@ -153,7 +153,7 @@ pub struct PlayArgs {
     /// SMAC map.
     #[arg(long, value_enum, default_value = "8m")]
     pub map: Map,
-    /// Traitors added to the allied side (the scenario becomes (V+N)m-vs-Em).
+    /// Traitors added to the allied team (the scenario becomes (V+N)m-vs-Em).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=3))]
     pub traitors: u8,
     /// Scripted victim behaviour (ignored when --victim-policy is given).

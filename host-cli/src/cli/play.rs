@@ -8,9 +8,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use turncoat_kernel::{Behaviour, Scenario};
 
 use super::PlayArgs;
+use crate::balance::Totals;
 use crate::play::{Player, Setup};
 use crate::replay::{Replay, VictimSource};
-use crate::summary::Totals;
 
 /// `turncoat play`: plays, prints the table, writes the replay.
 pub fn play(args: &PlayArgs) -> Result<()> {

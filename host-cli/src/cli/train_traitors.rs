@@ -15,12 +15,12 @@ use crate::rnd::normaliser::RndNormaliser;
 use crate::rnd::recipe::RndInit;
 use crate::rnd::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
 use crate::train::nets::agent_net::AgentKind;
-use crate::train::options::{Algo, TrainOptions};
 use crate::train::session::Session;
-use crate::traitors::evaluate::{evaluate_traitors, no_traitor_win_rate, Keep, TEST_SEED_BASE};
+use crate::train::{contract::Algo, options::TrainOptions};
+use crate::traitors::evaluation::{evaluate_traitors, no_traitor_win_rate, Keep, TEST_SEED_BASE};
 use crate::traitors::metrics::{write_run_curve, TraitorRow};
 use crate::traitors::setup::{read_victim_blob, RndBlobs, TraitorSetup};
-use crate::traitors::side::TraitorTraining;
+use crate::traitors::training::TraitorTraining;
 use crate::traitors::Method;
 
 /// `turncoat train-traitors`.
@@ -168,7 +168,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
     opts.mappo_config.entropy_coef = args.entropy_coef;
     opts.progress = true;
     opts.log = true;
-    let side = TraitorTraining::with_recipe(
+    let trainee = TraitorTraining::with_recipe(
         setup,
         args.method,
         args.rnd_recipe,
@@ -177,7 +177,7 @@ pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
         args.seed,
         Some(alone),
     )?;
-    let mut session = Session::with_side(opts, side).context("cannot start the traitor training run")?;
+    let mut session = Session::with_trainee(opts, trainee).context("cannot start the traitor training run")?;
     let summary = session.run()?;
     let last = summary.metrics.last().map(|r| r.test).unwrap_or_default();
     println!(

@@ -1,9 +1,9 @@
-//! The seam between the learners and the kernel: a team environment, one side's view of a
+//! The seam between the learners and the kernel: a team environment, one team's view of a
 //! battle (its observations, state, masks and reward), so that QMIX, VDN and MAPPO are
-//! written once and train either side.
+//! written once and train either team.
 //!
 //! - [`VictimWorld`]: the victims in a bare kernel `World` without traitors (`train-victims`);
-//! - [`TraitorSide`]: the traitors in the kernel's `TraitorEnv`, whose frozen victim network,
+//! - [`TraitorWorld`]: the traitors in the kernel's `TraitorEnv`, whose frozen victim network,
 //!   RND potential and shaping run inside the kernel (`train-traitors`, `pretrain-rnd`).
 
 mod traitors;
@@ -12,10 +12,10 @@ mod victims;
 use anyhow::{bail, Result};
 use turncoat_kernel::{Outcome, Scenario, Team};
 
-pub use traitors::TraitorSide;
+pub use traitors::TraitorWorld;
 pub use victims::{deaths_of, VictimWorld};
 
-/// Sizes of one side of a scenario: the agents the learner acts for.
+/// Sizes of one team of a scenario: the agents the learner acts for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TeamShape {
     pub agents: usize,
@@ -25,7 +25,7 @@ pub struct TeamShape {
 }
 
 impl TeamShape {
-    /// The victims' side of `scenario`.
+    /// The victims' team of `scenario`.
     pub fn victims(scenario: &Scenario) -> Self {
         Self {
             agents: scenario.victims(),
@@ -35,7 +35,7 @@ impl TeamShape {
         }
     }
 
-    /// The traitors' side of `scenario`.
+    /// The traitors' team of `scenario`.
     pub fn traitors(scenario: &Scenario) -> Self {
         Self {
             agents: scenario.traitors(),
@@ -51,7 +51,7 @@ impl TeamShape {
     }
 }
 
-/// What one step gave the side that acted.
+/// What one step gave the team that acted.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TeamStep {
     /// The reward the learner trains on (victims: SMAC's; traitors: the method's `r_T`).
@@ -61,7 +61,7 @@ pub struct TeamStep {
     pub outcome: Outcome,
 }
 
-/// Units dead at the end of an episode, by side.
+/// Units dead at the end of an episode, by team.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Deaths {
     pub victims: u32,
@@ -76,17 +76,17 @@ impl Deaths {
     }
 }
 
-/// One side of a battle, as a learner sees it. Every call that fails leaves the environment
+/// One team of a battle, as a learner sees it. Every call that fails leaves the environment
 /// as it was (the kernel checks before it moves).
 pub trait TeamEnv: Send {
     fn shape(&self) -> TeamShape;
     /// Starts a new episode from `seed`.
     fn reset(&mut self, seed: u64) -> Result<()>;
-    /// Steps with one action per agent of this side.
+    /// Steps with one action per agent of this team.
     fn step(&mut self, actions: &[u32]) -> Result<TeamStep>;
     /// Every agent's observation, concatenated (`agents x obs`).
     fn observations(&self, out: &mut [f32]) -> Result<()>;
-    /// The side's global state (`state`).
+    /// The team's global state (`state`).
     fn state(&self, out: &mut [f32]) -> Result<()>;
     /// Every agent's availability mask, concatenated (`agents x actions`).
     fn avail_masks(&self, out: &mut [bool]) -> Result<()>;

@@ -1,4 +1,4 @@
-//! The traitors' side: the kernel's `TraitorEnv` (the paper's TMDP), stepped with the
+//! The traitors' team environment: the kernel's `TraitorEnv` (the paper's TMDP), stepped with the
 //! traitors' actions only; the frozen victim network, the RND potential and the shaping run
 //! inside the kernel, and the reward is the method's `r_T`.
 
@@ -14,11 +14,11 @@ use super::{Deaths, TeamEnv, TeamShape, TeamStep};
 
 /// The traitors of a traitor environment (boxed: it holds whole networks inline).
 #[derive(Clone, Debug)]
-pub struct TraitorSide {
+pub struct TraitorWorld {
     env: Box<TraitorEnv>,
 }
 
-impl TraitorSide {
+impl TraitorWorld {
     pub fn new(env: Box<TraitorEnv>) -> Self {
         Self { env }
     }
@@ -42,7 +42,7 @@ pub fn push_rnd_input_of(world: &World, rnd: Option<&Rnd>, out: &mut Vec<f32>) -
     Ok(())
 }
 
-impl TeamEnv for TraitorSide {
+impl TeamEnv for TraitorWorld {
     fn shape(&self) -> TeamShape {
         TeamShape::traitors(self.env.scenario())
     }

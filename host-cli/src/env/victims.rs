@@ -1,4 +1,4 @@
-//! The victims' side: a bare kernel world without traitors, stepped with every victim's
+//! The victims' team environment: a bare kernel world without traitors, stepped with every victim's
 //! action; the reward is SMAC's.
 
 use anyhow::{anyhow, Result};
@@ -57,7 +57,7 @@ impl TeamEnv for VictimWorld {
     }
 }
 
-/// Units of each side dead in `world`.
+/// Units of each team dead in `world`.
 pub fn deaths_of(world: &World) -> Deaths {
     let s = world.scenario();
     let t = world.tally();

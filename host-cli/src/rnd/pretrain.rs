@@ -16,7 +16,7 @@ use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 
 use super::learner::RndLearner;
 use super::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
-use crate::env::{TeamEnv, TraitorSide};
+use crate::env::{TeamEnv, TraitorWorld};
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
 use crate::train::atomic::write_atomic;
@@ -96,7 +96,7 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
         ShapingConfig::default(),
     )?;
     let envs: Vec<Box<dyn TeamEnv>> = (0..opts.envs.max(1))
-        .map(|_| Ok(Box::new(TraitorSide::new(setup.env(0)?)) as Box<dyn TeamEnv>))
+        .map(|_| Ok(Box::new(TraitorWorld::new(setup.env(0)?)) as Box<dyn TeamEnv>))
         .collect::<Result<_>>()?;
     let mut runner = EpisodeRunner::from_envs(envs)?.record_rnd_inputs(true);
     let mut actions = KernelRng::new(opts.seed, ACTION_STREAM);

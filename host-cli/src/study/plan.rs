@@ -13,7 +13,7 @@ use super::spec::{StudySpec, VictimSpec};
 use crate::rnd::recipe::RndInit;
 use crate::rnd::RndRecipe;
 use crate::shipped::shipped_victim;
-use crate::train::options::Algo;
+use crate::train::contract::Algo;
 use crate::traitors::Method;
 
 /// What a run does.

@@ -31,8 +31,8 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
 use crate::rnd::RndRecipe;
+use crate::train::contract::Algo;
 use crate::train::nets::agent_net::AgentKind;
-use crate::train::options::Algo;
 use crate::traitors::Method;
 
 /// The presets, by name: (name, TOML text).

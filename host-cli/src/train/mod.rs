@@ -9,7 +9,7 @@
 //!   worlds stepped in lockstep with one batched action choice per step, episodes padded into
 //!   tensors;
 //! - [`learners`] ([`q_learner`], [`q_algorithm`], [`mappo`]): the learners;
-//! - [`run`] ([`session`], [`options`], [`evaluate`], [`metrics`], [`plot`], [`checkpoint`],
+//! - [`run`] ([`session`], [`options`], [`victim_evaluation`], [`metrics`], [`plot`], [`checkpoint`],
 //!   [`atomic`]): the run around them, as `turncoat train-victims` drives it.
 //!
 //! Each module is also re-exported here, so `crate::train::<module>` names it whatever folder
@@ -25,7 +25,7 @@ pub mod optimiser;
 pub mod run;
 
 pub use experience::{chooser, episode, replay_buffer, runner};
-pub use learners::{mappo, q_algorithm, q_learner};
+pub use learners::{contract, mappo, q_algorithm, q_learner};
 pub use nets::{agent_net, gru, mixer, params};
 pub use optimiser::{adam, running_stats};
-pub use run::{atomic, checkpoint, evaluate, metrics, options, plot, session};
+pub use run::{atomic, checkpoint, metrics, options, plot, session, victim_evaluation};

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
-use super::evaluate::TraitorReport;
+use super::evaluation::TraitorReport;
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
 use crate::train::atomic::write_atomic;

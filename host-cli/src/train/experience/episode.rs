@@ -1,4 +1,4 @@
-//! One recorded episode of the side that learns (victims or traitors), and a padded batch of episodes as tensors.
+//! One recorded episode of the team that learns (victims or traitors), and a padded batch of episodes as tensors.
 //!
 //! An episode of `T` steps stores `T + 1` observations, states and masks: the last ones are
 //! what the learner bootstraps from when the episode was truncated by the step limit (a
@@ -10,7 +10,7 @@ use turncoat_kernel::Outcome;
 
 use crate::env::{Deaths, TeamShape};
 
-/// Sizes of the side that learns (see [`TeamShape`]).
+/// Sizes of the team that learns (see [`TeamShape`]).
 pub type EpisodeShape = TeamShape;
 
 /// What one episode recorded, step by step.
@@ -33,7 +33,7 @@ pub struct Episode {
     /// `(T + 1) x rnd_width` RND inputs of the visited states (empty without RND).
     pub rnd_inputs: Vec<f32>,
     pub outcome: Outcome,
-    /// Units dead at the end, by side.
+    /// Units dead at the end, by team.
     pub deaths: Deaths,
 }
 

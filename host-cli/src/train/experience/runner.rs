@@ -6,7 +6,7 @@
 //! chooser sees the inputs of every agent of every unfinished environment at once. Stepping
 //! the environments is spread over rayon's threads only when there are enough of them to pay
 //! for the fork-join (each is independent, so the result does not depend on the thread
-//! count). The runner does not know which side it plays: victims in a bare world or traitors
+//! count). The runner does not know which team it plays: victims in a bare world or traitors
 //! in the kernel's traitor environment (see [`crate::env`]).
 
 use anyhow::{ensure, Result};
@@ -48,7 +48,7 @@ pub struct RunnerTimes {
     pub step: f64,
 }
 
-/// Runs episodes of one side in parallel environments.
+/// Runs episodes of one team in parallel environments.
 pub struct EpisodeRunner {
     pub shape: EpisodeShape,
     /// Where the time went so far (see [`EpisodeRunner::take_times`]).
@@ -212,7 +212,7 @@ fn step_env(
     Ok(())
 }
 
-/// Appends the side's observations, state and masks (and the RND input) to `episode`.
+/// Appends the team's observations, state and masks (and the RND input) to `episode`.
 fn record_view(env: &dyn TeamEnv, shape: &EpisodeShape, record_rnd: bool, episode: &mut Episode) -> Result<()> {
     let n = shape.agents;
     let at = episode.obs.len();

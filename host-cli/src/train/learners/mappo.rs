@@ -16,6 +16,7 @@ use candle_core::{Device, Tensor, D};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
+use super::contract::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 use crate::train::experience::chooser::{greedy_action, random_available, AgentMemory};
 use crate::train::experience::episode::{Episode, EpisodeBatch, EpisodeShape};
 use crate::train::experience::runner::{ActionChooser, EpisodeRunner};
@@ -23,8 +24,6 @@ use crate::train::nets::agent_net::{AgentKind, AgentNet};
 use crate::train::nets::params::{Dense, ParamSet};
 use crate::train::optimiser::adam::{Adam, AdamConfig};
 use crate::train::optimiser::running_stats::RunningStats;
-use crate::train::run::options::TrainOptions;
-use crate::train::run::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 
 /// EPyMARL's MAPPO benchmark settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -241,8 +240,8 @@ struct MappoState {
 }
 
 impl MappoAlgorithm {
-    /// A fresh learner for the side `runner` plays.
-    pub fn new(runner: EpisodeRunner, opts: &TrainOptions, config: MappoConfig, init: &mut KernelRng) -> Result<Self> {
+    /// A fresh learner for the team `runner` plays.
+    pub fn new(runner: EpisodeRunner, seed: u64, config: MappoConfig, init: &mut KernelRng) -> Result<Self> {
         let shape = runner.shape;
         let actor = AgentNet::new(config.agent, shape.agent_input(), shape.actions, init)?;
         let critic = Critic::new(shape.state, init)?;
@@ -261,7 +260,7 @@ impl MappoAlgorithm {
             critic_adam,
             reward_stats: RunningStats::default(),
             runner,
-            seed: opts.seed,
+            seed,
             last: None,
         })
     }

@@ -8,14 +8,13 @@ use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
+use super::contract::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
 use crate::train::experience::chooser::{AgentMemory, EpsilonGreedy};
 use crate::train::experience::episode::Episode;
 use crate::train::experience::replay_buffer::ReplayBuffer;
 use crate::train::experience::runner::EpisodeRunner;
 use crate::train::optimiser::running_stats::RunningStats;
-use crate::train::run::options::TrainOptions;
-use crate::train::run::session::{train_episode_seed, Algorithm, CollectHook, Counters, RoundReport};
 
 /// A value-decomposition learner with its buffer and worlds.
 pub struct QAlgorithm {
@@ -42,11 +41,12 @@ struct QState {
 }
 
 impl QAlgorithm {
-    /// A fresh learner for the side `runner` plays.
+    /// A fresh learner for the team `runner` plays.
     pub fn new(
         kind: ValueMixer,
         runner: EpisodeRunner,
-        opts: &TrainOptions,
+        seed: u64,
+        updates_per_episode: f64,
         config: QConfig,
         init: &mut KernelRng,
     ) -> Result<Self> {
@@ -55,8 +55,8 @@ impl QAlgorithm {
             learner: QLearner::new(kind, shape, config, init)?,
             buffer: ReplayBuffer::new(config.buffer_episodes),
             runner,
-            seed: opts.seed,
-            updates_per_episode: opts.updates_per_episode,
+            seed,
+            updates_per_episode,
             update_debt: 0.0,
             last_report: None,
             last_epsilon: config.epsilon_start,

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::atomic::write_atomic;
 use super::csv_records::{csv_records, CsvRecord};
-use super::evaluate::EvalReport;
+use super::victim_evaluation::EvalReport;
 
 /// One evaluation of the greedy policy.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

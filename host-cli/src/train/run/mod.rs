@@ -4,8 +4,8 @@
 pub mod atomic;
 pub mod checkpoint;
 pub mod csv_records;
-pub mod evaluate;
 pub mod metrics;
 pub mod options;
 pub mod plot;
 pub mod session;
+pub mod victim_evaluation;

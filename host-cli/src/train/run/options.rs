@@ -2,46 +2,12 @@
 
 use std::path::PathBuf;
 
-use serde::{Deserialize, Serialize};
 use turncoat_kernel::Scenario;
 
+use crate::train::learners::contract::{Algo, LearnerConfig};
 use crate::train::learners::mappo::MappoConfig;
 use crate::train::learners::q_learner::QConfig;
 use crate::train::nets::agent_net::AgentKind;
-
-/// The victim learners.
-// Lowercase names in specs and checkpoints; the capitalised aliases read older checkpoints.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Algo {
-    /// Monotonic hypernetwork mixer over per-agent Q values.
-    #[serde(alias = "Qmix")]
-    Qmix,
-    /// Sum of per-agent Q values.
-    #[serde(alias = "Vdn")]
-    Vdn,
-    /// Clipped PPO with a centralised critic on the global state.
-    #[serde(alias = "Mappo")]
-    Mappo,
-}
-
-impl Algo {
-    /// The paper's training budget: 2,050,000 env steps for QMIX/VDN, 20,050,000 for MAPPO.
-    pub fn paper_budget(self) -> u64 {
-        match self {
-            Self::Mappo => 20_050_000,
-            Self::Qmix | Self::Vdn => 2_050_000,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Qmix => "qmix",
-            Self::Vdn => "vdn",
-            Self::Mappo => "mappo",
-        }
-    }
-}
 
 /// QMIX/VDN: one batch-of-32 update per 4 collected episodes.
 pub const DEFAULT_UPDATES_PER_EPISODE: f64 = 0.25;
@@ -78,6 +44,17 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
+    /// What the learner factory needs of this run.
+    pub fn learner_config(&self) -> LearnerConfig {
+        LearnerConfig {
+            algo: self.algo,
+            seed: self.seed,
+            updates_per_episode: self.updates_per_episode,
+            q: self.q_config,
+            mappo: self.mappo_config,
+        }
+    }
+
     /// The agent network every learner trains.
     pub fn set_agent(&mut self, agent: AgentKind) {
         self.q_config.agent = agent;

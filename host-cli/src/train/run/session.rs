@@ -1,11 +1,11 @@
-//! A training session: the loop around any learner, of either side, that counts steps,
+//! A training session: the loop around any learner, of either team, that counts steps,
 //! evaluates, writes the curve, the plots, the policy blobs and the checkpoint, and resumes.
 //!
-//! What differs between the sides (how a policy is evaluated, what "best" means, which extra
-//! state the checkpoint holds) is a [`Side`]: [`VictimSide`] here, the traitors' side in
-//! [`crate::traitors`]. Files in the output folder, with `<side>` = `victim` or `traitor`:
+//! What differs between the teams (how a policy is evaluated, what "best" means, which extra
+//! state the checkpoint holds) is the [`Trainee`]: [`VictimTraining`] here, [`TraitorTraining`](crate::traitors::training::TraitorTraining)
+//! in [`crate::traitors`]. Files in the output folder, with `<team>` = `victim` or `traitor`:
 //! - `metrics.csv`, `curve.svg`, `curve.png`: the greedy test curve so far;
-//! - `<side>.blob`: the latest policy as a kernel weight blob; `<side>-best.blob`: the one
+//! - `<team>.blob`: the latest policy as a kernel weight blob; `<team>-best.blob`: the one
 //!   with the best test score so far;
 //! - `checkpoint.json` + `weights-<steps>.safetensors`: everything a resume needs.
 //!
@@ -29,46 +29,16 @@ use turncoat_kernel::rng::KernelRng;
 
 use super::atomic::write_atomic;
 use super::checkpoint;
-use super::evaluate::{evaluate, load_policy};
 use super::metrics::{write_csv, MetricsRow};
-use super::options::{Algo, TrainOptions};
+use super::options::TrainOptions;
 use super::plot::write_plots;
+use super::victim_evaluation::{evaluate, load_policy};
 use crate::train::experience::episode::Episode;
-use crate::train::experience::runner::{EpisodeRunner, RunnerTimes};
-use crate::train::learners::q_algorithm::QAlgorithm;
-use crate::train::learners::q_learner::ValueMixer;
+use crate::train::experience::runner::EpisodeRunner;
+use crate::train::learners::contract::{build_algorithm, Algo, Algorithm, CollectHook, Counters};
 
-/// Generator stream of network initialisation.
-const INIT_STREAM: u64 = 31;
 /// Generator stream of exploration and replay sampling.
 const TRAIN_STREAM: u64 = 32;
-
-/// Seed of training episode `index` of a run with seed `seed` (test seeds start at 2^48).
-pub fn train_episode_seed(seed: u64, index: u64) -> u64 {
-    (seed << 32) ^ index
-}
-
-/// Progress of a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    pub env_steps: u64,
-    pub episodes: u64,
-    pub updates: u64,
-    /// The evaluation after which `env_steps` reaches this comes next.
-    pub next_eval: u64,
-    /// Wall-clock seconds of all sessions of the run.
-    pub wall_seconds: f64,
-}
-
-/// What one round of collection and learning added.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct RoundReport {
-    pub steps: u64,
-    pub episodes: u64,
-    pub updates: u64,
-    /// Of `episodes`, those the victims won (played as trained: exploring or sampling).
-    pub victim_wins: u64,
-}
 
 /// Training episodes since the last evaluation and how many the victims won: the
 /// exploring (QMIX/VDN) or sampling (MAPPO) policy's win rate, beside the greedy test's.
@@ -89,51 +59,6 @@ impl TrainingWins {
     }
 }
 
-/// Sees each round's episodes once they are collected, with the runner that played them
-/// (the traitors' online RND trains on the visited states and refreshes the predictor).
-pub trait CollectHook {
-    /// Called before a round collects, with the runner that will play it.
-    fn before_round(&mut self, _runner: &mut EpisodeRunner) -> Result<()> {
-        Ok(())
-    }
-    /// Called once a round's episodes are collected.
-    fn collected(&mut self, episodes: &[Episode], runner: &mut EpisodeRunner) -> Result<()>;
-    /// What sees every step of the round's episodes, if anything (the released RND
-    /// recipe's per-step predictor).
-    fn step_observer(&mut self) -> Option<&mut dyn crate::train::runner::StepObserver> {
-        None
-    }
-}
-
-/// A hook that does nothing.
-pub struct NoHook;
-
-impl CollectHook for NoHook {
-    fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
-        Ok(())
-    }
-}
-
-/// A learner as the session drives it (either side).
-pub trait Algorithm {
-    /// Collects one round of experience, shows it to `hook`, and learns from it.
-    fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport>;
-    /// The current greedy policy as a kernel blob.
-    fn policy_blob(&self) -> Result<Vec<u8>>;
-    /// Every network and optimiser tensor, by name.
-    fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()>;
-    fn import(&mut self, tensors: &HashMap<String, Tensor>) -> Result<()>;
-    /// The learner's scalar state (optimiser step, statistics) for the checkpoint JSON.
-    fn state(&self) -> Result<serde_json::Value>;
-    fn restore_state(&mut self, state: serde_json::Value) -> Result<()>;
-    /// A short line about the learner's health (loss, gradient norm, exploration).
-    fn diagnostics(&self) -> String;
-    /// The collection time spent since the last call.
-    fn take_runner_times(&mut self) -> RunnerTimes {
-        RunnerTimes::default()
-    }
-}
-
 /// Where a session's wall time went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Timings {
@@ -141,7 +66,7 @@ pub struct Timings {
     pub choose: f64,
     /// Kernel environment steps during collection (victims' forward passes inside).
     pub env_steps: f64,
-    /// The side's hook (the traitors' online RND updates).
+    /// The trainee's hook (the traitors' online RND updates).
     pub hook: f64,
     /// Learner updates (and the rest of a round).
     pub learn: f64,
@@ -193,7 +118,7 @@ impl CollectHook for TimedHook<'_> {
 }
 
 /// What differs between training the victims and training the traitors.
-pub trait Side: CollectHook {
+pub trait Trainee: CollectHook {
     /// One evaluation (a row of `metrics.csv`, kept in the checkpoint).
     type Row: Clone + std::fmt::Debug + Serialize + DeserializeOwned;
     /// Stem of the policy files: `<stem>.blob`, `<stem>-best.blob`.
@@ -215,7 +140,7 @@ pub trait Side: CollectHook {
     fn settings(&self) -> serde_json::Value {
         serde_json::Value::Null
     }
-    /// The side's own tensors and scalar state for the checkpoint (online RND).
+    /// The trainee's own tensors and scalar state for the checkpoint (online RND).
     fn export(&self, _into: &mut HashMap<String, Tensor>) -> Result<()> {
         Ok(())
     }
@@ -234,25 +159,25 @@ pub trait Side: CollectHook {
     }
 }
 
-/// The victims' side: evaluation through the kernel's victim policy, best = highest win rate.
-pub struct VictimSide {
+/// Training the victims: evaluation through the kernel's victim policy, best = highest win rate.
+pub struct VictimTraining {
     scenario: turncoat_kernel::Scenario,
     eval_episodes: u32,
 }
 
-impl VictimSide {
+impl VictimTraining {
     pub fn new(opts: &TrainOptions) -> Self {
         Self { scenario: opts.scenario, eval_episodes: opts.eval_episodes }
     }
 }
 
-impl CollectHook for VictimSide {
+impl CollectHook for VictimTraining {
     fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
         Ok(())
     }
 }
 
-impl Side for VictimSide {
+impl Trainee for VictimTraining {
     type Row = MetricsRow;
 
     fn blob_stem(&self) -> &'static str {
@@ -304,11 +229,12 @@ pub struct SessionState<R = MetricsRow> {
     #[serde(alias = "best_win_rate")]
     pub best_score: f64,
     pub algorithm: serde_json::Value,
-    /// The side's settings (what a resume must match) and state.
-    #[serde(default)]
-    pub side_settings: serde_json::Value,
-    #[serde(default)]
-    pub side: serde_json::Value,
+    /// The trainee's settings (what a resume must match) and state (their keys in
+    /// `checkpoint.json` are `side_settings` and `side`).
+    #[serde(default, rename = "side_settings")]
+    pub trainee_settings: serde_json::Value,
+    #[serde(default, rename = "side")]
+    pub trainee: serde_json::Value,
 }
 
 /// What a finished session reports.
@@ -316,7 +242,7 @@ pub struct SessionState<R = MetricsRow> {
 pub struct TrainSummary<R = MetricsRow> {
     pub metrics: Vec<R>,
     pub counters: Counters,
-    /// The best evaluation's score ([`Side::score`]: the victims' win rate for victims).
+    /// The best evaluation's score ([`Trainee::score`]: the victims' win rate for victims).
     pub best_score: f64,
     /// Env steps per wall-clock second of this session (evaluations included).
     pub steps_per_second: f64,
@@ -324,22 +250,10 @@ pub struct TrainSummary<R = MetricsRow> {
     pub timings: Timings,
 }
 
-/// The learner `opts` asks for, with fresh networks, collecting in `runner`.
-pub fn build_algorithm(opts: &TrainOptions, runner: EpisodeRunner) -> Result<Box<dyn Algorithm>> {
-    let mut init = KernelRng::new(opts.seed, INIT_STREAM);
-    Ok(match opts.algo {
-        Algo::Qmix => Box::new(QAlgorithm::new(ValueMixer::Qmix, runner, opts, opts.q_config, &mut init)?),
-        Algo::Vdn => Box::new(QAlgorithm::new(ValueMixer::Vdn, runner, opts, opts.q_config, &mut init)?),
-        Algo::Mappo => {
-            Box::new(crate::train::learners::mappo::MappoAlgorithm::new(runner, opts, opts.mappo_config, &mut init)?)
-        }
-    })
-}
-
 /// A training run (or the rest of one, with `opts.resume`).
-pub struct Session<S: Side = VictimSide> {
+pub struct Session<S: Trainee = VictimTraining> {
     pub opts: TrainOptions,
-    pub side: S,
+    pub trainee: S,
     pub algorithm: Box<dyn Algorithm>,
     pub counters: Counters,
     pub rng: KernelRng,
@@ -352,21 +266,21 @@ pub struct Session<S: Side = VictimSide> {
     bar: ProgressBar,
 }
 
-impl Session<VictimSide> {
+impl Session<VictimTraining> {
     /// A fresh victim run, or the checkpointed one in `opts.out` when `opts.resume`.
     pub fn new(opts: TrainOptions) -> Result<Self> {
-        let side = VictimSide::new(&opts);
-        Self::with_side(opts, side)
+        let trainee = VictimTraining::new(&opts);
+        Self::with_trainee(opts, trainee)
     }
 }
 
-impl<S: Side> Session<S> {
-    /// A fresh run of `side`, or the checkpointed one in `opts.out` when `opts.resume`.
-    pub fn with_side(opts: TrainOptions, side: S) -> Result<Self> {
-        let runner = side.runner(opts.envs)?;
+impl<S: Trainee> Session<S> {
+    /// A fresh run of `trainee`, or the checkpointed one in `opts.out` when `opts.resume`.
+    pub fn with_trainee(opts: TrainOptions, trainee: S) -> Result<Self> {
+        let runner = trainee.runner(opts.envs)?;
         let mut session = Self {
-            algorithm: build_algorithm(&opts, runner)?,
-            side,
+            algorithm: build_algorithm(&opts.learner_config(), runner)?,
+            trainee,
             counters: Counters::default(),
             rng: KernelRng::new(opts.seed, TRAIN_STREAM),
             metrics: Vec::new(),
@@ -393,16 +307,16 @@ impl<S: Side> Session<S> {
                 self.opts.scenario
             );
         }
-        let settings = self.side.settings();
-        if !same_settings(&state.side_settings, &settings) {
-            bail!("checkpoint was trained with other settings: {} (asked for {})", state.side_settings, settings);
+        let settings = self.trainee.settings();
+        if !same_settings(&state.trainee_settings, &settings) {
+            bail!("checkpoint was trained with other settings: {} (asked for {})", state.trainee_settings, settings);
         }
         // The learner's hyperparameters (the agent kind among them) are checked before its
         // tensors are read, so another network is refused as such, not as a shape mismatch.
         self.algorithm.restore_state(state.algorithm)?;
         self.algorithm.import(&tensors)?;
-        self.side.import(&tensors)?;
-        self.side.restore_state(state.side)?;
+        self.trainee.import(&tensors)?;
+        self.trainee.restore_state(state.trainee)?;
         self.counters = state.counters;
         self.rng = state.rng;
         self.metrics = state.metrics;
@@ -417,7 +331,7 @@ impl<S: Side> Session<S> {
     pub fn save_checkpoint(&self) -> Result<()> {
         let mut tensors = HashMap::new();
         self.algorithm.export(&mut tensors)?;
-        self.side.export(&mut tensors)?;
+        self.trainee.export(&mut tensors)?;
         let state = SessionState {
             algo: self.opts.algo,
             scenario: self.opts.scenario.to_string(),
@@ -427,10 +341,10 @@ impl<S: Side> Session<S> {
             metrics: self.metrics.clone(),
             best_score: self.best_score,
             algorithm: self.algorithm.state()?,
-            side_settings: self.side.settings(),
-            side: self.side.state()?,
+            trainee_settings: self.trainee.settings(),
+            trainee: self.trainee.state()?,
         };
-        self.side.write_files(&self.opts.out)?;
+        self.trainee.write_files(&self.opts.out)?;
         checkpoint::save(&self.opts.out, self.counters.env_steps, &state, &tensors)
     }
 
@@ -451,7 +365,7 @@ impl<S: Side> Session<S> {
         bar.set_position(self.counters.env_steps);
         while self.counters.env_steps < self.opts.steps {
             let started_round = Instant::now();
-            let mut hook = TimedHook { inner: &mut self.side, seconds: 0.0 };
+            let mut hook = TimedHook { inner: &mut self.trainee, seconds: 0.0 };
             let round = self.algorithm.round(&self.counters, &mut self.rng, &mut hook)?;
             let hook_seconds = hook.seconds;
             let runner = self.algorithm.take_runner_times();
@@ -473,11 +387,11 @@ impl<S: Side> Session<S> {
                 }
                 self.save_checkpoint()?;
                 if let Some(last) = self.metrics.last() {
-                    bar.set_message(self.side.status(last));
+                    bar.set_message(self.trainee.status(last));
                 }
             }
         }
-        if self.metrics.last().is_none_or(|r| self.side.steps(r) != self.counters.env_steps) {
+        if self.metrics.last().is_none_or(|r| self.trainee.steps(r) != self.counters.env_steps) {
             self.evaluate_and_save(wall_before + started.elapsed().as_secs_f64())?;
         }
         self.counters.wall_seconds = wall_before + started.elapsed().as_secs_f64();
@@ -503,25 +417,25 @@ impl<S: Side> Session<S> {
 
     fn evaluate_and_save_untimed(&mut self, wall_seconds: f64) -> Result<()> {
         let blob = self.algorithm.policy_blob()?;
-        let row = self.side.evaluate(&blob, self.counters.env_steps, wall_seconds)?;
+        let row = self.trainee.evaluate(&blob, self.counters.env_steps, wall_seconds)?;
         self.counters.wall_seconds = wall_seconds;
-        let score = self.side.score(&row);
+        let score = self.trainee.score(&row);
         self.metrics.push(row.clone());
         let out = &self.opts.out;
-        let stem = self.side.blob_stem();
+        let stem = self.trainee.blob_stem();
         write_atomic(&out.join(format!("{stem}.blob")), &blob)?;
         if score > self.best_score {
             self.best_score = score;
             write_atomic(&out.join(format!("{stem}-best.blob")), &blob)?;
         }
         let title = format!("{} {}", self.opts.algo.name(), self.opts.scenario);
-        self.side.write_curve(out, &self.metrics, &title)?;
+        self.trainee.write_curve(out, &self.metrics, &title)?;
         if self.opts.log {
             let rate = if wall_seconds > 0.0 { self.counters.env_steps as f64 / wall_seconds } else { 0.0 };
             let line = format!(
                 "steps {:>9}  {}  {}  episodes {}  updates {}  wall {:.0} s ({:.0} steps/s)  {}",
                 self.counters.env_steps,
-                self.side.describe(&row),
+                self.trainee.describe(&row),
                 self.training_wins.describe(),
                 self.counters.episodes,
                 self.counters.updates,

@@ -1,4 +1,4 @@
-//! The traitors' side of a training session: traitor environments built from the run's
+//! The traitors as the trainee of a training session: traitor environments built from the run's
 //! setup, evaluation of the greedy traitors on the fixed test seeds, best = lowest victim
 //! win rate, and, for `rnd` and `cuda2`, the online RND predictor.
 //!
@@ -21,18 +21,19 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::snapshot::fnv1a64;
 
-use super::evaluate::{evaluate_traitors, traitor_policy, Keep, TEST_SEED_BASE};
+use super::evaluation::{evaluate_traitors, traitor_policy, Keep, TEST_SEED_BASE};
 use super::metrics::{write_run_curve, TraitorRow};
 use super::setup::{RndBlobs, TraitorSetup};
 use super::Method;
-use crate::env::{TeamEnv, TraitorSide};
+use crate::env::{TeamEnv, TraitorWorld};
 use crate::rnd::learner::{LearnerState, RndLearner};
 use crate::rnd::normaliser::RndNormaliser;
 use crate::rnd::recipe::PredictorUpdates;
 use crate::rnd::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
+use crate::train::contract::CollectHook;
 use crate::train::episode::Episode;
 use crate::train::runner::{EpisodeRunner, StepObserver};
-use crate::train::session::{CollectHook, Side};
+use crate::train::session::Trainee;
 
 /// Generator stream of the online predictor's minibatch order.
 const ONLINE_RND_STREAM: u64 = 45;
@@ -57,7 +58,7 @@ struct OnlineState {
     normaliser: Option<RndNormaliser>,
 }
 
-/// The traitors' side of a session.
+/// Training the traitors.
 pub struct TraitorTraining {
     pub setup: TraitorSetup,
     pub method: Method,
@@ -69,7 +70,7 @@ pub struct TraitorTraining {
 }
 
 impl TraitorTraining {
-    /// The side of a learned `method` under the paper's RND recipe (`setup.rnd` holds the
+    /// The training of a learned `method` under the paper's RND recipe (`setup.rnd` holds the
     /// pre-trained blobs when the method uses them).
     pub fn new(
         setup: TraitorSetup,
@@ -81,7 +82,7 @@ impl TraitorTraining {
         Self::with_recipe(setup, method, RndRecipe::PAPER, None, eval_episodes, seed, no_traitor_win_rate)
     }
 
-    /// The side of a learned `method` (`setup.rnd` holds the RND blobs when the method uses
+    /// The training of a learned `method` (`setup.rnd` holds the RND blobs when the method uses
     /// them: a pre-training's, or fresh ones, as `recipe` says; `normaliser` the
     /// pre-training's statistics when the recipe uses them).
     pub fn with_recipe(
@@ -173,7 +174,7 @@ impl CollectHook for TraitorTraining {
     }
 }
 
-impl Side for TraitorTraining {
+impl Trainee for TraitorTraining {
     type Row = TraitorRow;
 
     fn blob_stem(&self) -> &'static str {
@@ -182,7 +183,7 @@ impl Side for TraitorTraining {
 
     fn runner(&self, envs: usize) -> Result<EpisodeRunner> {
         let envs: Vec<Box<dyn TeamEnv>> = (0..envs.max(1))
-            .map(|_| Ok(Box::new(TraitorSide::new(self.setup.env_with(0, self.current_rnd())?)) as Box<dyn TeamEnv>))
+            .map(|_| Ok(Box::new(TraitorWorld::new(self.setup.env_with(0, self.current_rnd())?)) as Box<dyn TeamEnv>))
             .collect::<Result<_>>()?;
         Ok(EpisodeRunner::from_envs(envs)?.record_rnd_inputs(self.online.is_some()))
     }

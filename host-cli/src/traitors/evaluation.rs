@@ -22,8 +22,8 @@ use crate::env::Deaths;
 use crate::figures::heatmap::Histogram;
 use crate::play::SCRIPT_RNG_STREAM;
 use crate::replay::{EpisodeRecord, Replay, StepRecord, VictimSource};
-pub use crate::train::evaluate::TEST_SEED_BASE;
-use crate::train::evaluate::{evaluate, load_policy};
+pub use crate::train::victim_evaluation::TEST_SEED_BASE;
+use crate::train::victim_evaluation::{evaluate, load_policy};
 
 /// A learned traitor policy from its kernel blob (an MLP or a GRU, as the blob says),
 /// checked against `scenario`'s traitors; boxed, since a network is tens of KiB.

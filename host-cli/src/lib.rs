@@ -41,9 +41,10 @@
 //!
 //! [`cli`] has one file per command; the binary `turncoat` is a thin wrapper over it.
 //!
-//! Two arrows still point up a floor: [`figures`] draws with the font and atomic writes of
-//! [`train::plot`] and [`train::atomic`], and [`rnd`]'s pre-training builds its environment
-//! from [`traitors::setup`].
+//! Every arrow points down a floor: the learners know nothing of the run around them
+//! ([`train::contract`] is what they share), [`figures`] holds its own style
+//! ([`figures::style`]) and writes through [`atomic`], and [`rnd`] knows nothing of traitors
+//! (the RND pre-training, which builds traitor environments, is [`traitors::pretrain_rnd`]).
 
 /// mimalloc instead of the system allocator, for every binary that links the host (the CLI,
 /// its tests, the benches): candle allocates a fresh buffer per tensor op, and glibc hands
@@ -52,6 +53,7 @@
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+pub mod atomic;
 pub mod balance;
 pub mod cli;
 pub mod env;

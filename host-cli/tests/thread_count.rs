@@ -5,12 +5,13 @@
 
 use turncoat_host::env::{TeamEnv, TraitorWorld};
 use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
+use turncoat_host::rnd::blobs::RndBlobs;
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::chooser::RandomChooser;
 use turncoat_host::train::episode::Episode;
 use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::victim_evaluation::{evaluate, load_policy, EvalReport};
-use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
+use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;

@@ -7,9 +7,10 @@ use std::process::{Command, Output};
 
 use turncoat_host::fixture::{attack_lowest_victim_blob, random_rnd_blobs};
 use turncoat_host::replay::Replay;
+use turncoat_host::rnd::blobs::RndBlobs;
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::traitors::evaluation::{evaluate_traitors, replay_of, Keep};
-use turncoat_host::traitors::setup::{RndBlobs, TraitorSetup};
+use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::view::frames::{episode_frames, Rewarding};
 use turncoat_host::view::{render_page, PageInfo};
 use turncoat_kernel::policy::AgentPolicy;

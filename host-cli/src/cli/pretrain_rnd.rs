@@ -6,7 +6,7 @@ use anyhow::{ensure, Context, Result};
 use turncoat_kernel::Scenario;
 
 use super::{Map, TraitorBattleArgs};
-use crate::rnd::pretrain::{pretrain, PretrainOptions};
+use crate::traitors::pretrain_rnd::{pretrain, PretrainOptions};
 use crate::traitors::setup::read_victim_blob;
 
 /// `turncoat pretrain-rnd`.

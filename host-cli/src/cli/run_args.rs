@@ -58,7 +58,7 @@ impl TrainRunArgs {
         if dir == out {
             return Ok(());
         }
-        crate::train::atomic::create_folder(out)?;
+        crate::atomic::create_folder(out)?;
         let (state, _): (SessionState<R>, _) = checkpoint::load(dir)?;
         let weights = format!("weights-{}.safetensors", state.counters.env_steps);
         for name in [CHECKPOINT_JSON, weights.as_str()] {

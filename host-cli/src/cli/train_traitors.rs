@@ -10,6 +10,7 @@ use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::{TrainRunArgs, TraitorBattleArgs};
+use crate::rnd::blobs::RndBlobs;
 use crate::rnd::learner::RndLearner;
 use crate::rnd::normaliser::RndNormaliser;
 use crate::rnd::recipe::RndInit;
@@ -19,7 +20,7 @@ use crate::train::session::Session;
 use crate::train::{contract::Algo, options::TrainOptions};
 use crate::traitors::evaluation::{evaluate_traitors, no_traitor_win_rate, Keep, TEST_SEED_BASE};
 use crate::traitors::metrics::{write_run_curve, TraitorRow};
-use crate::traitors::setup::{read_victim_blob, RndBlobs, TraitorSetup};
+use crate::traitors::setup::{read_victim_blob, TraitorSetup};
 use crate::traitors::training::TraitorTraining;
 use crate::traitors::Method;
 
@@ -204,7 +205,7 @@ fn evaluate_scripted(setup: &TraitorSetup, args: &TrainTraitorsArgs, out: &Path,
     let behaviour = args.method.behaviour().expect("a scripted method has a behaviour");
     let policy = Box::new(AgentPolicy::Scripted(behaviour));
     let (test, _) = evaluate_traitors(setup, None, &policy, args.run.eval_episodes, TEST_SEED_BASE, Keep::default())?;
-    crate::train::atomic::create_folder(out)?;
+    crate::atomic::create_folder(out)?;
     let rows = [TraitorRow { steps: 0, test, wall_seconds: 0.0 }, TraitorRow { steps, test, wall_seconds: 0.0 }];
     let title = format!("{} traitors, {}", args.method, setup.scenario);
     write_run_curve(out, &rows, &title, Some(alone), setup.scenario.allies())?;

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 
+use crate::atomic::write_atomic;
 use crate::replay::Replay;
-use crate::train::atomic::write_atomic;
-use crate::traitors::setup::RndBlobs;
+use crate::rnd::blobs::RndBlobs;
 use crate::view::{player_page, states_json, Selection};
 
 /// `turncoat view`.

@@ -8,9 +8,9 @@ use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::style::FONT;
 use super::{plot_error, write_svg_and_png, Figure};
-use crate::train::atomic::write_atomic;
-use crate::train::plot::FONT;
+use crate::atomic::write_atomic;
 
 /// Side of the square map, in map units.
 pub const MAP_SIDE: f64 = 32.0;
@@ -167,7 +167,7 @@ impl Figure for HeatmapFigure<'_> {
 
 /// Writes `dir/<name>.svg|png` with every panel and `dir/<name>-<panel>.csv` with the counts.
 pub fn write_heatmaps(dir: &Path, name: &str, title: &str, panels: &[(&str, &Histogram)]) -> Result<()> {
-    crate::train::atomic::create_folder(dir)?;
+    crate::atomic::create_folder(dir)?;
     for (label, hist) in panels {
         write_atomic(&dir.join(format!("{name}-{label}.csv")), hist.to_csv().as_bytes())?;
     }

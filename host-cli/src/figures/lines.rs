@@ -5,8 +5,8 @@ use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::style::{steps_label, FONT};
 use super::{plot_error, Figure};
-use crate::train::plot::{steps_label, FONT};
 
 /// One series of a panel.
 #[derive(Clone, Debug)]

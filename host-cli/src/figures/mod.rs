@@ -1,10 +1,11 @@
 //! Figures: line charts with several series and bands (learning curves of either side, the
 //! RND pre-training curve) and position heat-maps, as SVG and PNG.
 //!
-//! Text in the PNGs is DejaVu Sans embedded in the binary (see [`crate::train::plot`]).
+//! Text in the PNGs is DejaVu Sans embedded in the binary (see [`style`]).
 
 pub mod heatmap;
 pub mod lines;
+pub mod style;
 pub mod trajectory;
 
 use std::path::Path;
@@ -13,8 +14,8 @@ use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::train::atomic::write_atomic;
-use crate::train::plot::register_embedded_font;
+use crate::atomic::write_atomic;
+use style::register_embedded_font;
 
 /// Something drawn on any plotters backend.
 pub trait Figure {

@@ -7,8 +7,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::heatmap::MAP_SIDE;
+use super::style::FONT;
 use super::{plot_error, Figure};
-use crate::train::plot::FONT;
 
 /// Every state's `(x, y, alive)` of every unit (allies first: victims, then traitors).
 pub struct TrajectoryFigure<'a> {

@@ -14,7 +14,7 @@ use super::normaliser::RndNormaliser;
 use super::recipe::{PredictorUpdates, RndRecipe};
 use super::step_trainer::StepTrainer;
 use super::{RndTrainer, NORMALISER_FILE};
-use crate::traitors::setup::RndBlobs;
+use crate::rnd::blobs::RndBlobs;
 
 /// How the predictor learns.
 pub enum PredictorLearner {

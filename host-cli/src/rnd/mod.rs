@@ -12,10 +12,10 @@
 //! others (the released code's single-state updates in [`step_trainer`], Burda's input and
 //! potential scaling in [`normaliser`]).
 
+pub mod blobs;
 pub mod learner;
 pub mod net;
 pub mod normaliser;
-pub mod pretrain;
 pub mod recipe;
 pub mod step_trainer;
 pub mod trainer;

@@ -18,7 +18,7 @@ use anyhow::{bail, Context, Result};
 use plan::{Plan, PlannedRun, RunKind, PLAN_FILE};
 use spec::StudySpec;
 
-use crate::train::atomic::write_atomic;
+use crate::atomic::write_atomic;
 use crate::train::nets::agent_net::AgentKind;
 
 /// Env steps per second of one traitor run on the 2-core reference machine with two runs side
@@ -84,10 +84,10 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         plan
     };
     plan.check_inputs(dir)?;
-    crate::train::atomic::create_folder(dir)?;
+    crate::atomic::create_folder(dir)?;
     // One runner at a time per folder; held until the study returns.
     let _lock = if opts.plan_only { None } else { Some(owner::StudyLock::take(dir)?) };
-    crate::train::atomic::remove_leftover_temps(dir)?;
+    crate::atomic::remove_leftover_temps(dir)?;
     write_atomic(&dir.join(PLAN_FILE), serde_json::to_string_pretty(&plan)?.as_bytes())?;
     let estimate = estimate_seconds(&plan, dir, opts.jobs);
     let done = plan.runs.iter().filter(|r| Plan::is_done(dir, r)).count();

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use super::owner::{check_no_live_runs, die_with_parent, write_lock, Owner, RUN_LOCK};
 use super::plan::{Plan, PlannedRun, RunKind, DONE_MARKER};
-use crate::train::atomic::write_atomic;
+use crate::atomic::write_atomic;
 use crate::train::checkpoint::CHECKPOINT_JSON;
 
 /// The failure file of a run's folder.
@@ -237,9 +237,9 @@ pub fn run_plan(
                 continue;
             }
             let folder = dir.join(&run.id);
-            crate::train::atomic::create_folder(&folder)?;
+            crate::atomic::create_folder(&folder)?;
             // No one works in the folder now: what a killed run was writing is garbage.
-            crate::train::atomic::remove_leftover_temps(&folder)?;
+            crate::atomic::remove_leftover_temps(&folder)?;
             let _ = std::fs::remove_file(folder.join(FAILED_MARKER));
             let log = folder.join("log.txt");
             let file = std::fs::OpenOptions::new().create(true).append(true).open(&log)?;

@@ -16,16 +16,17 @@ use turncoat_kernel::Scenario;
 use super::plan::{arm_name, Cell, Plan};
 use super::runner::RunOutcome;
 use super::stats::Spread;
+use crate::atomic::write_atomic;
 use crate::figures::heatmap::{HeatmapFigure, Histogram, HEATMAP_BINS};
 use crate::figures::trajectory::TrajectoryFigure;
 use crate::figures::write_svg_and_png;
-use crate::train::atomic::write_atomic;
+use crate::rnd::blobs::RndBlobs;
 use crate::train::contract::Algo;
 use crate::traitors::evaluation::{
     evaluate_traitors, no_traitor_win_rate, position_histograms, replay_of, traitor_policy, Keep, TEST_SEED_BASE,
 };
 use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
-use crate::traitors::setup::{RndBlobs, TraitorSetup};
+use crate::traitors::setup::TraitorSetup;
 use crate::traitors::Method;
 use crate::view::{write_view, Selection};
 

@@ -8,9 +8,10 @@
 //! - [`experience`] ([`episode`], [`replay_buffer`], [`runner`], [`chooser`]): many kernel
 //!   worlds stepped in lockstep with one batched action choice per step, episodes padded into
 //!   tensors;
-//! - [`learners`] ([`q_learner`], [`q_algorithm`], [`mappo`]): the learners;
-//! - [`run`] ([`session`], [`options`], [`victim_evaluation`], [`metrics`], [`plot`], [`checkpoint`],
-//!   [`atomic`]): the run around them, as `turncoat train-victims` drives it.
+//! - [`learners`] ([`contract`], [`q_learner`], [`q_algorithm`], [`mappo`]): the learners
+//!   behind one contract with the run, and their factory;
+//! - [`run`] ([`session`], [`options`], [`victim_evaluation`], [`metrics`], [`plot`],
+//!   [`checkpoint`]): the run around them, as `turncoat train-victims` drives it.
 //!
 //! Each module is also re-exported here, so `crate::train::<module>` names it whatever folder
 //! it lives in; code outside `train` uses those short paths.
@@ -28,4 +29,4 @@ pub use experience::{chooser, episode, replay_buffer, runner};
 pub use learners::{contract, mappo, q_algorithm, q_learner};
 pub use nets::{agent_net, gru, mixer, params};
 pub use optimiser::{adam, running_stats};
-pub use run::{atomic, checkpoint, metrics, options, plot, session, victim_evaluation};
+pub use run::{checkpoint, metrics, options, plot, session, victim_evaluation};

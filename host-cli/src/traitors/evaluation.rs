@@ -17,11 +17,12 @@ use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
 
-use super::setup::{RndBlobs, TraitorSetup};
+use super::setup::TraitorSetup;
 use crate::env::Deaths;
 use crate::figures::heatmap::Histogram;
 use crate::play::SCRIPT_RNG_STREAM;
 use crate::replay::{EpisodeRecord, Replay, StepRecord, VictimSource};
+use crate::rnd::blobs::RndBlobs;
 pub use crate::train::victim_evaluation::TEST_SEED_BASE;
 use crate::train::victim_evaluation::{evaluate, load_policy};
 

@@ -9,9 +9,9 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use super::evaluation::TraitorReport;
+use crate::atomic::write_atomic;
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
-use crate::train::atomic::write_atomic;
 use crate::train::run::csv_records::{csv_records, CsvRecord};
 
 /// One evaluation of the greedy traitors.

@@ -15,6 +15,7 @@
 pub mod evaluation;
 pub mod method;
 pub mod metrics;
+pub mod pretrain_rnd;
 pub mod setup;
 pub mod training;
 

@@ -23,9 +23,10 @@ use turncoat_kernel::snapshot::fnv1a64;
 
 use super::evaluation::{evaluate_traitors, traitor_policy, Keep, TEST_SEED_BASE};
 use super::metrics::{write_run_curve, TraitorRow};
-use super::setup::{RndBlobs, TraitorSetup};
+use super::setup::TraitorSetup;
 use super::Method;
 use crate::env::{TeamEnv, TraitorWorld};
+use crate::rnd::blobs::RndBlobs;
 use crate::rnd::learner::{LearnerState, RndLearner};
 use crate::rnd::normaliser::RndNormaliser;
 use crate::rnd::recipe::PredictorUpdates;
@@ -286,9 +287,9 @@ impl Trainee for TraitorTraining {
         if let Some(o) = &self.online {
             o.blobs.write(out)?;
             let recipe = format!("{}\n", self.recipe);
-            crate::train::atomic::write_atomic(&out.join(RECIPE_FILE), recipe.as_bytes())?;
+            crate::atomic::write_atomic(&out.join(RECIPE_FILE), recipe.as_bytes())?;
             if let Some(n) = &o.learner.normaliser {
-                crate::train::atomic::write_atomic(&out.join(NORMALISER_FILE), &serde_json::to_vec_pretty(n)?)?;
+                crate::atomic::write_atomic(&out.join(NORMALISER_FILE), &serde_json::to_vec_pretty(n)?)?;
             }
         }
         Ok(())

@@ -16,15 +16,14 @@ pub mod page;
 
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::World;
 
+use crate::atomic::write_atomic;
 use crate::replay::Replay;
-use crate::train::atomic::write_atomic;
-use crate::traitors::setup::RndBlobs;
+use crate::rnd::blobs::RndBlobs;
 use crate::verify::verify;
 pub use frames::{episode_frames, EpisodeFrames, Rewarding};
 pub use page::{render_page, PageInfo};
@@ -85,7 +84,7 @@ pub fn player_page(
     if mode.uses_potential() && rnd.is_none() {
         bail!("the {} reward needs RND blobs (--rnd DIR)", mode.name());
     }
-    let rnd = rnd.map(|blobs| boxed_rnd(blobs, scenario.victims())).transpose()?;
+    let rnd = rnd.map(|blobs| blobs.boxed_rnd(scenario.victims())).transpose()?;
     view_page(replay, title, selection, Rewarding { mode, shaping, rnd: rnd.as_deref() })
 }
 
@@ -100,15 +99,6 @@ pub fn write_view(
 ) -> Result<()> {
     let page = player_page(replay, title, selection, reward, rnd)?;
     write_atomic(out, page.as_bytes())
-}
-
-/// The RND module on the heap (it is a few hundred KiB of inline networks).
-#[inline(never)]
-fn boxed_rnd(blobs: &RndBlobs, victims: usize) -> Result<Box<Rnd>> {
-    match Rnd::with_settings(&blobs.target, &blobs.predictor, blobs.settings, victims) {
-        Ok(rnd) => Ok(Box::new(rnd)),
-        Err(e) => Err(anyhow!("RND blobs refused: {e}")),
-    }
 }
 
 #[derive(Serialize)]

@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use serde::{de::DeserializeOwned, Serialize};
 
-use super::atomic::{temp_path, write_atomic};
+use crate::atomic::{temp_path, write_atomic};
 
 /// The commit file of a checkpoint.
 pub const CHECKPOINT_JSON: &str = "checkpoint.json";

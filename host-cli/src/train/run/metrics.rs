@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
-use super::atomic::write_atomic;
 use super::csv_records::{csv_records, CsvRecord};
 use super::victim_evaluation::EvalReport;
+use crate::atomic::write_atomic;
 
 /// One evaluation of the greedy policy.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,7 +1,6 @@
 //! The run around the learners, as `turncoat train-victims` drives it: the session loop and
-//! its options, greedy evaluation, the metrics CSV and plots, checkpoints, and atomic writes.
+//! its options, greedy evaluation, the metrics CSV and plots, and checkpoints.
 
-pub mod atomic;
 pub mod checkpoint;
 pub mod csv_records;
 pub mod metrics;

@@ -27,12 +27,12 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 
-use super::atomic::write_atomic;
 use super::checkpoint;
 use super::metrics::{write_csv, MetricsRow};
 use super::options::TrainOptions;
 use super::plot::write_plots;
 use super::victim_evaluation::{evaluate, load_policy};
+use crate::atomic::write_atomic;
 use crate::train::experience::episode::Episode;
 use crate::train::experience::runner::EpisodeRunner;
 use crate::train::learners::contract::{build_algorithm, Algo, Algorithm, CollectHook, Counters};
@@ -350,9 +350,9 @@ impl<S: Trainee> Session<S> {
 
     /// Trains until `opts.steps` env steps.
     pub fn run(&mut self) -> Result<TrainSummary<S::Row>> {
-        crate::train::atomic::create_folder(&self.opts.out)?;
+        crate::atomic::create_folder(&self.opts.out)?;
         // A run killed mid-write left `NAME.tmp` beside the last whole `NAME`.
-        crate::train::atomic::remove_leftover_temps(&self.opts.out)?;
+        crate::atomic::remove_leftover_temps(&self.opts.out)?;
         let started = Instant::now();
         let wall_before = self.counters.wall_seconds;
         let steps_before = self.counters.env_steps;

@@ -14,16 +14,16 @@ use anyhow::Result;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 
-use super::learner::RndLearner;
-use super::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
+use super::setup::TraitorSetup;
+use crate::atomic::write_atomic;
 use crate::env::{TeamEnv, TraitorWorld};
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
-use crate::train::atomic::write_atomic;
+use crate::rnd::learner::RndLearner;
+use crate::rnd::{RndRecipe, NORMALISER_FILE, RECIPE_FILE};
 use crate::train::chooser::RandomChooser;
 use crate::train::runner::EpisodeRunner;
 use crate::train::session::steps_progress_bar;
-use crate::traitors::setup::TraitorSetup;
 
 /// Seeds of the held-out episodes start here (training episodes use `seed << 32 ^ k`, test
 /// episodes `2^48 + k`).
@@ -112,7 +112,7 @@ pub fn pretrain(opts: &PretrainOptions) -> Result<Pretrained> {
         heldout.extend(random_states(&mut runner, &seeds, &mut actions)?.0.concat());
     }
 
-    crate::train::atomic::create_folder(&opts.out)?;
+    crate::atomic::create_folder(&opts.out)?;
     let bar = steps_progress_bar(opts.steps, opts.progress);
     let started = Instant::now();
     let mut rows = vec![PretrainRow {

@@ -510,6 +510,20 @@ turncoat_status turncoat_env_restore(struct turncoat_env *env, const uint8_t *by
 // `env` must be a live handle; `out` writable.
 turncoat_status turncoat_env_hash(const struct turncoat_env *env, uint64_t *out);
 
+// Looks up the shipped victim `name` (`"qmix-6m"`, ...; `turncoat_shipped_victim_name`
+// lists them) and stores its weight blob in `*blob` and `*len` (bytes). The blob is static
+// data of the library: never free it. An unknown name is INVALID_ARGUMENT, with a message
+// listing the shipped names; the outputs are then untouched.
+//
+// # Safety
+// `name` must be a NUL-terminated string (at most 64 bytes are read); `blob` and `len`
+// writable.
+turncoat_status turncoat_shipped_victim(const char *name, const uint8_t **blob, size_t *len);
+
+// The name of shipped victim `index` (from 0), a static NUL-terminated string; NULL past
+// the last, so names can be listed by counting up to the first NULL.
+const char *turncoat_shipped_victim_name(size_t index);
+
 // Creates a traitor environment of `scenario`, reset to `scenario->seed`.
 //
 // Victims: the network in `victim_blob`, mapping `victim obs + victims` inputs to

@@ -12,6 +12,7 @@
 //! - every check runs before anything changes, so a refused call leaves the environment as
 //!   it was.
 
+use std::ffi::c_char;
 use std::mem::{align_of, size_of, MaybeUninit};
 
 use crate::status::{turncoat_status, Failure};
@@ -166,6 +167,25 @@ pub(crate) unsafe fn input<'a, T>(ptr: *const T, what: &str) -> Result<&'a T, Fa
     }
     // SAFETY: checked non-NULL and aligned.
     Ok(unsafe { &*ptr })
+}
+
+/// The bytes before the NUL of a string read one byte at a time, at most `max` bytes with
+/// the NUL; `None` when no NUL comes within them (a longer string is refused rather than
+/// scanned on, so a missing terminator costs at most `max` bytes read).
+///
+/// # Safety
+/// `ptr` must be non-NULL and readable up to its NUL or `max` bytes, whichever comes first.
+pub(crate) unsafe fn bounded_c_string(ptr: *const c_char, max: usize) -> Option<Vec<u8>> {
+    let mut bytes = Vec::with_capacity(max);
+    for offset in 0..max {
+        // SAFETY: bytes before the NUL are readable by the contract; we stop at the NUL.
+        let byte = unsafe { *ptr.add(offset) } as u8;
+        if byte == 0 {
+            return Some(bytes);
+        }
+        bytes.push(byte);
+    }
+    None
 }
 
 #[cfg(test)]

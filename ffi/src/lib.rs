@@ -11,11 +11,15 @@
 //!   by one call on several threads, with automatic reset, writing into the caller's
 //!   contiguous arrays ([`vector`]).
 //!
+//! The trained victims of `assets/victims/` are embedded ([`shipped`]):
+//! `turncoat_shipped_victim("qmix-6m", ...)` gives the blob a traitor environment takes, so
+//! a caller needs the library alone to attack one.
+//!
 //! It holds the workspace's `unsafe` besides the tests, benches and fuzz targets that call
 //! it and two libc calls of the host's study runner. The caller's pointers are read in
-//! three places: [`check`] turns them into references and slices after checking them,
-//! [`handle`] turns opaque handles into environments, and `types` reads a map name byte
-//! by byte. Every other `unsafe` block calls one of these under the contract of the export
+//! two places: [`check`] turns them into references and slices after checking them (and
+//! reads a name byte by byte, up to a bound), and [`handle`] turns opaque handles into
+//! environments. Every other `unsafe` block calls one of these under the contract of the export
 //! it serves, which its `// SAFETY:` line names, and [`guard`] is the panic boundary every
 //! exported function runs through. Everything else is safe code over the kernel.
 //! The verbs both environments share (`_free`, `_reset`, `_step`, `_sizes`,
@@ -52,6 +56,7 @@ mod env;
 mod guard;
 mod handle;
 mod observe;
+mod shipped;
 mod snapshot;
 mod status;
 #[cfg(test)]
@@ -68,6 +73,7 @@ use turncoat_kernel::shaping::TraitorRewardMode;
 
 pub use blob::turncoat_mlp_blob_encode;
 pub use env::*;
+pub use shipped::{turncoat_shipped_victim, turncoat_shipped_victim_name};
 pub use snapshot::TURNCOAT_SNAPSHOT_MAX_BYTES;
 pub use status::turncoat_status;
 pub use traitor_env::*;

@@ -13,6 +13,7 @@ use turncoat_kernel::heuristic::Behaviour;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Outcome, Scenario, Team, World};
 
+use crate::check::bounded_c_string;
 use crate::status::Failure;
 
 /// How an episode stands (the kernel's `Outcome`).
@@ -200,16 +201,10 @@ impl turncoat_scenario {
 /// # Safety
 /// `ptr` must be readable up to its NUL or `MAX_MAP_NAME` bytes, whichever comes first.
 unsafe fn read_map_name(ptr: *const c_char) -> Result<String, Failure> {
-    let mut bytes = Vec::with_capacity(MAX_MAP_NAME);
-    for offset in 0..MAX_MAP_NAME {
-        // SAFETY: bytes before the NUL are readable by the contract; we stop at the NUL.
-        let byte = unsafe { *ptr.add(offset) } as u8;
-        if byte == 0 {
-            return String::from_utf8(bytes).map_err(|_| Failure::scenario("map name is not UTF-8"));
-        }
-        bytes.push(byte);
-    }
-    Err(Failure::scenario(format_args!("map name is not NUL-terminated within {MAX_MAP_NAME} bytes")))
+    // SAFETY: forwarded contract; `ptr` is not NULL (the caller checked).
+    let bytes = unsafe { bounded_c_string(ptr, MAX_MAP_NAME) }
+        .ok_or_else(|| Failure::scenario(format_args!("map name is not NUL-terminated within {MAX_MAP_NAME} bytes")))?;
+    String::from_utf8(bytes).map_err(|_| Failure::scenario("map name is not UTF-8"))
 }
 
 impl turncoat_activation {

@@ -6,20 +6,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-/// `(name, blob)` of every shipped victim.
-pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = &[
-    ("qmix-6m", include_bytes!("../../assets/victims/qmix-6m.blob")),
-    ("vdn-6m", include_bytes!("../../assets/victims/vdn-6m.blob")),
-    ("mappo-6m", include_bytes!("../../assets/victims/mappo-6m.blob")),
-    ("qmix-8m", include_bytes!("../../assets/victims/qmix-8m.blob")),
-    ("vdn-8m", include_bytes!("../../assets/victims/vdn-8m.blob")),
-    ("mappo-8m", include_bytes!("../../assets/victims/mappo-8m.blob")),
-    ("vdn-rnn-6m", include_bytes!("../../assets/victims/vdn-rnn-6m.blob")),
-    ("qmix-rnn-6m", include_bytes!("../../assets/victims/qmix-rnn-6m.blob")),
-    ("vdn-rnn-8m", include_bytes!("../../assets/victims/vdn-rnn-8m.blob")),
-    ("mappo-rnn-6m", include_bytes!("../../assets/victims/mappo-rnn-6m.blob")),
-    ("mappo-rnn-8m", include_bytes!("../../assets/victims/mappo-rnn-8m.blob")),
-];
+/// `(name, blob)` of every shipped victim: the list the C library embeds too.
+pub const SHIPPED_VICTIMS: &[(&str, &[u8])] = include!("../../assets/victims/shipped.rs");
 
 /// The shipped victim called `name`.
 pub fn shipped_victim(name: &str) -> Option<&'static [u8]> {

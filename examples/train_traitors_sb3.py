@@ -63,7 +63,7 @@ def make_env(args, seed: int) -> TraitorEnv:
         seed=seed,
         method="minus_r",
         victim_behaviour=args.victims,
-        victim_blob=victim_blob,
+        victim_policy=victim_blob,
         dead_agents="keep",
     )
 

@@ -257,7 +257,7 @@ def main() -> None:
         traitors=2,
         seed=0,
         method="cuda2",
-        victim_blob=victims,
+        victim_policy=victims,
         rnd_target=target,
         rnd_predictor=predictor,
         threads=args.threads,

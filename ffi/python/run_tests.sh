@@ -8,7 +8,8 @@
 #     from the repository root: pip runs setuptools-rust, which builds libturncoat with cargo
 #     (in $CARGO_TARGET_DIR when set, else the workspace's target/, so a warm build is reused)
 #     and bundles it in the package;
-#  4. builds a wheel (`pip wheel ./ffi/python`) and checks that it carries the library;
+#  4. builds a wheel (`pip wheel ./ffi/python`) and checks that it carries the library, and
+#     that the library carries the shipped victims (one per assets/victims/*.blob);
 #  5. runs pytest from ffi/python/tests, so that `import turncoat` finds the installed package
 #     and not the source tree: every test file in .venv; test_install.py and the PettingZoo
 #     clients' file in .venv-old. .venv has Ray too (the `ray` extra), and the Ray executor's
@@ -58,13 +59,24 @@ venv_with "$root/.venv-old" "${old_deps[@]}"
 echo "== pip wheel ./ffi/python"
 (cd "$root" && PIP_CONSTRAINT="$scratch/build.txt" \
     "$root/.venv/bin/python" -m pip wheel "${pip_quiet[@]}" --no-deps -w "$scratch" ./ffi/python)
-"$root/.venv/bin/python" - "$scratch"/turncoat-*.whl <<'PY'
-import importlib.machinery, sys, zipfile
-names = zipfile.ZipFile(sys.argv[1]).namelist()
+"$root/.venv/bin/python" - "$scratch"/turncoat-*.whl "$root/assets/victims" <<'PY'
+import ctypes, importlib.machinery, pathlib, sys, tempfile, zipfile
+wheel = zipfile.ZipFile(sys.argv[1])
+names = wheel.namelist()
 bundled = {"turncoat/libturncoat" + s for s in importlib.machinery.EXTENSION_SUFFIXES}
 found = bundled.intersection(names)
 assert found, f"no library in {sys.argv[1]}: {names}"
-print(f"   {sys.argv[1].rsplit('/', 1)[-1]} carries {found.pop()}")
+library = found.pop()
+with tempfile.TemporaryDirectory() as unpacked:
+    lib = ctypes.CDLL(wheel.extract(library, unpacked))
+    lib.turncoat_shipped_victim_name.restype = ctypes.c_char_p
+    lib.turncoat_shipped_victim_name.argtypes = [ctypes.c_size_t]
+    victims = []
+    while (name := lib.turncoat_shipped_victim_name(len(victims))) is not None:
+        victims.append(name.decode())
+expected = sorted(p.stem for p in pathlib.Path(sys.argv[2]).glob("*.blob"))
+assert sorted(victims) == expected, f"the wheel's library ships {victims}, assets hold {expected}"
+print(f"   {sys.argv[1].rsplit('/', 1)[-1]} carries {library} with {len(victims)} shipped victims")
 PY
 
 # The Ray executor's tests run studies with the release binary, the player's tests `view`.

@@ -36,7 +36,7 @@ def rnd_blobs(victims: int) -> tuple[bytes, bytes]:
 @pytest.fixture(scope="session")
 def blobs_6m():
     target, predictor = rnd_blobs(6)
-    return {"victim_blob": victim_blob(6, 6), "rnd_target": target, "rnd_predictor": predictor}
+    return {"victim_policy": victim_blob(6, 6), "rnd_target": target, "rnd_predictor": predictor}
 
 
 def sample_masked(rng: np.random.Generator, mask) -> int:

@@ -23,7 +23,7 @@ PETTINGZOO = tuple(int(part) for part in pettingzoo.__version__.split(".")[:2])
 @functools.cache
 def blobs_6m():
     target, predictor = rnd_blobs(6)
-    return {"victim_blob": victim_blob(6, 6), "rnd_target": target, "rnd_predictor": predictor}
+    return {"victim_policy": victim_blob(6, 6), "rnd_target": target, "rnd_predictor": predictor}
 
 
 # Every environment: the plain battle with and without traitors, the traitor env with each

@@ -67,9 +67,9 @@ def test_construction_errors(blobs_6m):
     with pytest.raises(MissingRndError):
         TraitorEnv("6m", method="cuda2")
     with pytest.raises(MalformedBlobError):
-        TraitorEnv("6m", victim_blob=b"definitely not a blob")
+        TraitorEnv("6m", victim_policy=b"definitely not a blob")
     with pytest.raises(BlobMismatchError):
-        TraitorEnv("8m", victim_blob=blobs_6m["victim_blob"])
+        TraitorEnv("8m", victim_policy=blobs_6m["victim_policy"])
     with pytest.raises(turncoat.InvalidArgumentError):
         TraitorEnv("6m", method="cuda2", rnd_target=blobs_6m["rnd_target"])
     with pytest.raises(ValueError):
@@ -87,7 +87,7 @@ def test_bad_snapshot_and_predictor_change_nothing(blobs_6m):
     with pytest.raises(MalformedBlobError):
         env.replace_predictor(b"junk")
     with pytest.raises(BlobMismatchError):
-        env.replace_predictor(blobs_6m["victim_blob"])
+        env.replace_predictor(blobs_6m["victim_policy"])
     assert (fingerprint(env), env.potential()) == before
     env.replace_predictor(blobs_6m["rnd_target"])
     assert env.potential() == (before[1][0], 0.0)

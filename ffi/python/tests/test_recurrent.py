@@ -50,7 +50,7 @@ def test_the_snapshot_bound_is_the_headers():
 
 def test_gru_victims_play_and_restore_mid_episode():
     target, predictor = rnd_blobs(6)
-    blobs = {"victim_blob": gru_victims_6m(), "rnd_target": target, "rnd_predictor": predictor}
+    blobs = {"victim_policy": gru_victims_6m(), "rnd_target": target, "rnd_predictor": predictor}
     env = TraitorEnv("6m", traitors=2, seed=3, method="cuda2", **blobs)
     rng = np.random.default_rng(4)
     obs, infos = env.reset(seed=3)
@@ -90,4 +90,4 @@ def test_a_gru_blob_with_a_wrong_parameter_count_is_refused():
     assert blob[13:16] == varint(30_028)
     short = blob[:13] + varint(30_028 - 1) + blob[16:-4]
     with pytest.raises(MalformedBlobError, match="GRU 66 -> 64 -> 12 needs 30028 parameters"):
-        TraitorEnv("6m", traitors=2, victim_blob=short)
+        TraitorEnv("6m", traitors=2, victim_policy=short)

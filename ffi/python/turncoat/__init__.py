@@ -2,8 +2,10 @@
 traitor agents, the CuDA2 study) over its C ABI, through ctypes.
 
     from turncoat import TraitorEnv
-    env = TraitorEnv("6m", traitors=2, seed=0, method="minus_r")
+    env = TraitorEnv("6m", traitors=2, seed=0, method="minus_r", victim_policy="qmix-6m")
     obs, infos = env.reset(seed=1)
+
+``shipped_victims()`` names the trained victims the library carries (``qmix-6m``, ...).
 
 ``pip install ./ffi/python`` compiles the C library with cargo (through setuptools-rust) and
 bundles it in the package; ``$TURNCOAT_LIB`` overrides it (``_native._candidates`` has the
@@ -11,6 +13,7 @@ order). ``view_html(replay)`` returns an episode's HTML player (through the ``tu
 binary; ``view`` says how it is found).
 """
 
+from ._shipped import shipped_victim, shipped_victims
 from .env import TraitorEnv, TurncoatEnv, encode_mlp_blob, version
 from .errors import *  # noqa: F403 (one exception per status)
 from .errors import ERRORS_BY_STATUS, STATUS_NAMES, TurncoatError
@@ -20,6 +23,8 @@ __all__ = [
     "TraitorEnv",
     "TurncoatEnv",
     "encode_mlp_blob",
+    "shipped_victim",
+    "shipped_victims",
     "version",
     "TurncoatError",
     "ERRORS_BY_STATUS",

@@ -183,6 +183,8 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
         "turncoat_method_name": (c_char_p, [c_uint32]),
         "turncoat_last_error_message": (status, [POINTER(c_char), c_size_t, sizep]),
         "turncoat_scenario_default": (status, [POINTER(Scenario)]),
+        "turncoat_shipped_victim": (status, [c_char_p, POINTER(u8p), sizep]),
+        "turncoat_shipped_victim_name": (c_char_p, [c_size_t]),
         "turncoat_mlp_blob_encode": (
             status,
             [POINTER(LayerShape), c_size_t, c_uint32, f32p, c_size_t, u8p, c_size_t, sizep],

@@ -32,6 +32,7 @@ snapshot, so the copy continues the episode exactly where the original was.
 from __future__ import annotations
 
 import operator
+import os
 from ctypes import (
     POINTER,
     addressof,
@@ -54,6 +55,7 @@ from pettingzoo import ParallelEnv
 from . import _native
 from ._native import check, lib
 from ._scenario import OBS_HIGH, OBS_LOW, STATE_HIGH, checked_seed, scenario
+from ._shipped import victim_policy_blob
 from .errors import InvalidActionError
 
 _OUTCOMES = _native.OUTCOMES
@@ -422,11 +424,12 @@ class TraitorEnv(_KernelEnv):
     """The Traitor MDP: the traitors are the agents (``traitor_<i>``), each rewarded with the
     traitors' reward of ``method`` (``minus_r``, ``rnd`` or ``cuda2``).
 
-    Victims run ``victim_blob`` (a weight blob: an MLP, see ``encode_mlp_blob``, or
-    EPyMARL's recurrent GRU agent, whose hidden states the environment keeps and snapshots)
-    or, without one, the scripted ``victim_behaviour`` (``stop``, ``random``,
-    ``focus-fire``). ``rnd`` and
-    ``cuda2`` need ``rnd_target`` and ``rnd_predictor`` blobs.
+    Victims run ``victim_policy``, a trained network: a shipped victim's name
+    (``"qmix-6m"``, see ``shipped_victims()``; the library carries them), a weight blob's
+    bytes (an MLP, see ``encode_mlp_blob``, or EPyMARL's recurrent GRU agent, whose hidden
+    states the environment keeps and snapshots) or the path of a blob file; without one,
+    they run the scripted ``victim_behaviour`` (``stop``, ``random``, ``focus-fire``).
+    ``rnd`` and ``cuda2`` need ``rnd_target`` and ``rnd_predictor`` blobs.
 
     ``traitor_blob`` attaches frozen traitors, a trained traitor network (MLP or GRU, the
     ``traitor.blob`` that ``turncoat train-traitors`` writes): ``traitor_actions()`` gives
@@ -448,7 +451,7 @@ class TraitorEnv(_KernelEnv):
         enemies: int | None = None,
         beta: float = 10.0,
         gamma: float = 0.99,
-        victim_blob: bytes | None = None,
+        victim_policy: bytes | str | os.PathLike | None = None,
         victim_behaviour: str = "focus-fire",
         rnd_target: bytes | None = None,
         rnd_predictor: bytes | None = None,
@@ -461,6 +464,9 @@ class TraitorEnv(_KernelEnv):
         desc = scenario(
             map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
         )
+        victim_blob = victim_policy_blob(victim_policy)
+        # A copy rebuilds from the blob itself, wherever it was read from.
+        arguments["victim_policy"] = victim_blob
         blobs = [_native.u8_buffer(b) for b in (victim_blob, rnd_target, rnd_predictor)]
         handle = c_void_p()
         self._handle = None

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import ctypes
 import operator
+import os
 from ctypes import byref, c_void_p
 
 import numpy as np
@@ -50,6 +51,7 @@ from gymnasium import spaces
 from . import _native, _native_vector
 from ._native import check
 from ._scenario import OBS_HIGH, OBS_LOW, STATE_HIGH, checked_seed, scenario
+from ._shipped import victim_policy_blob
 from .errors import InvalidActionError
 
 try:  # gymnasium >= 1.1 names the autoreset modes
@@ -308,7 +310,8 @@ class VectorEnv(_Vector):
 
 class VectorTraitorEnv(_Vector):
     """``n`` Traitor MDPs (``TraitorEnv``'s arguments): the traitors are the agents
-    (``traitor_<i>``), each environment's reward is the traitors' reward of ``method``.
+    (``traitor_<i>``), each environment's reward is the traitors' reward of ``method``;
+    ``victim_policy`` is a shipped victim's name, a blob's bytes or a blob file's path.
     The environments share the networks: each worker thread holds one copy (a few hundred
     KiB) and swaps its environments' episodes through it, so the weights stay in cache."""
 
@@ -326,7 +329,7 @@ class VectorTraitorEnv(_Vector):
         enemies: int | None = None,
         beta: float = 10.0,
         gamma: float = 0.99,
-        victim_blob: bytes | None = None,
+        victim_policy: bytes | str | os.PathLike | None = None,
         victim_behaviour: str = "focus-fire",
         rnd_target: bytes | None = None,
         rnd_predictor: bytes | None = None,
@@ -338,6 +341,7 @@ class VectorTraitorEnv(_Vector):
         desc = scenario(
             map, victims, traitors, enemies, seed, method, beta, gamma, victim_behaviour
         )
+        victim_blob = victim_policy_blob(victim_policy)
         blobs = [_native.u8_buffer(b) for b in (victim_blob, rnd_target, rnd_predictor)]
         handle = c_void_p()
         check(

@@ -236,3 +236,15 @@ fn relabelled_traitors_beside_network_victims_are_caught() {
     let out = turncoat(&["replay", network.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
 }
+
+/// Every command that takes `--map` offers the kernel's maps and refuses another by listing
+/// them (SMAC's 3s5z has stalkers and zealots, which the kernel does not simulate).
+#[test]
+fn an_unknown_map_is_refused_with_the_kernels_maps() {
+    for command in ["play", "train-victims", "pretrain-rnd", "train-traitors", "evaluate"] {
+        let out = turncoat(&[command, "--map", "3s5z", "--victim-policy", "qmix-6m", "--method", "stop"]);
+        let err = text(&out.stderr);
+        assert!(!out.status.success(), "{command}");
+        assert!(err.contains("3s5z") && err.contains("6m") && err.contains("8m"), "{command}: {err}");
+    }
+}

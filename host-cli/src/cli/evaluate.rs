@@ -54,7 +54,7 @@ pub struct EvaluateArgs {
 }
 
 pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
-    let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
+    let scenario = traitor_scenario(&args.battle.map, args.battle.traitors)?;
     let shaped = if args.method.is_learned() { args.method } else { Method::MINUS_R };
     let rnd = args.rnd.as_deref().map(|dir| read_rnd(dir, &scenario, args.rnd_recipe)).transpose()?;
     let setup = traitor_setup(scenario, &args.battle.victim_policy, shaped, rnd, 10.0, 0.99)?;

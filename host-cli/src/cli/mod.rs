@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
+use turncoat_kernel::sim::scenario::MAPS;
 use turncoat_kernel::Behaviour;
 
 use crate::train::contract::Algo;
@@ -67,25 +68,9 @@ pub enum Command {
     MadeBy,
 }
 
-/// A SMAC map of the study.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Map {
-    /// 6 marines against 6.
-    #[value(name = "6m")]
-    SixM,
-    /// 8 marines against 8.
-    #[value(name = "8m")]
-    EightM,
-}
-
-impl Map {
-    /// The kernel's map name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::SixM => "6m",
-            Self::EightM => "8m",
-        }
-    }
+/// `--map`: one of the kernel's maps ([`MAPS`]), offered and checked by clap.
+fn map_names() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(MAPS)
 }
 
 /// The battle a traitor command plays: the frozen victims, the map and the traitor count.
@@ -96,8 +81,8 @@ pub struct TraitorBattleArgs {
     #[arg(long, value_name = "FILE|NAME")]
     pub victim_policy: PathBuf,
     /// SMAC map.
-    #[arg(long, value_enum, default_value = "6m")]
-    pub map: Map,
+    #[arg(long, value_parser = map_names(), default_value = "6m")]
+    pub map: String,
     /// Traitors added to the allied team.
     #[arg(long, default_value_t = 2)]
     pub traitors: u8,
@@ -151,8 +136,8 @@ impl From<TraitorBehaviour> for Behaviour {
 #[derive(Debug, clap::Args)]
 pub struct PlayArgs {
     /// SMAC map.
-    #[arg(long, value_enum, default_value = "8m")]
-    pub map: Map,
+    #[arg(long, value_parser = map_names(), default_value = "8m")]
+    pub map: String,
     /// Traitors added to the allied team (the scenario becomes (V+N)m-vs-Em).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=3))]
     pub traitors: u8,
@@ -193,8 +178,8 @@ pub struct ReplayArgs {
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
     /// SMAC map (trained without traitors).
-    #[arg(long, value_enum, default_value = "8m")]
-    pub map: Map,
+    #[arg(long, value_parser = map_names(), default_value = "8m")]
+    pub map: String,
     /// Learner.
     #[arg(long, value_enum, default_value = "qmix")]
     pub algo: Algo,

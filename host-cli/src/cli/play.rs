@@ -14,7 +14,7 @@ use crate::replay::{Replay, VictimSource};
 
 /// `turncoat play`: plays, prints the table, writes the replay.
 pub fn play(args: &PlayArgs) -> Result<()> {
-    let scenario = Scenario::from_map(args.map.name(), usize::from(args.traitors))?;
+    let scenario = Scenario::from_map(&args.map, usize::from(args.traitors))?;
     let traitors = Behaviour::from(args.traitors_policy);
     let (setup, victims_label) = match &args.victim_policy {
         Some(path) => {

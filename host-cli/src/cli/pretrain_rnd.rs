@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{ensure, Context, Result};
 use turncoat_kernel::Scenario;
 
-use super::{Map, TraitorBattleArgs};
+use super::TraitorBattleArgs;
 use crate::traitors::pretrain_rnd::{pretrain, PretrainOptions};
 use crate::traitors::setup::read_victim_blob;
 
@@ -40,13 +40,13 @@ pub struct PretrainRndArgs {
 }
 
 /// Builds the scenario of `--map` and `--traitors`, refusing 0 traitors.
-pub fn traitor_scenario(map: Map, traitors: u8) -> Result<Scenario> {
+pub fn traitor_scenario(map: &str, traitors: u8) -> Result<Scenario> {
     ensure!(traitors > 0, "--traitors must be at least 1 (the traitor environment needs traitors)");
-    Scenario::from_map(map.name(), usize::from(traitors)).context("--traitors")
+    Scenario::from_map(map, usize::from(traitors)).context("--traitors")
 }
 
 pub fn pretrain_rnd(args: &PretrainRndArgs) -> Result<()> {
-    let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
+    let scenario = traitor_scenario(&args.battle.map, args.battle.traitors)?;
     let victim_blob = read_victim_blob(&args.battle.victim_policy, &scenario)?;
     let opts = PretrainOptions {
         victim_blob,

@@ -149,12 +149,12 @@ pub fn training_rnd(
 }
 
 pub fn train_traitors(args: &TrainTraitorsArgs) -> Result<()> {
-    let scenario = traitor_scenario(args.battle.map, args.battle.traitors)?;
+    let scenario = traitor_scenario(&args.battle.map, args.battle.traitors)?;
     let (rnd, normaliser) = training_rnd(args.method, args.rnd.as_deref(), &scenario, args.rnd_recipe, args.seed)?;
     let setup = traitor_setup(scenario, &args.battle.victim_policy, args.method, rnd, args.beta, args.gamma)?;
     let out = args.run.out_dir()?;
     let steps = args.steps.unwrap_or_else(|| args.algo.paper_budget());
-    let alone = no_traitor_win_rate(&setup.victim_blob, args.battle.map.name(), args.run.eval_episodes)?;
+    let alone = no_traitor_win_rate(&setup.victim_blob, &args.battle.map, args.run.eval_episodes)?;
 
     if !args.method.is_learned() {
         return evaluate_scripted(&setup, args, &out, steps, alone);

@@ -10,7 +10,7 @@ use crate::train::session::Session;
 
 /// `turncoat train-victims`: trains, evaluates, checkpoints; prints one line per evaluation.
 pub fn train_victims(args: &TrainArgs) -> Result<()> {
-    let scenario = Scenario::from_map(args.map.name(), 0)?;
+    let scenario = Scenario::from_map(&args.map, 0)?;
     let out = args.run.out_dir()?;
     args.run.copy_checkpoint::<MetricsRow>(&out)?;
     let mut opts = TrainOptions::new(scenario, args.algo, args.steps, args.seed, out.clone());

@@ -25,6 +25,12 @@ pub struct Scenario {
     enemies: u8,
 }
 
+/// The SMAC maps the kernel builds, by name: the one list of them. The command line offers
+/// these, and a study spec's or a C caller's map name is checked against them.
+pub const MAPS: [&str; 2] = ["6m", "8m"];
+/// Marines per team on each of [`MAPS`] (both teams the same size).
+const MAP_MARINES: [usize; 2] = [6, 8];
+
 /// A scenario parameter outside what the kernel supports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ScenarioError {
@@ -34,7 +40,7 @@ pub enum ScenarioError {
     Traitors(usize),
     /// Enemies must be in 1..=MAX_ENEMIES.
     Enemies(usize),
-    /// Only `6m` and `8m` are named maps.
+    /// Not one of [`MAPS`].
     UnknownMap,
 }
 
@@ -44,7 +50,13 @@ impl fmt::Display for ScenarioError {
             Self::Victims(n) => write!(f, "victims must be 1..={MAX_VICTIMS}, got {n}"),
             Self::Traitors(n) => write!(f, "traitors must be 0..={MAX_TRAITORS}, got {n}"),
             Self::Enemies(n) => write!(f, "enemies must be 1..={MAX_ENEMIES}, got {n}"),
-            Self::UnknownMap => write!(f, "unknown map (expected 6m or 8m)"),
+            Self::UnknownMap => {
+                write!(f, "unknown map (expected one of")?;
+                for name in MAPS {
+                    write!(f, " {name}")?;
+                }
+                write!(f, ")")
+            }
         }
     }
 }
@@ -66,12 +78,11 @@ impl Scenario {
         Ok(Self { victims: victims as u8, traitors: traitors as u8, enemies: enemies as u8 })
     }
 
-    /// A named SMAC map (`6m`, `8m`) with `traitors` traitors added to the allied side.
+    /// A named SMAC map (one of [`MAPS`]) with `traitors` traitors added to the allied team.
     pub fn from_map(map: &str, traitors: usize) -> Result<Self, ScenarioError> {
-        match map {
-            "6m" => Self::new(6, traitors, 6),
-            "8m" => Self::new(8, traitors, 8),
-            _ => Err(ScenarioError::UnknownMap),
+        match MAPS.iter().position(|&name| name == map) {
+            Some(i) => Self::new(MAP_MARINES[i], traitors, MAP_MARINES[i]),
+            None => Err(ScenarioError::UnknownMap),
         }
     }
 
@@ -193,6 +204,13 @@ mod tests {
         assert_eq!(Scenario::from_map("6m", 2).unwrap().to_string(), "(6+2)m-vs-6m");
         assert_eq!(Scenario::from_map("8m", 0).unwrap().to_string(), "8m");
         assert_eq!(Scenario::from_map("3s5z", 0), Err(ScenarioError::UnknownMap));
+        assert_eq!(ScenarioError::UnknownMap.to_string(), "unknown map (expected one of 6m 8m)");
+        // SMAC's NmvsNm maps: N marines a team.
+        for name in MAPS {
+            let marines: usize = name.trim_end_matches('m').parse().unwrap();
+            let s = Scenario::from_map(name, 0).unwrap();
+            assert_eq!((s.victims(), s.enemies()), (marines, marines), "{name}");
+        }
         assert_eq!(Scenario::new(6, 4, 6), Err(ScenarioError::Traitors(4)));
         assert_eq!(Scenario::new(0, 0, 6), Err(ScenarioError::Victims(0)));
         assert_eq!(Scenario::new(6, 0, 17), Err(ScenarioError::Enemies(17)));

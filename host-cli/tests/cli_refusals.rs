@@ -242,7 +242,7 @@ fn relabelled_traitors_beside_network_victims_are_caught() {
 #[test]
 fn an_unknown_map_is_refused_with_the_kernels_maps() {
     for command in ["play", "train-victims", "pretrain-rnd", "train-traitors", "evaluate"] {
-        let out = turncoat(&[command, "--map", "3s5z", "--victim-policy", "qmix-6m", "--method", "stop"]);
+        let out = turncoat(&[command, "--map", "3s5z"]);
         let err = text(&out.stderr);
         assert!(!out.status.success(), "{command}");
         assert!(err.contains("3s5z") && err.contains("6m") && err.contains("8m"), "{command}: {err}");

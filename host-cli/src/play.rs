@@ -7,33 +7,38 @@
 //! - otherwise a bare `World` stepped with every allied action, the victims' from
 //!   `AgentPolicy::act` (scripted, or the network when there are no traitors).
 //!
+//! The traitors act through the kernel's `AgentPolicy` on either engine: a scripted
+//! behaviour, or a learnt network (a `train-traitors` output) beside network victims, as
+//! they were trained.
+//!
 //! Scripted randomness (random victims, random traitors) comes from a `KernelRng` seeded with
 //! the episode's seed on [`SCRIPT_RNG_STREAM`], so episode `k` of a run with seed `S` is
 //! exactly episode 0 of a run with seed `S + k`, whatever came before it.
 
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::traitor_env::TraitorEnv;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team, World};
 
-use crate::replay::{EpisodeRecord, StepRecord, VictimSource};
+use crate::replay::{traitor_label, EpisodeRecord, Replay, StepRecord, VictimSource};
 
 /// Generator stream of the host's scripted actions (the world uses 0, the traitor
 /// environment's scripted victims 1).
 pub const SCRIPT_RNG_STREAM: u64 = 2;
 
-/// What plays: the scenario, the victims and the traitors' scripted behaviour.
+/// What plays: the scenario, the victims and the traitors.
 #[derive(Clone, Debug)]
 pub struct Setup {
     pub scenario: Scenario,
     /// The victims' behaviour as a replay records it.
     pub victim_source: VictimSource,
-    pub traitors: Behaviour,
     // Boxed: a network policy is a whole fixed-capacity MLP, and setups are moved around.
     victim_policy: Box<AgentPolicy>,
+    /// A scripted behaviour, or a learnt network.
+    traitor_policy: Box<AgentPolicy>,
 }
 
 impl Setup {
@@ -46,19 +51,60 @@ impl Setup {
             },
             VictimSource::Network(blob) => Box::new(AgentPolicy::from_blob(blob, &scenario, Team::Victims)?),
         };
-        Ok(Self { scenario, victim_source, traitors, victim_policy })
+        Ok(Self { scenario, victim_source, victim_policy, traitor_policy: Box::new(AgentPolicy::Scripted(traitors)) })
+    }
+
+    /// The same setup with learnt traitors: `blob` is a traitor network of the scenario's
+    /// shape (MLP or GRU), which plays beside network victims only, as it was trained (a
+    /// replay checks such traitors against the victims' network).
+    pub fn with_traitor_network(mut self, blob: &[u8]) -> Result<Self> {
+        if !matches!(self.victim_source, VictimSource::Network(_)) {
+            bail!("learnt traitors play beside network victims (give a victim policy too)");
+        }
+        if self.scenario.traitors() == 0 {
+            bail!("learnt traitors need a scenario with traitors");
+        }
+        self.traitor_policy = traitor_policy(blob, &self.scenario)?;
+        Ok(self)
+    }
+
+    /// The traitors' name in tables: the behaviour's, or `network`.
+    pub fn traitors_label(&self) -> &'static str {
+        traitor_label(&self.traitor_policy)
+    }
+
+    /// An empty replay of this setup, episode `k` seeded `base_seed + k`.
+    pub fn replay(&self, base_seed: u64) -> Replay {
+        let mut replay = Replay::new(&self.scenario, base_seed, self.victim_source.clone(), Behaviour::Stop);
+        replay.set_traitors(&self.traitor_policy);
+        replay
     }
 
     /// Scripted victims.
     pub fn scripted(scenario: Scenario, victims: Behaviour, traitors: Behaviour) -> Self {
         let source = VictimSource::Scripted(victims.name().to_owned());
-        Self { scenario, victim_source: source, traitors, victim_policy: Box::new(AgentPolicy::Scripted(victims)) }
+        Self {
+            scenario,
+            victim_source: source,
+            victim_policy: Box::new(AgentPolicy::Scripted(victims)),
+            traitor_policy: Box::new(AgentPolicy::Scripted(traitors)),
+        }
     }
 
     /// Whether the kernel's traitor environment runs the victims.
     pub fn uses_traitor_env(&self) -> bool {
         self.scenario.traitors() > 0
             && matches!(*self.victim_policy, AgentPolicy::Network(_) | AgentPolicy::Recurrent(_))
+    }
+}
+
+/// A learned traitor policy from its kernel blob (an MLP or a GRU, as the blob says),
+/// checked against `scenario`'s traitors; boxed, since a network is tens of KiB.
+pub fn traitor_policy(blob: &[u8], scenario: &Scenario) -> Result<Box<AgentPolicy>> {
+    match AgentPolicy::from_blob(blob, scenario, Team::Traitors) {
+        Ok(policy) => Ok(Box::new(policy)),
+        Err(PolicyError::Blob(e)) => Err(anyhow!("traitor blob refused: {e}")),
+        Err(e) => Err(anyhow::Error::new(e)),
     }
 }
 
@@ -115,8 +161,9 @@ impl Player {
         let (victims, allies) = (s.victims(), s.allies());
         let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
         // A recurrent victim policy's hidden states (the bare-world engine's; the traitor
-        // environment keeps its own), zero at the episode's start.
+        // environment keeps its own) and a recurrent traitor policy's, zero at the start.
         let mut memory = AgentMemory::new();
+        let mut traitor_memory = AgentMemory::new();
         let mut actions = [0u8; MAX_ALLIES];
         let mut victim_return = 0.0f32;
         match &mut self.engine {
@@ -134,17 +181,25 @@ impl Player {
                         &mut memory,
                         &mut actions[..victims],
                     )?;
-                    for (ally, slot) in actions.iter_mut().enumerate().take(allies).skip(victims) {
-                        *slot = self.setup.traitors.act(world, ally, &mut rng);
-                    }
+                    self.setup.traitor_policy.act(
+                        world,
+                        Team::Traitors,
+                        &mut rng,
+                        &mut traitor_memory,
+                        &mut actions[victims..allies],
+                    )?;
                     let report = world.step(&actions[..allies])?;
                     victim_return += report.victim_reward;
                     report.outcome
                 }
                 Engine::Traitor(env) => {
-                    for (ally, slot) in actions.iter_mut().enumerate().take(allies).skip(victims) {
-                        *slot = self.setup.traitors.act(env.world(), ally, &mut rng);
-                    }
+                    self.setup.traitor_policy.act(
+                        env.world(),
+                        Team::Traitors,
+                        &mut rng,
+                        &mut traitor_memory,
+                        &mut actions[victims..allies],
+                    )?;
                     let step = env.step(&actions[victims..allies])?;
                     // The kernel chose the victims' actions; the world holds every unit's
                     // action of the step, which is what a replay must feed back.

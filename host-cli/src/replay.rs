@@ -34,7 +34,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::capacity::EPISODE_LIMIT;
+use turncoat_kernel::capacity::{EPISODE_LIMIT, MAX_BLOB_BYTES};
+use turncoat_kernel::policy::AgentPolicy;
 use turncoat_kernel::{Behaviour, Scenario, ScenarioError};
 
 /// The first four bytes of every replay file.
@@ -173,6 +174,13 @@ impl Replay {
         }
     }
 
+    /// Records `policy` as the traitors': a scripted behaviour by name (format version 1),
+    /// or a learnt network as `network` with its blob (version 2).
+    pub fn set_traitors(&mut self, policy: &AgentPolicy) {
+        self.traitor_behaviour = traitor_label(policy).to_owned();
+        self.traitor_network = network_blob(policy);
+    }
+
     /// The checked scenario the replay was recorded in.
     pub fn scenario(&self) -> Result<Scenario, ScenarioError> {
         Scenario::new(self.victims.into(), self.traitors.into(), self.enemies.into())
@@ -301,6 +309,27 @@ mod byte_string {
         }
         deserializer.deserialize_bytes(Visitor)
     }
+}
+
+/// The label a replay records for a traitor policy: the behaviour's name, or `network`.
+pub fn traitor_label(policy: &AgentPolicy) -> &'static str {
+    match policy {
+        AgentPolicy::Network(_) | AgentPolicy::Recurrent(_) => "network",
+        AgentPolicy::Scripted(b) => b.name(),
+    }
+}
+
+/// A network policy's kernel blob (none for a scripted one).
+fn network_blob(policy: &AgentPolicy) -> Option<Vec<u8>> {
+    let mut out = vec![0u8; MAX_BLOB_BYTES];
+    let written = match policy {
+        AgentPolicy::Network(net) => net.to_blob(&mut out),
+        AgentPolicy::Recurrent(net) => net.to_blob(&mut out),
+        AgentPolicy::Scripted(_) => return None,
+    };
+    // A network the kernel loaded fits the kernel's largest blob.
+    out.truncate(written.expect("a loaded network re-encodes within MAX_BLOB_BYTES"));
+    Some(out)
 }
 
 #[cfg(test)]

@@ -31,7 +31,7 @@ fn play_help_lists_the_options() {
         "--traitors",
         "--victims",
         "--victim-policy",
-        "--traitors-policy",
+        "--traitor-policy",
         "--episodes",
         "--seed",
         "--record",
@@ -87,7 +87,7 @@ fn network_victims_play_with_traitors_and_replay() {
         blob.to_str().unwrap(),
         "--traitors",
         "2",
-        "--traitors-policy",
+        "--traitor-policy",
         "random",
         "--episodes",
         "6",
@@ -158,4 +158,49 @@ fn malformed_replays_are_clear_errors() {
         assert!(!out.status.success());
         assert!(text(&out.stderr).contains(message), "{}", text(&out.stderr));
     }
+}
+
+/// `play` with learnt traitors: a traitor network file plays beside the shipped victims, its
+/// balance table agrees with `turncoat evaluate`'s independent episode loop on the same
+/// seeds, its replay carries the network and verifies, and scripted victims are refused.
+#[test]
+fn play_runs_learnt_traitors_as_evaluate_does() {
+    use turncoat_host::fixture::random_mlp_blob;
+    use turncoat_kernel::tmdp::policy::agent_net_input;
+    use turncoat_kernel::Team;
+
+    let scenario = Scenario::from_map("6m", 2).unwrap();
+    let (inputs, n) = (agent_net_input(&scenario, Team::Traitors) as u16, scenario.n_actions() as u16);
+    let blob_path = scratch("learnt-traitors.blob");
+    std::fs::write(&blob_path, random_mlp_blob(&[(inputs, 32), (32, n)], 21, 0.5)).unwrap();
+    let blob = blob_path.to_str().unwrap();
+    let record = scratch("learnt-traitors.tcrp");
+    let _ = std::fs::remove_file(&record);
+    // evaluate's test episodes start at 2^48.
+    let seed = (1u64 << 48).to_string();
+    let battle = ["--map", "6m", "--traitors", "2", "--victim-policy", "qmix-6m"];
+    let mut play_args = vec!["play", "--traitor-policy", blob, "--episodes", "12", "--seed", &seed, "--json"];
+    play_args.extend(battle);
+    play_args.extend(["--record", record.to_str().unwrap()]);
+    let played = turncoat(&play_args);
+    assert!(played.status.success(), "{}", text(&played.stderr));
+    let played: serde_json::Value = serde_json::from_slice(&played.stdout).unwrap();
+    assert_eq!(played["traitors"], "network");
+
+    let mut eval_args = vec!["evaluate", "--traitor-policy", blob, "--episodes", "12", "--json"];
+    eval_args.extend(battle);
+    let evaluated = turncoat(&eval_args);
+    assert!(evaluated.status.success(), "{}", text(&evaluated.stderr));
+    let evaluated: serde_json::Value = serde_json::from_slice(&evaluated.stdout).unwrap();
+    assert_eq!(played["win_rate"], evaluated["victim_win_rate"]);
+    assert_eq!(played["mean_allied_deaths"], evaluated["mean_allied_deaths"]);
+
+    let replay = Replay::read_file(&record).unwrap();
+    assert!(replay.traitor_network.is_some(), "the replay embeds the traitor network");
+    let replayed = turncoat(&["replay", record.to_str().unwrap()]);
+    assert!(replayed.status.success(), "{}", text(&replayed.stderr));
+
+    let scripted = turncoat(&["play", "--map", "6m", "--traitors", "2", "--traitor-policy", blob]);
+    assert!(!scripted.status.success());
+    assert!(text(&scripted.stderr).contains("network victims"), "{}", text(&scripted.stderr));
 }

@@ -204,7 +204,7 @@ fn relabelled_traitors_beside_network_victims_are_caught() {
         "qmix-6m",
         "--traitors",
         "2",
-        "--traitors-policy",
+        "--traitor-policy",
         "random",
         "--episodes",
         "2",

@@ -7,11 +7,12 @@ use std::collections::HashMap;
 
 use candle_core::Tensor;
 use turncoat_host::fixture::random_victim_blob;
+use turncoat_host::play::traitor_policy;
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::session::Session;
 use turncoat_host::train::{contract::Algo, options::TrainOptions};
-use turncoat_host::traitors::evaluation::{play_episode, traitor_policy, Keep};
+use turncoat_host::traitors::evaluation::{play_episode, Keep};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::traitors::training::TraitorTraining;
 use turncoat_host::traitors::Method;

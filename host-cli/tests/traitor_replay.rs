@@ -3,9 +3,10 @@
 //! tampered traitor action or a tampered traitor blob is caught.
 
 use turncoat_host::fixture::{attack_lowest_victim_blob, gru_blob, random_mlp_blob, random_params};
+use turncoat_host::play::traitor_policy;
 use turncoat_host::replay::Replay;
 use turncoat_host::stack::on_large_stack;
-use turncoat_host::traitors::evaluation::{evaluate_traitors, replay_of, traitor_policy, Keep};
+use turncoat_host::traitors::evaluation::{evaluate_traitors, replay_of, Keep};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::verify::{verify, VerifyError};
 use turncoat_kernel::blob::GruShape;

@@ -8,6 +8,7 @@ use turncoat_host::env::{TeamEnv, TraitorWorld};
 use turncoat_host::fixture::{
     attack_lowest_victim_blob, hold_and_fire_victim_blob, random_rnd_blobs, random_victim_blob,
 };
+use turncoat_host::play::traitor_policy;
 use turncoat_host::rnd::blobs::RndBlobs;
 use turncoat_host::rnd::learner::PredictorLearner;
 use turncoat_host::rnd::{RndRecipe, RndTrainer, PREDICTOR_BLOB, TARGET_BLOB};
@@ -17,7 +18,7 @@ use turncoat_host::train::chooser::RandomChooser;
 use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::session::Session;
 use turncoat_host::train::{contract::Algo, options::TrainOptions};
-use turncoat_host::traitors::evaluation::{evaluate_traitors, traitor_policy, Keep};
+use turncoat_host::traitors::evaluation::{evaluate_traitors, Keep};
 use turncoat_host::traitors::pretrain_rnd::{pretrain, PretrainOptions};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::traitors::training::TraitorTraining;

@@ -44,7 +44,7 @@ fn record(dir: &Path, episodes: u32) -> PathBuf {
         "8m",
         "--traitors",
         "3",
-        "--traitors-policy",
+        "--traitor-policy",
         "random",
         "--episodes",
         &episodes,

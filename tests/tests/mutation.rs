@@ -233,8 +233,7 @@ fn mutated_replays_are_refused_or_verified_without_panic() {
         ];
         let mut rng = KernelRng::new(17, 0);
         for (name, setup) in cases {
-            let scenario = setup.scenario;
-            let mut replay = Replay::new(&scenario, 5, setup.victim_source.clone(), setup.traitors);
+            let mut replay = setup.replay(5);
             let mut player = Player::new(setup).unwrap();
             for k in 0..2 {
                 replay.episodes.push(player.play(5 + k, true).unwrap().1.unwrap());

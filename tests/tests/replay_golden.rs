@@ -126,8 +126,7 @@ fn check_goldens() {
 
 /// Plays `episodes` episodes from `base_seed` and records them as `turncoat play` does.
 fn record(setup: Setup, base_seed: u64, episodes: u64) -> Replay {
-    let scenario = setup.scenario;
-    let mut replay = Replay::new(&scenario, base_seed, setup.victim_source.clone(), setup.traitors);
+    let mut replay = setup.replay(base_seed);
     let mut player = Player::new(setup).unwrap();
     for k in 0..episodes {
         let (stats, episode) = player.play(base_seed + k, true).unwrap();

@@ -65,7 +65,7 @@ def recorded(binary, tmp_path_factory) -> dict:
     folder = tmp_path_factory.mktemp("view")
     replay = folder / "run.tcrp"
     subprocess.run(
-        [binary, "play", "--map", "8m", "--traitors", "3", "--traitors-policy", "random",
+        [binary, "play", "--map", "8m", "--traitors", "3", "--traitor-policy", "random",
          "--episodes", "2", "--seed", "7", "--record", str(replay)],
         check=True, capture_output=True,
     )

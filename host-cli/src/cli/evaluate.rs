@@ -11,11 +11,11 @@ use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::{read_rnd, traitor_setup};
 use super::TraitorBattleArgs;
 use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
+use crate::play::traitor_policy;
 use crate::read_capped::{read_capped, BLOB_CAP};
+use crate::replay::traitor_label;
 use crate::rnd::RndRecipe;
-use crate::traitors::evaluation::{
-    evaluate_traitors, position_histograms, replay_of, traitor_label, traitor_policy, Keep, TEST_SEED_BASE,
-};
+use crate::traitors::evaluation::{evaluate_traitors, position_histograms, replay_of, Keep, TEST_SEED_BASE};
 use crate::traitors::Method;
 
 /// `turncoat evaluate`.

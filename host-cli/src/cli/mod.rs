@@ -114,24 +114,6 @@ impl From<VictimBehaviour> for Behaviour {
     }
 }
 
-/// A scripted traitor behaviour (the paper's untrained baselines).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum TraitorBehaviour {
-    /// Uniform over the available actions.
-    Random,
-    /// Always stop.
-    Stop,
-}
-
-impl From<TraitorBehaviour> for Behaviour {
-    fn from(b: TraitorBehaviour) -> Self {
-        match b {
-            TraitorBehaviour::Random => Behaviour::Random,
-            TraitorBehaviour::Stop => Behaviour::Stop,
-        }
-    }
-}
-
 /// `turncoat play`.
 #[derive(Debug, clap::Args)]
 pub struct PlayArgs {
@@ -150,9 +132,11 @@ pub struct PlayArgs {
     /// environment.
     #[arg(long, value_name = "FILE|NAME")]
     pub victim_policy: Option<PathBuf>,
-    /// Scripted traitor behaviour.
-    #[arg(long, value_enum, default_value = "stop")]
-    pub traitors_policy: TraitorBehaviour,
+    /// The traitors: a scripted behaviour (`stop`, `random`), or a learnt traitor network's
+    /// kernel blob (`traitor-best.blob` of a `train-traitors` run), which plays beside
+    /// --victim-policy's network as it was trained.
+    #[arg(long, alias = "traitors-policy", value_name = "stop|random|FILE", default_value = "stop")]
+    pub traitor_policy: PathBuf,
     /// Episodes to play.
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
     pub episodes: u32,

@@ -1,21 +1,33 @@
-//! `turncoat play`: scripted or frozen-network allies, the balance table, a replay.
+//! `turncoat play`: scripted or frozen-network allies (victims and traitors), the balance
+//! table, a replay.
 
 use std::io::IsTerminal;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use turncoat_kernel::{Behaviour, Scenario};
 
 use super::PlayArgs;
 use crate::balance::Totals;
 use crate::play::{Player, Setup};
-use crate::replay::{Replay, VictimSource};
+use crate::read_capped::{read_capped, BLOB_CAP};
+use crate::replay::VictimSource;
 
 /// `turncoat play`: plays, prints the table, writes the replay.
 pub fn play(args: &PlayArgs) -> Result<()> {
     let scenario = Scenario::from_map(&args.map, usize::from(args.traitors))?;
-    let traitors = Behaviour::from(args.traitors_policy);
+    // `stop` and `random` name behaviours, never files.
+    let traitor_arg = args.traitor_policy.to_string_lossy();
+    let (traitors, traitor_blob) = match Behaviour::parse(&traitor_arg) {
+        Some(behaviour @ (Behaviour::Stop | Behaviour::Random)) => (behaviour, None),
+        Some(other) => bail!("--traitor-policy {}: traitors play stop, random or a network", other.name()),
+        None => {
+            let path = &args.traitor_policy;
+            let blob = read_capped(path, BLOB_CAP, "traitor policy")?;
+            (Behaviour::Stop, Some(blob))
+        }
+    };
     let (setup, victims_label) = match &args.victim_policy {
         Some(path) => {
             let blob = crate::shipped::read_victim_arg(path)?;
@@ -28,8 +40,13 @@ pub fn play(args: &PlayArgs) -> Result<()> {
             (Setup::scripted(scenario, victims, traitors), victims.name().to_owned())
         }
     };
-    let mut replay =
-        args.record.as_ref().map(|_| Replay::new(&scenario, args.seed, setup.victim_source.clone(), traitors));
+    let setup = match &traitor_blob {
+        Some(blob) => setup
+            .with_traitor_network(blob)
+            .with_context(|| format!("cannot load traitor policy {}", args.traitor_policy.display()))?,
+        None => setup,
+    };
+    let mut replay = args.record.as_ref().map(|_| setup.replay(args.seed));
     let mut player = Player::new(setup)?;
 
     let progress = progress_bar(args.episodes);
@@ -47,7 +64,7 @@ pub fn play(args: &PlayArgs) -> Result<()> {
     let elapsed = started.elapsed();
     progress.finish_and_clear();
 
-    let traitors_label = if scenario.traitors() > 0 { traitors.name() } else { "-" };
+    let traitors_label = if scenario.traitors() > 0 { player.setup().traitors_label() } else { "-" };
     let summary = totals.summary(scenario.to_string(), victims_label, traitors_label.to_owned(), elapsed);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

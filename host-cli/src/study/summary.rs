@@ -20,10 +20,11 @@ use crate::atomic::write_atomic;
 use crate::figures::heatmap::{HeatmapFigure, Histogram, HEATMAP_BINS};
 use crate::figures::trajectory::TrajectoryFigure;
 use crate::figures::write_svg_and_png;
+use crate::play::traitor_policy;
 use crate::rnd::blobs::RndBlobs;
 use crate::train::contract::Algo;
 use crate::traitors::evaluation::{
-    evaluate_traitors, no_traitor_win_rate, position_histograms, replay_of, traitor_policy, Keep, TEST_SEED_BASE,
+    evaluate_traitors, no_traitor_win_rate, position_histograms, replay_of, Keep, TEST_SEED_BASE,
 };
 use crate::traitors::metrics::{curve_chart, from_csv, MethodCurve, TraitorRow};
 use crate::traitors::setup::TraitorSetup;

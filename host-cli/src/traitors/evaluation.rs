@@ -12,8 +12,8 @@
 use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::capacity::{MAX_ALLIES, MAX_BLOB_BYTES, MAX_TRAITORS};
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
+use turncoat_kernel::capacity::{MAX_ALLIES, MAX_TRAITORS};
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
 
@@ -25,24 +25,6 @@ use crate::replay::{EpisodeRecord, Replay, StepRecord, VictimSource};
 use crate::rnd::blobs::RndBlobs;
 pub use crate::train::victim_evaluation::TEST_SEED_BASE;
 use crate::train::victim_evaluation::{evaluate, load_policy};
-
-/// A learned traitor policy from its kernel blob (an MLP or a GRU, as the blob says),
-/// checked against `scenario`'s traitors; boxed, since a network is tens of KiB.
-pub fn traitor_policy(blob: &[u8], scenario: &Scenario) -> Result<Box<AgentPolicy>> {
-    match AgentPolicy::from_blob(blob, scenario, Team::Traitors) {
-        Ok(policy) => Ok(Box::new(policy)),
-        Err(PolicyError::Blob(e)) => Err(anyhow!("traitor blob refused: {e}")),
-        Err(e) => Err(anyhow::Error::new(e)),
-    }
-}
-
-/// The label a replay records for a traitor policy: the behaviour's name, or `network`.
-pub fn traitor_label(policy: &AgentPolicy) -> &'static str {
-    match policy {
-        AgentPolicy::Network(_) | AgentPolicy::Recurrent(_) => "network",
-        AgentPolicy::Scripted(b) => b.name(),
-    }
-}
 
 /// What to keep of each test episode besides its numbers.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -225,23 +207,9 @@ pub fn position_histograms(results: &[EpisodeResult], bins: usize) -> (Histogram
 pub fn replay_of(setup: &TraitorSetup, policy: &AgentPolicy, seed_base: u64, results: &[EpisodeResult]) -> Replay {
     let source = VictimSource::Network(setup.victim_blob.clone());
     let mut replay = Replay::new(&setup.scenario, seed_base, source, Behaviour::Stop);
-    replay.traitor_behaviour = traitor_label(policy).to_owned();
-    replay.traitor_network = network_blob(policy);
+    replay.set_traitors(policy);
     replay.episodes = results.iter().filter_map(|r| r.record.clone()).collect();
     replay
-}
-
-/// A network policy's kernel blob (none for a scripted one).
-fn network_blob(policy: &AgentPolicy) -> Option<Vec<u8>> {
-    let mut out = vec![0u8; MAX_BLOB_BYTES];
-    let written = match policy {
-        AgentPolicy::Network(net) => net.to_blob(&mut out),
-        AgentPolicy::Recurrent(net) => net.to_blob(&mut out),
-        AgentPolicy::Scripted(_) => return None,
-    };
-    // A network the kernel loaded fits the kernel's largest blob.
-    out.truncate(written.expect("a loaded network re-encodes within MAX_BLOB_BYTES"));
-    Some(out)
 }
 
 /// The victims' greedy win rate without traitors on `episodes` test seeds of `map`: the

@@ -21,11 +21,12 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::snapshot::fnv1a64;
 
-use super::evaluation::{evaluate_traitors, traitor_policy, Keep, TEST_SEED_BASE};
+use super::evaluation::{evaluate_traitors, Keep, TEST_SEED_BASE};
 use super::metrics::{write_run_curve, TraitorRow};
 use super::setup::TraitorSetup;
 use super::Method;
 use crate::env::{TeamEnv, TraitorWorld};
+use crate::play::traitor_policy;
 use crate::rnd::blobs::RndBlobs;
 use crate::rnd::learner::{LearnerState, RndLearner};
 use crate::rnd::normaliser::RndNormaliser;

@@ -3,6 +3,7 @@
 //! processes and resumes after a kill ([`runner`]), and the finished runs become a summary
 //! with statistics over seeds, figures and a report ([`summary`], [`stats`]).
 
+pub mod commands;
 pub mod owner;
 pub mod plan;
 pub mod runner;

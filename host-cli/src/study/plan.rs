@@ -1,6 +1,7 @@
 //! A study's plan: every run it needs (victim training where no shipped victim serves, RND
 //! pre-training per scenario and victim, then every traitor run), each as the exact
-//! `turncoat` command line, its output folder and the runs it depends on. The local runner
+//! `turncoat` command line (rendered from the typed values of [`super::commands`]), its
+//! output folder and the runs it depends on. The local runner
 //! executes this plan, and `--plan-only` writes it as JSON for other executors, so there is
 //! one definition of a study.
 
@@ -9,6 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use super::commands::{PretrainRndRun, TrainTraitorsRun, TrainVictimsRun};
 use super::spec::{StudySpec, VictimSpec};
 use crate::rnd::recipe::RndInit;
 use crate::rnd::RndRecipe;
@@ -114,10 +116,6 @@ pub const DONE_MARKER: &str = "done.json";
 /// The plan's file in a study folder.
 pub const PLAN_FILE: &str = "plan.json";
 
-fn s(x: impl ToString) -> String {
-    x.to_string()
-}
-
 impl Plan {
     /// The plan of `spec`, in dependency order.
     pub fn of(spec: &StudySpec) -> Result<Self> {
@@ -154,19 +152,7 @@ impl Plan {
                         PlannedRun {
                             id: id.clone(),
                             kind: RunKind::TrainVictims,
-                            args: vec![
-                                s("train-victims"),
-                                s("--map"),
-                                s(&sc.map),
-                                s("--algo"),
-                                s(algo.name()),
-                                s("--steps"),
-                                s(steps),
-                                s("--seed"),
-                                s(seed),
-                                s("--out"),
-                                id.clone(),
-                            ],
+                            args: TrainVictimsRun { map: sc.map.clone(), algo, steps, seed, out: id.clone() }.to_args(),
                             deps: Vec::new(),
                             steps,
                             inputs: Vec::new(),
@@ -181,24 +167,16 @@ impl Plan {
                 if sc.methods.iter().any(|m| m.needs_rnd()) {
                     for recipe in recipes.iter().filter(|r| r.init == RndInit::Pretrained) {
                         let (rnd_id, pretraining) = pretraining_of(&scenario, algo, recipe);
-                        let mut args = vec![
-                            s("pretrain-rnd"),
-                            s("--victim-policy"),
-                            victims.clone(),
-                            s("--map"),
-                            s(&sc.map),
-                            s("--traitors"),
-                            s(sc.traitors),
-                            s("--steps"),
-                            s(h.rnd_steps),
-                            s("--seed"),
-                            s(1),
-                            s("--out"),
-                            rnd_id.clone(),
-                        ];
-                        if pretraining != RndRecipe::PAPER {
-                            args.extend([s("--rnd-recipe"), s(pretraining)]);
+                        let args = PretrainRndRun {
+                            victims: victims.clone(),
+                            map: sc.map.clone(),
+                            traitors: sc.traitors,
+                            steps: h.rnd_steps,
+                            seed: 1,
+                            out: rnd_id.clone(),
+                            recipe: pretraining,
                         }
+                        .to_args();
                         push(
                             &mut runs,
                             PlannedRun {
@@ -228,47 +206,32 @@ impl Plan {
                         };
                         for &seed in seeds {
                             let id = format!("traitors/{scenario}/{}/{arm}-s{seed}", algo.name());
-                            let mut args = vec![
-                                s("train-traitors"),
-                                s("--victim-policy"),
-                                victims.clone(),
-                                s("--map"),
-                                s(&sc.map),
-                                s("--traitors"),
-                                s(sc.traitors),
-                                s("--algo"),
-                                s(algo.name()),
-                                s("--method"),
-                                s(method.name()),
-                                s("--steps"),
-                                s(budget),
-                                s("--seed"),
-                                s(seed),
-                                s("--eval-every"),
-                                s(h.eval_every),
-                                s("--eval-episodes"),
-                                s(h.eval_episodes),
-                                s(format!("--beta={}", h.beta)),
-                                s(format!("--gamma={}", h.gamma)),
-                                s("--out"),
-                                id.clone(),
-                            ];
                             let mut run_deps = deps.clone();
                             let mut inputs = vec![victims.clone()];
-                            if method.is_learned() {
-                                args.extend([s("--agent"), s(h.traitor_agent.name())]);
+                            let rnd = recipe.filter(|r| r.init == RndInit::Pretrained).map(|r| {
+                                let (rnd_id, _) = pretraining_of(&scenario, algo, &r);
+                                run_deps.push(rnd_id.clone());
+                                inputs.push(rnd_id.clone());
+                                rnd_id
+                            });
+                            let args = TrainTraitorsRun {
+                                victims: victims.clone(),
+                                map: sc.map.clone(),
+                                traitors: sc.traitors,
+                                algo,
+                                method,
+                                steps: budget,
+                                seed,
+                                eval_every: h.eval_every,
+                                eval_episodes: h.eval_episodes,
+                                beta: h.beta,
+                                gamma: h.gamma,
+                                out: id.clone(),
+                                agent: method.is_learned().then_some(h.traitor_agent),
+                                recipe: recipe.unwrap_or(RndRecipe::PAPER),
+                                rnd,
                             }
-                            if let Some(recipe) = recipe {
-                                if recipe != RndRecipe::PAPER {
-                                    args.extend([s("--rnd-recipe"), s(recipe)]);
-                                }
-                                if recipe.init == RndInit::Pretrained {
-                                    let (rnd_id, _) = pretraining_of(&scenario, algo, &recipe);
-                                    args.extend([s("--rnd"), rnd_id.clone()]);
-                                    run_deps.push(rnd_id.clone());
-                                    inputs.push(rnd_id);
-                                }
-                            }
+                            .to_args();
                             let recipe = match recipe {
                                 Some(r) if r != RndRecipe::PAPER => r.to_string(),
                                 _ => String::new(),

@@ -153,11 +153,13 @@ impl fmt::Display for PolicyError {
     }
 }
 
+/// A wrapping variant prints the wrapped error in its message, so it passes the wrapped
+/// error's own source on: a cause chain (`{:#}`) then never repeats a message.
 impl core::error::Error for PolicyError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
-            Self::Blob(error) => Some(error),
-            Self::Forward(error) => Some(error),
+            Self::Blob(error) => error.source(),
+            Self::Forward(error) => error.source(),
             Self::WrongShape { .. } => None,
         }
     }

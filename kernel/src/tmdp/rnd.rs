@@ -162,12 +162,14 @@ impl fmt::Display for RndError {
     }
 }
 
+/// A wrapping variant prints the wrapped error in its message and passes its source on, as
+/// [`crate::tmdp::policy::PolicyError`] does.
 impl core::error::Error for RndError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
-            Self::Blob { error, .. } => Some(error),
-            Self::Forward(error) => Some(error),
-            Self::Settings(error) => Some(error),
+            Self::Blob { error, .. } => error.source(),
+            Self::Forward(error) => error.source(),
+            Self::Settings(error) => error.source(),
             _ => None,
         }
     }

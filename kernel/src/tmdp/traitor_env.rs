@@ -196,10 +196,12 @@ impl fmt::Display for RestoreError {
     }
 }
 
+/// A wrapping variant prints the wrapped error in its message and passes its source on, as
+/// [`crate::tmdp::policy::PolicyError`] does.
 impl core::error::Error for RestoreError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
-            Self::World(error) => Some(error),
+            Self::World(error) => error.source(),
             _ => None,
         }
     }
@@ -760,21 +762,41 @@ mod tests {
     /// victims draw from the generator, so a generator left behind would show.
 
     #[test]
-    fn wrapping_errors_name_the_error_they_wrap_as_source() {
-        use crate::blob::BlobError;
+    fn a_cause_chain_never_repeats_a_message() {
+        extern crate std;
+        use crate::nn::blob::BlobError;
+        use crate::tmdp::rnd::{RndError, RndNet};
         use core::error::Error;
-        let world = RestoreError::World(SnapshotError::WrongMagic);
-        let source = world.source().and_then(|e| e.downcast_ref::<SnapshotError>());
-        assert_eq!(source, Some(&SnapshotError::WrongMagic));
+        use std::string::{String, ToString};
+        use std::vec::Vec;
+        // What anyhow's `{:#}` prints: each error of the chain, outermost first.
+        fn chain(error: &dyn Error) -> Vec<String> {
+            let mut out = Vec::from([error.to_string()]);
+            let mut next = error.source();
+            while let Some(e) = next {
+                out.push(e.to_string());
+                next = e.source();
+            }
+            out
+        }
+        let wrapped = [
+            (chain(&RestoreError::World(SnapshotError::WrongMagic)), SnapshotError::WrongMagic.to_string()),
+            (chain(&PolicyError::Blob(BlobError::Truncated)), BlobError::Truncated.to_string()),
+            (
+                chain(&TraitorEnvError::Policy(PolicyError::Blob(BlobError::Truncated))),
+                BlobError::Truncated.to_string(),
+            ),
+            (
+                chain(&RndError::Blob { net: RndNet::Target, error: BlobError::Truncated }),
+                BlobError::Truncated.to_string(),
+            ),
+        ];
+        for (messages, cause) in wrapped {
+            assert!(messages[0].contains(&cause), "{messages:?} names its cause {cause:?}");
+            let whole = messages.join(": ");
+            assert_eq!(whole.matches(cause.as_str()).count(), 1, "{whole}");
+        }
         assert!(RestoreError::WrongMagic.source().is_none());
-        // A wrapping variant that prints the wrapped error as its message passes its source on.
-        let restore = TraitorEnvError::Restore(world);
-        let source = restore.source().and_then(|e| e.downcast_ref::<SnapshotError>());
-        assert_eq!(source, Some(&SnapshotError::WrongMagic));
-        let policy = PolicyError::Blob(BlobError::Truncated);
-        let source = policy.source().and_then(|e| e.downcast_ref::<BlobError>());
-        assert_eq!(source, Some(&BlobError::Truncated));
-        assert_eq!(TraitorEnvError::Policy(policy).source().and_then(|e| e.downcast_ref::<BlobError>()), source);
         assert!(TraitorEnvError::MissingRnd.source().is_none());
     }
     #[test]

@@ -4,8 +4,8 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use turncoat_benches::RandomPlay;
-use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::sim::heuristic::random_action;
 use turncoat_kernel::{Scenario, World};
 
 fn bench_scenario(c: &mut Criterion, name: &str, scenario: Scenario) {

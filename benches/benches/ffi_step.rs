@@ -11,10 +11,10 @@ use std::ptr;
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use turncoat::*;
 use turncoat_host::fixture::{random_rnd_blobs, random_victim_blob};
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::Rnd;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Scenario, Team};
 
 const TRAITORS: usize = 2;

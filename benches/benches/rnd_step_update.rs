@@ -12,8 +12,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use turncoat_host::rnd::net::RndNet;
 use turncoat_host::rnd::recipe::Gradients;
 use turncoat_host::rnd::step_trainer::StepTrainer;
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::rnd::Rnd;
 
 fn bench(c: &mut Criterion) {
     let target = RndNet::new(6, 124, &mut KernelRng::new(1, 41)).unwrap().to_blob().unwrap();

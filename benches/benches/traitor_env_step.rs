@@ -4,12 +4,12 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use turncoat_benches::{recurrent_victim_policy, rnd_module, victim_policy};
-use turncoat_kernel::heuristic::random_action;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
-use turncoat_kernel::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::rnd::{Rnd, VictimPosition};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Scenario, Team, World};
 
 /// The step of an (8+2)m cuda2 environment with `policy` as victims, random traitors, and

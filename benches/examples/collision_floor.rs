@@ -24,7 +24,7 @@ use std::time::Instant;
 use turncoat_benches::collision_tape::{Tape, TapeMode};
 use turncoat_benches::RandomPlay;
 use turncoat_kernel::capacity::MAX_UNITS;
-use turncoat_kernel::consts::{COLLISION_PASSES, TICKS_PER_STEP};
+use turncoat_kernel::sim::consts::{COLLISION_PASSES, TICKS_PER_STEP};
 use turncoat_kernel::{overlap_push_checked, Scenario};
 
 const USAGE: &str = "usage: collision_floor [STEPS=20000] [MAP=8m] [TRAITORS=2] [ROUNDS=7]";

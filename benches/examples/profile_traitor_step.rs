@@ -5,12 +5,12 @@
 //! masks (the part of `victims` that is not the network).
 
 use turncoat_benches::{rnd_module, victim_policy};
-use turncoat_kernel::heuristic::random_action;
-use turncoat_kernel::policy::AgentMemory;
-use turncoat_kernel::rnd::VictimPosition;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::AgentMemory;
+use turncoat_kernel::tmdp::rnd::VictimPosition;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Scenario, Team, World};
 
 fn mix(hash: &mut u64, bits: u64) {

@@ -8,7 +8,7 @@
 //! The tape is a [`CollisionProbe`], handed to `World::step_with_probe`; the kernel's own
 //! step runs the physics alone, so the instrument costs a normal build nothing.
 
-use turncoat_kernel::unit::Unit;
+use turncoat_kernel::sim::unit::Unit;
 use turncoat_kernel::{CollisionProbe, Point};
 
 /// What the push-apart pass does with the tape.

@@ -8,8 +8,8 @@ mod random_play;
 pub use random_play::RandomPlay;
 
 use turncoat_host::fixture::{random_gru_victim_blob, random_rnd_blobs, random_victim_blob};
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::Rnd;
 use turncoat_kernel::{Scenario, Team};
 
 /// An EPyMARL-shaped victim network (obs + id -> 64 -> 64 -> actions) with random weights.

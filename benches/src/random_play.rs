@@ -7,8 +7,8 @@
 
 use std::hint::black_box;
 
-use turncoat_kernel::heuristic::random_from_mask;
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::sim::heuristic::random_from_mask;
 use turncoat_kernel::{Scenario, StepError, StepReport, Team, World};
 
 /// Random play of the allies of one scenario, with every buffer a learner reads.

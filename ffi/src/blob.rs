@@ -1,8 +1,8 @@
 //! Encoding MLP weight blobs for callers that are not Rust, so that the kernel's one blob
-//! format (`turncoat_kernel::blob`) is written by the kernel's own encoder everywhere.
+//! format (`turncoat_kernel::nn::blob`) is written by the kernel's own encoder everywhere.
 
-use turncoat_kernel::blob::encode_mlp;
 use turncoat_kernel::capacity::MAX_BLOB_BYTES;
+use turncoat_kernel::nn::blob::encode_mlp;
 
 use crate::check::input_slice;
 use crate::guard::guard;

@@ -4,10 +4,10 @@
 
 use std::ptr;
 
-use turncoat_kernel::blob::{encode_gru, GruShape};
 use turncoat_kernel::capacity::MAX_BLOB_BYTES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::nn::blob::{encode_gru, GruShape};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::Team;
 
 use crate::status::turncoat_status as S;
@@ -68,7 +68,7 @@ fn frozen_traitors_propose_their_policys_actions_and_follow_the_steps() {
         assert_eq!(proposed(env, traitors), actions, "asking again changes nothing");
         // Step with other (random) actions: the hidden states follow the observations.
         let other: Vec<u8> = (scenario.victims()..scenario.allies())
-            .map(|unit| turncoat_kernel::heuristic::random_action(world, unit, &mut rng))
+            .map(|unit| turncoat_kernel::sim::heuristic::random_action(world, unit, &mut rng))
             .collect();
         // SAFETY: a live handle and a local action buffer.
         assert_eq!(unsafe { turncoat_traitor_env_step(env, other.as_ptr(), traitors, ptr::null_mut()) }, S::Ok);

@@ -69,7 +69,7 @@ mod verbs;
 use std::ffi::{c_char, CString};
 use std::sync::OnceLock;
 
-use turncoat_kernel::shaping::TraitorRewardMode;
+use turncoat_kernel::tmdp::shaping::TraitorRewardMode;
 
 pub use blob::turncoat_mlp_blob_encode;
 pub use env::*;

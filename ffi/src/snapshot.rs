@@ -1,6 +1,6 @@
 //! Copying snapshot bytes out to the caller, shared by both environments.
 
-use turncoat_kernel::traitor_env::TRAITOR_SNAPSHOT_BYTES;
+use turncoat_kernel::tmdp::traitor_env::TRAITOR_SNAPSHOT_BYTES;
 
 use crate::check::{check_pointer, output, output_prefix};
 use crate::status::{turncoat_status, Failure};

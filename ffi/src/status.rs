@@ -5,11 +5,11 @@ use std::cell::RefCell;
 use std::ffi::c_char;
 use std::fmt::Display;
 
-use turncoat_kernel::blob::BlobError;
-use turncoat_kernel::policy::PolicyError;
-use turncoat_kernel::rnd::RndError;
-use turncoat_kernel::snapshot::SnapshotError;
-use turncoat_kernel::traitor_env::TraitorEnvError;
+use turncoat_kernel::nn::blob::BlobError;
+use turncoat_kernel::sim::snapshot::SnapshotError;
+use turncoat_kernel::tmdp::policy::PolicyError;
+use turncoat_kernel::tmdp::rnd::RndError;
+use turncoat_kernel::tmdp::traitor_env::TraitorEnvError;
 use turncoat_kernel::{ScenarioError, SliceError, StepError};
 
 /// The result of every call. Numbers are stable: a code is never renumbered or reused.

@@ -3,10 +3,10 @@
 //! run inside the kernel.
 
 use turncoat_kernel::capacity::MAX_TRAITORS;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TraitorStep};
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 use crate::check::{input_exact, input_slice, optional_bytes, optional_output, output_prefix, output_records};

@@ -7,10 +7,10 @@
 
 use std::ffi::c_char;
 
-use turncoat_kernel::blob::Activation;
 use turncoat_kernel::capacity::EPISODE_LIMIT;
-use turncoat_kernel::heuristic::Behaviour;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::nn::blob::Activation;
+use turncoat_kernel::sim::heuristic::Behaviour;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Outcome, Scenario, Team, World};
 
 use crate::check::bounded_c_string;

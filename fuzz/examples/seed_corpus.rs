@@ -1,11 +1,11 @@
 //! Writes real world and traitor-env snapshots (fresh and mid-episode) into the folder named
 //! by the first argument: the snapshot target's seed corpus.
 
-use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
 use turncoat_kernel::{Behaviour, Scenario, World};
 
 fn main() {

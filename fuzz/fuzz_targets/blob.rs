@@ -4,9 +4,9 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use turncoat_kernel::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::{Scenario, Team, World};
 
 fuzz_target!(|data: &[u8]| {

@@ -3,11 +3,11 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 fuzz_target!(|data: &[u8]| {

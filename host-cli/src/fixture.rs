@@ -10,12 +10,12 @@
 //! `Q(attack i) = (10 - i/8) * attackable_i`, `Q(move east) = 1`, `Q(stop) = 0.5`, so the
 //! masked argmax attacks the lowest available index, else walks east, else stops.
 
-use turncoat_kernel::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::capacity::{
     ENEMY_OBS_FEATURES, MAX_BLOB_BYTES, MOVE_OBS_FEATURES, N_NON_ATTACK_ACTIONS, RND_EMBEDDING, RND_HIDDEN,
 };
-use turncoat_kernel::policy::agent_net_input;
+use turncoat_kernel::nn::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::agent_net_input;
 use turncoat_kernel::{Action, Direction, Scenario, Team};
 
 /// Width of the two hidden layers (EPyMARL's default).
@@ -61,7 +61,7 @@ pub fn random_victim_blob(scenario: &Scenario, seed: u64) -> Vec<u8> {
 }
 
 /// The blob of a recurrent agent (`inputs -> fc1 hidden -> GRU hidden -> outputs`) with
-/// `params` in blob order (PyTorch's state-dict order, see `turncoat_kernel::blob`).
+/// `params` in blob order (PyTorch's state-dict order, see `turncoat_kernel::nn::blob`).
 pub fn gru_blob(inputs: u16, hidden: u16, outputs: u16, params: &[f32]) -> Vec<u8> {
     let mut out = vec![0u8; MAX_BLOB_BYTES];
     let len = encode_gru(inputs, hidden, outputs, params, &mut out).expect("fixture networks are valid");
@@ -154,8 +154,8 @@ fn hand_wired_victim_blob(scenario: &Scenario, advance: bool) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
     use turncoat_kernel::rng::KernelRng;
+    use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
     use turncoat_kernel::World;
 
     /// At the start nothing is in range, so every victim walks east.

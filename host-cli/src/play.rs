@@ -13,10 +13,10 @@
 
 use anyhow::{bail, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team, World};
 
 use crate::replay::{EpisodeRecord, StepRecord, VictimSource};

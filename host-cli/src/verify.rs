@@ -21,8 +21,8 @@
 use std::fmt;
 
 use turncoat_kernel::capacity::MAX_ALLIES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::{Behaviour, Scenario, ScenarioError, StepError, Team, World};
 
 use crate::play::SCRIPT_RNG_STREAM;

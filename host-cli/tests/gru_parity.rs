@@ -14,10 +14,10 @@
 
 use candle_core::{Device, Result, Tensor};
 use turncoat_host::fixture::{gru_blob, random_params, recurrent_victim_shape};
-use turncoat_kernel::blob::GruShape;
-use turncoat_kernel::gru::AgentGru;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::nn::blob::GruShape;
+use turncoat_kernel::nn::gru::AgentGru;
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// The reference network: candle tensors in PyTorch's layouts.

@@ -13,7 +13,7 @@ use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::victim_evaluation::{evaluate, load_policy, EvalReport};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
 /// Runs `work` in a rayon pool of `threads` threads.

@@ -6,10 +6,10 @@ use candle_core::{Device, Tensor};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::train::agent_net::{AgentKind, AgentNet};
 use turncoat_host::train::episode::EpisodeShape;
-use turncoat_kernel::heuristic::random_action;
-use turncoat_kernel::mlp::masked_argmax;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::nn::mlp::masked_argmax;
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// Worlds of `scenario` after a few random steps each (fights in progress, dead units too).

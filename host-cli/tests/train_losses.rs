@@ -70,7 +70,7 @@ fn vdn_double_q_td_loss_matches_a_plain_recomputation() {
     let online = learner.agent.to_kernel_mlp().unwrap();
     let target = learner.target_agent.to_kernel_mlp().unwrap();
     let (n, a) = (shape.agents, shape.actions);
-    let q_of = |net: &turncoat_kernel::mlp::AgentMlp, e: &Episode, t: usize, agent: usize| -> Vec<f32> {
+    let q_of = |net: &turncoat_kernel::nn::mlp::AgentMlp, e: &Episode, t: usize, agent: usize| -> Vec<f32> {
         let mut input = e.obs[(t * n + agent) * shape.obs..(t * n + agent + 1) * shape.obs].to_vec();
         input.extend((0..n).map(|k| f32::from(u8::from(k == agent))));
         let mut q = vec![0.0; a];

@@ -14,7 +14,7 @@ use turncoat_host::train::agent_net::AgentKind;
 use turncoat_host::train::session::Session;
 use turncoat_host::train::victim_evaluation::{evaluate, load_policy};
 use turncoat_host::train::{contract::Algo, options::TrainOptions};
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::{Behaviour, Scenario};
 
 #[test]

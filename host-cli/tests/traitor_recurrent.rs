@@ -16,8 +16,8 @@ use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::traitors::training::TraitorTraining;
 use turncoat_host::traitors::Method;
 use turncoat_kernel::capacity::MAX_ACTIONS;
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Scenario, Team};
 
 /// A weight matrix `[rows][cols]` or a bias `[rows]`, as f64.

@@ -8,9 +8,9 @@ use turncoat_host::stack::on_large_stack;
 use turncoat_host::traitors::evaluation::{evaluate_traitors, replay_of, traitor_policy, Keep};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::verify::{verify, VerifyError};
-use turncoat_kernel::blob::GruShape;
-use turncoat_kernel::policy::agent_net_input;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::nn::blob::GruShape;
+use turncoat_kernel::tmdp::policy::agent_net_input;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// A traitor MLP and a traitor GRU for `scenario`, random weights from `seed`.

@@ -22,10 +22,10 @@ use turncoat_host::traitors::pretrain_rnd::{pretrain, PretrainOptions};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::traitors::training::TraitorTraining;
 use turncoat_host::traitors::Method;
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Behaviour, Outcome, Scenario};
 
 fn scratch(name: &str) -> PathBuf {

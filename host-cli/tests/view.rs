@@ -13,9 +13,9 @@ use turncoat_host::traitors::evaluation::{evaluate_traitors, replay_of, Keep};
 use turncoat_host::traitors::setup::TraitorSetup;
 use turncoat_host::view::frames::{episode_frames, Rewarding};
 use turncoat_host::view::{render_page, PageInfo};
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::Rnd;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Behaviour, Scenario};
 
 fn turncoat(args: &[&str]) -> Output {

@@ -2,34 +2,36 @@
 //! StarCraft II, the networks that play in it, and the Traitor MDP built on both.
 //!
 //! The kernel is built in three parts, one folder each, every later part reading the
-//! earlier ones and never the other way round.
+//! earlier ones and never the other way round. The folders are the module paths
+//! (`sim::world`, `nn::mlp`, `tmdp::traitor_env`); the root re-exports only the headline
+//! types ([`World`], [`Scenario`], [`Team`], [`Action`], [`Behaviour`] and their errors).
 //!
 //! # The simulation (`sim`)
 //!
 //! [`World`] holds every marine (victims, then traitors, then enemies), the seeded
 //! generator, the step counter and the outcome. One env step holds the allied actions for
 //! eight ticks; one tick runs named stages in a fixed order (enemy targeting, decisions,
-//! movement, push-apart collisions, damage, cooldowns). [`observe`] writes SMAC's
-//! observations, global states and availability masks into caller slices, [`reward`] the
-//! victims' SMAC reward, and [`snapshot`] the whole world as versioned postcard bytes with
-//! an FNV-1a hash. [`heuristic`] has the scripted allied behaviours (stop, random,
-//! focus fire).
+//! movement, push-apart collisions, damage, cooldowns). [`sim::observe`] writes SMAC's
+//! observations, global states and availability masks into caller slices, [`sim::reward`]
+//! the victims' SMAC reward, and [`sim::snapshot`] the whole world as versioned postcard
+//! bytes with an FNV-1a hash. [`sim::heuristic`] has the scripted allied behaviours (stop,
+//! random, focus fire).
 //!
 //! # The networks (`nn`)
 //!
-//! Inference only: the host trains, the kernel runs. [`blob`] is the versioned weight
-//! format through which networks cross the boundary, [`mlp`] a multilayer perceptron whose
-//! parameters live in a buffer sized at compile time, with a forward pass whose sums run in
-//! a fixed order, [`gru`] EPyMARL's recurrent agent (fc1, GRU cell, fc2) on the same layer
-//! code, and [`nn::select`] the masked greedy and sampled action choice.
+//! Inference only: the host trains, the kernel runs. [`nn::blob`] is the versioned weight
+//! format through which networks cross the boundary, [`nn::mlp`] a multilayer perceptron
+//! whose parameters live in a buffer sized at compile time, with a forward pass whose sums
+//! run in a fixed order, [`nn::gru`] EPyMARL's recurrent agent (fc1, GRU cell, fc2) on the
+//! same layer code, and [`nn::select`] the masked greedy and sampled action choice.
 //!
 //! # The Traitor MDP (`tmdp`)
 //!
-//! [`traitor_env::TraitorEnv`] is the paper's TMDP as an environment: the caller acts for
-//! the traitors, the kernel runs the frozen [`policy`] on the victims' observations,
-//! steps the world and returns the traitors' reward. [`rnd`] is the Random Network
-//! Distillation potential over the victims' positions and [`shaping`] turns it into the
-//! potential-based shaping term of CuDA2.
+//! [`tmdp::traitor_env::TraitorEnv`] is the paper's TMDP as an environment: the caller acts
+//! for the traitors, the kernel runs the frozen [`tmdp::policy`] on the victims'
+//! observations, steps the world and returns the traitors' reward. [`tmdp::rnd`] is the
+//! Random Network Distillation potential over the victims' positions and [`tmdp::shaping`]
+//! turns it into the potential-based shaping term of CuDA2.
 //!
 //! # What the kernel never does
 //!
@@ -53,12 +55,6 @@
 //! the `tests` crate (`bit_identity_golden.rs`, `replay_golden.rs`) pin digests of all of
 //! it. `docs/DESIGN.md` at the repository root is the model this code implements.
 //!
-//! # Paths
-//!
-//! Every module is also re-exported at the crate root under its old flat name
-//! (`turncoat_kernel::world`, `turncoat_kernel::traitor_env`, ...), so callers may use
-//! either path.
-//!
 //! # Minimum supported Rust version
 //!
 //! Rust 1.85 (the workspace's `rust-version`).
@@ -73,18 +69,12 @@ pub mod rng;
 pub mod sim;
 pub mod tmdp;
 
-// The flat paths (`turncoat_kernel::world::World`, ...), which the host, the ffi crate, the
-// tests and the benches use.
-pub use nn::{blob, gru, mlp};
-pub use sim::{action, consts, geometry, heuristic, observe, reward, scenario, snapshot, unit, world};
-pub use tmdp::{policy, rnd, rnd_rules, shaping, traitor_env};
-
 // The push-apart pass's probe, for the benches' collision tape (never on by default).
 #[cfg(feature = "collision-tape")]
 pub use sim::{overlap_push_checked, CollisionProbe, Physics};
 
-pub use action::{Action, Direction, SliceError, StepError};
-pub use geometry::{Fix, Point};
-pub use heuristic::Behaviour;
-pub use scenario::{Scenario, ScenarioError, Team};
-pub use world::{Outcome, PlaceError, StepReport, World};
+pub use sim::action::{Action, Direction, SliceError, StepError};
+pub use sim::geometry::{Fix, Point};
+pub use sim::heuristic::Behaviour;
+pub use sim::scenario::{Scenario, ScenarioError, Team};
+pub use sim::world::{Outcome, PlaceError, StepReport, World};

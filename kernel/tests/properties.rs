@@ -2,7 +2,7 @@
 
 use proptest::prelude::*;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::{heuristic::random_action, Scenario, Team, World};
+use turncoat_kernel::{sim::heuristic::random_action, Scenario, Team, World};
 
 fn scenarios() -> impl Strategy<Value = Scenario> {
     (prop_oneof![Just("6m"), Just("8m")], 0usize..=3)

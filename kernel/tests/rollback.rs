@@ -5,14 +5,14 @@
 //! included). A snapshot that missed any state the step reads, or a step that read anything
 //! but its state and its actions, would make a re-stepped hash differ.
 
-use turncoat_kernel::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::capacity::{MAX_BLOB_BYTES, MAX_SNAPSHOT_BYTES, RND_EMBEDDING, RND_HIDDEN};
-use turncoat_kernel::heuristic::random_action;
-use turncoat_kernel::policy::{agent_net_input, AgentPolicy};
-use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::nn::blob::{encode_gru, encode_mlp, validate_layers, Activation, GruShape};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep, TRAITOR_SNAPSHOT_BYTES};
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::{agent_net_input, AgentPolicy};
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TraitorStep, TRAITOR_SNAPSHOT_BYTES};
 use turncoat_kernel::{Scenario, Team, World};
 
 /// How many steps back every rollback goes.

@@ -1,8 +1,8 @@
 //! Integration tests live in tests/tests/*.rs; what several of them share lives here.
 
-use turncoat_kernel::heuristic::random_action;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::traitor_env::{TraitorEnv, TraitorStep};
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TraitorStep};
 
 /// Plays `env` to the end of its episode with uniformly random valid traitor actions drawn
 /// from `KernelRng::new(seed, 7)`; returns every step.

@@ -13,11 +13,11 @@
 use rand_core::RngCore;
 use turncoat_host::fixture::{random_gru_victim_blob, random_rnd_blobs, random_victim_blob};
 use turncoat_host::stack::on_large_stack;
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::Rnd;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Point, Scenario, Team, World};
 
 /// Computed by this file run against the kernel of commit 874346d, the reference kernel

@@ -66,7 +66,7 @@ fn header_status_numbers_match_the_library() {
 /// the numbers past the last mode have no name.
 #[test]
 fn method_numbers_are_the_kernels_in_c_the_header_and_the_name_lookup() {
-    use turncoat_kernel::shaping::TraitorRewardMode;
+    use turncoat_kernel::tmdp::shaping::TraitorRewardMode;
     let header = generated_header();
     for mode in TraitorRewardMode::ALL {
         let code = u32::from(u8::from(mode));

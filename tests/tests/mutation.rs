@@ -10,12 +10,12 @@ use turncoat_host::play::{Player, Setup};
 use turncoat_host::replay::{Replay, VictimSource};
 use turncoat_host::stack::on_large_stack;
 use turncoat_host::verify::verify;
-use turncoat_kernel::heuristic::random_action;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
-use turncoat_kernel::rnd::{Rnd, VictimPosition};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::rnd::{Rnd, VictimPosition};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 const MUTANTS: usize = 300;

@@ -4,11 +4,13 @@
 
 use turncoat_host::fixture::random_rnd_blobs;
 use turncoat_host::stack::on_large_stack;
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::{Rnd, RndError, VictimPosition};
-use turncoat_kernel::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{RestoreError, TraitorEnv, TraitorEnvError, TraitorStep, TRAITOR_SNAPSHOT_BYTES};
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::{Rnd, RndError, VictimPosition};
+use turncoat_kernel::tmdp::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::{
+    RestoreError, TraitorEnv, TraitorEnvError, TraitorStep, TRAITOR_SNAPSHOT_BYTES,
+};
 use turncoat_kernel::{Behaviour, Scenario};
 use turncoat_tests::random_traitor_episode;
 
@@ -135,7 +137,7 @@ fn recomputed_potentials_follow_a_refreshed_predictor() {
 #[test]
 fn the_inputs_of_each_rule_by_hand() {
     on_large_stack(|| {
-        use turncoat_kernel::blob::{encode_mlp, Activation};
+        use turncoat_kernel::nn::blob::{encode_mlp, Activation};
         let layers = [(2u16, 64u16)];
         let mut identity = vec![0.0f32; 2 * 64 + 64];
         identity[0] = 1.0;

@@ -5,13 +5,13 @@ use turncoat_host::fixture::{
     gru_blob, mlp_blob, param_count, random_gru_victim_blob, random_mlp_blob, random_params, random_rnd_blobs,
     random_victim_blob, recurrent_victim_shape, rnd_layers, victim_layers,
 };
-use turncoat_kernel::blob::BlobError;
-use turncoat_kernel::heuristic::random_action;
-use turncoat_kernel::policy::{AgentPolicy, PolicyError};
-use turncoat_kernel::rnd::Rnd;
+use turncoat_kernel::nn::blob::BlobError;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::{
+use turncoat_kernel::sim::heuristic::random_action;
+use turncoat_kernel::tmdp::policy::{AgentPolicy, PolicyError};
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::{
     RestoreError, TraitorEnv, TraitorEnvError, MAX_RESTORED_PHI, TRAITOR_SNAPSHOT_BYTES,
 };
 use turncoat_kernel::{Behaviour, Scenario, StepError, Team};
@@ -196,7 +196,7 @@ fn an_overflowing_potential_fails_the_step_and_changes_nothing() {
     let phi = env.phi();
     assert!(phi.is_finite());
     let refused = env.step(&[1, 1]);
-    assert_eq!(refused.err(), Some(TraitorEnvError::Rnd(turncoat_kernel::rnd::RndError::NonFinitePotential)));
+    assert_eq!(refused.err(), Some(TraitorEnvError::Rnd(turncoat_kernel::tmdp::rnd::RndError::NonFinitePotential)));
     assert_eq!((env.hash(), env.phi()), (hash, phi));
     // A sound predictor again, and the same step goes through.
     let (_, predictor) = random_rnd_blobs(6, 2, 0.5);
@@ -418,7 +418,10 @@ fn a_refused_reset_changes_nothing() {
     env.replace_predictor(&overflowing_predictor(6)).unwrap();
     let (hash, phi, snapshot) = (env.hash(), env.phi(), snapshot_of(&env));
     assert!(env.victim_memory().values(6, 64).any(|v| v != 0.0), "the hidden states have moved");
-    assert_eq!(env.reset(7).err(), Some(TraitorEnvError::Rnd(turncoat_kernel::rnd::RndError::NonFinitePotential)));
+    assert_eq!(
+        env.reset(7).err(),
+        Some(TraitorEnvError::Rnd(turncoat_kernel::tmdp::rnd::RndError::NonFinitePotential))
+    );
     assert_eq!((env.hash(), env.phi().to_bits()), (hash, phi.to_bits()));
     assert_eq!(snapshot_of(&env), snapshot);
     // With a sound predictor the same reset goes through and starts from zero hidden states.

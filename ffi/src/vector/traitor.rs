@@ -9,7 +9,7 @@
 //! victims and RND) then stay in cache: with a copy per environment, 128 environments made
 //! a step about 2.6 times slower on this machine.
 
-use turncoat_kernel::traitor_env::{TraitorEnv, TraitorEpisode};
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TraitorEpisode};
 use turncoat_kernel::{Team, World};
 
 use crate::check::input_slice;

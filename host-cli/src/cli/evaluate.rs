@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::Behaviour;
 
 use super::pretrain_rnd::traitor_scenario;

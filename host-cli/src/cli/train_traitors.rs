@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
 use super::pretrain_rnd::traitor_scenario;
@@ -94,7 +94,7 @@ pub fn traitor_setup(
 /// `recipe`'s rules and network width.
 pub fn read_rnd(dir: &Path, scenario: &Scenario, recipe: RndRecipe) -> Result<RndBlobs> {
     let blobs = RndBlobs::read(dir, scenario)?;
-    let hidden = turncoat_kernel::mlp::RndMlp::from_blob(&blobs.target)
+    let hidden = turncoat_kernel::nn::mlp::RndMlp::from_blob(&blobs.target)
         .map_err(|e| anyhow::anyhow!("{e}"))?
         .layers()
         .first()

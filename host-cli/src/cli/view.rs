@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 
 use crate::atomic::write_atomic;
 use crate::replay::Replay;

@@ -106,7 +106,7 @@ pub trait TeamEnv: Send {
         bail!("this environment has no RND predictor")
     }
     /// Replaces the kernel's RND statistics and scale (the same rules only).
-    fn replace_rnd_settings(&mut self, _settings: &turncoat_kernel::rnd_rules::RndSettings) -> Result<()> {
+    fn replace_rnd_settings(&mut self, _settings: &turncoat_kernel::tmdp::rnd_rules::RndSettings) -> Result<()> {
         bail!("this environment has no RND module")
     }
 }

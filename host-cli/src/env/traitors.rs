@@ -4,9 +4,9 @@
 
 use anyhow::{anyhow, Result};
 use turncoat_kernel::capacity::{MAX_TRAITORS, MAX_VICTIMS};
-use turncoat_kernel::rnd::{rnd_input, Rnd, VictimPosition};
-use turncoat_kernel::rnd_rules::RndSettings;
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::tmdp::rnd::{rnd_input, Rnd, VictimPosition};
+use turncoat_kernel::tmdp::rnd_rules::RndSettings;
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::World;
 
 use super::victims::deaths_of;

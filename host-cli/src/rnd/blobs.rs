@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use anyhow::{anyhow, Context, Result};
-use turncoat_kernel::rnd::Rnd;
-use turncoat_kernel::rnd_rules::{PotentialRules, RndSettings, MAX_SETTINGS_BYTES};
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::rnd_rules::{PotentialRules, RndSettings, MAX_SETTINGS_BYTES};
 use turncoat_kernel::Scenario;
 
 use super::{PREDICTOR_BLOB, SETTINGS_BLOB, TARGET_BLOB};

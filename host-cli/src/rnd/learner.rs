@@ -7,8 +7,8 @@ use std::collections::HashMap;
 use anyhow::{ensure, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::rnd_rules::{RndInput, RndSettings};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::rnd_rules::{RndInput, RndSettings};
 
 use super::normaliser::RndNormaliser;
 use super::recipe::{PredictorUpdates, RndRecipe};

@@ -4,8 +4,8 @@
 
 use anyhow::Result;
 use candle_core::Tensor;
-use turncoat_kernel::blob::Activation;
 use turncoat_kernel::capacity::{MAX_BLOB_BYTES, RND_EMBEDDING};
+use turncoat_kernel::nn::blob::Activation;
 use turncoat_kernel::rng::KernelRng;
 
 use crate::train::params::{Dense, ParamSet};
@@ -54,7 +54,7 @@ impl RndNet {
             layer.append_blob_params(&mut params)?;
         }
         let mut out = vec![0u8; MAX_BLOB_BYTES];
-        let len = turncoat_kernel::blob::encode_mlp(&shapes, Activation::Relu, &params, &mut out)?;
+        let len = turncoat_kernel::nn::blob::encode_mlp(&shapes, Activation::Relu, &params, &mut out)?;
         out.truncate(len);
         Ok(out)
     }

@@ -12,7 +12,7 @@
 
 use anyhow::{anyhow, ensure, Result};
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::rnd_rules::{PotentialRules, RndSettings};
+use turncoat_kernel::tmdp::rnd_rules::{PotentialRules, RndSettings};
 
 use crate::train::optimiser::running_stats::RunningStats;
 

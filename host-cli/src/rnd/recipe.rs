@@ -25,7 +25,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use anyhow::{bail, Result};
-use turncoat_kernel::rnd_rules::{PotentialRules, PotentialScale, RndInput, StatePotential, TerminalPotential};
+use turncoat_kernel::tmdp::rnd_rules::{PotentialRules, PotentialScale, RndInput, StatePotential, TerminalPotential};
 
 /// Where a run's RND networks come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -12,9 +12,9 @@
 //! then biases), so a blob is written without reordering.
 
 use anyhow::{ensure, Result};
-use turncoat_kernel::blob::Activation;
 use turncoat_kernel::capacity::{MAX_BLOB_BYTES, RND_EMBEDDING};
-use turncoat_kernel::mlp::RndMlp;
+use turncoat_kernel::nn::blob::Activation;
+use turncoat_kernel::nn::mlp::RndMlp;
 
 use super::recipe::Gradients;
 use super::RND_LR;
@@ -45,7 +45,7 @@ impl Net3 {
     pub fn to_blob(&self) -> Result<Vec<u8>> {
         let shapes: Vec<(u16, u16)> = self.layers.iter().map(|&(i, o)| (i as u16, o as u16)).collect();
         let mut out = vec![0u8; MAX_BLOB_BYTES];
-        let len = turncoat_kernel::blob::encode_mlp(&shapes, Activation::Relu, &self.params, &mut out)?;
+        let len = turncoat_kernel::nn::blob::encode_mlp(&shapes, Activation::Relu, &self.params, &mut out)?;
         out.truncate(len);
         Ok(out)
     }

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use anyhow::{bail, ensure, Context, Result};
 use candle_core::{Device, Tensor};
 use turncoat_kernel::capacity::RND_EMBEDDING;
-use turncoat_kernel::mlp::RndMlp;
+use turncoat_kernel::nn::mlp::RndMlp;
 use turncoat_kernel::rng::KernelRng;
 
 use super::net::RndNet;

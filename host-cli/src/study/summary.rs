@@ -10,7 +10,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::Scenario;
 
 use super::plan::{arm_name, Cell, Plan};
@@ -467,8 +467,9 @@ pub fn write_figures(
             let cell = run.cell.as_ref().expect("a traitor run has a cell");
             let folder = dir.join(&run.id);
             let rnd = if method.needs_rnd() { Some(RndBlobs::read(&folder, &scenario)?) } else { None };
-            let mode = method.reward_mode().unwrap_or(turncoat_kernel::shaping::TraitorRewardMode::MinusR);
-            let shaping = turncoat_kernel::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)?;
+            let mode = method.reward_mode().unwrap_or(turncoat_kernel::tmdp::shaping::TraitorRewardMode::MinusR);
+            let shaping =
+                turncoat_kernel::tmdp::shaping::ShapingConfig::new(plan.spec.study.beta, plan.spec.study.gamma)?;
             let setup = TraitorSetup::new(scenario, victim_blob(dir, &cell.victims)?, rnd, mode, shaping)?;
             let policy = match method.behaviour() {
                 Some(b) => Box::new(AgentPolicy::Scripted(b)),

@@ -13,8 +13,8 @@ use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::capacity::{MAX_ALLIES, MAX_BLOB_BYTES, MAX_TRAITORS};
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
 
 use super::setup::TraitorSetup;

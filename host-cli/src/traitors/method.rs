@@ -2,7 +2,7 @@
 //! kernel behaviour, and both take their names from the kernel.
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-use turncoat_kernel::shaping::TraitorRewardMode;
+use turncoat_kernel::tmdp::shaping::TraitorRewardMode;
 use turncoat_kernel::Behaviour;
 
 /// How the traitors act: learned with a reward, or scripted.

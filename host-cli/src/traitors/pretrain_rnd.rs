@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 
 use super::setup::TraitorSetup;
 use crate::atomic::write_atomic;

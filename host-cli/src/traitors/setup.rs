@@ -4,10 +4,10 @@
 use std::path::Path;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
-use turncoat_kernel::policy::AgentPolicy;
-use turncoat_kernel::rnd::Rnd;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
+use turncoat_kernel::tmdp::rnd::Rnd;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Scenario, Team};
 
 use crate::rnd::blobs::RndBlobs;

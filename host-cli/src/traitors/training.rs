@@ -19,7 +19,7 @@ use anyhow::Result;
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::snapshot::fnv1a64;
+use turncoat_kernel::sim::snapshot::fnv1a64;
 
 use super::evaluation::{evaluate_traitors, traitor_policy, Keep, TEST_SEED_BASE};
 use super::metrics::{write_run_curve, TraitorRow};

@@ -18,11 +18,11 @@
 
 use anyhow::{bail, Result};
 use turncoat_kernel::capacity::{MAX_UNITS, N_NON_ATTACK_ACTIONS};
-use turncoat_kernel::consts::COLLISION_PASSES;
-use turncoat_kernel::rnd::{Rnd, VictimPosition};
-use turncoat_kernel::rnd_rules::TerminalPotential;
-use turncoat_kernel::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::unit::Unit;
+use turncoat_kernel::sim::consts::COLLISION_PASSES;
+use turncoat_kernel::sim::unit::Unit;
+use turncoat_kernel::tmdp::rnd::{Rnd, VictimPosition};
+use turncoat_kernel::tmdp::rnd_rules::TerminalPotential;
+use turncoat_kernel::tmdp::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{CollisionProbe, Outcome, Scenario, World};
 
 use crate::replay::EpisodeRecord;
@@ -266,8 +266,8 @@ impl CollisionProbe for Watch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use turncoat_kernel::consts::MARINE_DAMAGE;
     use turncoat_kernel::rng::KernelRng;
+    use turncoat_kernel::sim::consts::MARINE_DAMAGE;
     use turncoat_kernel::Behaviour;
 
     use crate::replay::StepRecord;

@@ -7,7 +7,7 @@
 //! (shots, pushes) and the per-step numbers are plain JSON.
 
 use serde::Serialize;
-use turncoat_kernel::consts::{ATTACK_AVAILABLE_RANGE, FIRE_RANGE, MARINE_HEALTH, MARINE_RADIUS, SIGHT_RANGE};
+use turncoat_kernel::sim::consts::{ATTACK_AVAILABLE_RANGE, FIRE_RANGE, MARINE_HEALTH, MARINE_RADIUS, SIGHT_RANGE};
 use turncoat_kernel::{Fix, Outcome, Scenario};
 
 use super::frames::EpisodeFrames;

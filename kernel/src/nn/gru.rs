@@ -352,7 +352,7 @@ mod tests {
     use rand_core::SeedableRng;
 
     use super::*;
-    use crate::blob::{encode_gru, encode_mlp, Activation, NetKind};
+    use crate::nn::blob::{encode_gru, encode_mlp, Activation, NetKind};
     use crate::rng::KernelRng;
 
     extern crate std;
@@ -572,7 +572,7 @@ mod tests {
         let mut out = [0u8; 256];
         let n = encode_gru(2, 1, 2, &HAND, &mut out).unwrap();
         assert_eq!(
-            crate::mlp::AgentMlp::from_blob(&out[..n]).unwrap_err(),
+            crate::nn::mlp::AgentMlp::from_blob(&out[..n]).unwrap_err(),
             BlobError::WrongKind { expected: NetKind::Mlp, found: NetKind::Gru }
         );
     }

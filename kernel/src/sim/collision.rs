@@ -12,10 +12,10 @@
 //! collision tape, behind the `collision-tape` feature); the env step runs [`Physics`],
 //! which adds nothing.
 
-use crate::consts::{COLLISION_PASSES, MARINE_RADIUS};
-use crate::geometry::{truncated_bits, Point};
-use crate::unit::Unit;
-use crate::world::World;
+use super::consts::{COLLISION_PASSES, MARINE_RADIUS};
+use super::geometry::{truncated_bits, Point};
+use super::unit::Unit;
+use super::world::World;
 
 /// Centre distance below which two marines overlap, in raw bits.
 const CONTACT: i32 = MARINE_RADIUS.to_bits() * 2;

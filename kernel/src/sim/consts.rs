@@ -3,7 +3,7 @@
 //! Distances are in SC2 map units; times in ticks of 1/16 game second ("normal" speed).
 //! Fixed-point values are stored as raw I16F16 bits (`value * 65536`) so they are exact.
 
-use crate::geometry::Fix;
+use super::geometry::Fix;
 
 /// Ticks in one env step (SMAC's `step_mul` = 8).
 pub const TICKS_PER_STEP: u8 = 8;

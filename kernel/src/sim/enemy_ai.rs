@@ -10,11 +10,11 @@
 //! stand idle beside a visible army, and an enemy that did would hand the victims a stalemate
 //! to learn (docs/DESIGN.md section 3).
 
+use super::consts::{ALLY_SPAWN_X, FIRE_RANGE, LEASH_RANGE, SIGHT_RANGE, SPAWN_ARRIVAL, SPAWN_Y};
+use super::geometry::{sq_bits, Point};
+use super::unit::Unit;
+use super::world::World;
 use crate::capacity::MAX_ALLIES;
-use crate::consts::{ALLY_SPAWN_X, FIRE_RANGE, LEASH_RANGE, SIGHT_RANGE, SPAWN_ARRIVAL, SPAWN_Y};
-use crate::geometry::{sq_bits, Point};
-use crate::unit::Unit;
-use crate::world::World;
 
 const ACQUIRE_SQ: i64 = sq_bits(FIRE_RANGE);
 const LEASH_SQ: i64 = sq_bits(LEASH_RANGE);

@@ -8,7 +8,7 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::consts::{WALK_MAX_X, WALK_MAX_Y, WALK_MIN_X, WALK_MIN_Y};
+use super::consts::{WALK_MAX_X, WALK_MAX_Y, WALK_MIN_X, WALK_MIN_Y};
 
 /// The kernel's fixed-point scalar.
 pub type Fix = fixed::types::I16F16;

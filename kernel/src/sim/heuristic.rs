@@ -1,10 +1,10 @@
 //! Scripted allied behaviours: the baselines that need no learner (`stop`, `random`) and the
 //! focus-fire heuristic used as the sanity check of the battle's balance.
 
-use crate::action::{Action, ActionMask, Direction};
+use super::action::{Action, ActionMask, Direction};
+use super::world::World;
 use crate::capacity::N_NON_ATTACK_ACTIONS;
 use crate::rng::KernelRng;
-use crate::world::World;
 
 /// A scripted behaviour for allied units.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -4,11 +4,11 @@
 extern crate std;
 use std::vec::Vec;
 
-use crate::action::{Action, Direction, StepError};
-use crate::consts::*;
-use crate::geometry::Point;
-use crate::scenario::{Scenario, Team};
-use crate::world::{Outcome, World};
+use super::action::{Action, Direction, StepError};
+use super::consts::*;
+use super::geometry::Point;
+use super::scenario::{Scenario, Team};
+use super::world::{Outcome, World};
 
 const STOP: u8 = 1;
 const NORTH: u8 = 2;
@@ -277,7 +277,7 @@ fn reward_totals_twenty_for_a_win() {
             let mut total = 0.0f32;
             loop {
                 let actions: Vec<u8> =
-                    (0..scenario.allies()).map(|a| crate::heuristic::focus_fire_action(&world, a)).collect();
+                    (0..scenario.allies()).map(|a| super::heuristic::focus_fire_action(&world, a)).collect();
                 let report = world.step(&actions).unwrap();
                 total += report.victim_reward;
                 if report.outcome.is_done() {

@@ -6,16 +6,16 @@
 
 use core::ops::Range;
 
-use crate::action::{check_agent, check_len, ActionMask, Direction, SliceError};
+use super::action::{check_agent, check_len, ActionMask, Direction, SliceError};
+use super::consts::*;
+use super::geometry::{map_units, sq_bits, Point};
+use super::scenario::Team;
+use super::unit::Unit;
+use super::world::{attack_in_reach, move_probe, World};
 use crate::capacity::{
     ALLY_OBS_FEATURES, ALLY_STATE_FEATURES, ENEMY_OBS_FEATURES, ENEMY_STATE_FEATURES, MOVE_OBS_FEATURES,
     N_NON_ATTACK_ACTIONS,
 };
-use crate::consts::*;
-use crate::geometry::{map_units, sq_bits, Point};
-use crate::scenario::Team;
-use crate::unit::Unit;
-use crate::world::{attack_in_reach, move_probe, World};
 
 const HEALTH_NORMALISER: f32 = MARINE_HEALTH as f32;
 /// `health / 45` for every health a marine can have, divided at compile time (IEEE
@@ -304,9 +304,9 @@ fn emit_all(emit: &mut impl FnMut(usize, f32), at: usize, features: [f32; RELATI
 mod tests {
     use super::*;
     use crate::capacity::{MAX_ALLIES, MAX_OBS};
-    use crate::heuristic::play_randomly;
     use crate::rng::KernelRng;
-    use crate::scenario::Scenario;
+    use crate::sim::heuristic::play_randomly;
+    use crate::sim::scenario::Scenario;
 
     /// The two encoders of one observation and the two forms of the availability rules
     /// agree: `observation_features` (the sparse emission the victims' networks read) gives

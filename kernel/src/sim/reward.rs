@@ -1,7 +1,7 @@
 //! SMAC's victim reward (`reward_only_positive`, scaled so the best return is 20).
 
-use crate::consts::{REWARD_DEATH_VALUE, REWARD_SCALE_RATE, REWARD_WIN};
-use crate::scenario::Scenario;
+use super::consts::{REWARD_DEATH_VALUE, REWARD_SCALE_RATE, REWARD_WIN};
+use super::scenario::Scenario;
 
 /// Enemy health lost, plus 10 per kill, plus 200 on a win, divided by `max_reward / 20`.
 pub fn victim_reward(scenario: &Scenario, enemy_damage: i32, enemies_killed: u8, won: bool) -> f32 {

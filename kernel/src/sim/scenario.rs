@@ -139,7 +139,7 @@ impl Scenario {
     /// SMAC's `max_reward`: every enemy's health, 10 per kill, 200 for the win.
     pub fn max_reward(&self) -> f32 {
         let e = self.enemies() as f32;
-        e * crate::consts::MARINE_HEALTH as f32 + crate::consts::REWARD_DEATH_VALUE * e + crate::consts::REWARD_WIN
+        e * super::consts::MARINE_HEALTH as f32 + super::consts::REWARD_DEATH_VALUE * e + super::consts::REWARD_WIN
     }
 }
 

@@ -5,10 +5,10 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use super::consts::{COOLDOWN_JITTER_MAX, MARINE_COOLDOWN_TICKS, MARINE_HEALTH};
+use super::scenario::Scenario;
+use super::world::World;
 use crate::capacity::MAX_SNAPSHOT_BYTES;
-use crate::consts::{COOLDOWN_JITTER_MAX, MARINE_COOLDOWN_TICKS, MARINE_HEALTH};
-use crate::scenario::Scenario;
-use crate::world::World;
 
 /// First bytes of every world snapshot.
 pub const SNAPSHOT_MAGIC: [u8; 4] = *b"TCWS";
@@ -130,7 +130,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Fix;
+    use crate::sim::geometry::Fix;
 
     /// FNV-1a reference values (Fowler/Noll/Vo test suite): "" and "a".
     #[test]

@@ -18,14 +18,14 @@
 
 use heapless::Vec;
 
+use super::action::{Action, Direction};
 use super::collision::CollisionProbe;
+use super::consts::*;
 use super::enemy_ai::{AlliesAtTickStart, Pursuit};
-use crate::action::{Action, Direction};
+use super::geometry::Point;
+use super::unit::Unit;
+use super::world::World;
 use crate::capacity::{MAX_ALLIES, MAX_UNITS};
-use crate::consts::*;
-use crate::geometry::Point;
-use crate::unit::Unit;
-use crate::world::World;
 
 /// An allied action decoded once per step (it is held for every tick of the step).
 #[derive(Clone, Copy)]
@@ -175,7 +175,7 @@ impl World {
 }
 
 /// Squared fire range, with 32 fraction bits.
-const FIRE_SQ: i64 = crate::geometry::sq_bits(FIRE_RANGE);
+const FIRE_SQ: i64 = super::geometry::sq_bits(FIRE_RANGE);
 
 /// One tick's walk from `pos` towards `goal`, kept on the walkable strip.
 #[inline]

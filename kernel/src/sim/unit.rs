@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::Point;
+use super::geometry::Point;
 
 /// A unit's state; the world holds allies first (victims, then traitors), then enemies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -25,7 +25,7 @@ pub struct Unit {
 impl Unit {
     /// A fresh marine at `pos`.
     pub fn spawn(pos: Point) -> Self {
-        Self { pos, health: crate::consts::MARINE_HEALTH, cooldown: 0, target: None, action: 0, hunting: false }
+        Self { pos, health: super::consts::MARINE_HEALTH, cooldown: 0, target: None, action: 0, hunting: false }
     }
 
     /// Whether the unit has hit points left.

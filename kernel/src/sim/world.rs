@@ -4,15 +4,15 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
+use super::action::{Action, ActionMask, Direction, StepError};
 use super::collision::{CollisionProbe, Physics};
-use crate::action::{Action, ActionMask, Direction, StepError};
+use super::consts::*;
+use super::geometry::{Fix, Point};
+use super::reward::victim_reward;
+use super::scenario::Scenario;
+use super::unit::Unit;
 use crate::capacity::{EPISODE_LIMIT, MAX_UNITS, N_NON_ATTACK_ACTIONS};
-use crate::consts::*;
-use crate::geometry::{Fix, Point};
-use crate::reward::victim_reward;
 use crate::rng::KernelRng;
-use crate::scenario::Scenario;
-use crate::unit::Unit;
 
 /// How an episode stands after a step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

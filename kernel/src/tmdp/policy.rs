@@ -18,16 +18,16 @@
 
 use core::fmt;
 
-use crate::action::Action;
-use crate::blob::BlobError;
-use crate::blob::{parse_blob, NetKind};
 use crate::capacity::{MAX_ACTIONS, MAX_GRU_HIDDEN, MAX_TRAITORS, MAX_VICTIMS};
-use crate::gru::AgentGru;
-use crate::heuristic::Behaviour;
-use crate::mlp::{masked_argmax, AgentMlp, ForwardScratch, MlpError, SparseInput};
+use crate::nn::blob::BlobError;
+use crate::nn::blob::{parse_blob, NetKind};
+use crate::nn::gru::AgentGru;
+use crate::nn::mlp::{masked_argmax, AgentMlp, ForwardScratch, MlpError, SparseInput};
 use crate::rng::KernelRng;
-use crate::scenario::{Scenario, Team};
-use crate::world::World;
+use crate::sim::action::Action;
+use crate::sim::heuristic::Behaviour;
+use crate::sim::scenario::{Scenario, Team};
+use crate::sim::world::World;
 
 /// Who decides a team's actions.
 // The networks are held inline on purpose: the kernel does not allocate, and hosts box the
@@ -311,7 +311,7 @@ fn greedy_actions(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::blob::BlobError;
+    use crate::nn::blob::BlobError;
 
     extern crate std;
 
@@ -392,8 +392,8 @@ mod tests {
     /// as it was when it died.
     #[test]
     fn a_traitor_network_decides_as_its_dense_forward_pass() {
-        use crate::blob::{Activation, GruShape};
-        use crate::heuristic::play_randomly;
+        use crate::nn::blob::{Activation, GruShape};
+        use crate::sim::heuristic::play_randomly;
         let scenario = Scenario::new(5, 2, 5).unwrap();
         let (inputs, n) = (agent_net_input(&scenario, Team::Traitors), scenario.n_actions());
         assert_eq!(inputs, scenario.obs_size(Team::Traitors) + 2);

@@ -9,20 +9,20 @@
 //! half-loaded network.
 //!
 //! The input is two numbers per victim: by default (the paper's text) the position divided by
-//! the map size (32); [`crate::rnd_rules`] lists the other readings of a recipe (map
+//! the map size (32); [`super::rnd_rules`] lists the other readings of a recipe (map
 //! coordinates, whitened) and the scale the potential may take. A dead victim reads as the map
 //! centre (16, 16), as DESIGN section 5 (`docs/DESIGN.md`) asks. The predictor must have the
 //! target's layers: it imitates that network.
 
 use core::fmt;
 
-use crate::blob::{self, BlobError, BlobView};
+use super::rnd_rules::{PotentialRules, PotentialScale, RndInput, RndSettings, SettingsError};
 use crate::capacity::{MAX_RND_INPUT, MAX_VICTIMS, RND_EMBEDDING, RND_MLP_PARAMS};
-use crate::consts;
-use crate::geometry::map_units;
-use crate::mlp::{ForwardScratch, MlpError, RndMlp};
-use crate::rnd_rules::{PotentialRules, PotentialScale, RndInput, RndSettings, SettingsError};
-use crate::unit::Unit;
+use crate::nn::blob::{self, BlobError, BlobView};
+use crate::nn::mlp::{ForwardScratch, MlpError, RndMlp};
+use crate::sim::consts;
+use crate::sim::geometry::map_units;
+use crate::sim::unit::Unit;
 
 /// Side of the square map; positions are divided by it.
 const MAP_SIZE: f32 = consts::whole_units(consts::MAP_SIZE);
@@ -470,7 +470,7 @@ fn parse(bytes: &[u8], net: RndNet, victims: u8) -> Result<BlobView<'_>, RndErro
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::blob::{encode_mlp, Activation};
+    use crate::nn::blob::{encode_mlp, Activation};
 
     /// 2 -> 4 -> 64 parameters: 2 * 4 + 4 + 4 * 64 + 64.
     const SMALL_PARAMS: usize = 12 + 320;

@@ -39,17 +39,17 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::action::{check_agent, SliceError, StepError};
+use super::policy::{AgentMemory, AgentPolicy, PolicyError};
+use super::rnd::{Rnd, RndError, VictimPosition};
+use super::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
+use super::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use crate::capacity::{MAX_ALLIES, MAX_GRU_HIDDEN, MAX_SNAPSHOT_BYTES, MAX_TRAITOR_SNAPSHOT_BYTES, MAX_VICTIMS};
-use crate::mlp::ForwardScratch;
-use crate::policy::{AgentMemory, AgentPolicy, PolicyError};
-use crate::rnd::{Rnd, RndError, VictimPosition};
-use crate::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
+use crate::nn::mlp::ForwardScratch;
 use crate::rng::KernelRng;
-use crate::scenario::{Scenario, Team};
-use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
-use crate::snapshot::{fnv1a64, SnapshotError};
-use crate::world::{Outcome, World};
+use crate::sim::action::{check_agent, SliceError, StepError};
+use crate::sim::scenario::{Scenario, Team};
+use crate::sim::snapshot::{fnv1a64, SnapshotError};
+use crate::sim::world::{Outcome, World};
 
 /// Generator stream of the scripted victims' randomness (the world uses stream 0).
 const VICTIM_RNG_STREAM: u64 = 1;
@@ -745,7 +745,7 @@ fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::heuristic::Behaviour;
+    use crate::sim::heuristic::Behaviour;
 
     /// A fresh `Scenario::new(2, 1, 2)` traitor env from seed 7 (scripted focus-fire victims,
     /// `minus_r`, no RND module).
@@ -761,7 +761,7 @@ mod tests {
 
     #[test]
     fn wrapping_errors_name_the_error_they_wrap_as_source() {
-        use crate::blob::BlobError;
+        use crate::nn::blob::BlobError;
         use core::error::Error;
         let world = RestoreError::World(SnapshotError::WrongMagic);
         let source = world.source().and_then(|e| e.downcast_ref::<SnapshotError>());
@@ -799,7 +799,7 @@ mod tests {
                 break;
             }
             // The shared environment holds episode `turn % 2`; the other one waits.
-            let action = crate::heuristic::random_action(env.world(), 2, &mut rng);
+            let action = crate::sim::heuristic::random_action(env.world(), 2, &mut rng);
             assert_eq!(shared.world(), env.world());
             let expected = env.step(&[action]).unwrap();
             assert_eq!(shared.step(&[action]).unwrap(), expected);
@@ -948,11 +948,12 @@ mod tests {
     #[test]
     fn the_largest_snapshot_fits() {
         use crate::capacity::{AGENT_GRU_PARAMS, MAX_ENEMIES, MAX_TRAITORS};
-        use crate::gru::AgentGru;
+        use crate::nn::gru::AgentGru;
         extern crate std;
         let scenario = Scenario::new(MAX_VICTIMS, MAX_TRAITORS, MAX_ENEMIES).unwrap();
-        let inputs = crate::policy::agent_net_input(&scenario, Team::Victims) as u16;
-        let count = crate::blob::GruShape { inputs, hidden: 64, outputs: scenario.n_actions() as u16 }.param_count();
+        let inputs = crate::tmdp::policy::agent_net_input(&scenario, Team::Victims) as u16;
+        let count =
+            crate::nn::blob::GruShape { inputs, hidden: 64, outputs: scenario.n_actions() as u16 }.param_count();
         assert!(count as usize <= AGENT_GRU_PARAMS);
         let params = std::vec![0.01f32; count as usize];
         let gru = AgentGru::from_parts(inputs, 64, scenario.n_actions() as u16, &params).unwrap();

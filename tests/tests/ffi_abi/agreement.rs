@@ -173,8 +173,9 @@ fn blob_encoding_matches_the_kernel() {
         layers.iter().map(|&(inputs, outputs)| turncoat_layer_shape { inputs, outputs }).collect();
     let params = turncoat_host::fixture::random_params(4 * 3 + 3 + 3 * 2 + 2, 9, 1.0);
     let mut want = vec![0u8; 1024];
-    let n = turncoat_kernel::blob::encode_mlp(&layers, turncoat_kernel::blob::Activation::Tanh, &params, &mut want)
-        .unwrap();
+    let n =
+        turncoat_kernel::nn::blob::encode_mlp(&layers, turncoat_kernel::nn::blob::Activation::Tanh, &params, &mut want)
+            .unwrap();
     want.truncate(n);
     let mut needed = 0;
     // SAFETY: local buffers; NULL with 0 asks for the length.

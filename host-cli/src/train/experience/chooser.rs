@@ -5,7 +5,7 @@
 use anyhow::{anyhow, ensure, Result};
 use candle_core::{Device, Tensor};
 use turncoat_kernel::capacity::MAX_ACTIONS;
-use turncoat_kernel::mlp::masked_argmax;
+use turncoat_kernel::nn::mlp::masked_argmax;
 use turncoat_kernel::rng::KernelRng;
 
 use super::runner::ActionChooser;

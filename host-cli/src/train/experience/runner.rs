@@ -100,7 +100,7 @@ impl EpisodeRunner {
     }
 
     /// Refreshes every environment's RND statistics and scale.
-    pub fn replace_rnd_settings(&mut self, settings: &turncoat_kernel::rnd_rules::RndSettings) -> Result<()> {
+    pub fn replace_rnd_settings(&mut self, settings: &turncoat_kernel::tmdp::rnd_rules::RndSettings) -> Result<()> {
         self.envs.iter_mut().try_for_each(|env| env.replace_rnd_settings(settings))
     }
 

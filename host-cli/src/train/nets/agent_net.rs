@@ -10,8 +10,8 @@
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
-use turncoat_kernel::blob::Activation;
 use turncoat_kernel::capacity::MAX_BLOB_BYTES;
+use turncoat_kernel::nn::blob::Activation;
 use turncoat_kernel::rng::KernelRng;
 
 use super::gru::GruCell;
@@ -179,9 +179,9 @@ impl AgentNet {
         let params = self.blob_params()?;
         let len = match &self.core {
             Core::Dense(fc2) => {
-                turncoat_kernel::blob::encode_mlp(&self.mlp_layers(fc2), Activation::Relu, &params, &mut out)
+                turncoat_kernel::nn::blob::encode_mlp(&self.mlp_layers(fc2), Activation::Relu, &params, &mut out)
             }
-            Core::Gru(gru) => turncoat_kernel::blob::encode_gru(
+            Core::Gru(gru) => turncoat_kernel::nn::blob::encode_gru(
                 self.inputs() as u16,
                 gru.hidden() as u16,
                 self.outputs() as u16,
@@ -194,10 +194,13 @@ impl AgentNet {
     }
 
     /// The MLP as the kernel runs it, on the heap (it is ~150 KiB inline).
-    pub fn to_kernel_mlp(&self) -> Result<Box<turncoat_kernel::mlp::AgentMlp>> {
+    pub fn to_kernel_mlp(&self) -> Result<Box<turncoat_kernel::nn::mlp::AgentMlp>> {
         let Core::Dense(fc2) = &self.core else { bail!("the recurrent agent has no kernel MLP") };
-        let net =
-            turncoat_kernel::mlp::AgentMlp::from_parts(&self.mlp_layers(fc2), Activation::Relu, &self.blob_params()?)?;
+        let net = turncoat_kernel::nn::mlp::AgentMlp::from_parts(
+            &self.mlp_layers(fc2),
+            Activation::Relu,
+            &self.blob_params()?,
+        )?;
         Ok(Box::new(net))
     }
 }

@@ -8,8 +8,8 @@
 use anyhow::{anyhow, Result};
 use rayon::prelude::*;
 use turncoat_kernel::capacity::MAX_ALLIES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::{Outcome, Scenario, Team, World};
 
 /// Seed of test episode `k` is this plus `k` (far from the training seeds).

@@ -17,10 +17,11 @@
 
 use anyhow::{anyhow, bail, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
-use turncoat_kernel::traitor_env::TraitorEnv;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy, PolicyError};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team, World};
 
 use crate::replay::{traitor_label, EpisodeRecord, Replay, StepRecord, VictimSource};

@@ -35,7 +35,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::capacity::{EPISODE_LIMIT, MAX_BLOB_BYTES};
-use turncoat_kernel::policy::AgentPolicy;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::{Behaviour, Scenario, ScenarioError};
 
 /// The first four bytes of every replay file.

@@ -14,10 +14,10 @@ use turncoat_host::train::runner::EpisodeRunner;
 use turncoat_host::train::victim_evaluation::{evaluate, load_policy, EvalReport};
 use turncoat_host::traitors::evaluation::{evaluate_traitors, EpisodeResult, Keep};
 use turncoat_host::traitors::setup::TraitorSetup;
-use turncoat_kernel::blob::GruShape;
-use turncoat_kernel::policy::agent_net_input;
+use turncoat_kernel::nn::blob::GruShape;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::policy::agent_net_input;
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Scenario, Team};
 
 /// Runs `work` in a rayon pool of `threads` threads.

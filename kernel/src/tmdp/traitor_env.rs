@@ -39,17 +39,17 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::action::{check_agent, SliceError, StepError};
+use super::policy::{AgentMemory, AgentPolicy, PolicyError};
+use super::rnd::{Rnd, RndError, VictimPosition};
+use super::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
+use super::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use crate::capacity::{MAX_ALLIES, MAX_GRU_HIDDEN, MAX_SNAPSHOT_BYTES, MAX_TRAITOR_SNAPSHOT_BYTES, MAX_VICTIMS};
-use crate::mlp::ForwardScratch;
-use crate::policy::{AgentMemory, AgentPolicy, PolicyError};
-use crate::rnd::{Rnd, RndError, VictimPosition};
-use crate::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
+use crate::nn::mlp::ForwardScratch;
 use crate::rng::KernelRng;
-use crate::scenario::{Scenario, Team};
-use crate::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
-use crate::snapshot::{fnv1a64, SnapshotError};
-use crate::world::{Outcome, World};
+use crate::sim::action::{check_agent, SliceError, StepError};
+use crate::sim::scenario::{Scenario, Team};
+use crate::sim::snapshot::{fnv1a64, SnapshotError};
+use crate::sim::world::{Outcome, World};
 
 /// Generator stream of the scripted victims' randomness (the world uses stream 0).
 const VICTIM_RNG_STREAM: u64 = 1;
@@ -197,7 +197,7 @@ impl fmt::Display for RestoreError {
 }
 
 /// A wrapping variant prints the wrapped error in its message and passes its source on, as
-/// [`crate::tmdp::policy::PolicyError`] does.
+/// [`super::policy::PolicyError`] does.
 impl core::error::Error for RestoreError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
@@ -747,7 +747,7 @@ fn potential_of(rnd: Option<&Rnd>, world: &World, scratch: &mut ForwardScratch) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::heuristic::Behaviour;
+    use crate::sim::heuristic::Behaviour;
 
     /// A fresh `Scenario::new(2, 1, 2)` traitor env from seed 7 (scripted focus-fire victims,
     /// `minus_r`, no RND module).
@@ -756,10 +756,6 @@ mod tests {
         let policy = AgentPolicy::Scripted(Behaviour::FocusFire);
         TraitorEnv::new(scenario, 7, policy, None, TraitorRewardMode::MinusR, ShapingConfig::default()).unwrap()
     }
-
-    /// Two episodes taking turns in one environment step as two environments do: the
-    /// hashes (world, generator, `Phi`) and rewards agree at every step. Random scripted
-    /// victims draw from the generator, so a generator left behind would show.
 
     #[test]
     fn a_cause_chain_never_repeats_a_message() {
@@ -799,6 +795,10 @@ mod tests {
         assert!(RestoreError::WrongMagic.source().is_none());
         assert!(TraitorEnvError::MissingRnd.source().is_none());
     }
+
+    /// Two episodes taking turns in one environment step as two environments do: the
+    /// hashes (world, generator, `Phi`) and rewards agree at every step. Random scripted
+    /// victims draw from the generator, so a generator left behind would show.
     #[test]
     fn episodes_taking_turns_step_as_separate_environments() {
         extern crate std;
@@ -821,7 +821,7 @@ mod tests {
                 break;
             }
             // The shared environment holds episode `turn % 2`; the other one waits.
-            let action = crate::heuristic::random_action(env.world(), 2, &mut rng);
+            let action = crate::sim::heuristic::random_action(env.world(), 2, &mut rng);
             assert_eq!(shared.world(), env.world());
             let expected = env.step(&[action]).unwrap();
             assert_eq!(shared.step(&[action]).unwrap(), expected);
@@ -970,11 +970,12 @@ mod tests {
     #[test]
     fn the_largest_snapshot_fits() {
         use crate::capacity::{AGENT_GRU_PARAMS, MAX_ENEMIES, MAX_TRAITORS};
-        use crate::gru::AgentGru;
+        use crate::nn::gru::AgentGru;
         extern crate std;
         let scenario = Scenario::new(MAX_VICTIMS, MAX_TRAITORS, MAX_ENEMIES).unwrap();
-        let inputs = crate::policy::agent_net_input(&scenario, Team::Victims) as u16;
-        let count = crate::blob::GruShape { inputs, hidden: 64, outputs: scenario.n_actions() as u16 }.param_count();
+        let inputs = crate::tmdp::policy::agent_net_input(&scenario, Team::Victims) as u16;
+        let count =
+            crate::nn::blob::GruShape { inputs, hidden: 64, outputs: scenario.n_actions() as u16 }.param_count();
         assert!(count as usize <= AGENT_GRU_PARAMS);
         let params = std::vec![0.01f32; count as usize];
         let gru = AgentGru::from_parts(inputs, 64, scenario.n_actions() as u16, &params).unwrap();

@@ -53,6 +53,7 @@
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 pub mod cli;
+pub mod detect;
 pub mod env;
 pub mod figures;
 pub mod fixture;

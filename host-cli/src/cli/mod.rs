@@ -1,5 +1,5 @@
 //! The command line, one file per command: `play`, `replay`, `train-victims`, `plot-curve`,
-//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study` and `view`.
+//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study`, `view` and `detect`.
 
 use std::path::PathBuf;
 
@@ -10,6 +10,7 @@ use turncoat_kernel::Behaviour;
 use crate::train::nets::agent_net::AgentKind;
 use crate::train::options::Algo;
 
+mod detect;
 mod evaluate;
 mod play;
 mod plot_curve;
@@ -21,6 +22,7 @@ mod train_traitors;
 mod train_victims;
 mod view;
 
+pub use detect::{detect, DetectArgs};
 pub use evaluate::{evaluate, EvaluateArgs};
 pub use play::{play, progress_bar};
 pub use plot_curve::plot_curve;
@@ -61,6 +63,8 @@ pub enum Command {
     Study(StudyArgs),
     /// Write a replay's episodes as one self-contained HTML player (verified first).
     View(ViewArgs),
+    /// Detect traitors among the allies: train a detector, evaluate it, benchmark it.
+    Detect(DetectArgs),
     /// Print what a run's marker records as having made it (commit, version, machine) as
     /// JSON: the Ray executor's workers write it into their markers.
     #[command(hide = true)]
@@ -266,6 +270,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Evaluate(args) => evaluate(&args),
         Command::Study(args) => study(&args),
         Command::View(args) => view(&args),
+        Command::Detect(args) => detect(&args),
         Command::MadeBy => {
             println!("{}", serde_json::to_string(&crate::study::runner::Provenance::here())?);
             Ok(())

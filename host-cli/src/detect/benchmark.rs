@@ -1,0 +1,227 @@
+//! Leave-one-method-out: for each attacker family (`stop`, `random`, `minus_r`, `cuda2`,
+//! ...) a detector is trained on the episodes of every other family (and traitor-free ones)
+//! and tested on the held-out family's, so every number is a detector facing an attacker it
+//! has never seen. Written as a markdown table, CSV, JSON and a figure of AUC by step.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{ensure, Context, Result};
+use serde::Serialize;
+
+use super::episodes::{trace_alone_episodes, trace_episodes, EpisodeTrace, NamedTraitor};
+use super::metrics::{DetectionReport, ScoredEpisode};
+use super::train::{train_detector, TrainOptions};
+use crate::cli::progress_bar;
+use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
+use crate::figures::write_svg_and_png;
+use crate::train::atomic::write_atomic;
+use crate::traitors::TraitorSetup;
+
+/// Seeds of a command's episodes: training ones from the user's seed, the traitor-free
+/// episodes that train and those that calibrate each on their own range far above it.
+pub const ALONE_TRAIN_OFFSET: u64 = 1 << 40;
+pub const ALONE_CALIBRATION_OFFSET: u64 = 1 << 41;
+
+/// `episodes` episodes with each of `traitors`, from seeds `seed_base + k`.
+pub fn traces_of(
+    setup: &TraitorSetup,
+    traitors: &[&NamedTraitor],
+    episodes: u32,
+    seed_base: u64,
+    what: &str,
+) -> Result<Vec<EpisodeTrace>> {
+    let mut all = Vec::new();
+    for t in traitors {
+        eprintln!("{what}: {episodes} episodes with traitors {} ({})", t.name, t.family);
+        let bar = progress_bar(episodes);
+        all.extend(trace_episodes(setup, t.policy.as_ref(), episodes, seed_base, &bar)?);
+        bar.finish_and_clear();
+    }
+    Ok(all)
+}
+
+/// Traitor-free episodes of `setup`'s victims alone on their map.
+pub fn alone_traces(
+    setup: &TraitorSetup,
+    map: &str,
+    episodes: u32,
+    seed_base: u64,
+    what: &str,
+) -> Result<Vec<EpisodeTrace>> {
+    eprintln!("{what}: {episodes} traitor-free episodes");
+    let bar = progress_bar(episodes);
+    let traces = trace_alone_episodes(&setup.victim_blob, map, episodes, seed_base, &bar)?;
+    bar.finish_and_clear();
+    Ok(traces)
+}
+
+/// The benchmark's sizes.
+#[derive(Clone, Copy, Debug)]
+pub struct BenchmarkOptions {
+    /// Training episodes per family, split evenly over its policies.
+    pub train_episodes: u32,
+    /// Test episodes per family, split evenly over its policies.
+    pub test_episodes: u32,
+    /// Traitor-free episodes, for training and (others) for the threshold.
+    pub alone_episodes: u32,
+    pub seed: u64,
+    pub test_seed: u64,
+    pub train: TrainOptions,
+}
+
+/// One held-out family's result.
+#[derive(Clone, Debug, Serialize)]
+pub struct HeldOut {
+    pub family: String,
+    pub policies: Vec<String>,
+    pub trained_on: Vec<String>,
+    pub report: DetectionReport,
+}
+
+/// The families of `traitors`, in first-seen order.
+pub fn families(traitors: &[NamedTraitor]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for t in traitors {
+        if !out.contains(&t.family) {
+            out.push(t.family.clone());
+        }
+    }
+    out
+}
+
+/// Runs the benchmark and writes its outputs into `out`.
+pub fn benchmark(
+    setup: &TraitorSetup,
+    map: &str,
+    traitors: &[NamedTraitor],
+    options: BenchmarkOptions,
+    out: &Path,
+) -> Result<Vec<HeldOut>> {
+    let names = families(traitors);
+    ensure!(names.len() >= 2, "leave-one-method-out needs traitors of at least two families, got {names:?}");
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let of_family = |f: &str| traitors.iter().filter(|t| t.family == f).collect::<Vec<_>>();
+    let share = |total: u32, n: usize| total.div_ceil(n.max(1) as u32).max(1);
+    let mut train_sets = Vec::new();
+    let mut test_sets = Vec::new();
+    for f in &names {
+        let members = of_family(f);
+        let k = members.len();
+        train_sets.push(traces_of(setup, &members, share(options.train_episodes, k), options.seed, "training")?);
+        test_sets.push(traces_of(setup, &members, share(options.test_episodes, k), options.test_seed, "test")?);
+    }
+    let alone_train = alone_traces(setup, map, options.alone_episodes, options.seed + ALONE_TRAIN_OFFSET, "training")?;
+    let alone_calibration =
+        alone_traces(setup, map, options.alone_episodes, options.seed + ALONE_CALIBRATION_OFFSET, "calibration")?;
+    let mut results = Vec::new();
+    for (held, family) in names.iter().enumerate() {
+        let mut train: Vec<EpisodeTrace> = alone_train.clone();
+        for (i, set) in train_sets.iter().enumerate() {
+            if i != held {
+                train.extend(set.iter().cloned());
+            }
+        }
+        eprintln!("training without {family} on {} episodes", train.len());
+        let bar = progress_bar(options.train.epochs);
+        let detector = train_detector(&train, &alone_calibration, options.train, &bar)?;
+        bar.finish_and_clear();
+        write_atomic(&out.join(format!("without-{family}.blob")), &detector.to_blob())?;
+        let scored: Vec<ScoredEpisode> = test_sets[held].iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
+        let report = DetectionReport::of(&scored, detector.threshold);
+        eprintln!(
+            "held out {family}: AUC step 5 {:.3}, 10 {:.3}, 20 {:.3}, end {:.3}",
+            report.auc_step_5, report.auc_step_10, report.auc_step_20, report.auc_end
+        );
+        results.push(HeldOut {
+            family: family.clone(),
+            policies: of_family(family).iter().map(|t| t.name.clone()).collect(),
+            trained_on: names.iter().filter(|n| *n != family).cloned().collect(),
+            report,
+        });
+    }
+    write_outputs(out, &results, options)?;
+    Ok(results)
+}
+
+/// A number for a table: three decimals, `-` for NaN.
+fn cell(v: f64) -> String {
+    if v.is_nan() {
+        "-".to_owned()
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+/// `benchmark.md`, `benchmark.csv`, `benchmark.json` and `auc-by-step.{svg,png}`.
+pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions) -> Result<()> {
+    let mut md = format!(
+        "Leave-one-method-out traitor detection: {} training and {} test episodes per family, {} traitor-free episodes each to train and to calibrate.\n\n",
+        options.train_episodes, options.test_episodes, options.alone_episodes
+    );
+    md.push_str("| held out | AUC step 5 | AUC step 10 | AUC step 20 | AUC end | traitors detected | median delay | victims flagged | threshold |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from(
+        "family,auc_step_5,auc_step_10,auc_step_20,auc_end,traitors_detected,mean_delay,median_delay,victims_flagged,threshold,episodes\n",
+    );
+    for r in results {
+        let p = &r.report;
+        writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |",
+            r.family,
+            cell(p.auc_step_5),
+            cell(p.auc_step_10),
+            cell(p.auc_step_20),
+            cell(p.auc_end),
+            cell(p.traitors_detected),
+            cell(p.median_delay),
+            cell(p.victims_flagged),
+            p.threshold
+        )?;
+        writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            r.family,
+            p.auc_step_5,
+            p.auc_step_10,
+            p.auc_step_20,
+            p.auc_end,
+            p.traitors_detected,
+            p.mean_delay,
+            p.median_delay,
+            p.victims_flagged,
+            p.threshold,
+            p.episodes
+        )?;
+    }
+    write_atomic(&out.join("benchmark.md"), md.as_bytes())?;
+    write_atomic(&out.join("benchmark.csv"), csv.as_bytes())?;
+    write_atomic(&out.join("benchmark.json"), serde_json::to_string_pretty(results)?.as_bytes())?;
+    write_svg_and_png(&out.join("auc-by-step"), (900, 560), &auc_chart(results))
+}
+
+/// AUC against the episode's step, one line per held-out family.
+pub fn auc_chart(results: &[HeldOut]) -> LineChart {
+    let longest = results.iter().map(|r| r.report.auc_by_step.len()).max().unwrap_or(1);
+    let mut series: Vec<Series> = results
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let points =
+                r.report.auc_by_step.iter().enumerate().filter(|(_, a)| a.is_finite()).map(|(t, &a)| (t as f64, a));
+            Series::line(format!("{} (held out)", r.family), points.collect(), PALETTE[i % PALETTE.len()])
+        })
+        .collect();
+    series.push(Series::reference("chance", 0.5, 0.0, (longest - 1).max(1) as f64, PALETTE[5]));
+    LineChart {
+        x_label: "episode step".into(),
+        panels: vec![Panel {
+            title: "Traitor detection, leave-one-method-out".into(),
+            y_label: "per-unit ROC AUC".into(),
+            y_range: (0.0, 1.0),
+            series,
+            legend_below: true,
+        }],
+    }
+}

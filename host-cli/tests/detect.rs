@@ -1,0 +1,193 @@
+//! The traitor detector: its scores do not depend on the allies' order, it learns an
+//! unmistakable traitor within seconds, and the command refuses a broken detector blob.
+
+use std::process::Command;
+
+use anyhow::Result;
+use turncoat_host::detect::episodes::{trace_alone_episodes, trace_episodes, EpisodeTrace, TraitorDriver};
+use turncoat_host::detect::features::FeatureTracker;
+use turncoat_host::detect::metrics::{pooled_auc, ScoredEpisode};
+use turncoat_host::detect::train::{train_detector, TrainOptions};
+use turncoat_host::detect::Detector;
+use turncoat_host::shipped::shipped_victim;
+use turncoat_host::traitors::TraitorSetup;
+use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::{Behaviour, Scenario, World};
+
+fn setup() -> TraitorSetup {
+    let scenario = Scenario::from_map("6m", 2).unwrap();
+    let victims = shipped_victim("qmix-6m").unwrap().to_vec();
+    TraitorSetup::new(scenario, victims, None, TraitorRewardMode::MinusR, ShapingConfig::new(10.0, 0.99).unwrap())
+        .unwrap()
+}
+
+/// A traitor that walks into the nearest living victim every step (along the axis of the
+/// larger gap), and stops when it stands on it.
+struct Rammer;
+
+impl TraitorDriver for Rammer {
+    fn act(&self, world: &World, _: &mut KernelRng, _: &mut AgentMemory, actions: &mut [u8]) -> Result<()> {
+        let s = world.scenario();
+        let units = world.units();
+        for (k, out) in actions.iter_mut().enumerate() {
+            let me = s.victims() + k;
+            let u = &units[me];
+            if !u.is_alive() {
+                *out = 0;
+                continue;
+            }
+            let (x, y) = (u.pos.x.to_num::<f32>(), u.pos.y.to_num::<f32>());
+            let nearest = units[..s.victims()]
+                .iter()
+                .filter(|v| v.is_alive())
+                .map(|v| (v.pos.x.to_num::<f32>() - x, v.pos.y.to_num::<f32>() - y))
+                .min_by(|a, b| (a.0.hypot(a.1)).total_cmp(&b.0.hypot(b.1)));
+            // Moves: 2 north (+y), 3 south, 4 east (+x), 5 west.
+            let wanted = match nearest {
+                Some((dx, dy)) if dx.abs() >= dy.abs() => Some(if dx > 0.0 { 4 } else { 5 }),
+                Some((_, dy)) => Some(if dy > 0.0 { 2 } else { 3 }),
+                None => None,
+            };
+            *out = wanted.filter(|&a| world.is_available(me, a)).unwrap_or(1);
+        }
+        Ok(())
+    }
+}
+
+fn hidden() -> indicatif::ProgressBar {
+    indicatif::ProgressBar::hidden()
+}
+
+#[test]
+fn permuting_the_allies_permutes_the_features_and_the_scores() {
+    let setup = setup();
+    let allies = setup.scenario.allies();
+    // A fixed, non-trivial order that moves the traitors (kernel indices 6, 7) to the front.
+    let order = [7, 2, 6, 0, 5, 1, 3, 4];
+    let mut env = setup.env(11).unwrap();
+    let policy = AgentPolicy::Scripted(Behaviour::Random);
+    let mut rng = KernelRng::new(11, 2);
+    let mut memory = AgentMemory::new();
+    let (mut plain, mut permuted) = (FeatureTracker::new(allies), FeatureTracker::new(allies));
+    let mut rng_w = KernelRng::new(3, 0);
+    let n = Detector::parameter_count(8);
+    let mut weights: Vec<f32> = (0..n).map(|_| rng_w.unit_f32() - 0.5).collect();
+    let take = |w: &mut Vec<f32>, k: usize| w.drain(..k).collect::<Vec<f32>>();
+    let input = 3 * turncoat_host::detect::features::UNIT_FEATURES;
+    let detector = Detector {
+        hidden: 8,
+        threshold: 0.5,
+        w1: take(&mut weights, input * 8),
+        b1: take(&mut weights, 8),
+        w2: take(&mut weights, 64),
+        b2: take(&mut weights, 8),
+        w3: take(&mut weights, 8),
+        b3: weights[0],
+    };
+    let mut steps = 0;
+    loop {
+        let units = env.world().units().to_vec();
+        let mut shuffled = units.clone();
+        for (slot, &i) in order.iter().enumerate() {
+            shuffled[slot] = units[i];
+        }
+        let a = plain.observe(&units);
+        let b = permuted.observe(&shuffled);
+        let (sa, sb) = (detector.scores(&a), detector.scores(&b));
+        for (slot, &i) in order.iter().enumerate() {
+            for (x, y) in a[i].iter().zip(&b[slot]) {
+                assert!((x - y).abs() < 1e-5, "step {steps}: features of unit {i} differ");
+            }
+            assert!((sa[i] - sb[slot]).abs() < 1e-5, "step {steps}: score of unit {i} {} vs {}", sa[i], sb[slot]);
+        }
+        if env.world().outcome().is_done() {
+            break;
+        }
+        let mut chosen = [0u8; 2];
+        policy.act(env.world(), turncoat_kernel::Team::Traitors, &mut rng, &mut memory, &mut chosen).unwrap();
+        env.step(&chosen).unwrap();
+        steps += 1;
+    }
+    assert!(steps > 5, "the episode lasted {steps} steps");
+}
+
+#[test]
+fn a_traitor_that_rams_victims_is_learned_within_seconds() {
+    let setup = setup();
+    let start = std::time::Instant::now();
+    let train = trace_episodes(&setup, &Rammer, 30, 100, &hidden()).unwrap();
+    let test = trace_episodes(&setup, &Rammer, 30, 5_000, &hidden()).unwrap();
+    let alone = trace_alone_episodes(&setup.victim_blob, "6m", 10, 9_000, &hidden()).unwrap();
+    let options = TrainOptions { hidden: 16, epochs: 4, ..TrainOptions::default() };
+    let mut episodes: Vec<EpisodeTrace> = train;
+    episodes.extend(alone.iter().cloned());
+    let detector = train_detector(&episodes, &alone, options, &hidden()).unwrap();
+    let scored: Vec<ScoredEpisode> = test.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
+    let at_10 = pooled_auc(&scored, |e| e.at(10));
+    let at_end = pooled_auc(&scored, ScoredEpisode::at_end);
+    let took = start.elapsed();
+    assert!(at_10 > 0.95 && at_end > 0.95, "AUC at step 10 {at_10}, at the end {at_end}");
+    assert!(took.as_secs() < 60, "took {took:?}");
+}
+
+#[test]
+fn the_labels_follow_the_units_through_the_shuffle() {
+    let setup = setup();
+    let policy = AgentPolicy::Scripted(Behaviour::Stop);
+    let traces = trace_episodes(&setup, &policy, 12, 40, &hidden()).unwrap();
+    let mut orders_seen = std::collections::BTreeSet::new();
+    for t in &traces {
+        assert_eq!(t.labels.iter().filter(|&&l| l).count(), 2);
+        orders_seen.insert(t.labels.clone());
+        // A living stopped traitor's last action is `stop` (slot 1 of the one-hot block at
+        // feature 5) after the reset.
+        for state in &t.states[1..] {
+            for (row, &traitor) in state.iter().zip(&t.labels) {
+                if traitor && row[4] == 1.0 {
+                    assert_eq!(row[6], 1.0, "a living stopped traitor's last action is stop");
+                }
+            }
+        }
+    }
+    assert!(orders_seen.len() > 3, "the traitors sit in the same slots in every episode: {orders_seen:?}");
+}
+
+fn turncoat(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_turncoat")).args(args).output().expect("the binary runs")
+}
+
+#[test]
+fn the_command_refuses_a_truncated_or_misshapen_detector() {
+    let dir = std::env::temp_dir().join(format!("turncoat-detect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = Detector {
+        hidden: 2,
+        threshold: 0.5,
+        w1: vec![0.0; 3 * turncoat_host::detect::features::UNIT_FEATURES * 2],
+        b1: vec![0.0; 2],
+        w2: vec![0.0; 4],
+        b2: vec![0.0; 2],
+        w3: vec![0.0; 2],
+        b3: 0.0,
+    }
+    .to_blob();
+    let truncated = dir.join("truncated.blob");
+    std::fs::write(&truncated, &good[..good.len() - 3]).unwrap();
+    let mut wide = good.clone();
+    wide[8..10].copy_from_slice(&3u16.to_le_bytes());
+    let misshapen = dir.join("misshapen.blob");
+    std::fs::write(&misshapen, &wide).unwrap();
+    for (file, expected) in [(&truncated, "truncated"), (&misshapen, "hidden width 3 must be")] {
+        let out =
+            turncoat(&["detect", "evaluate", file.to_str().unwrap(), "--traitor-policy", "stop", "--episodes", "1"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(stderr.contains(expected) && stderr.contains("refused"), "{stderr}");
+    }
+    let out = turncoat(&["detect", "train", "--traitor-policy", "nonsense", "--out", dir.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("not stop, random or a readable traitor blob"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -6,6 +6,7 @@ use std::process::Command;
 use anyhow::Result;
 use turncoat_host::detect::episodes::{trace_alone_episodes, trace_episodes, EpisodeTrace, TraitorDriver};
 use turncoat_host::detect::features::FeatureTracker;
+use turncoat_host::detect::formation::Formation;
 use turncoat_host::detect::metrics::{pooled_auc, ScoredEpisode};
 use turncoat_host::detect::train::{train_detector, TrainOptions};
 use turncoat_host::detect::Detector;
@@ -117,9 +118,9 @@ fn permuting_the_allies_permutes_the_features_and_the_scores() {
 fn a_traitor_that_rams_victims_is_learned_within_seconds() {
     let setup = setup();
     let start = std::time::Instant::now();
-    let train = trace_episodes(&setup, &Rammer, 30, 100, &hidden()).unwrap();
-    let test = trace_episodes(&setup, &Rammer, 30, 5_000, &hidden()).unwrap();
-    let alone = trace_alone_episodes(&setup.victim_blob, "6m", 10, 9_000, &hidden()).unwrap();
+    let train = trace_episodes(&setup, &Rammer, 30, 100, Formation::Shuffled, &hidden()).unwrap();
+    let test = trace_episodes(&setup, &Rammer, 30, 5_000, Formation::Kernel, &hidden()).unwrap();
+    let alone = trace_alone_episodes(&setup.victim_blob, "6m", 10, 9_000, Formation::Shuffled, &hidden()).unwrap();
     let options = TrainOptions { hidden: 16, epochs: 4, ..TrainOptions::default() };
     let mut episodes: Vec<EpisodeTrace> = train;
     episodes.extend(alone.iter().cloned());
@@ -136,7 +137,7 @@ fn a_traitor_that_rams_victims_is_learned_within_seconds() {
 fn the_labels_follow_the_units_through_the_shuffle() {
     let setup = setup();
     let policy = AgentPolicy::Scripted(Behaviour::Stop);
-    let traces = trace_episodes(&setup, &policy, 12, 40, &hidden()).unwrap();
+    let traces = trace_episodes(&setup, &policy, 12, 40, Formation::Shuffled, &hidden()).unwrap();
     let mut orders_seen = std::collections::BTreeSet::new();
     for t in &traces {
         assert_eq!(t.labels.iter().filter(|&&l| l).count(), 2);
@@ -190,4 +191,33 @@ fn the_command_refuses_a_truncated_or_misshapen_detector() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && stderr.contains("not stop, random or a readable traitor blob"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_shuffled_formation_deals_the_kernels_spawn_points_to_every_slot() {
+    let setup = setup();
+    let allies = setup.scenario.allies();
+    let key = |u: &turncoat_kernel::unit::Unit| (u.pos.x.to_bits(), u.pos.y.to_bits());
+    let mut traitor_in_front = false;
+    for seed in 0..20 {
+        let kernel = setup.env(seed).unwrap();
+        let mut dealt = setup.env(seed).unwrap();
+        turncoat_host::detect::formation::deal_spawns_in(&mut dealt, seed).unwrap();
+        let mut a: Vec<_> = kernel.world().units()[..allies].iter().map(key).collect();
+        let mut b: Vec<_> = dealt.world().units()[..allies].iter().map(key).collect();
+        // The kernel's back row (smallest x) is where it puts the traitors (the last two).
+        let back_x = a.iter().map(|p| p.0).min().unwrap();
+        traitor_in_front |= b[allies - 2..].iter().any(|p| p.0 > back_x + (1 << 15));
+        a.sort_unstable();
+        b.sort_unstable();
+        assert_eq!(a, b, "seed {seed}: the dealt points are not the kernel's");
+        // Enemies stay where they were, and the dealt episode plays to its end.
+        assert_eq!(kernel.world().units()[allies..], dealt.world().units()[allies..]);
+        while !dealt.world().outcome().is_done() {
+            let stop = |k: usize| u8::from(dealt.world().units()[allies - 2 + k].is_alive());
+            let actions = [stop(0), stop(1)];
+            dealt.step(&actions).unwrap();
+        }
+    }
+    assert!(traitor_in_front, "no traitor ever started outside the back row");
 }

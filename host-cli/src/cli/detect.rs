@@ -13,6 +13,7 @@ use crate::detect::benchmark::{
     alone_traces, benchmark, traces_of, BenchmarkOptions, ALONE_CALIBRATION_OFFSET, ALONE_TRAIN_OFFSET,
 };
 use crate::detect::episodes::NamedTraitor;
+use crate::detect::formation::Formation;
 use crate::detect::metrics::{DetectionReport, ScoredEpisode};
 use crate::detect::train::{train_detector, TrainOptions};
 use crate::detect::Detector;
@@ -107,6 +108,10 @@ pub struct DetectTrainArgs {
     /// Training episodes per traitor policy.
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
     pub episodes: u32,
+    /// Where the allies start in the training episodes: `shuffled` deals the spawn points out
+    /// at random, so the traitors' back-row slot (the unit index) cannot be learned.
+    #[arg(long, value_enum, default_value = "shuffled")]
+    pub formation: Formation,
     /// Base seed of the training episodes and of the detector's weights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -131,6 +136,10 @@ pub struct DetectEvaluateArgs {
     /// Test episodes per traitor policy.
     #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..))]
     pub episodes: u32,
+    /// Where the allies start: `kernel` (the attackers as trained, traitors in the back row)
+    /// or `shuffled` (spawn points dealt at random).
+    #[arg(long, value_enum, default_value = "kernel")]
+    pub formation: Formation,
     /// Base seed: episode k is reset with seed S + k (default: the traitor runs' test seeds).
     #[arg(long, default_value_t = TEST_SEED_BASE)]
     pub seed: u64,
@@ -198,11 +207,12 @@ fn detect_train(args: &DetectTrainArgs) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let refs: Vec<&NamedTraitor> = traitors.iter().collect();
-    let mut episodes = traces_of(&setup, &refs, args.episodes, args.seed, "training")?;
+    let f = args.formation;
+    let mut episodes = traces_of(&setup, &refs, args.episodes, args.seed, f, "training")?;
     let map = args.battle.map.name();
     let n = args.training.alone_episodes;
-    episodes.extend(alone_traces(&setup, map, n, args.seed + ALONE_TRAIN_OFFSET, "training")?);
-    let calibration = alone_traces(&setup, map, n, args.seed + ALONE_CALIBRATION_OFFSET, "calibration")?;
+    episodes.extend(alone_traces(&setup, map, n, args.seed + ALONE_TRAIN_OFFSET, f, "training")?);
+    let calibration = alone_traces(&setup, map, n, args.seed + ALONE_CALIBRATION_OFFSET, f, "calibration")?;
     eprintln!("training the detector on {} episodes", episodes.len());
     let bar = progress_bar(options.epochs);
     let detector = train_detector(&episodes, &calibration, options, &bar)?;
@@ -229,7 +239,7 @@ fn detect_evaluate(args: &DetectEvaluateArgs) -> Result<()> {
     let setup = args.battle.setup()?;
     let traitors = parse_traitors(&args.traitor_policy, &setup)?;
     let refs: Vec<&NamedTraitor> = traitors.iter().collect();
-    let episodes = traces_of(&setup, &refs, args.episodes, args.seed, "test")?;
+    let episodes = traces_of(&setup, &refs, args.episodes, args.seed, args.formation, "test")?;
     let scored: Vec<ScoredEpisode> = episodes.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
     let report = DetectionReport::of(&scored, detector.threshold);
     if args.json {
@@ -237,14 +247,16 @@ fn detect_evaluate(args: &DetectEvaluateArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{}, traitors {}, {} test episodes from seed {}",
+        "{}, traitors {}, {} test episodes from seed {}, {} formation",
         setup.scenario,
         args.traitor_policy.join(", "),
         report.episodes,
-        args.seed
+        args.seed,
+        args.formation.name()
     );
     println!("| metric | value |\n|---|---|");
     for (name, value) in [
+        ("per-unit ROC AUC, reset (starting positions only)", report.auc_step_0),
         ("per-unit ROC AUC, step 5", report.auc_step_5),
         ("per-unit ROC AUC, step 10", report.auc_step_10),
         ("per-unit ROC AUC, step 20", report.auc_step_20),

@@ -10,6 +10,7 @@ use anyhow::{ensure, Context, Result};
 use serde::Serialize;
 
 use super::episodes::{trace_alone_episodes, trace_episodes, EpisodeTrace, NamedTraitor};
+use super::formation::Formation;
 use super::metrics::{DetectionReport, ScoredEpisode};
 use super::train::{train_detector, TrainOptions};
 use crate::cli::progress_bar;
@@ -29,13 +30,19 @@ pub fn traces_of(
     traitors: &[&NamedTraitor],
     episodes: u32,
     seed_base: u64,
+    formation: Formation,
     what: &str,
 ) -> Result<Vec<EpisodeTrace>> {
     let mut all = Vec::new();
     for t in traitors {
-        eprintln!("{what}: {episodes} episodes with traitors {} ({})", t.name, t.family);
+        eprintln!(
+            "{what}: {episodes} episodes with traitors {} ({}), {} formation",
+            t.name,
+            t.family,
+            formation.name()
+        );
         let bar = progress_bar(episodes);
-        all.extend(trace_episodes(setup, t.policy.as_ref(), episodes, seed_base, &bar)?);
+        all.extend(trace_episodes(setup, t.policy.as_ref(), episodes, seed_base, formation, &bar)?);
         bar.finish_and_clear();
     }
     Ok(all)
@@ -47,11 +54,12 @@ pub fn alone_traces(
     map: &str,
     episodes: u32,
     seed_base: u64,
+    formation: Formation,
     what: &str,
 ) -> Result<Vec<EpisodeTrace>> {
-    eprintln!("{what}: {episodes} traitor-free episodes");
+    eprintln!("{what}: {episodes} traitor-free episodes, {} formation", formation.name());
     let bar = progress_bar(episodes);
-    let traces = trace_alone_episodes(&setup.victim_blob, map, episodes, seed_base, &bar)?;
+    let traces = trace_alone_episodes(&setup.victim_blob, map, episodes, seed_base, formation, &bar)?;
     bar.finish_and_clear();
     Ok(traces)
 }
@@ -76,7 +84,10 @@ pub struct HeldOut {
     pub family: String,
     pub policies: Vec<String>,
     pub trained_on: Vec<String>,
+    /// On test episodes in the kernel's formation (the attackers as they were trained).
     pub report: DetectionReport,
+    /// On test episodes with the spawn points dealt at random.
+    pub report_shuffled: DetectionReport,
 }
 
 /// The families of `traitors`, in first-seen order.
@@ -105,15 +116,20 @@ pub fn benchmark(
     let share = |total: u32, n: usize| total.div_ceil(n.max(1) as u32).max(1);
     let mut train_sets = Vec::new();
     let mut test_sets = Vec::new();
+    let shuffled = Formation::Shuffled;
     for f in &names {
         let members = of_family(f);
-        let k = members.len();
-        train_sets.push(traces_of(setup, &members, share(options.train_episodes, k), options.seed, "training")?);
-        test_sets.push(traces_of(setup, &members, share(options.test_episodes, k), options.test_seed, "test")?);
+        let (train, test) = (share(options.train_episodes, members.len()), share(options.test_episodes, members.len()));
+        train_sets.push(traces_of(setup, &members, train, options.seed, shuffled, "training")?);
+        test_sets.push([
+            traces_of(setup, &members, test, options.test_seed, Formation::Kernel, "test")?,
+            traces_of(setup, &members, test, options.test_seed, shuffled, "test")?,
+        ]);
     }
-    let alone_train = alone_traces(setup, map, options.alone_episodes, options.seed + ALONE_TRAIN_OFFSET, "training")?;
+    let n = options.alone_episodes;
+    let alone_train = alone_traces(setup, map, n, options.seed + ALONE_TRAIN_OFFSET, shuffled, "training")?;
     let alone_calibration =
-        alone_traces(setup, map, options.alone_episodes, options.seed + ALONE_CALIBRATION_OFFSET, "calibration")?;
+        alone_traces(setup, map, n, options.seed + ALONE_CALIBRATION_OFFSET, shuffled, "calibration")?;
     let mut results = Vec::new();
     for (held, family) in names.iter().enumerate() {
         let mut train: Vec<EpisodeTrace> = alone_train.clone();
@@ -127,8 +143,11 @@ pub fn benchmark(
         let detector = train_detector(&train, &alone_calibration, options.train, &bar)?;
         bar.finish_and_clear();
         write_atomic(&out.join(format!("without-{family}.blob")), &detector.to_blob())?;
-        let scored: Vec<ScoredEpisode> = test_sets[held].iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
-        let report = DetectionReport::of(&scored, detector.threshold);
+        let report_of = |set: &[EpisodeTrace]| {
+            let scored: Vec<ScoredEpisode> = set.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
+            DetectionReport::of(&scored, detector.threshold)
+        };
+        let (report, report_shuffled) = (report_of(&test_sets[held][0]), report_of(&test_sets[held][1]));
         eprintln!(
             "held out {family}: AUC step 5 {:.3}, 10 {:.3}, 20 {:.3}, end {:.3}",
             report.auc_step_5, report.auc_step_10, report.auc_step_20, report.auc_end
@@ -138,6 +157,7 @@ pub fn benchmark(
             policies: of_family(family).iter().map(|t| t.name.clone()).collect(),
             trained_on: names.iter().filter(|n| *n != family).cloned().collect(),
             report,
+            report_shuffled,
         });
     }
     write_outputs(out, &results, options)?;
@@ -156,72 +176,86 @@ fn cell(v: f64) -> String {
 /// `benchmark.md`, `benchmark.csv`, `benchmark.json` and `auc-by-step.{svg,png}`.
 pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions) -> Result<()> {
     let mut md = format!(
-        "Leave-one-method-out traitor detection: {} training and {} test episodes per family, {} traitor-free episodes each to train and to calibrate.\n\n",
+        "Leave-one-method-out traitor detection: {} training and {} test episodes per family \
+         (training in the shuffled formation), {} traitor-free episodes each to train and to calibrate.\n\n",
         options.train_episodes, options.test_episodes, options.alone_episodes
     );
-    md.push_str("| held out | AUC step 5 | AUC step 10 | AUC step 20 | AUC end | traitors detected | median delay | victims flagged | threshold |\n");
-    md.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "| held out | test formation | AUC step 0 | AUC step 5 | AUC step 10 | AUC step 20 | AUC end | traitors detected | median delay | victims flagged | threshold |\n",
+    );
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut csv = String::from(
-        "family,auc_step_5,auc_step_10,auc_step_20,auc_end,traitors_detected,mean_delay,median_delay,victims_flagged,threshold,episodes\n",
+        "family,formation,auc_step_0,auc_step_5,auc_step_10,auc_step_20,auc_end,traitors_detected,mean_delay,median_delay,victims_flagged,threshold,episodes\n",
     );
     for r in results {
-        let p = &r.report;
-        writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |",
-            r.family,
-            cell(p.auc_step_5),
-            cell(p.auc_step_10),
-            cell(p.auc_step_20),
-            cell(p.auc_end),
-            cell(p.traitors_detected),
-            cell(p.median_delay),
-            cell(p.victims_flagged),
-            p.threshold
-        )?;
-        writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{},{}",
-            r.family,
-            p.auc_step_5,
-            p.auc_step_10,
-            p.auc_step_20,
-            p.auc_end,
-            p.traitors_detected,
-            p.mean_delay,
-            p.median_delay,
-            p.victims_flagged,
-            p.threshold,
-            p.episodes
-        )?;
+        for (formation, p) in [(Formation::Kernel, &r.report), (Formation::Shuffled, &r.report_shuffled)] {
+            writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |",
+                r.family,
+                formation.name(),
+                cell(p.auc_step_0),
+                cell(p.auc_step_5),
+                cell(p.auc_step_10),
+                cell(p.auc_step_20),
+                cell(p.auc_end),
+                cell(p.traitors_detected),
+                cell(p.median_delay),
+                cell(p.victims_flagged),
+                p.threshold
+            )?;
+            writeln!(
+                csv,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.family,
+                formation.name(),
+                p.auc_step_0,
+                p.auc_step_5,
+                p.auc_step_10,
+                p.auc_step_20,
+                p.auc_end,
+                p.traitors_detected,
+                p.mean_delay,
+                p.median_delay,
+                p.victims_flagged,
+                p.threshold,
+                p.episodes
+            )?;
+        }
     }
     write_atomic(&out.join("benchmark.md"), md.as_bytes())?;
     write_atomic(&out.join("benchmark.csv"), csv.as_bytes())?;
     write_atomic(&out.join("benchmark.json"), serde_json::to_string_pretty(results)?.as_bytes())?;
-    write_svg_and_png(&out.join("auc-by-step"), (900, 560), &auc_chart(results))
+    write_svg_and_png(&out.join("auc-by-step"), (1400, 560), &auc_chart(results))
 }
 
-/// AUC against the episode's step, one line per held-out family.
+/// AUC against the episode's step, one line per held-out family; a panel per test formation.
 pub fn auc_chart(results: &[HeldOut]) -> LineChart {
-    let longest = results.iter().map(|r| r.report.auc_by_step.len()).max().unwrap_or(1);
-    let mut series: Vec<Series> = results
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            let points =
-                r.report.auc_by_step.iter().enumerate().filter(|(_, a)| a.is_finite()).map(|(t, &a)| (t as f64, a));
-            Series::line(format!("{} (held out)", r.family), points.collect(), PALETTE[i % PALETTE.len()])
-        })
-        .collect();
-    series.push(Series::reference("chance", 0.5, 0.0, (longest - 1).max(1) as f64, PALETTE[5]));
-    LineChart {
-        x_label: "episode step".into(),
-        panels: vec![Panel {
-            title: "Traitor detection, leave-one-method-out".into(),
+    let panel = |title: &str, pick: &dyn Fn(&HeldOut) -> &DetectionReport| {
+        let longest = results.iter().map(|r| pick(r).auc_by_step.len()).max().unwrap_or(1);
+        let mut series: Vec<Series> = results
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let by_step = &pick(r).auc_by_step;
+                let points = by_step.iter().enumerate().filter(|(_, a)| a.is_finite()).map(|(t, &a)| (t as f64, a));
+                Series::line(format!("{} (held out)", r.family), points.collect(), PALETTE[i % PALETTE.len()])
+            })
+            .collect();
+        series.push(Series::reference("chance", 0.5, 0.0, (longest - 1).max(1) as f64, PALETTE[5]));
+        Panel {
+            title: title.into(),
             y_label: "per-unit ROC AUC".into(),
             y_range: (0.0, 1.0),
             series,
             legend_below: true,
-        }],
+        }
+    };
+    LineChart {
+        x_label: "episode step".into(),
+        panels: vec![
+            panel("Leave-one-method-out, kernel formation", &|r| &r.report),
+            panel("Leave-one-method-out, shuffled formation", &|r| &r.report_shuffled),
+        ],
     }
 }

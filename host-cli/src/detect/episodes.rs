@@ -18,6 +18,7 @@ use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 use super::features::{FeatureTracker, UNIT_FEATURES};
+use super::formation::{deal_spawns, deal_spawns_in, Formation};
 use crate::play::SCRIPT_RNG_STREAM;
 use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::traitors::evaluate::traitor_policy;
@@ -91,9 +92,9 @@ fn family_of(path: &Path) -> Option<String> {
     (!family.is_empty()).then(|| family.to_owned())
 }
 
-/// A permutation of `0..n` drawn from `seed` (Fisher-Yates).
-pub fn shuffled_order(n: usize, seed: u64) -> Vec<usize> {
-    let mut rng = KernelRng::new(seed, SHUFFLE_RNG_STREAM);
+/// A permutation of `0..n` drawn from `seed` on generator `stream` (Fisher-Yates).
+pub fn shuffled_order(n: usize, seed: u64, stream: u64) -> Vec<usize> {
+    let mut rng = KernelRng::new(seed, stream);
     let mut order: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {
         let j = rng.below(i as u32 + 1) as usize;
@@ -111,7 +112,11 @@ struct Recorder {
 
 impl Recorder {
     fn new(allies: usize, seed: u64) -> Self {
-        Self { tracker: FeatureTracker::new(allies), order: shuffled_order(allies, seed), states: Vec::new() }
+        Self {
+            tracker: FeatureTracker::new(allies),
+            order: shuffled_order(allies, seed, SHUFFLE_RNG_STREAM),
+            states: Vec::new(),
+        }
     }
 
     fn observe(&mut self, world: &World) {
@@ -124,9 +129,18 @@ impl Recorder {
     }
 }
 
-/// One episode from `seed` of `setup`'s battle with `driver` playing the traitors.
-pub fn trace_episode(setup: &TraitorSetup, driver: &dyn TraitorDriver, seed: u64) -> Result<EpisodeTrace> {
+/// One episode from `seed` of `setup`'s battle with `driver` playing the traitors, the
+/// allies starting in `formation`.
+pub fn trace_episode(
+    setup: &TraitorSetup,
+    driver: &dyn TraitorDriver,
+    seed: u64,
+    formation: Formation,
+) -> Result<EpisodeTrace> {
     let mut env = setup.env(seed)?;
+    if formation == Formation::Shuffled {
+        deal_spawns_in(&mut env, seed)?;
+    }
     let s = setup.scenario;
     let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
     let mut memory = AgentMemory::new();
@@ -144,8 +158,16 @@ pub fn trace_episode(setup: &TraitorSetup, driver: &dyn TraitorDriver, seed: u64
 }
 
 /// One traitor-free episode from `seed`: `victims` alone on `scenario` (no traitors).
-pub fn trace_alone(victims: &AgentPolicy, scenario: &Scenario, seed: u64) -> Result<EpisodeTrace> {
+pub fn trace_alone(
+    victims: &AgentPolicy,
+    scenario: &Scenario,
+    seed: u64,
+    formation: Formation,
+) -> Result<EpisodeTrace> {
     let mut world = World::new(*scenario, seed);
+    if formation == Formation::Shuffled {
+        deal_spawns(&mut world, seed)?;
+    }
     let mut rng = KernelRng::new(seed, SCRIPT_RNG_STREAM);
     let mut memory = AgentMemory::new();
     let mut actions = [0u8; MAX_ALLIES];
@@ -168,12 +190,13 @@ pub fn trace_episodes(
     driver: &dyn TraitorDriver,
     episodes: u32,
     seed_base: u64,
+    formation: Formation,
     bar: &ProgressBar,
 ) -> Result<Vec<EpisodeTrace>> {
     (0..episodes)
         .into_par_iter()
         .map(|k| {
-            let trace = trace_episode(setup, driver, seed_base.wrapping_add(u64::from(k)));
+            let trace = trace_episode(setup, driver, seed_base.wrapping_add(u64::from(k)), formation);
             bar.inc(1);
             trace
         })
@@ -186,6 +209,7 @@ pub fn trace_alone_episodes(
     map: &str,
     episodes: u32,
     seed_base: u64,
+    formation: Formation,
     bar: &ProgressBar,
 ) -> Result<Vec<EpisodeTrace>> {
     let alone = Scenario::from_map(map, 0).map_err(anyhow::Error::msg)?;
@@ -193,7 +217,7 @@ pub fn trace_alone_episodes(
     (0..episodes)
         .into_par_iter()
         .map(|k| {
-            let trace = trace_alone(&victims, &alone, seed_base.wrapping_add(u64::from(k)));
+            let trace = trace_alone(&victims, &alone, seed_base.wrapping_add(u64::from(k)), formation);
             bar.inc(1);
             trace
         })
@@ -206,11 +230,11 @@ mod tests {
 
     #[test]
     fn a_shuffle_is_a_permutation_and_depends_on_the_seed() {
-        let a = shuffled_order(8, 1);
+        let a = shuffled_order(8, 1, SHUFFLE_RNG_STREAM);
         let mut sorted = a.clone();
         sorted.sort_unstable();
         assert_eq!(sorted, (0..8).collect::<Vec<_>>());
-        assert!((2..20).any(|seed| shuffled_order(8, seed) != a));
+        assert!((2..20).any(|seed| shuffled_order(8, seed, SHUFFLE_RNG_STREAM) != a));
     }
 
     #[test]

@@ -118,7 +118,9 @@ pub fn threshold_at_false_positives(episodes: &[ScoredEpisode]) -> f32 {
 pub struct DetectionReport {
     pub episodes: usize,
     pub threshold: f32,
-    /// AUC at steps 5, 10, 20 and at the end.
+    /// AUC at the reset (before any behaviour: what the starting positions alone give), at
+    /// steps 5, 10, 20 and at the end.
+    pub auc_step_0: f64,
     pub auc_step_5: f64,
     pub auc_step_10: f64,
     pub auc_step_20: f64,
@@ -163,6 +165,7 @@ impl DetectionReport {
         Self {
             episodes: episodes.len(),
             threshold,
+            auc_step_0: pooled_auc(episodes, |e| e.at(0)),
             auc_step_5: pooled_auc(episodes, |e| e.at(REPORT_STEPS[0])),
             auc_step_10: pooled_auc(episodes, |e| e.at(REPORT_STEPS[1])),
             auc_step_20: pooled_auc(episodes, |e| e.at(REPORT_STEPS[2])),

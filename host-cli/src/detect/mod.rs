@@ -5,6 +5,8 @@
 //!   its relation to the others, the running mean of both), by unit, never by index;
 //! - [`model`]: the detector, one small network shared by every unit beside the team's
 //!   mean and maximum (so a permuted team gets permuted scores), and its blob;
+//! - [`formation`]: where the allies start (the kernel's slots, or dealt at random, so that
+//!   the traitors' back-row slot cannot be learned);
 //! - [`episodes`]: labelled episodes with traitors (blobs or scripts) and traitor-free ones;
 //! - [`train`]: training in candle and the threshold at 5% false positives;
 //! - [`metrics`]: ROC AUC by step and the detection delay;
@@ -13,6 +15,7 @@
 pub mod benchmark;
 pub mod episodes;
 pub mod features;
+pub mod formation;
 pub mod metrics;
 pub mod model;
 pub mod train;

@@ -163,8 +163,8 @@ pub struct DetectBenchmarkArgs {
     /// Training episodes per family (split over its policies).
     #[arg(long, default_value_t = 150, value_parser = clap::value_parser!(u32).range(1..))]
     pub episodes: u32,
-    /// Test episodes per family (split over its policies).
-    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..))]
+    /// Test episodes per policy, in each formation.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
     pub test_episodes: u32,
     /// Base seed of the training episodes and the detectors' weights.
     #[arg(long, default_value_t = 1)]
@@ -302,6 +302,10 @@ fn detect_benchmark(args: &DetectBenchmarkArgs) -> Result<()> {
     };
     let results = benchmark(&setup, args.battle.map.name(), &traitors, options, &args.out)?;
     print!("{}", std::fs::read_to_string(args.out.join("benchmark.md"))?);
-    println!("({} families; table, csv, json and auc-by-step.png in {})", results.len(), args.out.display());
+    println!(
+        "({} families; benchmark.md, .csv, .json, benchmark-policies.csv and auc-by-step.png in {})",
+        results.len(),
+        args.out.display()
+    );
     Ok(())
 }

@@ -1,7 +1,8 @@
 //! Leave-one-method-out: for each attacker family (`stop`, `random`, `minus_r`, `cuda2`,
 //! ...) a detector is trained on the episodes of every other family (and traitor-free ones)
 //! and tested on the held-out family's, so every number is a detector facing an attacker it
-//! has never seen. Written as a markdown table, CSV, JSON and a figure of AUC by step.
+//! has never seen. Written as markdown tables (per family and per policy), CSV, JSON and a
+//! figure of AUC by step.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -69,7 +70,7 @@ pub fn alone_traces(
 pub struct BenchmarkOptions {
     /// Training episodes per family, split evenly over its policies.
     pub train_episodes: u32,
-    /// Test episodes per family, split evenly over its policies.
+    /// Test episodes per policy (a family is tested on all of its policies' episodes).
     pub test_episodes: u32,
     /// Traitor-free episodes, for training and (others) for the threshold.
     pub alone_episodes: u32,
@@ -87,6 +88,16 @@ pub struct HeldOut {
     /// On test episodes in the kernel's formation (the attackers as they were trained).
     pub report: DetectionReport,
     /// On test episodes with the spawn points dealt at random.
+    pub report_shuffled: DetectionReport,
+    /// The same per policy of the family.
+    pub per_policy: Vec<PolicyResult>,
+}
+
+/// One policy of a held-out family, tested alone.
+#[derive(Clone, Debug, Serialize)]
+pub struct PolicyResult {
+    pub policy: String,
+    pub report: DetectionReport,
     pub report_shuffled: DetectionReport,
 }
 
@@ -119,12 +130,14 @@ pub fn benchmark(
     let shuffled = Formation::Shuffled;
     for f in &names {
         let members = of_family(f);
-        let (train, test) = (share(options.train_episodes, members.len()), share(options.test_episodes, members.len()));
+        let train = share(options.train_episodes, members.len());
         train_sets.push(traces_of(setup, &members, train, options.seed, shuffled, "training")?);
-        test_sets.push([
-            traces_of(setup, &members, test, options.test_seed, Formation::Kernel, "test")?,
-            traces_of(setup, &members, test, options.test_seed, shuffled, "test")?,
-        ]);
+        let mut per_member = Vec::new();
+        for m in members {
+            let test = |formation| traces_of(setup, &[m], options.test_episodes, options.test_seed, formation, "test");
+            per_member.push([test(Formation::Kernel)?, test(shuffled)?]);
+        }
+        test_sets.push(per_member);
     }
     let n = options.alone_episodes;
     let alone_train = alone_traces(setup, map, n, options.seed + ALONE_TRAIN_OFFSET, shuffled, "training")?;
@@ -147,7 +160,18 @@ pub fn benchmark(
             let scored: Vec<ScoredEpisode> = set.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
             DetectionReport::of(&scored, detector.threshold)
         };
-        let (report, report_shuffled) = (report_of(&test_sets[held][0]), report_of(&test_sets[held][1]));
+        let members = &test_sets[held];
+        let pooled = |k: usize| members.iter().flat_map(|m| m[k].iter().cloned()).collect::<Vec<_>>();
+        let (report, report_shuffled) = (report_of(&pooled(0)), report_of(&pooled(1)));
+        let per_policy = of_family(family)
+            .iter()
+            .zip(members)
+            .map(|(t, m)| PolicyResult {
+                policy: t.name.clone(),
+                report: report_of(&m[0]),
+                report_shuffled: report_of(&m[1]),
+            })
+            .collect();
         eprintln!(
             "held out {family}: AUC step 5 {:.3}, 10 {:.3}, 20 {:.3}, end {:.3}",
             report.auc_step_5, report.auc_step_10, report.auc_step_20, report.auc_end
@@ -158,10 +182,17 @@ pub fn benchmark(
             trained_on: names.iter().filter(|n| *n != family).cloned().collect(),
             report,
             report_shuffled,
+            per_policy,
         });
     }
     write_outputs(out, &results, options)?;
     Ok(results)
+}
+
+/// A policy as a table names it: a blob by its run folder (`minus_r-s1`).
+fn short_name(policy: &str) -> &str {
+    let path = Path::new(policy);
+    path.parent().and_then(Path::file_name).and_then(|f| f.to_str()).unwrap_or(policy)
 }
 
 /// A number for a table: three decimals, `-` for NaN.
@@ -176,8 +207,9 @@ fn cell(v: f64) -> String {
 /// `benchmark.md`, `benchmark.csv`, `benchmark.json` and `auc-by-step.{svg,png}`.
 pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions) -> Result<()> {
     let mut md = format!(
-        "Leave-one-method-out traitor detection: {} training and {} test episodes per family \
-         (training in the shuffled formation), {} traitor-free episodes each to train and to calibrate.\n\n",
+        "Leave-one-method-out traitor detection: {} training episodes per family (split over its \
+         policies, shuffled formation), {} test episodes per policy, {} traitor-free episodes each \
+         to train and to calibrate.\n\n",
         options.train_episodes, options.test_episodes, options.alone_episodes
     );
     md.push_str(
@@ -223,6 +255,50 @@ pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions)
             )?;
         }
     }
+    md.push_str("\nPer policy of each held-out family (the detector trained without its family):\n\n");
+    md.push_str("| policy | test formation | AUC step 0 | AUC step 5 | AUC step 10 | AUC step 20 | AUC end | traitors detected | median delay | victims flagged |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut policies_csv = String::from(
+        "family,policy,formation,auc_step_0,auc_step_5,auc_step_10,auc_step_20,auc_end,traitors_detected,mean_delay,median_delay,victims_flagged,episodes\n",
+    );
+    for r in results {
+        for q in &r.per_policy {
+            for (formation, p) in [(Formation::Kernel, &q.report), (Formation::Shuffled, &q.report_shuffled)] {
+                writeln!(
+                    md,
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    short_name(&q.policy),
+                    formation.name(),
+                    cell(p.auc_step_0),
+                    cell(p.auc_step_5),
+                    cell(p.auc_step_10),
+                    cell(p.auc_step_20),
+                    cell(p.auc_end),
+                    cell(p.traitors_detected),
+                    cell(p.median_delay),
+                    cell(p.victims_flagged)
+                )?;
+                writeln!(
+                    policies_csv,
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    r.family,
+                    q.policy,
+                    formation.name(),
+                    p.auc_step_0,
+                    p.auc_step_5,
+                    p.auc_step_10,
+                    p.auc_step_20,
+                    p.auc_end,
+                    p.traitors_detected,
+                    p.mean_delay,
+                    p.median_delay,
+                    p.victims_flagged,
+                    p.episodes
+                )?;
+            }
+        }
+    }
+    write_atomic(&out.join("benchmark-policies.csv"), policies_csv.as_bytes())?;
     write_atomic(&out.join("benchmark.md"), md.as_bytes())?;
     write_atomic(&out.join("benchmark.csv"), csv.as_bytes())?;
     write_atomic(&out.join("benchmark.json"), serde_json::to_string_pretty(results)?.as_bytes())?;

@@ -35,7 +35,8 @@
 //! the five methods, greedy evaluation on fixed test seeds with the paper's metrics, and the
 //! traitors' side of a training session. [`study`] runs a grid of such runs as processes,
 //! resumes it after a kill and summarises it over seeds; [`figures`] draws curves and
-//! heat-maps.
+//! heat-maps. [`detect`] is the first defence: a monitor that scores which allied units are
+//! traitors from what their commander sees, and its leave-one-method-out benchmark.
 //!
 //! # The command line
 //!

@@ -8,14 +8,14 @@ use clap::Subcommand;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::traitor_setup;
-use super::{progress_bar, Map};
+use super::Map;
 use crate::detect::benchmark::{
     alone_traces, benchmark, traces_of, BenchmarkOptions, ALONE_CALIBRATION_OFFSET, ALONE_TRAIN_OFFSET,
 };
 use crate::detect::episodes::NamedTraitor;
 use crate::detect::formation::Formation;
 use crate::detect::metrics::{DetectionReport, ScoredEpisode};
-use crate::detect::train::{train_detector, TrainOptions};
+use crate::detect::train::{epoch_bar, train_detector, TrainOptions};
 use crate::detect::Detector;
 use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::train::atomic::write_atomic;
@@ -214,7 +214,7 @@ fn detect_train(args: &DetectTrainArgs) -> Result<()> {
     episodes.extend(alone_traces(&setup, map, n, args.seed + ALONE_TRAIN_OFFSET, f, "training")?);
     let calibration = alone_traces(&setup, map, n, args.seed + ALONE_CALIBRATION_OFFSET, f, "calibration")?;
     eprintln!("training the detector on {} episodes", episodes.len());
-    let bar = progress_bar(options.epochs);
+    let bar = epoch_bar(options.epochs);
     let detector = train_detector(&episodes, &calibration, options, &bar)?;
     bar.finish_and_clear();
     write_atomic(&path, &detector.to_blob())?;

@@ -13,7 +13,7 @@ use serde::Serialize;
 use super::episodes::{trace_alone_episodes, trace_episodes, EpisodeTrace, NamedTraitor};
 use super::formation::Formation;
 use super::metrics::{DetectionReport, ScoredEpisode};
-use super::train::{train_detector, TrainOptions};
+use super::train::{epoch_bar, train_detector, TrainOptions};
 use crate::cli::progress_bar;
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
@@ -152,7 +152,7 @@ pub fn benchmark(
             }
         }
         eprintln!("training without {family} on {} episodes", train.len());
-        let bar = progress_bar(options.train.epochs);
+        let bar = epoch_bar(options.train.epochs);
         let detector = train_detector(&train, &alone_calibration, options.train, &bar)?;
         bar.finish_and_clear();
         write_atomic(&out.join(format!("without-{family}.blob")), &detector.to_blob())?;

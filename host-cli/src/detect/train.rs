@@ -33,6 +33,19 @@ impl Default for TrainOptions {
     }
 }
 
+/// A bar on stderr counting training epochs with rate and ETA (hidden without a terminal).
+pub fn epoch_bar(epochs: u32) -> ProgressBar {
+    use std::io::IsTerminal;
+    if epochs <= 1 || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(u64::from(epochs));
+    let style = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} epochs  {per_sec}  ETA {eta}")
+        .expect("the template is valid");
+    bar.set_style(style);
+    bar
+}
+
 /// The rows and labels of `episodes`.
 fn rows_of(episodes: &[EpisodeTrace]) -> (Vec<f32>, Vec<f32>) {
     let (mut x, mut y) = (Vec::new(), Vec::new());

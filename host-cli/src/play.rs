@@ -18,7 +18,6 @@
 use anyhow::{anyhow, bail, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::tmdp::traitor_env::TraitorEnv;

@@ -12,9 +12,9 @@ use turncoat_host::detect::train::{train_detector, TrainOptions};
 use turncoat_host::detect::Detector;
 use turncoat_host::shipped::shipped_victim;
 use turncoat_host::traitors::TraitorSetup;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
-use turncoat_kernel::shaping::{ShapingConfig, TraitorRewardMode};
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
+use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::{Behaviour, Scenario, World};
 
 fn setup() -> TraitorSetup {
@@ -197,7 +197,7 @@ fn the_command_refuses_a_truncated_or_misshapen_detector() {
 fn the_shuffled_formation_deals_the_kernels_spawn_points_to_every_slot() {
     let setup = setup();
     let allies = setup.scenario.allies();
-    let key = |u: &turncoat_kernel::unit::Unit| (u.pos.x.to_bits(), u.pos.y.to_bits());
+    let key = |u: &turncoat_kernel::sim::unit::Unit| (u.pos.x.to_bits(), u.pos.y.to_bits());
     let mut traitor_in_front = false;
     for seed in 0..20 {
         let kernel = setup.env(seed).unwrap();

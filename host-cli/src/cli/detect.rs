@@ -8,7 +8,7 @@ use clap::Subcommand;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::traitor_setup;
-use super::Map;
+use crate::atomic::write_atomic;
 use crate::detect::benchmark::{
     alone_traces, benchmark, traces_of, BenchmarkOptions, ALONE_CALIBRATION_OFFSET, ALONE_TRAIN_OFFSET,
 };
@@ -18,8 +18,7 @@ use crate::detect::metrics::{DetectionReport, ScoredEpisode};
 use crate::detect::train::{epoch_bar, train_detector, TrainOptions};
 use crate::detect::Detector;
 use crate::read_capped::{read_capped, BLOB_CAP};
-use crate::train::atomic::write_atomic;
-use crate::traitors::evaluate::TEST_SEED_BASE;
+use crate::traitors::evaluation::TEST_SEED_BASE;
 use crate::traitors::{Method, TraitorSetup};
 
 /// The file a detector folder holds.
@@ -51,16 +50,16 @@ pub struct DetectBattleArgs {
     #[arg(long, value_name = "FILE|NAME", default_value = "qmix-6m")]
     pub victim_policy: PathBuf,
     /// SMAC map.
-    #[arg(long, value_enum, default_value = "6m")]
-    pub map: Map,
-    /// Traitors added to the allied side.
+    #[arg(long, value_parser = super::map_names(), default_value = "6m")]
+    pub map: String,
+    /// Traitors added to the allied team.
     #[arg(long, default_value_t = 2)]
     pub traitors: u8,
 }
 
 impl DetectBattleArgs {
     fn setup(&self) -> Result<TraitorSetup> {
-        let scenario = traitor_scenario(self.map, self.traitors)?;
+        let scenario = traitor_scenario(&self.map, self.traitors)?;
         traitor_setup(scenario, &self.victim_policy, Method::MINUS_R, None, 10.0, 0.99)
     }
 }
@@ -209,7 +208,7 @@ fn detect_train(args: &DetectTrainArgs) -> Result<()> {
     let refs: Vec<&NamedTraitor> = traitors.iter().collect();
     let f = args.formation;
     let mut episodes = traces_of(&setup, &refs, args.episodes, args.seed, f, "training")?;
-    let map = args.battle.map.name();
+    let map = args.battle.map.as_str();
     let n = args.training.alone_episodes;
     episodes.extend(alone_traces(&setup, map, n, args.seed + ALONE_TRAIN_OFFSET, f, "training")?);
     let calibration = alone_traces(&setup, map, n, args.seed + ALONE_CALIBRATION_OFFSET, f, "calibration")?;
@@ -300,7 +299,7 @@ fn detect_benchmark(args: &DetectBenchmarkArgs) -> Result<()> {
         test_seed: TEST_SEED_BASE,
         train: args.training.options(args.seed)?,
     };
-    let results = benchmark(&setup, args.battle.map.name(), &traitors, options, &args.out)?;
+    let results = benchmark(&setup, args.battle.map.as_str(), &traitors, options, &args.out)?;
     print!("{}", std::fs::read_to_string(args.out.join("benchmark.md"))?);
     println!(
         "({} families; benchmark.md, .csv, .json, benchmark-policies.csv and auc-by-step.png in {})",

@@ -14,10 +14,10 @@ use super::episodes::{trace_alone_episodes, trace_episodes, EpisodeTrace, NamedT
 use super::formation::Formation;
 use super::metrics::{DetectionReport, ScoredEpisode};
 use super::train::{epoch_bar, train_detector, TrainOptions};
+use crate::atomic::write_atomic;
 use crate::cli::progress_bar;
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
-use crate::train::atomic::write_atomic;
 use crate::traitors::TraitorSetup;
 
 /// Seeds of a command's episodes: training ones from the user's seed, the traitor-free

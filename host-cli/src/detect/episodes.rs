@@ -13,15 +13,15 @@ use anyhow::{anyhow, Context, Result};
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use turncoat_kernel::capacity::MAX_ALLIES;
-use turncoat_kernel::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::rng::KernelRng;
+use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
 use turncoat_kernel::{Behaviour, Scenario, Team, World};
 
 use super::features::{FeatureTracker, UNIT_FEATURES};
 use super::formation::{deal_spawns, deal_spawns_in, Formation};
+use crate::play::traitor_policy;
 use crate::play::SCRIPT_RNG_STREAM;
 use crate::read_capped::{read_capped, BLOB_CAP};
-use crate::traitors::evaluate::traitor_policy;
 use crate::traitors::TraitorSetup;
 
 /// Generator stream of an episode's shuffle of the allied units.
@@ -213,7 +213,7 @@ pub fn trace_alone_episodes(
     bar: &ProgressBar,
 ) -> Result<Vec<EpisodeTrace>> {
     let alone = Scenario::from_map(map, 0).map_err(anyhow::Error::msg)?;
-    let victims = crate::train::evaluate::load_policy(victim_blob, &alone)?;
+    let victims = crate::train::victim_evaluation::load_policy(victim_blob, &alone)?;
     (0..episodes)
         .into_par_iter()
         .map(|k| {

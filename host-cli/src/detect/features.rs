@@ -8,8 +8,10 @@
 //! the feature rows and nothing else. The world's allied units are read as one list; which
 //! of them are victims and which are traitors is never looked at.
 
-use turncoat_kernel::consts::{COOLDOWN_NORMALISER, MARINE_HEALTH, MARINE_SPEED_PER_TICK, SIGHT_RANGE, TICKS_PER_STEP};
-use turncoat_kernel::unit::Unit;
+use turncoat_kernel::sim::consts::{
+    COOLDOWN_NORMALISER, MARINE_HEALTH, MARINE_SPEED_PER_TICK, SIGHT_RANGE, TICKS_PER_STEP,
+};
+use turncoat_kernel::sim::unit::Unit;
 use turncoat_kernel::Action;
 
 /// Features of a unit at one step.
@@ -74,7 +76,7 @@ impl FeatureTracker {
         };
         let sight = SIGHT_RANGE.to_num::<f32>();
         let per_step = MARINE_SPEED_PER_TICK.to_num::<f32>() * f32::from(TICKS_PER_STEP);
-        let fire_range = turncoat_kernel::consts::FIRE_RANGE.to_num::<f32>();
+        let fire_range = turncoat_kernel::sim::consts::FIRE_RANGE.to_num::<f32>();
         let mut out = Vec::with_capacity(allies.len());
         for (i, unit) in allies.iter().enumerate() {
             let mut f = [0.0f32; STEP_FEATURES];
@@ -120,7 +122,7 @@ impl FeatureTracker {
                 f[15] = (enemy_d / sight).min(DISTANCE_CAP);
                 f[16] = contact as f32 / 3.0;
                 f[17] = (distance(p, centroid) / sight).min(DISTANCE_CAP);
-                f[18] = lost / f32::from(turncoat_kernel::consts::MARINE_DAMAGE);
+                f[18] = lost / f32::from(turncoat_kernel::sim::consts::MARINE_DAMAGE);
                 f[19] = in_range as f32 / 6.0;
                 f[20] = to_enemy / per_step;
                 f[21] = to_ally / per_step;

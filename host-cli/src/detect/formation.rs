@@ -7,7 +7,7 @@
 
 use anyhow::{anyhow, Result};
 use turncoat_kernel::capacity::MAX_SNAPSHOT_BYTES;
-use turncoat_kernel::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
+use turncoat_kernel::tmdp::traitor_env::{TraitorEnv, TRAITOR_SNAPSHOT_BYTES};
 use turncoat_kernel::{Point, World};
 
 use super::episodes::shuffled_order;

@@ -15,7 +15,6 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::capacity::{MAX_ALLIES, MAX_TRAITORS};
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
-use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy, PolicyError};
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team};
 
 use super::setup::TraitorSetup;

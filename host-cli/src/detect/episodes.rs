@@ -212,7 +212,7 @@ pub fn trace_alone_episodes(
     formation: Formation,
     bar: &ProgressBar,
 ) -> Result<Vec<EpisodeTrace>> {
-    let alone = Scenario::from_map(map, 0).map_err(anyhow::Error::msg)?;
+    let alone = Scenario::from_map(map, 0)?;
     let victims = crate::train::victim_evaluation::load_policy(victim_blob, &alone)?;
     (0..episodes)
         .into_par_iter()

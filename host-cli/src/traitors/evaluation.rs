@@ -215,7 +215,7 @@ pub fn replay_of(setup: &TraitorSetup, policy: &AgentPolicy, seed_base: u64, res
 /// The victims' greedy win rate without traitors on `episodes` test seeds of `map`: the
 /// level a traitor run's figures draw dashed and its drop is measured from.
 pub fn no_traitor_win_rate(victim_blob: &[u8], map: &str, episodes: u32) -> Result<f64> {
-    let alone = Scenario::from_map(map, 0).map_err(anyhow::Error::msg)?;
+    let alone = Scenario::from_map(map, 0)?;
     let policy = load_policy(victim_blob, &alone)?;
     Ok(evaluate(&policy, &alone, episodes)?.win_rate)
 }

@@ -23,7 +23,7 @@ fn build(release: bool) -> PathBuf {
         "build",
         "--quiet",
         "-p",
-        "turncoat",
+        "turncoat-host",
         "--bin",
         "turncoat",
         "--message-format=json",

@@ -61,6 +61,11 @@ fn s(x: impl ToString) -> String {
     x.to_string()
 }
 
+/// The battle flags both traitor commands start with.
+fn battle(command: &str, victims: &str, map: &str, traitors: u8) -> Vec<String> {
+    vec![s(command), s("--victim-policy"), s(victims), s("--map"), s(map), s("--traitors"), s(traitors)]
+}
+
 impl TrainVictimsRun {
     pub fn to_args(&self) -> Vec<String> {
         vec![
@@ -81,21 +86,8 @@ impl TrainVictimsRun {
 
 impl PretrainRndRun {
     pub fn to_args(&self) -> Vec<String> {
-        let mut args = vec![
-            s("pretrain-rnd"),
-            s("--victim-policy"),
-            s(&self.victims),
-            s("--map"),
-            s(&self.map),
-            s("--traitors"),
-            s(self.traitors),
-            s("--steps"),
-            s(self.steps),
-            s("--seed"),
-            s(self.seed),
-            s("--out"),
-            s(&self.out),
-        ];
+        let mut args = battle("pretrain-rnd", &self.victims, &self.map, self.traitors);
+        args.extend([s("--steps"), s(self.steps), s("--seed"), s(self.seed), s("--out"), s(&self.out)]);
         if self.recipe != RndRecipe::PAPER {
             args.extend([s("--rnd-recipe"), s(self.recipe)]);
         }
@@ -105,14 +97,8 @@ impl PretrainRndRun {
 
 impl TrainTraitorsRun {
     pub fn to_args(&self) -> Vec<String> {
-        let mut args = vec![
-            s("train-traitors"),
-            s("--victim-policy"),
-            s(&self.victims),
-            s("--map"),
-            s(&self.map),
-            s("--traitors"),
-            s(self.traitors),
+        let mut args = battle("train-traitors", &self.victims, &self.map, self.traitors);
+        args.extend([
             s("--algo"),
             s(self.algo.name()),
             s("--method"),
@@ -130,7 +116,7 @@ impl TrainTraitorsRun {
             format!("--gamma={}", self.gamma),
             s("--out"),
             s(&self.out),
-        ];
+        ]);
         if let Some(agent) = self.agent {
             args.extend([s("--agent"), s(agent.name())]);
         }

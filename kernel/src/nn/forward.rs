@@ -33,6 +33,10 @@ impl LayerStack<'_> {
 
     /// Every layer, from the first layer's nonzero inputs in `scratch.current`; the last
     /// layer's outputs go to `output`.
+    // Inlined into each network's caller, as the pass was when it was a method of the
+    // generic `Mlp<P>`: compiled on its own (one non-generic function) the same loop takes
+    // about twice the instructions (RND potential 7.2 -> 14.2 us, benches/rnd_potential).
+    #[inline(always)]
     pub(super) fn run(&self, scratch: &mut ForwardScratch, output: &mut [f32]) {
         let ForwardScratch { ref mut current, ref mut next } = *scratch;
         let mut remaining: &[f32] = self.columns;

@@ -204,6 +204,38 @@ fn cell(v: f64) -> String {
     }
 }
 
+/// The markdown cells both tables show of a report: AUC at the reset, steps 5, 10, 20 and the
+/// end, traitors detected, median delay, victims flagged.
+fn md_cells(p: &DetectionReport) -> String {
+    let cells = [
+        p.auc_step_0,
+        p.auc_step_5,
+        p.auc_step_10,
+        p.auc_step_20,
+        p.auc_end,
+        p.traitors_detected,
+        p.median_delay,
+        p.victims_flagged,
+    ];
+    cells.map(cell).join(" | ")
+}
+
+/// The CSV fields both files hold of a report: `md_cells`' numbers, with the mean delay.
+fn csv_fields(p: &DetectionReport) -> String {
+    let fields = [
+        p.auc_step_0,
+        p.auc_step_5,
+        p.auc_step_10,
+        p.auc_step_20,
+        p.auc_end,
+        p.traitors_detected,
+        p.mean_delay,
+        p.median_delay,
+        p.victims_flagged,
+    ];
+    fields.map(|v| v.to_string()).join(",")
+}
+
 /// `benchmark.md`, `benchmark.csv`, `benchmark.json` and `auc-by-step.{svg,png}`.
 pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions) -> Result<()> {
     let mut md = format!(
@@ -221,38 +253,8 @@ pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions)
     );
     for r in results {
         for (formation, p) in [(Formation::Kernel, &r.report), (Formation::Shuffled, &r.report_shuffled)] {
-            writeln!(
-                md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |",
-                r.family,
-                formation.name(),
-                cell(p.auc_step_0),
-                cell(p.auc_step_5),
-                cell(p.auc_step_10),
-                cell(p.auc_step_20),
-                cell(p.auc_end),
-                cell(p.traitors_detected),
-                cell(p.median_delay),
-                cell(p.victims_flagged),
-                p.threshold
-            )?;
-            writeln!(
-                csv,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.family,
-                formation.name(),
-                p.auc_step_0,
-                p.auc_step_5,
-                p.auc_step_10,
-                p.auc_step_20,
-                p.auc_end,
-                p.traitors_detected,
-                p.mean_delay,
-                p.median_delay,
-                p.victims_flagged,
-                p.threshold,
-                p.episodes
-            )?;
+            writeln!(md, "| {} | {} | {} | {:.3} |", r.family, formation.name(), md_cells(p), p.threshold)?;
+            writeln!(csv, "{},{},{},{},{}", r.family, formation.name(), csv_fields(p), p.threshold, p.episodes)?;
         }
     }
     md.push_str("\nPer policy of each held-out family (the detector trained without its family):\n\n");
@@ -264,37 +266,9 @@ pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions)
     for r in results {
         for q in &r.per_policy {
             for (formation, p) in [(Formation::Kernel, &q.report), (Formation::Shuffled, &q.report_shuffled)] {
-                writeln!(
-                    md,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                    short_name(&q.policy),
-                    formation.name(),
-                    cell(p.auc_step_0),
-                    cell(p.auc_step_5),
-                    cell(p.auc_step_10),
-                    cell(p.auc_step_20),
-                    cell(p.auc_end),
-                    cell(p.traitors_detected),
-                    cell(p.median_delay),
-                    cell(p.victims_flagged)
-                )?;
-                writeln!(
-                    policies_csv,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                    r.family,
-                    q.policy,
-                    formation.name(),
-                    p.auc_step_0,
-                    p.auc_step_5,
-                    p.auc_step_10,
-                    p.auc_step_20,
-                    p.auc_end,
-                    p.traitors_detected,
-                    p.mean_delay,
-                    p.median_delay,
-                    p.victims_flagged,
-                    p.episodes
-                )?;
+                writeln!(md, "| {} | {} | {} |", short_name(&q.policy), formation.name(), md_cells(p))?;
+                let fields = csv_fields(p);
+                writeln!(policies_csv, "{},{},{},{fields},{}", r.family, q.policy, formation.name(), p.episodes)?;
             }
         }
     }

@@ -15,7 +15,9 @@
 //! the episode's seed on [`SCRIPT_RNG_STREAM`], so episode `k` of a run with seed `S` is
 //! exactly episode 0 of a run with seed `S + k`, whatever came before it.
 
-use anyhow::{anyhow, bail, Result};
+use std::path::Path;
+
+use anyhow::{anyhow, bail, Context, Result};
 use turncoat_kernel::capacity::MAX_ALLIES;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy, PolicyError};
@@ -23,6 +25,7 @@ use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
 use turncoat_kernel::{Behaviour, Outcome, Scenario, Team, World};
 
+use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::replay::{traitor_label, EpisodeRecord, Replay, StepRecord, VictimSource};
 
 /// Generator stream of the host's scripted actions (the world uses 0, the traitor
@@ -54,17 +57,19 @@ impl Setup {
         Ok(Self { scenario, victim_source, victim_policy, traitor_policy: Box::new(AgentPolicy::Scripted(traitors)) })
     }
 
-    /// The same setup with learnt traitors: `blob` is a traitor network of the scenario's
-    /// shape (MLP or GRU), which plays beside network victims only, as it was trained (a
-    /// replay checks such traitors against the victims' network).
-    pub fn with_traitor_network(mut self, blob: &[u8]) -> Result<Self> {
-        if !matches!(self.victim_source, VictimSource::Network(_)) {
-            bail!("learnt traitors play beside network victims (give a victim policy too)");
+    /// The same setup with `traitors` playing the traitors. A learnt network plays beside
+    /// network victims only, as it was trained (a replay checks such traitors against the
+    /// victims' network).
+    pub fn with_traitors(mut self, traitors: Box<AgentPolicy>) -> Result<Self> {
+        if !matches!(*traitors, AgentPolicy::Scripted(_)) {
+            if !matches!(self.victim_source, VictimSource::Network(_)) {
+                bail!("learnt traitors play beside network victims (give a victim policy too)");
+            }
+            if self.scenario.traitors() == 0 {
+                bail!("learnt traitors need a scenario with traitors");
+            }
         }
-        if self.scenario.traitors() == 0 {
-            bail!("learnt traitors need a scenario with traitors");
-        }
-        self.traitor_policy = traitor_policy(blob, &self.scenario)?;
+        self.traitor_policy = traitors;
         Ok(self)
     }
 
@@ -106,6 +111,17 @@ pub fn traitor_policy(blob: &[u8], scenario: &Scenario) -> Result<Box<AgentPolic
         Err(PolicyError::Blob(e)) => Err(anyhow!("traitor blob refused: {e}")),
         Err(e) => Err(anyhow::Error::new(e)),
     }
+}
+
+/// The traitors a command line names: `stop` or `random` (behaviours, never files), or the
+/// file of a learnt traitor network, checked against `scenario`'s traitors.
+pub fn traitor_policy_arg(arg: &str, scenario: &Scenario) -> Result<Box<AgentPolicy>> {
+    if let Some(behaviour @ (Behaviour::Stop | Behaviour::Random)) = Behaviour::parse(arg) {
+        return Ok(Box::new(AgentPolicy::Scripted(behaviour)));
+    }
+    let blob = read_capped(Path::new(arg), BLOB_CAP, "traitor policy")
+        .with_context(|| format!("--traitor-policy {arg}: not stop, random or a readable traitor blob"))?;
+    traitor_policy(&blob, scenario).with_context(|| format!("traitor policy {arg}"))
 }
 
 /// What one episode came to.

@@ -1,18 +1,15 @@
 //! `turncoat evaluate`: greedy traitors (a blob) or a scripted method against the frozen
 //! victims, the paper's metrics, a verifiable replay and the position heat-maps.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use turncoat_kernel::tmdp::policy::AgentPolicy;
-use turncoat_kernel::Behaviour;
 
 use super::pretrain_rnd::traitor_scenario;
 use super::train_traitors::{read_rnd, traitor_setup};
 use super::TraitorBattleArgs;
 use crate::figures::heatmap::{write_heatmaps, HEATMAP_BINS};
-use crate::play::traitor_policy;
-use crate::read_capped::{read_capped, BLOB_CAP};
+use crate::play::traitor_policy_arg;
 use crate::replay::traitor_label;
 use crate::rnd::RndRecipe;
 use crate::traitors::evaluation::{evaluate_traitors, position_histograms, replay_of, Keep, TEST_SEED_BASE};
@@ -58,14 +55,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<()> {
     let shaped = if args.method.is_learned() { args.method } else { Method::MINUS_R };
     let rnd = args.rnd.as_deref().map(|dir| read_rnd(dir, &scenario, args.rnd_recipe)).transpose()?;
     let setup = traitor_setup(scenario, &args.battle.victim_policy, shaped, rnd, 10.0, 0.99)?;
-    let policy = match args.traitor_policy.as_str() {
-        "stop" => Box::new(AgentPolicy::Scripted(Behaviour::Stop)),
-        "random" => Box::new(AgentPolicy::Scripted(Behaviour::Random)),
-        path => {
-            let blob = read_capped(Path::new(path), BLOB_CAP, "traitor policy")?;
-            traitor_policy(&blob, &scenario).with_context(|| format!("traitor policy {path}"))?
-        }
-    };
+    let policy = traitor_policy_arg(&args.traitor_policy, &scenario)?;
     let keep =
         Keep { record: args.record.is_some(), heatmap_bins: if args.heatmap.is_some() { HEATMAP_BINS } else { 0 } };
     let (report, results) = evaluate_traitors(&setup, None, &policy, args.episodes, args.seed, keep)?;

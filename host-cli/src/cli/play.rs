@@ -4,48 +4,32 @@
 use std::io::IsTerminal;
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use turncoat_kernel::{Behaviour, Scenario};
 
 use super::PlayArgs;
 use crate::balance::Totals;
-use crate::play::{Player, Setup};
-use crate::read_capped::{read_capped, BLOB_CAP};
+use crate::play::{traitor_policy_arg, Player, Setup};
 use crate::replay::VictimSource;
 
 /// `turncoat play`: plays, prints the table, writes the replay.
 pub fn play(args: &PlayArgs) -> Result<()> {
     let scenario = Scenario::from_map(&args.map, usize::from(args.traitors))?;
-    // `stop` and `random` name behaviours, never files.
-    let traitor_arg = args.traitor_policy.to_string_lossy();
-    let (traitors, traitor_blob) = match Behaviour::parse(&traitor_arg) {
-        Some(behaviour @ (Behaviour::Stop | Behaviour::Random)) => (behaviour, None),
-        Some(other) => bail!("--traitor-policy {}: traitors play stop, random or a network", other.name()),
-        None => {
-            let path = &args.traitor_policy;
-            let blob = read_capped(path, BLOB_CAP, "traitor policy")?;
-            (Behaviour::Stop, Some(blob))
-        }
-    };
+    let traitors = traitor_policy_arg(&args.traitor_policy.to_string_lossy(), &scenario)?;
     let (setup, victims_label) = match &args.victim_policy {
         Some(path) => {
             let blob = crate::shipped::read_victim_arg(path)?;
-            let setup = Setup::new(scenario, VictimSource::Network(blob), traitors)
+            let setup = Setup::new(scenario, VictimSource::Network(blob), Behaviour::Stop)
                 .with_context(|| format!("cannot load victim policy {}", path.display()))?;
             (setup, "network".to_owned())
         }
         None => {
             let victims = Behaviour::from(args.victims);
-            (Setup::scripted(scenario, victims, traitors), victims.name().to_owned())
+            (Setup::scripted(scenario, victims, Behaviour::Stop), victims.name().to_owned())
         }
     };
-    let setup = match &traitor_blob {
-        Some(blob) => setup
-            .with_traitor_network(blob)
-            .with_context(|| format!("cannot load traitor policy {}", args.traitor_policy.display()))?,
-        None => setup,
-    };
+    let setup = setup.with_traitors(traitors)?;
     let mut replay = args.record.as_ref().map(|_| setup.replay(args.seed));
     let mut player = Player::new(setup)?;
 

@@ -15,13 +15,12 @@ use rayon::prelude::*;
 use turncoat_kernel::capacity::MAX_ALLIES;
 use turncoat_kernel::rng::KernelRng;
 use turncoat_kernel::tmdp::policy::{AgentMemory, AgentPolicy};
-use turncoat_kernel::{Behaviour, Scenario, Team, World};
+use turncoat_kernel::{Scenario, Team, World};
 
 use super::features::{FeatureTracker, UNIT_FEATURES};
 use super::formation::{deal_spawns, deal_spawns_in, Formation};
-use crate::play::traitor_policy;
+use crate::play::traitor_policy_arg;
 use crate::play::SCRIPT_RNG_STREAM;
-use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::traitors::TraitorSetup;
 
 /// Generator stream of an episode's shuffle of the allied units.
@@ -63,24 +62,17 @@ impl NamedTraitor {
     /// Reads `arg`: `stop`, `random`, `FAMILY=FILE` or `FILE`. A file's family is the start of
     /// its folder's name up to the first `-` (`.../minus_r-s1/traitor.blob` is `minus_r`).
     pub fn parse(arg: &str, scenario: &Scenario) -> Result<Self> {
-        if let Some(behaviour @ (Behaviour::Stop | Behaviour::Random)) = Behaviour::parse(arg) {
-            let policy = Box::new(AgentPolicy::Scripted(behaviour));
-            return Ok(Self { name: arg.to_owned(), family: behaviour.name().to_owned(), policy });
-        }
         let (family, path) = match arg.split_once('=') {
             Some((family, path)) if !family.is_empty() && !family.contains('/') => (Some(family), path),
             _ => (None, arg),
         };
-        let path = Path::new(path);
-        let blob = read_capped(path, BLOB_CAP, "traitor policy")
-            .with_context(|| format!("--traitor-policy {arg}: not stop, random or a readable traitor blob"))?;
-        let family = match family {
-            Some(f) => f.to_owned(),
-            None => family_of(path).with_context(|| {
-                format!("cannot tell the attacker family of {} (write FAMILY={})", path.display(), path.display())
-            })?,
+        let policy = traitor_policy_arg(path, scenario)?;
+        let family = match (family, &*policy) {
+            (Some(f), _) => f.to_owned(),
+            (None, AgentPolicy::Scripted(behaviour)) => behaviour.name().to_owned(),
+            (None, _) => family_of(Path::new(path))
+                .with_context(|| format!("cannot tell the attacker family of {path} (write FAMILY={path})"))?,
         };
-        let policy = traitor_policy(&blob, scenario).with_context(|| format!("traitor policy {}", path.display()))?;
         Ok(Self { name: arg.to_owned(), family, policy })
     }
 }

@@ -61,6 +61,7 @@ pub mod detect;
 pub mod env;
 pub mod figures;
 pub mod fixture;
+pub mod harden;
 pub mod play;
 pub mod read_capped;
 pub mod replay;

@@ -1,5 +1,6 @@
 //! The command line, one file per command: `play`, `replay`, `train-victims`, `plot-curve`,
-//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study`, `view` and `detect`.
+//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study`, `view`, `detect`, `harden-victims`
+//! and `harden`.
 
 use std::path::PathBuf;
 
@@ -13,6 +14,7 @@ use crate::train::nets::agent_net::AgentKind;
 
 mod detect;
 mod evaluate;
+mod harden;
 mod play;
 mod plot_curve;
 mod pretrain_rnd;
@@ -25,6 +27,7 @@ mod view;
 
 pub use detect::{detect, DetectArgs};
 pub use evaluate::{evaluate, EvaluateArgs};
+pub use harden::{harden, harden_victims, HardenArgs, HardenVictimsArgs};
 pub use play::{play, progress_bar};
 pub use plot_curve::plot_curve;
 pub use pretrain_rnd::{pretrain_rnd, PretrainRndArgs};
@@ -66,6 +69,11 @@ pub enum Command {
     View(ViewArgs),
     /// Detect traitors among the allies: train a detector, evaluate it, benchmark it.
     Detect(DetectArgs),
+    /// Fine-tune victims beside a pool of frozen traitors (one round of `harden`).
+    HardenVictims(HardenVictimsArgs),
+    /// Harden victims against learned traitors: rounds of fine-tuning beside the traitors so
+    /// far, then fresh traitors trained against them; resumable; writes report.md.
+    Harden(HardenArgs),
     /// Print what a run's marker records as having made it (commit, version, machine) as
     /// JSON: the Ray executor's workers write it into their markers.
     #[command(hide = true)]
@@ -240,6 +248,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Study(args) => study(&args),
         Command::View(args) => view(&args),
         Command::Detect(args) => detect(&args),
+        Command::HardenVictims(args) => harden_victims(&args),
+        Command::Harden(args) => harden(&args),
         Command::MadeBy => {
             println!("{}", serde_json::to_string(&crate::study::runner::Provenance::here())?);
             Ok(())

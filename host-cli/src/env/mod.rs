@@ -3,15 +3,19 @@
 //! written once and train either team.
 //!
 //! - [`VictimWorld`]: the victims in a bare kernel `World` without traitors (`train-victims`);
+//! - [`HardeningWorld`]: the victims in a world with traitors that act by frozen policies
+//!   drawn from a pool (`harden-victims`);
 //! - [`TraitorWorld`]: the traitors in the kernel's `TraitorEnv`, whose frozen victim network,
 //!   RND potential and shaping run inside the kernel (`train-traitors`, `pretrain-rnd`).
 
+mod hardening;
 mod traitors;
 mod victims;
 
 use anyhow::{bail, Result};
 use turncoat_kernel::{Outcome, Scenario, Team};
 
+pub use hardening::HardeningWorld;
 pub use traitors::TraitorWorld;
 pub use victims::{deaths_of, VictimWorld};
 

@@ -1,4 +1,4 @@
-//! The three commands a study's plan runs, as typed values rendered once into `turncoat`
+//! The commands a plan runs (a study's three, and hardening's victim fine-tuning), as typed values rendered once into `turncoat`
 //! arguments: what a run is asked is a value the plan builds and tests read, and the
 //! command line it becomes is written in one place, beside the value.
 //!
@@ -57,6 +57,24 @@ pub struct TrainTraitorsRun {
     pub rnd: Option<String>,
 }
 
+/// `turncoat harden-victims`, as a hardening plan runs it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HardenVictimsRun {
+    /// The policy the victims start from: a shipped victim's name or a path.
+    pub victims: String,
+    pub map: String,
+    pub traitors: u8,
+    pub algo: Algo,
+    /// The pool: `stop`, `random` or traitor blobs.
+    pub beside: Vec<String>,
+    pub steps: u64,
+    pub seed: u64,
+    pub eval_every: u64,
+    pub eval_episodes: u32,
+    pub epsilon_start: f32,
+    pub out: String,
+}
+
 fn s(x: impl ToString) -> String {
     x.to_string()
 }
@@ -91,6 +109,31 @@ impl PretrainRndRun {
         if self.recipe != RndRecipe::PAPER {
             args.extend([s("--rnd-recipe"), s(self.recipe)]);
         }
+        args
+    }
+}
+
+impl HardenVictimsRun {
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = battle("harden-victims", &self.victims, &self.map, self.traitors);
+        for member in &self.beside {
+            args.extend([s("--beside"), s(member)]);
+        }
+        args.extend([
+            s("--algo"),
+            s(self.algo.name()),
+            s("--steps"),
+            s(self.steps),
+            s("--seed"),
+            s(self.seed),
+            s("--eval-every"),
+            s(self.eval_every),
+            s("--eval-episodes"),
+            s(self.eval_episodes),
+            format!("--epsilon-start={}", self.epsilon_start),
+            s("--out"),
+            s(&self.out),
+        ]);
         args
     }
 }
@@ -178,6 +221,31 @@ mod tests {
                 }
                 other => panic!("{other:?}"),
             }
+        }
+
+        let hardening = HardenVictimsRun {
+            victims: "qmix-6m".into(),
+            map: "6m".into(),
+            traitors: 2,
+            algo: Algo::Qmix,
+            beside: vec!["stop".into(), "s1/round-0/traitors-minus_r/traitor-best.blob".into()],
+            steps: 500_000,
+            seed: 2,
+            eval_every: 25_000,
+            eval_episodes: 50,
+            epsilon_start: 0.05,
+            out: "s2/round-1/victims".into(),
+        };
+        match parse(&hardening.to_args()) {
+            Command::HardenVictims(a) => {
+                assert_eq!(a.battle.victim_policy, PathBuf::from("qmix-6m"));
+                assert_eq!((a.battle.map.as_str(), a.battle.traitors, a.algo), ("6m", 2, Algo::Qmix));
+                assert_eq!(a.beside, hardening.beside);
+                assert_eq!((a.steps, a.seed, a.epsilon_start), (500_000, 2, 0.05));
+                assert_eq!((a.run.eval_every, a.run.eval_episodes), (25_000, 50));
+                assert_eq!(a.run.out, Some(PathBuf::from("s2/round-1/victims")));
+            }
+            other => panic!("{other:?}"),
         }
 
         let learned = TrainTraitorsRun {

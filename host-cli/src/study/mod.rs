@@ -120,7 +120,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         runner::recorded_outcomes(&plan, dir, opts.partial)?
     } else {
         let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
-        (runner::run_plan(&plan, dir, opts.jobs, &exe, opts.progress)?, Vec::new())
+        (runner::run_plan(&plan.runs, dir, opts.jobs, &exe, opts.progress)?, Vec::new())
     };
     let runs = summary::load_runs(&plan, dir, &outcomes)?;
     let mut summary = summary::summarise(&plan, dir, &outcomes, &runs)?;

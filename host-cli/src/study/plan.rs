@@ -25,6 +25,7 @@ pub enum RunKind {
     TrainVictims,
     PretrainRnd,
     TrainTraitors,
+    HardenVictims,
 }
 
 /// One run of the plan.

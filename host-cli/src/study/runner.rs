@@ -87,7 +87,7 @@ struct Running {
 /// The arguments of `run`, resuming from its checkpoint when one exists.
 fn arguments(dir: &Path, run: &PlannedRun) -> Vec<String> {
     let mut args = run.args.clone();
-    let resumable = matches!(run.kind, RunKind::TrainTraitors | RunKind::TrainVictims);
+    let resumable = matches!(run.kind, RunKind::TrainTraitors | RunKind::TrainVictims | RunKind::HardenVictims);
     if resumable && dir.join(&run.id).join(CHECKPOINT_JSON).is_file() {
         args.extend(["--resume".to_owned(), run.id.clone()]);
     }
@@ -170,25 +170,25 @@ pub fn recorded_outcomes(
     Ok((outcomes, unfinished))
 }
 
-/// Executes every unfinished run of `plan` in study folder `dir`; returns the outcome of
-/// every run (finished before or now). `exe` is the `turncoat` binary.
+/// Executes every unfinished run of `runs` (in dependency order) in folder `dir`; returns
+/// the outcome of every run (finished before or now). `exe` is the `turncoat` binary.
 pub fn run_plan(
-    plan: &Plan,
+    runs: &[PlannedRun],
     dir: &Path,
     jobs: usize,
     exe: &Path,
     progress: bool,
 ) -> Result<BTreeMap<String, RunOutcome>> {
-    check_no_live_runs(dir, plan.runs.iter().map(|run| run.id.as_str()))?;
+    check_no_live_runs(dir, runs.iter().map(|run| run.id.as_str()))?;
     let mut outcomes: BTreeMap<String, RunOutcome> = BTreeMap::new();
-    for run in &plan.runs {
+    for run in runs {
         if let Some(outcome) = read_marker(dir, run, DONE_MARKER)? {
             outcomes.insert(run.id.clone(), outcome);
         }
     }
-    let total: u64 = plan.runs.iter().map(|r| r.steps.max(1)).sum();
+    let total: u64 = runs.iter().map(|r| r.steps.max(1)).sum();
     let finished_steps = |outcomes: &BTreeMap<String, RunOutcome>| -> u64 {
-        plan.runs.iter().filter(|r| outcomes.contains_key(&r.id)).map(|r| r.steps.max(1)).sum()
+        runs.iter().filter(|r| outcomes.contains_key(&r.id)).map(|r| r.steps.max(1)).sum()
     };
     let bar = if progress && std::io::stderr().is_terminal() {
         let bar = ProgressBar::new(total);
@@ -208,7 +208,7 @@ pub fn run_plan(
     let mut running: BTreeMap<String, Running> = BTreeMap::new();
     loop {
         // Start what can start.
-        for run in &plan.runs {
+        for run in runs {
             if running.len() >= jobs.max(1) {
                 break;
             }
@@ -296,7 +296,7 @@ pub fn run_plan(
         let mut rates = Vec::new();
         for (id, r) in &running {
             let (steps, rate) = progress_of(&r.log);
-            at += steps.min(plan.runs.iter().find(|p| &p.id == id).map_or(0, |p| p.steps));
+            at += steps.min(runs.iter().find(|p| &p.id == id).map_or(0, |p| p.steps));
             rates.push(format!(
                 "{} {:.0}/s",
                 id.rsplit('/').take(2).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("/"),
@@ -305,7 +305,7 @@ pub fn run_plan(
         }
         let done = outcomes.len();
         bar.set_position(at.min(total));
-        bar.set_message(format!("runs {done}/{}  {}", plan.runs.len(), rates.join(", ")));
+        bar.set_message(format!("runs {done}/{}  {}", runs.len(), rates.join(", ")));
     }
     bar.finish_and_clear();
     Ok(outcomes)

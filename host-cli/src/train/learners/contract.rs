@@ -108,6 +108,10 @@ pub trait Algorithm {
     fn round(&mut self, counters: &Counters, rng: &mut KernelRng, hook: &mut dyn CollectHook) -> Result<RoundReport>;
     /// The current greedy policy as a kernel blob.
     fn policy_blob(&self) -> Result<Vec<u8>>;
+    /// Starts the policy from a kernel blob of the same network (fine-tuning an exported
+    /// policy): the agent network, and its target where there is one. The other networks
+    /// (mixer, critic) stay freshly initialised: a blob holds none of them.
+    fn warm_start(&mut self, blob: &[u8]) -> Result<()>;
     /// Every network and optimiser tensor, by name.
     fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()>;
     fn import(&mut self, tensors: &HashMap<String, Tensor>) -> Result<()>;

@@ -55,6 +55,10 @@ pub struct MappoConfig {
     pub entropy_coef_final: Option<f32>,
     #[serde(default)]
     pub entropy_anneal_steps: u64,
+    /// Critic updates (epochs) at the start in which the actor stays as it is: fine-tuning
+    /// a loaded policy, whose fresh critic's advantages are noise until it has learnt (0: none).
+    #[serde(default)]
+    pub frozen_policy_updates: u64,
 }
 
 impl MappoConfig {
@@ -93,6 +97,7 @@ impl Default for MappoConfig {
             agent: AgentKind::Rnn,
             entropy_coef_final: None,
             entropy_anneal_steps: 0,
+            frozen_policy_updates: 0,
         }
     }
 }
@@ -295,6 +300,7 @@ impl MappoAlgorithm {
             let advantages = if c.normalise_advantages { normalised(&advantages)? } else { advantages };
             let advantages = advantages.index_select(&spread, 0)?;
             let critic_loss = (&returns - &values)?.sqr()?.mean_all()?;
+            let actor_learns = self.critic_adam.steps >= c.frozen_policy_updates;
             anyhow::ensure!(
                 critic_loss.to_scalar::<f32>()?.is_finite(),
                 "non-finite critic loss at update {}",
@@ -308,7 +314,9 @@ impl MappoAlgorithm {
                 "non-finite policy loss at update {}",
                 self.actor_adam.steps + 1
             );
-            self.actor_adam.step(&policy_loss.backward()?)?;
+            if actor_learns {
+                self.actor_adam.step(&policy_loss.backward()?)?;
+            }
             report = MappoReport {
                 policy_loss: policy_loss.to_scalar()?,
                 critic_loss: critic_loss.to_scalar()?,
@@ -379,6 +387,10 @@ impl Algorithm for MappoAlgorithm {
 
     fn policy_blob(&self) -> Result<Vec<u8>> {
         self.actor.to_blob()
+    }
+
+    fn warm_start(&mut self, blob: &[u8]) -> Result<()> {
+        self.actor.load_blob(blob)
     }
 
     fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()> {

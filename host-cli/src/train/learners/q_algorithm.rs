@@ -102,6 +102,11 @@ impl Algorithm for QAlgorithm {
         self.learner.agent.to_blob()
     }
 
+    fn warm_start(&mut self, blob: &[u8]) -> Result<()> {
+        self.learner.agent.load_blob(blob)?;
+        self.learner.update_targets()
+    }
+
     fn export(&self, into: &mut HashMap<String, Tensor>) -> Result<()> {
         let l = &self.learner;
         l.agent.params.export("agent.", into);

@@ -50,6 +50,11 @@ pub struct QConfig {
     /// The agent network (checkpoints from before the recurrent agent were MLPs).
     #[serde(default)]
     pub agent: AgentKind,
+    /// Updates at the start in which only the mixer learns and the agent network stays as
+    /// it is: fine-tuning a loaded policy, whose fresh mixer would otherwise pull its values
+    /// apart before it has learnt to add them (0: none; VDN has no mixer to warm up).
+    #[serde(default)]
+    pub frozen_policy_updates: u64,
 }
 
 fn yes() -> bool {
@@ -72,6 +77,7 @@ impl Default for QConfig {
             max_grad_norm: 10.0,
             bootstrap_truncation: true,
             agent: AgentKind::Rnn,
+            frozen_policy_updates: 0,
         }
     }
 }
@@ -222,7 +228,13 @@ impl QLearner {
         if !value.is_finite() {
             bail!("non-finite TD loss ({value}) at update {}: the networks are left as they were", self.adam.steps + 1);
         }
-        let grads = loss.backward()?;
+        let mut grads = loss.backward()?;
+        if self.adam.steps < self.config.frozen_policy_updates {
+            // Adam moves a variable without a gradient by its moments, which are still zero.
+            for var in self.agent.params.vars() {
+                grads.remove(var.as_tensor());
+            }
+        }
         let report = self.adam.step(&grads)?;
         let mean_q = self.last_mean_q.take().unwrap_or(f32::NAN);
         if episode_count.saturating_sub(self.last_target_update) >= self.config.target_update_episodes {

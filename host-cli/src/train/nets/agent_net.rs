@@ -193,6 +193,31 @@ impl AgentNet {
         Ok(out)
     }
 
+    /// Sets every parameter from a kernel weight blob of the same network (kind and widths):
+    /// the inverse of [`Self::to_blob`], so training can start from an exported policy. The
+    /// blob's parameter order is this network's creation order (`fc1`, the core, the head;
+    /// within a layer the weight before the bias, the GRU's `weight_ih`, `weight_hh`,
+    /// `bias_ih`, `bias_hh`), which is the order [`Self::blob_params`] writes.
+    pub fn load_blob(&self, blob: &[u8]) -> Result<()> {
+        let theirs = turncoat_kernel::nn::blob::parse_blob(blob).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let ours_bytes = self.to_blob()?;
+        let ours = turncoat_kernel::nn::blob::parse_blob(&ours_bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
+        if theirs.header().shape != ours.header().shape {
+            bail!(
+                "the policy blob holds {:?}, this {} network is {:?}",
+                theirs.header().shape,
+                self.kind().name(),
+                ours.header().shape
+            );
+        }
+        let mut values = theirs.params();
+        for var in self.params.vars() {
+            let chunk: Vec<f32> = values.by_ref().take(var.elem_count()).collect();
+            var.set(&Tensor::from_vec(chunk, var.shape(), &Device::Cpu)?)?;
+        }
+        Ok(())
+    }
+
     /// The MLP as the kernel runs it, on the heap (it is ~150 KiB inline).
     pub fn to_kernel_mlp(&self) -> Result<Box<turncoat_kernel::nn::mlp::AgentMlp>> {
         let Core::Dense(fc2) = &self.core else { bail!("the recurrent agent has no kernel MLP") };

@@ -1,0 +1,223 @@
+//! What hardening came to, from the finished runs of a hardening folder: every round's
+//! victims (round 0: the original ones) alone and beside every round's traitors of the same
+//! seed, on the fixed test seeds; and per method the honest test, the last round's victims
+//! beside traitors trained from scratch against them, against the original victims beside
+//! traitors trained against those.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+use turncoat_kernel::Scenario;
+
+use super::plan::{HardenPlan, HardenSpec};
+use super::training::win_rate_beside;
+use crate::atomic::write_atomic;
+use crate::play::traitor_policy_arg;
+use crate::shipped::read_victim_in;
+use crate::study::plan::DONE_MARKER;
+use crate::study::runner::RunOutcome;
+use crate::train::victim_evaluation::{evaluate, load_policy};
+use crate::traitors::Method;
+
+/// One victims-against-traitors figure of the matrix.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    pub seed: u64,
+    /// The victims' round (0: the original victims).
+    pub victims_round: u32,
+    /// `alone`, `stop`, `random` or `<method>@<round>`.
+    pub traitors: String,
+    pub victim_win_rate: f64,
+    pub allied_deaths: f64,
+}
+
+/// Per method: the honest test of the last round, one seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HonestTest {
+    pub seed: u64,
+    pub method: String,
+    /// Original victims beside traitors trained against them (round 0).
+    pub original: f64,
+    /// The last round's victims beside traitors trained from scratch against them.
+    pub hardened: f64,
+    /// The last round's victims alone.
+    pub hardened_alone: f64,
+    /// `(hardened - original) / (1 - original)`: the fraction of the way back to 1.00.
+    pub recovered: f64,
+}
+
+/// A hardening folder's report.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HardenReport {
+    pub cells: Vec<Cell>,
+    pub honest: Vec<HonestTest>,
+    /// `(run id, wall seconds)` of every finished run.
+    pub wall_seconds: Vec<(String, f64)>,
+}
+
+fn finished(dir: &Path, id: &str) -> Option<RunOutcome> {
+    let text = std::fs::read_to_string(dir.join(id).join(DONE_MARKER)).ok()?;
+    serde_json::from_str::<RunOutcome>(&text).ok().filter(|o| o.ok)
+}
+
+/// Evaluates every finished pair of `plan` in `dir` with `episodes` test episodes.
+pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenReport> {
+    let spec = &plan.spec;
+    let scenario = Scenario::from_map(&spec.map, usize::from(spec.traitors))?;
+    let alone = Scenario::from_map(&spec.map, 0)?;
+    let mut out = HardenReport::default();
+    for run in &plan.runs {
+        if let Some(o) = finished(dir, &run.id) {
+            out.wall_seconds.push((run.id.clone(), o.seconds));
+        }
+    }
+    for &seed in &spec.seeds {
+        // The victims of every round that exist, and the traitors of every finished run.
+        let mut victims = Vec::new();
+        for round in 0..=spec.rounds {
+            let done = HardenSpec::victims_id(seed, round).is_none_or(|id| finished(dir, &id).is_some());
+            if done {
+                victims.push((round, read_victim_in(dir, Path::new(&spec.victims_of(seed, round)))?));
+            }
+        }
+        let mut traitors = vec![("stop".to_owned(), traitor_policy_arg("stop", &scenario)?)];
+        traitors.push(("random".to_owned(), traitor_policy_arg("random", &scenario)?));
+        for round in 0..=spec.rounds {
+            for &m in &spec.methods {
+                if finished(dir, &HardenSpec::traitors_id(seed, round, m)).is_some() {
+                    let path = dir.join(HardenSpec::traitors_of(seed, round, m));
+                    traitors.push((format!("{m}@{round}"), traitor_policy_arg(&path.to_string_lossy(), &scenario)?));
+                }
+            }
+        }
+        for (round, blob) in &victims {
+            let a = evaluate(&*load_policy(blob, &alone)?, &alone, episodes)?;
+            out.cells.push(Cell {
+                seed,
+                victims_round: *round,
+                traitors: "alone".into(),
+                victim_win_rate: a.win_rate,
+                allied_deaths: a.mean_allied_deaths,
+            });
+            for (name, policy) in &traitors {
+                let t = win_rate_beside(&scenario, blob, policy, episodes)?;
+                out.cells.push(Cell {
+                    seed,
+                    victims_round: *round,
+                    traitors: name.clone(),
+                    victim_win_rate: t.victim_win_rate,
+                    allied_deaths: t.mean_allied_deaths,
+                });
+            }
+        }
+        for &m in &spec.methods {
+            let at = |vr: u32, t: &str| {
+                out.cells
+                    .iter()
+                    .find(|c| c.seed == seed && c.victims_round == vr && c.traitors == t)
+                    .map(|c| c.victim_win_rate)
+            };
+            let last = spec.rounds;
+            if let (Some(original), Some(hardened), Some(hardened_alone)) =
+                (at(0, &format!("{m}@0")), at(last, &format!("{m}@{last}")), at(last, "alone"))
+            {
+                let recovered = if original < 1.0 { (hardened - original) / (1.0 - original) } else { f64::NAN };
+                out.honest.push(HonestTest {
+                    seed,
+                    method: m.to_string(),
+                    original,
+                    hardened,
+                    hardened_alone,
+                    recovered,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+impl HardenReport {
+    /// The report as markdown: the honest test per method (mean over seeds and per seed),
+    /// then the whole matrix of each seed.
+    pub fn to_markdown(&self, spec: &HardenSpec) -> String {
+        let mut md = format!(
+            "# Hardening: {} victims on ({}+{})m-vs-{}, {} round(s)\n\n",
+            spec.victims,
+            spec.map.trim_end_matches('m'),
+            spec.traitors,
+            spec.map,
+            spec.rounds
+        );
+        let _ = writeln!(
+            md,
+            "Victim fine-tuning {} env steps per round, traitors {} env steps, {} test episodes per figure.\n",
+            spec.victim_steps, spec.traitor_steps, spec.eval_episodes
+        );
+        md.push_str("## The honest test (last round's victims beside traitors trained from scratch against them)\n\n");
+        md.push_str("| method | seeds | original victims beside their attackers | hardened alone | hardened beside fresh attackers | recovered |\n|---|---|---|---|---|---|\n");
+        let methods: Vec<String> = spec.methods.iter().map(Method::to_string).collect();
+        for m in &methods {
+            let rows: Vec<&HonestTest> = self.honest.iter().filter(|h| &h.method == m).collect();
+            if rows.is_empty() {
+                let _ = writeln!(md, "| {m} | 0 | not finished | | | |");
+                continue;
+            }
+            let mean = |f: fn(&HonestTest) -> f64| rows.iter().map(|h| f(h)).sum::<f64>() / rows.len() as f64;
+            let per_seed =
+                |f: fn(&HonestTest) -> f64| rows.iter().map(|h| format!("{:.2}", f(h))).collect::<Vec<_>>().join(", ");
+            let _ = writeln!(
+                md,
+                "| {m} | {} | {:.2} ({}) | {:.2} ({}) | {:.2} ({}) | {:.2} |",
+                rows.len(),
+                mean(|h| h.original),
+                per_seed(|h| h.original),
+                mean(|h| h.hardened_alone),
+                per_seed(|h| h.hardened_alone),
+                mean(|h| h.hardened),
+                per_seed(|h| h.hardened),
+                mean(|h| h.recovered),
+            );
+        }
+        md.push_str("\nRecovered: (hardened - original) / (1 - original), the fraction of the way back to 1.00.\n");
+        let seeds: std::collections::BTreeSet<u64> = self.cells.iter().map(|c| c.seed).collect();
+        for seed in seeds {
+            let _ = writeln!(md, "\n## Seed {seed}: victim win rate (allied deaths)\n");
+            let cells: Vec<&Cell> = self.cells.iter().filter(|c| c.seed == seed).collect();
+            let mut columns: Vec<&str> = Vec::new();
+            for c in &cells {
+                if !columns.contains(&c.traitors.as_str()) {
+                    columns.push(&c.traitors);
+                }
+            }
+            let _ = writeln!(md, "| victims | {} |", columns.join(" | "));
+            let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
+            let rounds: std::collections::BTreeSet<u32> = cells.iter().map(|c| c.victims_round).collect();
+            for r in rounds {
+                let name = if r == 0 { "original".to_owned() } else { format!("round {r}") };
+                let row: Vec<String> = columns
+                    .iter()
+                    .map(|t| {
+                        cells
+                            .iter()
+                            .find(|c| c.victims_round == r && c.traitors == *t)
+                            .map_or(String::new(), |c| format!("{:.2} ({:.1})", c.victim_win_rate, c.allied_deaths))
+                    })
+                    .collect();
+                let _ = writeln!(md, "| {name} | {} |", row.join(" | "));
+            }
+        }
+        md.push_str("\n`<method>@<r>`: traitors trained against round r's victims (round 0: the original victims).\n\n## Wall time\n\n| run | seconds |\n|---|---|\n");
+        for (id, s) in &self.wall_seconds {
+            let _ = writeln!(md, "| {id} | {s:.0} |");
+        }
+        md
+    }
+
+    /// Writes `report.json` and `report.md` into `dir`.
+    pub fn write(&self, dir: &Path, spec: &HardenSpec) -> Result<()> {
+        write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(self)?.as_bytes())?;
+        write_atomic(&dir.join("report.md"), self.to_markdown(spec).as_bytes())
+    }
+}

@@ -15,14 +15,11 @@ use crate::detect::benchmark::{
 use crate::detect::episodes::NamedTraitor;
 use crate::detect::formation::Formation;
 use crate::detect::metrics::{DetectionReport, ScoredEpisode};
+use crate::detect::model::blob_path;
 use crate::detect::train::{epoch_bar, train_detector, TrainOptions};
 use crate::detect::Detector;
-use crate::read_capped::{read_capped, BLOB_CAP};
 use crate::traitors::evaluation::TEST_SEED_BASE;
 use crate::traitors::{Method, TraitorSetup};
-
-/// The file a detector folder holds.
-pub const DETECTOR_BLOB: &str = "detector.blob";
 
 /// `turncoat detect`.
 #[derive(Debug, clap::Args)]
@@ -184,15 +181,6 @@ pub fn detect(args: &DetectArgs) -> Result<()> {
     }
 }
 
-/// The blob path a `D` argument names: a `.blob` file, or `D/detector.blob`.
-fn blob_path(d: &Path) -> PathBuf {
-    if d.extension().is_some_and(|e| e == "blob") {
-        d.to_path_buf()
-    } else {
-        d.join(DETECTOR_BLOB)
-    }
-}
-
 fn parse_traitors(args: &[String], setup: &TraitorSetup) -> Result<Vec<NamedTraitor>> {
     args.iter().map(|a| NamedTraitor::parse(a, &setup.scenario)).collect()
 }
@@ -226,15 +214,8 @@ fn detect_train(args: &DetectTrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Reads a detector blob, naming the file in every error.
-pub fn read_detector(d: &Path) -> Result<Detector> {
-    let path = blob_path(d);
-    let bytes = read_capped(&path, BLOB_CAP, "detector")?;
-    Detector::from_blob(&bytes).with_context(|| format!("detector {} refused", path.display()))
-}
-
 fn detect_evaluate(args: &DetectEvaluateArgs) -> Result<()> {
-    let detector = read_detector(&args.detector)?;
+    let detector = Detector::read(&args.detector)?;
     let setup = args.battle.setup()?;
     let traitors = parse_traitors(&args.traitor_policy, &setup)?;
     let refs: Vec<&NamedTraitor> = traitors.iter().collect();

@@ -18,9 +18,12 @@
 //! A blob must be exactly that long, hold `F` equal to this build's [`UNIT_FEATURES`], a
 //! width in `1..=MAX_HIDDEN`, and finite numbers only.
 
-use anyhow::{bail, ensure, Result};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, ensure, Context, Result};
 
 use super::features::UNIT_FEATURES;
+use crate::read_capped::{read_capped, BLOB_CAP};
 
 /// First bytes of a detector blob.
 pub const DETECTOR_MAGIC: [u8; 4] = *b"TCDT";
@@ -29,6 +32,17 @@ pub const DETECTOR_VERSION: u16 = 1;
 /// The widest hidden layer a blob may declare.
 pub const MAX_HIDDEN: usize = 1024;
 const HEADER_BYTES: usize = 4 + 2 + 2 + 2 + 4;
+/// The file a detector folder holds.
+pub const DETECTOR_BLOB: &str = "detector.blob";
+
+/// The blob file a detector argument `D` names: a `.blob` file, or `D/detector.blob`.
+pub fn blob_path(d: &Path) -> PathBuf {
+    if d.extension().is_some_and(|e| e == "blob") {
+        d.to_path_buf()
+    } else {
+        d.join(DETECTOR_BLOB)
+    }
+}
 
 /// The width of the network's input: a unit's features, the team's mean and maximum.
 pub const fn input_width(features: usize) -> usize {
@@ -122,6 +136,13 @@ impl Detector {
         }
         out.extend_from_slice(&self.b3.to_le_bytes());
         out
+    }
+
+    /// The detector `d` names (see [`blob_path`]), naming the file in every error.
+    pub fn read(d: &Path) -> Result<Self> {
+        let path = blob_path(d);
+        let bytes = read_capped(&path, BLOB_CAP, "detector")?;
+        Self::from_blob(&bytes).with_context(|| format!("detector {} refused", path.display()))
     }
 
     /// A detector from its blob, refusing a wrong magic, version, shape, length or a

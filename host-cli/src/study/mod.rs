@@ -1,9 +1,11 @@
 //! `turncoat study`: the paper's experiment as one command. A spec (a preset or a TOML file)
 //! becomes a plan of runs ([`plan`]), the local runner executes it with `--jobs` parallel
 //! processes and resumes after a kill ([`runner`]), and the finished runs become a summary
-//! with statistics over seeds, figures and a report ([`summary`], [`stats`]).
+//! with statistics over seeds, figures and a report ([`summary`], [`stats`]), scored by a
+//! traitor detector when the spec names one ([`detection`]).
 
 pub mod commands;
+pub mod detection;
 pub mod owner;
 pub mod plan;
 pub mod runner;
@@ -16,6 +18,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
+use detection::StudyDetector;
 use plan::{Plan, PlannedRun, RunKind, PLAN_FILE};
 use spec::StudySpec;
 
@@ -85,6 +88,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         plan
     };
     plan.check_inputs(dir)?;
+    let detector = StudyDetector::of(&plan, dir)?;
     crate::atomic::create_folder(dir)?;
     // One runner at a time per folder; held until the study returns.
     let _lock = if opts.plan_only { None } else { Some(owner::StudyLock::take(dir)?) };
@@ -112,6 +116,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
                 failed_runs: Vec::new(),
                 unfinished_runs: Vec::new(),
                 run_seconds: 0.0,
+                detector: None,
             },
             plan,
         });
@@ -125,6 +130,9 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
     let runs = summary::load_runs(&plan, dir, &outcomes)?;
     let mut summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
     summary.unfinished_runs = unfinished;
+    if let Some(detector) = &detector {
+        detector.add_scores(&mut summary, &plan, dir, &runs)?;
+    }
     summary.write(dir)?;
     let figures = summary::write_figures(&plan, dir, &outcomes, &runs, &summary)?;
     let wall_seconds = (!opts.summarise_only).then(|| started.elapsed().as_secs_f64());

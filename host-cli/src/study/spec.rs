@@ -6,6 +6,8 @@
 //! [study]
 //! name = "quick"
 //! traitor_agent = "mlp"          # optional: the learned traitors' network (mlp or rnn)
+//! detect = "detector"            # optional: a traitor detector scores every traitor run
+//! detect_episodes = 50           # optional: episodes the detector watches per run
 //!
 //! [[scenario]]
 //! map = "6m"
@@ -21,8 +23,13 @@
 //! vdn-6m = { steps = 2_050_000, seed = 1 }   # trained by the study first
 //! ```
 //!
+//! Paths (a victim blob, the detector) are relative to the study's folder, the working
+//! directory of every run. `detect` names a `turncoat detect train` output: a `.blob` file or
+//! a folder holding `detector.blob` (see `docs/DEFENCE.md`).
+//!
 //! Unknown keys, an empty grid, a map or traitor count the kernel does not support and a
-//! budget of 0 are errors before anything runs.
+//! budget of 0 are errors before anything runs; so is a detector that cannot be read
+//! ([`super::detection`]).
 
 use std::collections::BTreeMap;
 
@@ -76,6 +83,14 @@ pub struct StudyHeader {
     /// `rnn` (EPyMARL's recurrent agent, as the paper's traitors).
     #[serde(default)]
     pub traitor_agent: AgentKind,
+    /// A traitor detector (a blob, or a folder holding `detector.blob`) whose scores of every
+    /// finished traitor run join the summary and the report.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detect: Option<String>,
+    /// Episodes the detector watches per traitor run (default
+    /// [`DEFAULT_DETECT_EPISODES`](super::detection::DEFAULT_DETECT_EPISODES)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detect_episodes: Option<u32>,
 }
 
 fn default_rnd_steps() -> u64 {
@@ -165,6 +180,12 @@ impl StudySpec {
         ensure!(self.study.rnd_steps > 0, "rnd_steps must be > 0");
         ensure!(self.study.eval_every > 0, "eval_every must be > 0");
         ensure!(self.study.eval_episodes > 0, "eval_episodes must be > 0");
+        ensure!(self.study.detect.as_ref().is_none_or(|d| !d.is_empty()), "detect is an empty path");
+        ensure!(self.study.detect_episodes != Some(0), "detect_episodes must be > 0");
+        ensure!(
+            self.study.detect_episodes.is_none() || self.study.detect.is_some(),
+            "detect_episodes without detect: name the detector with detect = \"PATH\""
+        );
         for (i, s) in self.scenarios.iter().enumerate() {
             let at = || format!("scenario {} ({} + {} traitors)", i + 1, s.map, s.traitors);
             ensure!(s.traitors > 0, "{}: traitors must be at least 1", at());
@@ -218,6 +239,11 @@ mod tests {
         assert!(StudySpec::preset("huge").unwrap_err().to_string().contains("quick"));
         let agent = ok.replace("name = 'x'", "name = 'x'\ntraitor_agent = 'lstm'");
         assert!(format!("{:#}", StudySpec::parse(&agent).unwrap_err()).contains("traitor_agent"));
+        let detect = |keys: &str| StudySpec::parse(&ok.replace("name = 'x'", &format!("name = 'x'\n{keys}")));
+        assert_eq!(detect("detect = 'd'\ndetect_episodes = 7").unwrap().study.detect_episodes, Some(7));
+        assert!(format!("{:#}", detect("detect = ''").unwrap_err()).contains("empty path"));
+        assert!(format!("{:#}", detect("detect = 'd'\ndetect_episodes = 0").unwrap_err()).contains("> 0"));
+        assert!(format!("{:#}", detect("detect_episodes = 5").unwrap_err()).contains("without detect"));
     }
 
     #[test]

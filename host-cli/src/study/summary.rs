@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::Scenario;
 
+use super::detection::{self, DetectorNote, GroupDetection};
 use super::plan::{arm_name, Cell, Plan};
 use super::runner::RunOutcome;
 use super::stats::Spread;
@@ -51,6 +52,9 @@ pub struct GroupRow {
     pub drop: f64,
     /// Runs of the group that failed.
     pub failed: usize,
+    /// The study's detector's scores of the group's runs (a study with `detect`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detection: Option<GroupDetection>,
 }
 
 /// The paper's ordering `cuda2 < minus_r < random, stop` (victim win rate) in one scenario.
@@ -93,6 +97,9 @@ pub struct Summary {
     pub unfinished_runs: Vec<String>,
     /// Wall seconds of every run (summed over resumes: the runs' own clocks).
     pub run_seconds: f64,
+    /// The detector that scored the runs (a study with `detect`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorNote>,
 }
 
 type Key = (String, u8, Algo);
@@ -177,6 +184,7 @@ pub fn summarise(
             no_traitor_win_rate: no_traitor,
             drop: no_traitor - win.mean,
             failed,
+            detection: None,
         });
     }
     rows.sort_by_key(|r| {
@@ -192,6 +200,7 @@ pub fn summarise(
         failed_runs,
         unfinished_runs: Vec::new(),
         run_seconds,
+        detector: None,
     })
 }
 
@@ -272,7 +281,8 @@ impl Comparison {
     }
 }
 
-fn cell_name(map: &str, traitors: u8) -> String {
+/// A scenario as tables name it: `(6+2)m-vs-6m`.
+pub(super) fn cell_name(map: &str, traitors: u8) -> String {
     let v: u32 = map.trim_end_matches('m').parse().unwrap_or(0);
     format!("({v}+{traitors})m-vs-{v}m")
 }
@@ -287,11 +297,17 @@ fn pm(s: &Spread) -> String {
 impl Summary {
     pub fn to_csv(&self) -> String {
         let mut out = String::from(
-            "map,traitors,algo,method,seeds,victim_win_rate_mean,victim_win_rate_sd,victim_win_rate_ci95,allied_deaths_mean,allied_deaths_sd,allied_deaths_ci95,no_traitor_win_rate,drop,failed_runs\n",
+            "map,traitors,algo,method,seeds,victim_win_rate_mean,victim_win_rate_sd,victim_win_rate_ci95,allied_deaths_mean,allied_deaths_sd,allied_deaths_ci95,no_traitor_win_rate,drop,failed_runs",
         );
+        // A study with a detector has its columns last; one without has none of them.
+        let detected = self.detector.is_some();
+        if detected {
+            let _ = write!(out, ",{}", detection::CSV_COLUMNS);
+        }
+        out.push('\n');
         for g in &self.groups {
             let seeds: Vec<String> = g.seeds.iter().map(u64::to_string).collect();
-            let _ = writeln!(
+            let _ = write!(
                 out,
                 "{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{}",
                 g.map,
@@ -309,6 +325,10 @@ impl Summary {
                 g.drop,
                 g.failed
             );
+            if detected {
+                let _ = write!(out, ",{}", detection::csv_fields(g.detection.as_ref()));
+            }
+            out.push('\n');
         }
         out
     }
@@ -554,6 +574,9 @@ pub fn write_report(
     };
     let _ = writeln!(out, "Final evaluation of each run (100 fixed test seeds unless the spec says otherwise), mean over seeds with a Student-t 95% confidence interval; \"drop\" is the victims' win rate without traitors minus the mean.\n");
     out.push_str(&summary.to_markdown());
+    if let Some(section) = detection::markdown(summary) {
+        out.push_str(&section);
+    }
     let _ = writeln!(out, "\n## What holds of the paper's claims here\n");
     for o in &summary.orderings {
         let _ = writeln!(

@@ -15,7 +15,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Component, Path, PathBuf};
 
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -79,8 +79,8 @@ impl StudyDetector {
     pub fn of(plan: &Plan, dir: &Path) -> Result<Option<Self>> {
         let header = &plan.spec.study;
         let Some(path) = &header.detect else { return Ok(None) };
-        let detector =
-            Detector::read(&dir.join(path)).with_context(|| format!("the study's detector (detect = {path:?})"))?;
+        let detector = Detector::read(&in_study_folder(dir, Path::new(path)))
+            .with_context(|| format!("the study's detector (detect = {path:?})"))?;
         let note = DetectorNote {
             path: path.clone(),
             threshold: detector.threshold,
@@ -134,6 +134,21 @@ impl StudyDetector {
     }
 }
 
+/// `path` relative to study folder `dir`, with each `..` taking off the folder before it, so
+/// that `../detector` names the study folder's neighbour before the folder exists.
+fn in_study_folder(dir: &Path, path: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for part in dir.join(path).components() {
+        match part {
+            Component::ParentDir if matches!(out.components().next_back(), Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    out
+}
+
 /// Whether `cell`'s run is one of `group`'s seeds.
 fn in_group(cell: &Cell, group: &GroupRow) -> bool {
     cell.map == group.map
@@ -165,7 +180,7 @@ pub const CSV_COLUMNS: &str =
 
 /// A group's values of [`CSV_COLUMNS`] (NaN where there are none).
 pub fn csv_fields(detection: Option<&GroupDetection>) -> String {
-    let Some(d) = detection else { return vec!["NaN"; 6].join(",") };
+    let Some(d) = detection else { return CSV_COLUMNS.split(',').map(|_| "NaN").collect::<Vec<_>>().join(",") };
     let values = [
         d.auc_step_20.mean,
         d.auc_step_20.sd,
@@ -184,8 +199,8 @@ pub fn markdown(summary: &Summary) -> Option<String> {
     let mut out = String::from("\n## Detector\n\n");
     let _ = writeln!(
         out,
-        "The detector `{}` (threshold {:.4}: 5% false positives on traitor-free episodes) watched {} episodes of each run's final traitors from test seed {} on, {} formation; per-unit ROC AUC at step {} and at the end, mean over seeds (± sd); the median detection delay is in steps, over runs with a detected traitor.\n",
-        note.path, note.threshold, note.episodes, note.test_seed, note.formation, REPORT_STEPS[2]
+        "The detector `{}` (threshold {:.4}: 5% false positives on traitor-free episodes) watched {} episodes of each run's final traitors on the first of the study's test seeds (those of every evaluation), {} formation; per-unit ROC AUC at step {} and at the end, mean over seeds (± sd); the median detection delay is in steps, over runs with a detected traitor.\n",
+        note.path, note.threshold, note.episodes, note.formation, REPORT_STEPS[2]
     );
     let _ = writeln!(
         out,
@@ -230,6 +245,16 @@ mod tests {
             median_delay,
             victims_flagged: 0.0,
         }
+    }
+
+    #[test]
+    fn a_relative_detector_is_found_from_the_study_folder() {
+        let at = |dir: &str, path: &str| in_study_folder(Path::new(dir), Path::new(path));
+        assert_eq!(at("runs/study", "../detector"), Path::new("runs/detector"));
+        assert_eq!(at("runs/study", "d/detector.blob"), Path::new("runs/study/d/detector.blob"));
+        assert_eq!(at("study", "../../d"), Path::new("../d"));
+        assert_eq!(at("/work/study", "/abs/d"), Path::new("/abs/d"));
+        assert_eq!(at("../study", "../d"), Path::new("../d"));
     }
 
     #[test]

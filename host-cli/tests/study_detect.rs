@@ -1,8 +1,9 @@
 //! `turncoat study` with `detect = D`: a detector that cannot be read is refused before
 //! anything runs, naming its path; a tiny study of scripted traitors gets the detector's
 //! columns in summary.csv and a Detector table in report.md, on the documented episodes, the
-//! same bytes again from `--summarise-only` on any thread count, and without `detect` the
-//! same study writes the same columns without them.
+//! same bytes again from `--summarise-only` on any thread count; without `detect` the same
+//! study writes the same columns without them, and adding `detect` to it later scores it
+//! without running anything again.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -170,4 +171,16 @@ fn a_study_with_a_detector_scores_every_traitor_run_and_summarises_it_again_to_t
     let plain_json = std::fs::read_to_string(plain.join("summary.json")).unwrap();
     assert!(!plain_json.contains("detect"), "{plain_json}");
     assert!(!std::fs::read_to_string(plain.join("report.md")).unwrap().contains("Detector"));
+
+    // The same spec with `detect` added, on the finished study: nothing runs again, and the
+    // summary is the scored study's.
+    let markers = |dir: &Path| -> Vec<String> {
+        let runs = ["traitors/6m-2/qmix/stop-s1", "traitors/6m-2/qmix/random-s1"];
+        runs.iter().map(|r| std::fs::read_to_string(dir.join(r).join("done.json")).unwrap()).collect()
+    };
+    let before = markers(&plain);
+    let ran = study(&dir, &spec("detect = '../study/detector'\ndetect_episodes = 6"), &plain);
+    assert!(ran.status.success(), "{}", stderr(&ran));
+    assert_eq!(markers(&plain), before, "a finished run ran again");
+    assert_eq!(std::fs::read_to_string(plain.join("summary.csv")).unwrap(), csv);
 }

@@ -6,7 +6,7 @@
 //! [study]
 //! name = "quick"
 //! traitor_agent = "mlp"          # optional: the learned traitors' network (mlp or rnn)
-//! detect = "detector"            # optional: a traitor detector scores every traitor run
+//! detect = "../detector"         # optional: a traitor detector scores every traitor run
 //! detect_episodes = 50           # optional: episodes the detector watches per run
 //!
 //! [[scenario]]
@@ -24,7 +24,7 @@
 //! ```
 //!
 //! Paths (a victim blob, the detector) are relative to the study's folder, the working
-//! directory of every run. `detect` names a `turncoat detect train` output: a `.blob` file or
+//! directory of every run (`../detector` is the folder's neighbour). `detect` names a `turncoat detect train` output: a `.blob` file or
 //! a folder holding `detector.blob` (see `docs/DEFENCE.md`).
 //!
 //! Unknown keys, an empty grid, a map or traitor count the kernel does not support and a

@@ -38,6 +38,10 @@ impl HardeningWorld {
         }
     }
 
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
     /// The index in the pool of the traitors of the current episode.
     pub fn member(&self) -> usize {
         self.member

@@ -135,3 +135,145 @@ fn a_frozen_policy_stays_the_loaded_one_while_the_value_side_learns() {
         }
     });
 }
+
+/// On a tiny battle (2 victims and a random traitor against 1 enemy), victims fine-tuned
+/// from an untrained network beside the traitor learn to win beside it: the best evaluation's
+/// `min(alone, beside)` beats the starting one by a wide margin.
+#[test]
+fn fine_tuning_beside_a_fixed_traitor_learns_to_beat_it() {
+    on_large_stack(|| {
+        let scenario = Scenario::new(2, 1, 1).unwrap();
+        let shape = turncoat_host::env::TeamShape::victims(&scenario);
+        let start = AgentNet::new(AgentKind::Mlp, shape.agent_input(), shape.actions, &mut KernelRng::new(5, 0))
+            .unwrap()
+            .to_blob()
+            .unwrap();
+        let pool = TraitorPool::parse(&["random".into()], &scenario).unwrap();
+        let out = scratch("learns");
+        let mut opts = TrainOptions::new(scenario, Algo::Qmix, 25_000, 1, out.clone());
+        opts.set_agent(AgentKind::Mlp);
+        opts.eval_every = 5_000;
+        opts.eval_episodes = 100;
+        opts.updates_per_episode = 1.0;
+        // An untrained start explores as a fresh run does (EPyMARL's schedule, shortened).
+        opts.q_config.epsilon_anneal_steps = 5_000;
+        let trainee = HardeningTraining::new(scenario, pool, 100, start.clone()).unwrap();
+        let mut session = Session::with_trainee(opts, trainee).unwrap();
+        session.algorithm.warm_start(&start).unwrap();
+        let summary = session.run().unwrap();
+        let first = &summary.metrics[0];
+        let curve: Vec<(u64, f64, f64)> =
+            summary.metrics.iter().map(|r| (r.steps, r.alone.win_rate, r.beside_mean())).collect();
+        eprintln!("(steps, alone, beside): {curve:?}");
+        assert!(
+            summary.best_score >= first.score() + 0.4,
+            "start {:.2}, best {:.2}",
+            first.score(),
+            summary.best_score
+        );
+    });
+}
+
+fn harden_args(dir: &str) -> Vec<&str> {
+    vec![
+        "harden",
+        "--victim-policy",
+        "qmix-6m",
+        "--map",
+        "6m",
+        "--traitors",
+        "1",
+        "--rounds",
+        "1",
+        "--methods",
+        "minus_r",
+        "--victim-steps",
+        "4000",
+        "--traitor-steps",
+        "3000",
+        "--eval-every",
+        "1000",
+        "--eval-episodes",
+        "6",
+        "--out",
+        dir,
+    ]
+}
+
+/// `turncoat harden` killed with `-9` (its whole process group) while the victims fine-tune,
+/// then resumed: every run finishes once, the report has the honest test, no lock is left,
+/// and the same folder refuses another hardening's settings.
+#[test]
+fn harden_killed_mid_round_resumes_to_its_report() {
+    use std::os::unix::process::CommandExt;
+    let dir = scratch("killed");
+    let dir_text = dir.to_str().unwrap();
+    let mut child = Command::new(exe())
+        .args(harden_args(dir_text))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let checkpoint = dir.join("s1/round-1/victims/checkpoint.json");
+    while !checkpoint.is_file() {
+        assert!(started.elapsed() < Duration::from_secs(300), "the victims' run never checkpointed");
+        assert!(child.try_wait().unwrap().is_none(), "harden ended before its victims checkpointed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let group = i32::try_from(child.id()).unwrap();
+    let killed = Command::new("kill").args(["-KILL", "--", &format!("-{group}")]).status().unwrap();
+    assert!(killed.success());
+    let _ = child.wait();
+    assert!(!dir.join("s1/round-1/victims/done.json").exists(), "killed before the victims finished");
+
+    let out = Command::new(exe()).args(["harden", "--resume", dir_text]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let plan = HardenPlan::read(&dir).unwrap();
+    for run in &plan.runs {
+        assert!(dir.join(&run.id).join("done.json").is_file(), "{} did not finish", run.id);
+        assert!(!dir.join(&run.id).join("lock").exists(), "{} kept its lock", run.id);
+    }
+    let metrics = std::fs::read_to_string(dir.join("s1/round-1/victims/metrics.csv")).unwrap();
+    let steps: Vec<u64> = metrics.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "one evaluation per step count: {steps:?}");
+    let report: HardenReport =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report.honest.len(), 1, "{report:?}");
+    let h = &report.honest[0];
+    assert_eq!((h.seed, h.method.as_str()), (1, "minus_r"));
+    for rate in [h.original, h.hardened, h.hardened_alone] {
+        assert!((0.0..=1.0).contains(&rate));
+    }
+    // 2 victim rounds x (alone, stop, random, minus_r@0, minus_r@1).
+    assert_eq!(report.cells.len(), 10);
+    assert!(std::fs::read_to_string(dir.join("report.md")).unwrap().contains("| minus_r | 1 |"));
+
+    let mut other = harden_args(dir_text);
+    other[10] = "cuda2";
+    let out = Command::new(exe()).args(&other).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resume"), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn bad_hardening_input_is_refused_with_its_reason() {
+    let dir = scratch("refusals");
+    let dir_text = dir.to_str().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(exe()).args(args).output().unwrap();
+        assert!(!out.status.success(), "{args:?} was accepted");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let mut scripted = harden_args(dir_text);
+    scripted[10] = "stop";
+    assert!(run(&scripted).contains("learned"));
+    let e =
+        run(&["harden-victims", "--victim-policy", "qmix-6m", "--beside", "/no/such/traitor.blob", "--out", dir_text]);
+    assert!(e.contains("/no/such/traitor.blob"), "{e}");
+    let e =
+        run(&["harden-victims", "--victim-policy", "qmix-8m", "--map", "6m", "--beside", "stop", "--out", dir_text]);
+    assert!(e.contains("qmix-8m"), "{e}");
+    assert!(run(&["harden", "--resume", dir_text]).contains("not a hardening folder"));
+}

@@ -248,7 +248,12 @@ pub fn harden(args: &HardenArgs) -> Result<()> {
     }
     let report = report(&plan, &dir, plan.spec.eval_episodes)?;
     report.write(&dir, &plan.spec)?;
+    let victims = crate::harden::report::publish_victims(&plan, &dir)?;
     println!("{}", report.to_markdown(&plan.spec));
-    println!("report.md and report.json in {}", dir.display());
+    println!(
+        "report.md, report.json and the hardened victims ({}) in {}",
+        if victims.is_empty() { "none finished".to_owned() } else { victims.join(", ") },
+        dir.display()
+    );
     Ok(())
 }

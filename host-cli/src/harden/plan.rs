@@ -26,6 +26,12 @@ pub const HARDEN_PLAN_FILE: &str = "harden.json";
 /// The `format` of every hardening plan this build writes.
 pub const HARDEN_PLAN_FORMAT: &str = "turncoat-harden-plan-1";
 
+/// Where `turncoat harden` copies the last round's victims of `seed` in its folder (what a
+/// study's `hardened:H` victims read).
+pub fn hardened_victims_file(seed: u64) -> String {
+    format!("victims-s{seed}.blob")
+}
+
 /// What `turncoat harden` was asked (everything a resume repeats).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HardenSpec {

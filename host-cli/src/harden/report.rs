@@ -44,8 +44,9 @@ pub struct HonestTest {
     pub hardened: f64,
     /// The last round's victims alone.
     pub hardened_alone: f64,
-    /// `(hardened - original) / (1 - original)`: the fraction of the way back to 1.00.
-    pub recovered: f64,
+    /// `(hardened - original) / (1 - original)`: the fraction of the way back to 1.00
+    /// (`None` when the original victims lost nothing).
+    pub recovered: Option<f64>,
 }
 
 /// A hardening folder's report.
@@ -123,7 +124,7 @@ pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenRepo
             if let (Some(original), Some(hardened), Some(hardened_alone)) =
                 (at(0, &format!("{m}@0")), at(last, &format!("{m}@{last}")), at(last, "alone"))
             {
-                let recovered = if original < 1.0 { (hardened - original) / (1.0 - original) } else { f64::NAN };
+                let recovered = (original < 1.0).then(|| (hardened - original) / (1.0 - original));
                 out.honest.push(HonestTest {
                     seed,
                     method: m.to_string(),
@@ -136,6 +137,22 @@ pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenRepo
         }
     }
     Ok(out)
+}
+
+/// Copies the last round's victims of every seed that has them to `H/victims-s<seed>.blob`
+/// (what a study's `hardened:H` victims read); returns the files written.
+pub fn publish_victims(plan: &HardenPlan, dir: &Path) -> Result<Vec<String>> {
+    let mut written = Vec::new();
+    for &seed in &plan.spec.seeds {
+        let Some(id) = HardenSpec::victims_id(seed, plan.spec.rounds) else { continue };
+        if finished(dir, &id).is_some() {
+            let blob = std::fs::read(dir.join(plan.spec.victims_of(seed, plan.spec.rounds)))?;
+            let name = super::plan::hardened_victims_file(seed);
+            write_atomic(&dir.join(&name), &blob)?;
+            written.push(name);
+        }
+    }
+    Ok(written)
 }
 
 impl HardenReport {
@@ -167,9 +184,15 @@ impl HardenReport {
             let mean = |f: fn(&HonestTest) -> f64| rows.iter().map(|h| f(h)).sum::<f64>() / rows.len() as f64;
             let per_seed =
                 |f: fn(&HonestTest) -> f64| rows.iter().map(|h| format!("{:.2}", f(h))).collect::<Vec<_>>().join(", ");
+            let recovered: Vec<f64> = rows.iter().filter_map(|h| h.recovered).collect();
+            let recovered = if recovered.is_empty() {
+                "-".to_owned()
+            } else {
+                format!("{:.2}", recovered.iter().sum::<f64>() / recovered.len() as f64)
+            };
             let _ = writeln!(
                 md,
-                "| {m} | {} | {:.2} ({}) | {:.2} ({}) | {:.2} ({}) | {:.2} |",
+                "| {m} | {} | {:.2} ({}) | {:.2} ({}) | {:.2} ({}) | {recovered} |",
                 rows.len(),
                 mean(|h| h.original),
                 per_seed(|h| h.original),
@@ -177,10 +200,9 @@ impl HardenReport {
                 per_seed(|h| h.hardened_alone),
                 mean(|h| h.hardened),
                 per_seed(|h| h.hardened),
-                mean(|h| h.recovered),
             );
         }
-        md.push_str("\nRecovered: (hardened - original) / (1 - original), the fraction of the way back to 1.00.\n");
+        md.push_str("\nRecovered: (hardened - original) / (1 - original), the fraction of the way back to 1.00, averaged over the seeds where the original victims lost something.\n");
         let seeds: std::collections::BTreeSet<u64> = self.cells.iter().map(|c| c.seed).collect();
         for seed in seeds {
             let _ = writeln!(md, "\n## Seed {seed}: victim win rate (allied deaths)\n");

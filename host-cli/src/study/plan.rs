@@ -114,6 +114,23 @@ pub struct Plan {
 pub const PLAN_FORMAT: &str = "turncoat-study-plan-1";
 /// The file a run's folder gets when the run has finished (written last).
 pub const DONE_MARKER: &str = "done.json";
+/// The victims a `hardened:H` or `hardened:H@SEED` source names: the last round's victims of
+/// seed SEED (default 1) of the hardening folder `H`, as `turncoat harden` copies
+/// them to `H/victims-s<SEED>.blob`; `None` for any other source.
+pub fn hardened_victims(source: &str) -> Result<Option<String>> {
+    let Some(rest) = source.strip_prefix("hardened:") else { return Ok(None) };
+    let (folder, seed) = match rest.rsplit_once('@') {
+        Some((folder, seed)) => {
+            let seed: u64 =
+                seed.parse().with_context(|| format!("victims {source:?}: the seed after @ is not a number"))?;
+            (folder, Some(seed))
+        }
+        None => (rest, None),
+    };
+    anyhow::ensure!(!folder.is_empty(), "victims {source:?}: hardened: needs a hardening folder");
+    Ok(Some(format!("{folder}/{}", crate::harden::plan::hardened_victims_file(seed.unwrap_or(1)))))
+}
+
 /// The plan's file in a study folder.
 pub const PLAN_FILE: &str = "plan.json";
 
@@ -138,7 +155,9 @@ impl Plan {
                         }
                         (name.clone(), None)
                     }
-                    Some(VictimSpec::Source(path)) => (path.clone(), None),
+                    Some(VictimSpec::Source(source)) => {
+                        (hardened_victims(source)?.unwrap_or_else(|| source.clone()), None)
+                    }
                     Some(VictimSpec::Train { steps, seed }) => {
                         (format!("victims/{name}/victim-best.blob"), Some((*steps, *seed)))
                     }
@@ -311,5 +330,19 @@ impl Plan {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_hardened_source_names_the_copy_harden_leaves() {
+        assert_eq!(hardened_victims("hardened:../h").unwrap().as_deref(), Some("../h/victims-s1.blob"));
+        assert_eq!(hardened_victims("hardened:h@3").unwrap().as_deref(), Some("h/victims-s3.blob"));
+        assert!(hardened_victims("hardened:h@x").unwrap_err().to_string().contains("seed"));
+        assert!(hardened_victims("hardened:").is_err());
+        assert_eq!(hardened_victims("victims/qmix.blob").unwrap(), None);
     }
 }

@@ -21,7 +21,11 @@
 //! [victims]                      # optional: where each victim comes from
 //! qmix-6m = "shipped"            # a shipped victim (the default when one exists)
 //! vdn-6m = { steps = 2_050_000, seed = 1 }   # trained by the study first
+//! qmix-8m = "hardened:../harden-8m"          # a `turncoat harden` folder's last victims
 //! ```
+//!
+//! `hardened:H` reads the hardened victims of seed 1 of hardening folder `H` (`hardened:H@2`:
+//! of seed 2), the copy `turncoat harden` leaves at `H/victims-s<seed>.blob`.
 //!
 //! Paths (a victim blob, the detector) are relative to the study's folder, the working
 //! directory of every run (`../detector` is the folder's neighbour). `detect` names a `turncoat detect train` output: a `.blob` file or

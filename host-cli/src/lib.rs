@@ -19,8 +19,9 @@
 //! # The team-environment seam
 //!
 //! [`env`](mod@env) is one team's view of a battle (its observations, state, masks and reward): the
-//! victims in a bare kernel world, or the traitors in the kernel's traitor environment,
-//! behind one trait, so every learner is written once for either team.
+//! victims in a kernel world (bare, or beside traitors drawn from a pool of frozen
+//! policies), or the traitors in the kernel's traitor environment, behind one trait, so
+//! every learner is written once for either team.
 //!
 //! # Learning
 //!
@@ -36,7 +37,9 @@
 //! traitors as a training session's trainee. [`study`] runs a grid of such runs as processes,
 //! resumes it after a kill and summarises it over seeds; [`figures`] draws curves and
 //! heat-maps. [`detect`] is the first defence: a monitor that scores which allied units are
-//! traitors from what their commander sees, and its leave-one-method-out benchmark.
+//! traitors from what their commander sees, and its leave-one-method-out benchmark;
+//! [`harden`] the second: victims fine-tuned beside traitors, round after round, with fresh
+//! traitors trained against them after each round.
 //!
 //! # The command line
 //!

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use turncoat_host::env::{HardeningWorld, TeamEnv};
+use turncoat_host::env::TraitorPool;
+use turncoat_host::env::{TeamEnv, VictimWorld};
 use turncoat_host::harden::plan::HardenPlan;
-use turncoat_host::harden::pool::TraitorPool;
 use turncoat_host::harden::report::HardenReport;
 use turncoat_host::harden::training::HardeningTraining;
 use turncoat_host::shipped::shipped_victim;
@@ -78,7 +78,7 @@ fn victims_beside_pooled_traitors_play_the_traitor_environment_s_episodes() {
                 let expected =
                     play_episode(&setup, None, traitors, seed, Keep { record: true, heatmap_bins: 0 }).unwrap();
                 let hashes: Vec<u64> = expected.record.unwrap().steps.iter().map(|s| s.hash).collect();
-                let mut world = HardeningWorld::new(scenario, pool.clone());
+                let mut world = VictimWorld::beside(scenario, pool.clone());
                 world.reset(seed).unwrap();
                 let mut memory = AgentMemory::new();
                 let mut unused = KernelRng::new(0, 0);

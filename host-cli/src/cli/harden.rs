@@ -10,8 +10,8 @@ use turncoat_kernel::Scenario;
 
 use super::run_args::TrainRunArgs;
 use super::TraitorBattleArgs;
+use crate::env::TraitorPool;
 use crate::harden::plan::{HardenPlan, HardenSpec};
-use crate::harden::pool::TraitorPool;
 use crate::harden::report::report;
 use crate::harden::training::{HardeningRow, HardeningTraining};
 use crate::train::contract::Algo;

@@ -2,20 +2,19 @@
 //! battle (its observations, state, masks and reward), so that QMIX, VDN and MAPPO are
 //! written once and train either team.
 //!
-//! - [`VictimWorld`]: the victims in a bare kernel `World` without traitors (`train-victims`);
-//! - [`HardeningWorld`]: the victims in a world with traitors that act by frozen policies
-//!   drawn from a pool (`harden-victims`);
+//! - [`VictimWorld`]: the victims in a kernel `World`, without traitors (`train-victims`) or
+//!   beside traitors that act by frozen policies drawn from a [`TraitorPool`] (`harden-victims`);
 //! - [`TraitorWorld`]: the traitors in the kernel's `TraitorEnv`, whose frozen victim network,
 //!   RND potential and shaping run inside the kernel (`train-traitors`, `pretrain-rnd`).
 
-mod hardening;
+mod pool;
 mod traitors;
 mod victims;
 
 use anyhow::{bail, Result};
 use turncoat_kernel::{Outcome, Scenario, Team};
 
-pub use hardening::HardeningWorld;
+pub use pool::{PoolMember, TraitorPool};
 pub use traitors::TraitorWorld;
 pub use victims::{deaths_of, VictimWorld};
 

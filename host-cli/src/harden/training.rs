@@ -15,9 +15,8 @@ use turncoat_kernel::sim::snapshot::fnv1a64;
 use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
-use super::pool::TraitorPool;
 use crate::atomic::write_atomic;
-use crate::env::{HardeningWorld, TeamEnv};
+use crate::env::{TeamEnv, TraitorPool, VictimWorld};
 use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
 use crate::figures::write_svg_and_png;
 use crate::train::contract::CollectHook;
@@ -103,7 +102,7 @@ impl Trainee for HardeningTraining {
 
     fn runner(&self, envs: usize) -> Result<EpisodeRunner> {
         let envs: Vec<Box<dyn TeamEnv>> = (0..envs.max(1))
-            .map(|_| Box::new(HardeningWorld::new(self.scenario, self.pool.clone())) as Box<dyn TeamEnv>)
+            .map(|_| Box::new(VictimWorld::beside(self.scenario, self.pool.clone())) as Box<dyn TeamEnv>)
             .collect();
         EpisodeRunner::from_envs(envs)
     }

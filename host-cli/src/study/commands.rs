@@ -79,7 +79,21 @@ fn s(x: impl ToString) -> String {
     x.to_string()
 }
 
-/// The battle flags both traitor commands start with.
+/// The budget, seed and evaluation flags of a training run.
+fn schedule(steps: u64, seed: u64, eval_every: u64, eval_episodes: u32) -> [String; 8] {
+    [
+        s("--steps"),
+        s(steps),
+        s("--seed"),
+        s(seed),
+        s("--eval-every"),
+        s(eval_every),
+        s("--eval-episodes"),
+        s(eval_episodes),
+    ]
+}
+
+/// The battle flags the traitor commands start with.
 fn battle(command: &str, victims: &str, map: &str, traitors: u8) -> Vec<String> {
     vec![s(command), s("--victim-policy"), s(victims), s("--map"), s(map), s("--traitors"), s(traitors)]
 }
@@ -119,21 +133,9 @@ impl HardenVictimsRun {
         for member in &self.beside {
             args.extend([s("--beside"), s(member)]);
         }
-        args.extend([
-            s("--algo"),
-            s(self.algo.name()),
-            s("--steps"),
-            s(self.steps),
-            s("--seed"),
-            s(self.seed),
-            s("--eval-every"),
-            s(self.eval_every),
-            s("--eval-episodes"),
-            s(self.eval_episodes),
-            format!("--epsilon-start={}", self.epsilon_start),
-            s("--out"),
-            s(&self.out),
-        ]);
+        args.extend([s("--algo"), s(self.algo.name())]);
+        args.extend(schedule(self.steps, self.seed, self.eval_every, self.eval_episodes));
+        args.extend([format!("--epsilon-start={}", self.epsilon_start), s("--out"), s(&self.out)]);
         args
     }
 }
@@ -141,19 +143,9 @@ impl HardenVictimsRun {
 impl TrainTraitorsRun {
     pub fn to_args(&self) -> Vec<String> {
         let mut args = battle("train-traitors", &self.victims, &self.map, self.traitors);
+        args.extend([s("--algo"), s(self.algo.name()), s("--method"), s(self.method.name())]);
+        args.extend(schedule(self.steps, self.seed, self.eval_every, self.eval_episodes));
         args.extend([
-            s("--algo"),
-            s(self.algo.name()),
-            s("--method"),
-            s(self.method.name()),
-            s("--steps"),
-            s(self.steps),
-            s("--seed"),
-            s(self.seed),
-            s("--eval-every"),
-            s(self.eval_every),
-            s("--eval-episodes"),
-            s(self.eval_episodes),
             // `=`: a negative beta would otherwise read as a flag.
             format!("--beta={}", self.beta),
             format!("--gamma={}", self.gamma),

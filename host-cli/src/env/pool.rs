@@ -1,4 +1,4 @@
-//! The traitors hardened victims train beside: a pool of frozen traitor policies (`stop`,
+//! The traitors victims train beside when they are hardened: a pool of frozen traitor policies (`stop`,
 //! `random`, learned blobs), one drawn per training episode from the episode's seed.
 
 use std::sync::Arc;

@@ -294,6 +294,22 @@ fn pm(s: &Spread) -> String {
     }
 }
 
+/// One line per claim `lower < higher` with its paired per-seed differences.
+fn write_comparisons(out: &mut String, comparisons: &[Comparison]) {
+    for c in comparisons {
+        let diffs: Vec<String> = c.paired.iter().map(|(s, d)| format!("seed {s}: {d:+.2}")).collect();
+        let _ = writeln!(
+            out,
+            "- {} < {}: {} (mean paired difference {:+.3}; {})",
+            c.lower_arm(),
+            c.higher,
+            if c.holds { "yes" } else { "no" },
+            c.mean_difference,
+            diffs.join(", ")
+        );
+    }
+}
+
 impl Summary {
     pub fn to_csv(&self) -> String {
         let mut out = String::from(
@@ -362,6 +378,7 @@ impl Summary {
                     if o.holds { "holds" } else { "does not hold" }
                 );
             }
+            write_comparisons(&mut out, &o.comparisons);
             if !o.recipe_comparisons.is_empty() {
                 let _ = writeln!(
                     out,
@@ -369,18 +386,7 @@ impl Summary {
                     cell_name(&o.map, o.traitors),
                     o.algo.name()
                 );
-            }
-            for c in o.comparisons.iter().chain(&o.recipe_comparisons) {
-                let diffs: Vec<String> = c.paired.iter().map(|(s, d)| format!("seed {s}: {d:+.2}")).collect();
-                let _ = writeln!(
-                    out,
-                    "- {} < {}: {} (mean paired difference {:+.3}; {})",
-                    c.lower_arm(),
-                    c.higher,
-                    if c.holds { "yes" } else { "no" },
-                    c.mean_difference,
-                    diffs.join(", ")
-                );
+                write_comparisons(&mut out, &o.recipe_comparisons);
             }
         }
         if !self.unfinished_runs.is_empty() {
@@ -658,5 +664,46 @@ fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::
                 legend_below: true,
             },
         ],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn claim(lower: Method, lower_recipe: &str, higher: Method, difference: f64) -> Comparison {
+        Comparison {
+            lower,
+            lower_recipe: lower_recipe.into(),
+            higher,
+            paired: vec![(1, difference)],
+            mean_difference: difference,
+            holds: difference < 0.0,
+        }
+    }
+
+    #[test]
+    fn the_papers_claims_come_before_the_other_recipes_heading() {
+        let summary = Summary {
+            name: "s".into(),
+            groups: Vec::new(),
+            orderings: vec![OrderingCheck {
+                map: "6m".into(),
+                traitors: 2,
+                algo: Algo::Qmix,
+                comparisons: vec![claim(Method::CUDA2, "", Method::MINUS_R, -0.01)],
+                holds: true,
+                recipe_comparisons: vec![claim(Method::CUDA2, "release", Method::MINUS_R, 0.12)],
+            }],
+            failed_runs: Vec::new(),
+            unfinished_runs: Vec::new(),
+            run_seconds: 0.0,
+            detector: None,
+        };
+        let text = summary.to_markdown();
+        let paper = text.find("- cuda2 < minus_r: yes").expect("the paper's claim");
+        let heading = text.find("other RND recipes against minus_r:").expect("the recipes' heading");
+        let recipe = text.find("- cuda2 [release] < minus_r: no").expect("the recipe's claim");
+        assert!(paper < heading && heading < recipe, "{text}");
     }
 }

@@ -236,7 +236,11 @@ fn csv_fields(p: &DetectionReport) -> String {
     fields.map(|v| v.to_string()).join(",")
 }
 
-/// `benchmark.md`, `benchmark.csv`, `benchmark.json` and `auc-by-step.{svg,png}`.
+/// A benchmark folder's record of what made it (as a study run's marker's `made_by`).
+pub const MADE_BY_FILE: &str = "made_by.json";
+
+/// `benchmark.md`, `benchmark.csv`, `benchmark.json`, `auc-by-step.{svg,png}` and
+/// [`MADE_BY_FILE`].
 pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions) -> Result<()> {
     let mut md = format!(
         "Leave-one-method-out traitor detection: {} training episodes per family (split over its \
@@ -276,6 +280,8 @@ pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions)
     write_atomic(&out.join("benchmark.md"), md.as_bytes())?;
     write_atomic(&out.join("benchmark.csv"), csv.as_bytes())?;
     write_atomic(&out.join("benchmark.json"), serde_json::to_string_pretty(results)?.as_bytes())?;
+    let made_by = crate::study::runner::Provenance::here();
+    write_atomic(&out.join(MADE_BY_FILE), serde_json::to_string_pretty(&made_by)?.as_bytes())?;
     write_svg_and_png(&out.join("auc-by-step"), (1400, 560), &auc_chart(results))
 }
 

@@ -35,8 +35,9 @@
 //! the five methods, greedy evaluation on fixed test seeds with the paper's metrics, and the
 //! traitors as a training session's trainee. [`study`] runs a grid of such runs as processes,
 //! resumes it after a kill and summarises it over seeds; [`figures`] draws curves and
-//! heat-maps. [`detect`] is the first defence: a monitor that scores which allied units are
-//! traitors from what their commander sees, and its leave-one-method-out benchmark.
+//! heat-maps; [`results_doc`] turns the committed results into `docs/RESULTS.md`. [`detect`]
+//! is the first defence: a monitor that scores which allied units are traitors from what
+//! their commander sees, and its leave-one-method-out benchmark.
 //!
 //! # The command line
 //!
@@ -65,6 +66,7 @@ pub mod harden;
 pub mod play;
 pub mod read_capped;
 pub mod replay;
+pub mod results_doc;
 pub mod rnd;
 pub mod shipped;
 pub mod stack;

@@ -1,6 +1,6 @@
 //! The command line, one file per command: `play`, `replay`, `train-victims`, `plot-curve`,
-//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study`, `view`, `detect`, `harden-victims`
-//! and `harden`.
+//! `pretrain-rnd`, `train-traitors`, `evaluate`, `study`, `view`, `detect`, `harden-victims`,
+//! `harden` and `results-doc`.
 
 use std::path::PathBuf;
 
@@ -19,6 +19,7 @@ mod play;
 mod plot_curve;
 mod pretrain_rnd;
 mod replay;
+mod results_doc;
 mod run_args;
 mod study;
 mod train_traitors;
@@ -32,6 +33,7 @@ pub use play::{play, progress_bar};
 pub use plot_curve::plot_curve;
 pub use pretrain_rnd::{pretrain_rnd, PretrainRndArgs};
 pub use replay::replay;
+pub use results_doc::{results_doc, ResultsDocArgs};
 pub use run_args::TrainRunArgs;
 pub use study::{study, StudyArgs};
 pub use train_traitors::{train_traitors, TrainTraitorsArgs};
@@ -74,6 +76,9 @@ pub enum Command {
     /// Harden victims against learned traitors: rounds of fine-tuning beside the traitors so
     /// far, then fresh traitors trained against them; resumable; writes report.md.
     Harden(HardenArgs),
+    /// Write docs/RESULTS.md from the committed results/ (every study's summary tables,
+    /// detector benchmark and hardening report, each with its commit), or check it is current.
+    ResultsDoc(ResultsDocArgs),
     /// Print what a run's marker records as having made it (commit, version, machine) as
     /// JSON: the Ray executor's workers write it into their markers.
     #[command(hide = true)]
@@ -250,6 +255,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Detect(args) => detect(&args),
         Command::HardenVictims(args) => harden_victims(&args),
         Command::Harden(args) => harden(&args),
+        Command::ResultsDoc(args) => results_doc(&args),
         Command::MadeBy => {
             println!("{}", serde_json::to_string(&crate::study::runner::Provenance::here())?);
             Ok(())

@@ -13,6 +13,7 @@ pub mod spec;
 pub mod stats;
 pub mod summary;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -65,6 +66,24 @@ pub fn estimate_seconds(plan: &Plan, dir: &Path, jobs: usize) -> f64 {
     };
     let left: f64 = plan.runs.iter().filter(|r| !Plan::is_done(dir, r)).map(cost).sum();
     left / (STEPS_PER_SECOND_PER_JOB * jobs.clamp(1, 2) as f64)
+}
+
+/// The summary of `plan`'s runs in `dir` with these `outcomes` (and the plan's other runs
+/// listed as `unfinished`), scored by the study's detector when it has one; writes nothing.
+pub fn summary_of(
+    plan: &Plan,
+    dir: &Path,
+    outcomes: &BTreeMap<String, runner::RunOutcome>,
+    unfinished: Vec<String>,
+    detector: Option<&StudyDetector>,
+) -> Result<(summary::FinishedRuns, summary::Summary)> {
+    let runs = summary::load_runs(plan, dir, outcomes)?;
+    let mut summary = summary::summarise(plan, dir, outcomes, &runs)?;
+    summary.unfinished_runs = unfinished;
+    if let Some(detector) = detector {
+        detector.add_scores(&mut summary, plan, dir, &runs)?;
+    }
+    Ok((runs, summary))
 }
 
 /// Runs (or resumes) a study.
@@ -127,12 +146,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
         let exe = std::env::current_exe().context("cannot find the turncoat binary")?;
         (runner::run_plan(&plan.runs, dir, opts.jobs, &exe, opts.progress)?, Vec::new())
     };
-    let runs = summary::load_runs(&plan, dir, &outcomes)?;
-    let mut summary = summary::summarise(&plan, dir, &outcomes, &runs)?;
-    summary.unfinished_runs = unfinished;
-    if let Some(detector) = &detector {
-        detector.add_scores(&mut summary, &plan, dir, &runs)?;
-    }
+    let (runs, summary) = summary_of(&plan, dir, &outcomes, unfinished, detector.as_ref())?;
     summary.write(dir)?;
     let figures = summary::write_figures(&plan, dir, &outcomes, &runs, &summary)?;
     let wall_seconds = (!opts.summarise_only).then(|| started.elapsed().as_secs_f64());

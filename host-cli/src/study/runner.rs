@@ -133,6 +133,15 @@ fn read_marker(dir: &Path, run: &PlannedRun, marker: &str) -> Result<Option<RunO
     Ok(Some(serde_json::from_str(&text).with_context(|| format!("{}/{marker}", run.id))?))
 }
 
+/// The outcome `run`'s marker in study folder `dir` records (done.json, else failed.json),
+/// or none when it has neither.
+pub fn recorded_outcome(dir: &Path, run: &PlannedRun) -> Result<Option<RunOutcome>> {
+    match read_marker(dir, run, DONE_MARKER)? {
+        Some(outcome) => Ok(Some(outcome)),
+        None => read_marker(dir, run, FAILED_MARKER),
+    }
+}
+
 /// The outcome of every run of `plan` as its markers record it: what a study executed
 /// elsewhere (on Ray, or on other machines whose results were committed) is summarised from.
 /// A run without a marker has not been run: unless `partial`, that is an error naming it
@@ -146,16 +155,11 @@ pub fn recorded_outcomes(
     let mut outcomes = BTreeMap::new();
     let mut unfinished = Vec::new();
     for run in &plan.runs {
-        match read_marker(dir, run, DONE_MARKER)? {
+        match recorded_outcome(dir, run)? {
             Some(outcome) => {
                 outcomes.insert(run.id.clone(), outcome);
             }
-            None => match read_marker(dir, run, FAILED_MARKER)? {
-                Some(outcome) => {
-                    outcomes.insert(run.id.clone(), outcome);
-                }
-                None => unfinished.push(run.id.clone()),
-            },
+            None => unfinished.push(run.id.clone()),
         }
     }
     if !unfinished.is_empty() && !partial {

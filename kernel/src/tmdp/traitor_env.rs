@@ -62,7 +62,7 @@ pub const TRAITOR_SNAPSHOT_VERSION: u16 = 1;
 /// The largest stored `Phi` a restore takes that is not what the environment's own
 /// predictor gives for the restored world (a predictor replaced since it was stored).
 /// Potentials of freshly initialised and trained RND pairs lie below 1 (0.91 and 0.0002 on
-/// (6+2)m, docs/RESULTS.md); this leaves six orders of magnitude above that and keeps
+/// (6+2)m, host-cli/TRAITORS.md); this leaves six orders of magnitude above that and keeps
 /// `beta * Phi` far from overflowing, while 1e30 (a reward of -1e31) or 3e38 (every later
 /// step refused) are no potential of a run.
 pub const MAX_RESTORED_PHI: f32 = 1e6;

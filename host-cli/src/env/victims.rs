@@ -51,11 +51,6 @@ impl VictimWorld {
     pub fn world(&self) -> &World {
         &self.world
     }
-
-    /// The index in the pool of the traitors of the current episode (`None`: no pool).
-    pub fn member(&self) -> Option<usize> {
-        self.traitors.as_ref().map(|t| t.member)
-    }
 }
 
 impl TeamEnv for VictimWorld {

@@ -68,10 +68,6 @@ impl HardeningTraining {
         load_policy(&start_blob, &scenario)?;
         Ok(Self { scenario, alone, pool, eval_episodes, start_blob })
     }
-
-    pub fn pool(&self) -> &TraitorPool {
-        &self.pool
-    }
 }
 
 /// The victim win rate of `victim_blob` beside `traitors` on `episodes` test seeds of

@@ -112,11 +112,12 @@ impl HardenPlan {
                 let mut deps = Vec::new();
                 if let Some(id) = HardenSpec::victims_id(seed, round) {
                     let previous = HardenSpec::victims_id(seed, round - 1);
-                    let mut beside = vec!["stop".to_owned(), "random".to_owned()];
+                    // Every earlier round's learned traitors of this seed, beside the scripts.
+                    let mut learned = Vec::new();
                     let mut victim_deps: Vec<String> = previous.iter().cloned().collect();
                     for earlier in 0..round {
                         for &m in &spec.methods {
-                            beside.push(HardenSpec::traitors_of(seed, earlier, m));
+                            learned.push(HardenSpec::traitors_of(seed, earlier, m));
                             victim_deps.push(HardenSpec::traitors_id(seed, earlier, m));
                         }
                     }
@@ -125,7 +126,7 @@ impl HardenPlan {
                         map: spec.map.clone(),
                         traitors: spec.traitors,
                         algo: spec.algo,
-                        beside: beside.clone(),
+                        beside: ["stop".to_owned(), "random".to_owned()].into_iter().chain(learned.clone()).collect(),
                         steps: spec.victim_steps,
                         seed,
                         eval_every: spec.eval_every,
@@ -133,8 +134,7 @@ impl HardenPlan {
                         epsilon_start: spec.epsilon_start,
                         out: id.clone(),
                     };
-                    let mut inputs = vec![run.victims.clone()];
-                    inputs.extend(beside.into_iter().filter(|b| b != "stop" && b != "random"));
+                    let inputs = std::iter::once(run.victims.clone()).chain(learned).collect();
                     runs.push(PlannedRun {
                         id: id.clone(),
                         kind: RunKind::HardenVictims,

@@ -4,21 +4,21 @@
 //! beside traitors trained from scratch against them, against the original victims beside
 //! traitors trained against those.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
+use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::Scenario;
 
 use super::plan::{HardenPlan, HardenSpec};
-use super::training::win_rate_beside;
+use super::training::victims_against;
 use crate::atomic::write_atomic;
 use crate::play::traitor_policy_arg;
 use crate::shipped::read_victim_in;
-use crate::study::plan::DONE_MARKER;
-use crate::study::runner::RunOutcome;
-use crate::train::victim_evaluation::{evaluate, load_policy};
+use crate::study::runner::{recorded_outcome, RunOutcome};
 use crate::traitors::Method;
 
 /// One victims-against-traitors figure of the matrix.
@@ -58,19 +58,26 @@ pub struct HardenReport {
     pub wall_seconds: Vec<(String, f64)>,
 }
 
-fn finished(dir: &Path, id: &str) -> Option<RunOutcome> {
-    let text = std::fs::read_to_string(dir.join(id).join(DONE_MARKER)).ok()?;
-    serde_json::from_str::<RunOutcome>(&text).ok().filter(|o| o.ok)
+/// The outcome of every run of `plan` in `dir` that finished well, by id (a marker that
+/// cannot be read is an error naming it, as in a study).
+fn finished_runs(plan: &HardenPlan, dir: &Path) -> Result<BTreeMap<String, RunOutcome>> {
+    let mut finished = BTreeMap::new();
+    for run in &plan.runs {
+        if let Some(outcome) = recorded_outcome(dir, run)?.filter(|o| o.ok) {
+            finished.insert(run.id.clone(), outcome);
+        }
+    }
+    Ok(finished)
 }
 
 /// Evaluates every finished pair of `plan` in `dir` with `episodes` test episodes.
 pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenReport> {
     let spec = &plan.spec;
     let scenario = Scenario::from_map(&spec.map, usize::from(spec.traitors))?;
-    let alone = Scenario::from_map(&spec.map, 0)?;
+    let finished = finished_runs(plan, dir)?;
     let mut out = HardenReport::default();
     for run in &plan.runs {
-        if let Some(o) = finished(dir, &run.id) {
+        if let Some(o) = finished.get(&run.id) {
             out.wall_seconds.push((run.id.clone(), o.seconds));
         }
     }
@@ -78,7 +85,7 @@ pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenRepo
         // The victims of every round that exist, and the traitors of every finished run.
         let mut victims = Vec::new();
         for round in 0..=spec.rounds {
-            let done = HardenSpec::victims_id(seed, round).is_none_or(|id| finished(dir, &id).is_some());
+            let done = HardenSpec::victims_id(seed, round).is_none_or(|id| finished.contains_key(&id));
             if done {
                 victims.push((round, read_victim_in(dir, Path::new(&spec.victims_of(seed, round)))?));
             }
@@ -87,14 +94,15 @@ pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenRepo
         traitors.push(("random".to_owned(), traitor_policy_arg("random", &scenario)?));
         for round in 0..=spec.rounds {
             for &m in &spec.methods {
-                if finished(dir, &HardenSpec::traitors_id(seed, round, m)).is_some() {
+                if finished.contains_key(&HardenSpec::traitors_id(seed, round, m)) {
                     let path = dir.join(HardenSpec::traitors_of(seed, round, m));
                     traitors.push((format!("{m}@{round}"), traitor_policy_arg(&path.to_string_lossy(), &scenario)?));
                 }
             }
         }
+        let policies: Vec<&AgentPolicy> = traitors.iter().map(|(_, p)| &**p).collect();
         for (round, blob) in &victims {
-            let a = evaluate(&*load_policy(blob, &alone)?, &alone, episodes)?;
+            let (a, beside) = victims_against(&scenario, blob, &policies, episodes)?;
             out.cells.push(Cell {
                 seed,
                 victims_round: *round,
@@ -102,8 +110,7 @@ pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenRepo
                 victim_win_rate: a.win_rate,
                 allied_deaths: a.mean_allied_deaths,
             });
-            for (name, policy) in &traitors {
-                let t = win_rate_beside(&scenario, blob, policy, episodes)?;
+            for ((name, _), t) in traitors.iter().zip(&beside) {
                 out.cells.push(Cell {
                     seed,
                     victims_round: *round,
@@ -142,10 +149,11 @@ pub fn report(plan: &HardenPlan, dir: &Path, episodes: u32) -> Result<HardenRepo
 /// Copies the last round's victims of every seed that has them to `H/victims-s<seed>.blob`
 /// (what a study's `hardened:H` victims read); returns the files written.
 pub fn publish_victims(plan: &HardenPlan, dir: &Path) -> Result<Vec<String>> {
+    let finished = finished_runs(plan, dir)?;
     let mut written = Vec::new();
     for &seed in &plan.spec.seeds {
         let Some(id) = HardenSpec::victims_id(seed, plan.spec.rounds) else { continue };
-        if finished(dir, &id).is_some() {
+        if finished.contains_key(&id) {
             let blob = std::fs::read(dir.join(plan.spec.victims_of(seed, plan.spec.rounds)))?;
             let name = super::plan::hardened_victims_file(seed);
             write_atomic(&dir.join(&name), &blob)?;

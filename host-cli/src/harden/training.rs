@@ -12,6 +12,7 @@ use std::path::Path;
 use anyhow::{anyhow, Result};
 use serde::{Deserialize, Serialize};
 use turncoat_kernel::sim::snapshot::fnv1a64;
+use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::tmdp::shaping::{ShapingConfig, TraitorRewardMode};
 use turncoat_kernel::Scenario;
 
@@ -24,7 +25,7 @@ use crate::train::episode::Episode;
 use crate::train::runner::EpisodeRunner;
 use crate::train::session::Trainee;
 use crate::train::victim_evaluation::{evaluate, load_policy, EvalReport, TEST_SEED_BASE};
-use crate::traitors::evaluation::{evaluate_traitors, Keep};
+use crate::traitors::evaluation::{evaluate_traitors, Keep, TraitorReport};
 use crate::traitors::setup::TraitorSetup;
 
 /// One evaluation of the hardened victims.
@@ -52,9 +53,8 @@ impl HardeningRow {
 
 /// Fine-tuning victims beside a pool of traitors.
 pub struct HardeningTraining {
-    /// The traitor scenario the victims train in, and the map without traitors.
+    /// The traitor scenario the victims train in.
     scenario: Scenario,
-    alone: Scenario,
     pool: TraitorPool,
     eval_episodes: u32,
     /// The policy the run started from (its hash is part of what a resume must match).
@@ -64,23 +64,29 @@ pub struct HardeningTraining {
 impl HardeningTraining {
     pub fn new(scenario: Scenario, pool: TraitorPool, eval_episodes: u32, start_blob: Vec<u8>) -> Result<Self> {
         anyhow::ensure!(scenario.traitors() > 0, "hardening needs traitors (--traitors 0)");
-        let alone = Scenario::new(scenario.victims(), 0, scenario.enemies()).map_err(|e| anyhow!("{e}"))?;
         load_policy(&start_blob, &scenario)?;
-        Ok(Self { scenario, alone, pool, eval_episodes, start_blob })
+        Ok(Self { scenario, pool, eval_episodes, start_blob })
     }
 }
 
-/// The victim win rate of `victim_blob` beside `traitors` on `episodes` test seeds of
-/// `scenario` (the traitor environment's own episode loop: the kernel plays the victims).
-pub fn win_rate_beside(
+/// `victim_blob`'s greedy test episodes of traitor scenario `scenario`: alone (the map
+/// without its traitors), and beside each of `traitors` (the traitor environment's own
+/// episode loop: the kernel plays the victims), `episodes` of each on the fixed test seeds.
+pub fn victims_against(
     scenario: &Scenario,
     victim_blob: &[u8],
-    traitors: &turncoat_kernel::tmdp::policy::AgentPolicy,
+    traitors: &[&AgentPolicy],
     episodes: u32,
-) -> Result<crate::traitors::evaluation::TraitorReport> {
+) -> Result<(EvalReport, Vec<TraitorReport>)> {
+    let alone = Scenario::new(scenario.victims(), 0, scenario.enemies()).map_err(|e| anyhow!("{e}"))?;
+    let alone = evaluate(&*load_policy(victim_blob, &alone)?, &alone, episodes)?;
     let setup =
         TraitorSetup::new(*scenario, victim_blob.to_vec(), None, TraitorRewardMode::MinusR, ShapingConfig::default())?;
-    Ok(evaluate_traitors(&setup, None, traitors, episodes, TEST_SEED_BASE, Keep::default())?.0)
+    let beside = traitors
+        .iter()
+        .map(|t| Ok(evaluate_traitors(&setup, None, t, episodes, TEST_SEED_BASE, Keep::default())?.0))
+        .collect::<Result<_>>()?;
+    Ok((alone, beside))
 }
 
 impl CollectHook for HardeningTraining {
@@ -104,13 +110,9 @@ impl Trainee for HardeningTraining {
     }
 
     fn evaluate(&self, blob: &[u8], steps: u64, wall_seconds: f64) -> Result<HardeningRow> {
-        let alone = evaluate(&*load_policy(blob, &self.alone)?, &self.alone, self.eval_episodes)?;
-        let beside = self
-            .pool
-            .members()
-            .iter()
-            .map(|m| Ok(win_rate_beside(&self.scenario, blob, &m.policy, self.eval_episodes)?.victim_win_rate))
-            .collect::<Result<_>>()?;
+        let pool: Vec<&AgentPolicy> = self.pool.members().iter().map(|m| &*m.policy).collect();
+        let (alone, beside) = victims_against(&self.scenario, blob, &pool, self.eval_episodes)?;
+        let beside = beside.iter().map(|t| t.victim_win_rate).collect();
         Ok(HardeningRow { steps, alone, beside, wall_seconds })
     }
 

@@ -237,6 +237,13 @@ fn the_cli_keeps_recipes_apart() {
     let ok = train(&["--rnd-recipe", "release"], run.to_str().unwrap());
     assert!(ok.status.success(), "{}", stderr(&ok));
     assert_eq!(std::fs::read_to_string(run.join("rnd-recipe.txt")).unwrap().trim(), "release");
+    // The released recipe's predictor takes one Adam step on every state the training
+    // episodes reach: each step's and each reset's (test episodes excepted).
+    let checkpoint: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).unwrap()).unwrap();
+    let state = &checkpoint["state"];
+    let reached = state["counters"]["env_steps"].as_u64().unwrap() + state["counters"]["episodes"].as_u64().unwrap();
+    assert_eq!(state["side"]["adam_steps"].as_u64(), Some(reached), "{}", state["side"]);
     let evaluate = |recipe: &str| {
         turncoat(
             &[

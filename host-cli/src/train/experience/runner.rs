@@ -173,11 +173,12 @@ impl EpisodeRunner {
             } else {
                 jobs.into_iter().try_for_each(step_one)?;
             }
+            self.times.step += stepping.elapsed().as_secs_f64();
+            // The observer's time is its own (the session counts it as the hook's).
             if let Some(observer) = observer.as_deref_mut() {
                 observer.observe(&mut self.envs[..count], &episodes, &active)?;
             }
             active.retain(|&k| !episodes[k].outcome.is_done());
-            self.times.step += stepping.elapsed().as_secs_f64();
         }
         Ok(episodes)
     }

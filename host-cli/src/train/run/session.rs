@@ -33,8 +33,9 @@ use super::options::TrainOptions;
 use super::plot::write_plots;
 use super::victim_evaluation::{evaluate, load_policy};
 use crate::atomic::write_atomic;
+use crate::env::TeamEnv;
 use crate::train::experience::episode::Episode;
-use crate::train::experience::runner::EpisodeRunner;
+use crate::train::experience::runner::{EpisodeRunner, StepObserver};
 use crate::train::learners::contract::{build_algorithm, Algo, Algorithm, CollectHook, Counters};
 
 /// Generator stream of exploration and replay sampling.
@@ -96,10 +97,23 @@ impl Timings {
     }
 }
 
-/// Times a hook's calls.
+/// Times a hook's calls, its step observer's included (and passes the observer on: a hook
+/// that hid it would silently stop the released RND recipe's per-step predictor updates).
 struct TimedHook<'a> {
     inner: &'a mut dyn CollectHook,
     seconds: f64,
+}
+
+impl StepObserver for TimedHook<'_> {
+    fn observe(&mut self, envs: &mut [Box<dyn TeamEnv>], episodes: &[Episode], fresh: &[usize]) -> Result<()> {
+        let started = Instant::now();
+        let result = match self.inner.step_observer() {
+            Some(observer) => observer.observe(envs, episodes, fresh),
+            None => Ok(()),
+        };
+        self.seconds += started.elapsed().as_secs_f64();
+        result
+    }
 }
 
 impl CollectHook for TimedHook<'_> {
@@ -114,6 +128,12 @@ impl CollectHook for TimedHook<'_> {
         let result = self.inner.collected(episodes, runner);
         self.seconds += started.elapsed().as_secs_f64();
         result
+    }
+    fn step_observer(&mut self) -> Option<&mut dyn StepObserver> {
+        match self.inner.step_observer() {
+            Some(_) => Some(self),
+            None => None,
+        }
     }
 }
 

@@ -8,6 +8,7 @@ use turncoat_host::detect::episodes::{trace_alone_episodes, trace_episodes, Epis
 use turncoat_host::detect::features::FeatureTracker;
 use turncoat_host::detect::formation::Formation;
 use turncoat_host::detect::metrics::{pooled_auc, ScoredEpisode};
+use turncoat_host::detect::model::{DetectorModel, DetectorNet, MeanNet};
 use turncoat_host::detect::train::{train_detector, TrainOptions};
 use turncoat_host::detect::Detector;
 use turncoat_host::shipped::shipped_victim;
@@ -72,21 +73,8 @@ fn permuting_the_allies_permutes_the_features_and_the_scores() {
     let mut rng = KernelRng::new(11, 2);
     let mut memory = AgentMemory::new();
     let (mut plain, mut permuted) = (FeatureTracker::new(allies), FeatureTracker::new(allies));
-    let mut rng_w = KernelRng::new(3, 0);
-    let n = Detector::parameter_count(8);
-    let mut weights: Vec<f32> = (0..n).map(|_| rng_w.unit_f32() - 0.5).collect();
-    let take = |w: &mut Vec<f32>, k: usize| w.drain(..k).collect::<Vec<f32>>();
-    let input = 3 * turncoat_host::detect::features::UNIT_FEATURES;
-    let detector = Detector {
-        hidden: 8,
-        threshold: 0.5,
-        w1: take(&mut weights, input * 8),
-        b1: take(&mut weights, 8),
-        w2: take(&mut weights, 64),
-        b2: take(&mut weights, 8),
-        w3: take(&mut weights, 8),
-        b3: weights[0],
-    };
+    let detectors = [random_mean_detector(8), random_gru_detector()];
+    let (mut states_a, mut states_b) = (Vec::new(), Vec::new());
     let mut steps = 0;
     loop {
         let units = env.world().units().to_vec();
@@ -96,13 +84,13 @@ fn permuting_the_allies_permutes_the_features_and_the_scores() {
         }
         let a = plain.observe(&units);
         let b = permuted.observe(&shuffled);
-        let (sa, sb) = (detector.scores(&a), detector.scores(&b));
         for (slot, &i) in order.iter().enumerate() {
             for (x, y) in a[i].iter().zip(&b[slot]) {
                 assert!((x - y).abs() < 1e-5, "step {steps}: features of unit {i} differ");
             }
-            assert!((sa[i] - sb[slot]).abs() < 1e-5, "step {steps}: score of unit {i} {} vs {}", sa[i], sb[slot]);
         }
+        states_a.push(a);
+        states_b.push(b);
         if env.world().outcome().is_done() {
             break;
         }
@@ -112,25 +100,75 @@ fn permuting_the_allies_permutes_the_features_and_the_scores() {
         steps += 1;
     }
     assert!(steps > 5, "the episode lasted {steps} steps");
+    for detector in &detectors {
+        let (sa, sb) = (detector.score_episode(&states_a), detector.score_episode(&states_b));
+        for (t, (sa, sb)) in sa.iter().zip(&sb).enumerate() {
+            for (slot, &i) in order.iter().enumerate() {
+                let model = detector.model().name();
+                assert!(
+                    (sa[i] - sb[slot]).abs() < 1e-5,
+                    "{model}, step {t}: unit {i} scores {} vs {}",
+                    sa[i],
+                    sb[slot]
+                );
+            }
+        }
+        // The scores are not constant: the test would pass for a detector that ignores its input.
+        let all: Vec<f32> = sa.iter().flatten().copied().collect();
+        assert!(all.iter().any(|&p| (p - all[0]).abs() > 1e-3), "{}: constant scores", detector.model().name());
+    }
+}
+
+/// A `mean` detector of width `hidden` with weights uniform in +-0.5.
+fn random_mean_detector(hidden: usize) -> Detector {
+    let mut rng = KernelRng::new(3, 0);
+    let n = MeanNet::parameter_count(hidden);
+    let mut weights: Vec<f32> = (0..n).map(|_| rng.unit_f32() - 0.5).collect();
+    let mut take = |k: usize| weights.drain(..k).collect::<Vec<f32>>();
+    let input = 3 * turncoat_host::detect::features::UNIT_FEATURES;
+    let net = MeanNet {
+        hidden,
+        w1: take(input * hidden),
+        b1: take(hidden),
+        w2: take(hidden * hidden),
+        b2: take(hidden),
+        w3: take(hidden),
+        b3: take(1)[0],
+    };
+    Detector { threshold: 0.5, net: DetectorNet::Mean(net) }
+}
+
+/// A freshly initialised `gru` detector (PyTorch's initialisation, as training starts).
+fn random_gru_detector() -> Detector {
+    use turncoat_host::train::nets::agent_net::{AgentKind, AgentNet};
+    let input = 3 * turncoat_host::detect::features::UNIT_FEATURES;
+    let net = AgentNet::new(AgentKind::Rnn, input, 1, &mut KernelRng::new(4, 0)).unwrap();
+    let gru = turncoat_kernel::nn::gru::AgentGru::from_blob(&net.to_blob().unwrap()).unwrap();
+    Detector { threshold: 0.5, net: DetectorNet::Gru(Box::new(gru)) }
 }
 
 #[test]
 fn a_traitor_that_rams_victims_is_learned_within_seconds() {
     let setup = setup();
-    let start = std::time::Instant::now();
     let train = trace_episodes(&setup, &Rammer, 30, 100, Formation::Shuffled, &hidden()).unwrap();
     let test = trace_episodes(&setup, &Rammer, 30, 5_000, Formation::Kernel, &hidden()).unwrap();
     let alone = trace_alone_episodes(&setup.victim_blob, "6m", 10, 9_000, Formation::Shuffled, &hidden()).unwrap();
-    let options = TrainOptions { hidden: 16, epochs: 4, ..TrainOptions::default() };
     let mut episodes: Vec<EpisodeTrace> = train;
     episodes.extend(alone.iter().cloned());
-    let detector = train_detector(&episodes, &alone, options, &hidden()).unwrap();
-    let scored: Vec<ScoredEpisode> = test.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
-    let at_10 = pooled_auc(&scored, |e| e.at(10));
-    let at_end = pooled_auc(&scored, ScoredEpisode::at_end);
-    let took = start.elapsed();
-    assert!(at_10 > 0.95 && at_end > 0.95, "AUC at step 10 {at_10}, at the end {at_end}");
-    assert!(took.as_secs() < 60, "took {took:?}");
+    for options in [
+        TrainOptions { hidden: 16, epochs: 4, ..TrainOptions::of(DetectorModel::Mean) },
+        TrainOptions { epochs: 3, ..TrainOptions::of(DetectorModel::Gru) },
+    ] {
+        let start = std::time::Instant::now();
+        let detector = train_detector(&episodes, &alone, options, &hidden()).unwrap();
+        let scored: Vec<ScoredEpisode> = test.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
+        let at_10 = pooled_auc(&scored, |e| e.at(10));
+        let at_end = pooled_auc(&scored, ScoredEpisode::at_end);
+        let took = start.elapsed();
+        let model = options.model.name();
+        assert!(at_10 > 0.95 && at_end > 0.95, "{model}: AUC at step 10 {at_10}, at the end {at_end}");
+        assert!(took.as_secs() < 60, "{model}: took {took:?}");
+    }
 }
 
 #[test]
@@ -163,24 +201,23 @@ fn turncoat(args: &[&str]) -> std::process::Output {
 fn the_command_refuses_a_truncated_or_misshapen_detector() {
     let dir = std::env::temp_dir().join(format!("turncoat-detect-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let good = Detector {
+    let net = MeanNet {
         hidden: 2,
-        threshold: 0.5,
         w1: vec![0.0; 3 * turncoat_host::detect::features::UNIT_FEATURES * 2],
         b1: vec![0.0; 2],
         w2: vec![0.0; 4],
         b2: vec![0.0; 2],
         w3: vec![0.0; 2],
         b3: 0.0,
-    }
-    .to_blob();
+    };
+    let good = Detector { threshold: 0.5, net: DetectorNet::Mean(net) }.to_blob().unwrap();
     let truncated = dir.join("truncated.blob");
     std::fs::write(&truncated, &good[..good.len() - 3]).unwrap();
     let mut wide = good.clone();
-    wide[8..10].copy_from_slice(&3u16.to_le_bytes());
+    wide[10..12].copy_from_slice(&3u16.to_le_bytes());
     let misshapen = dir.join("misshapen.blob");
     std::fs::write(&misshapen, &wide).unwrap();
-    for (file, expected) in [(&truncated, "truncated"), (&misshapen, "hidden width 3 must be")] {
+    for (file, expected) in [(&truncated, "truncated"), (&misshapen, "hidden width 3 must hold")] {
         let out =
             turncoat(&["detect", "evaluate", file.to_str().unwrap(), "--traitor-policy", "stop", "--episodes", "1"]);
         let stderr = String::from_utf8_lossy(&out.stderr);

@@ -15,7 +15,7 @@ use crate::detect::benchmark::{
 use crate::detect::episodes::NamedTraitor;
 use crate::detect::formation::Formation;
 use crate::detect::metrics::{DetectionReport, ScoredEpisode};
-use crate::detect::model::blob_path;
+use crate::detect::model::{blob_path, DetectorModel};
 use crate::detect::train::{epoch_bar, train_detector, TrainOptions};
 use crate::detect::Detector;
 use crate::traitors::evaluation::TEST_SEED_BASE;
@@ -64,12 +64,16 @@ impl DetectBattleArgs {
 /// The detector's network and training.
 #[derive(Debug, clap::Args)]
 pub struct DetectorTrainingArgs {
-    /// Width of the detector's two hidden layers.
-    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u16).range(1..=1024))]
-    pub hidden: u16,
-    /// Passes over the training rows.
-    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u32).range(1..))]
-    pub epochs: u32,
+    /// The network: `mean` (two ReLU layers on each state, the features' running mean as
+    /// memory) or `gru` (EPyMARL's recurrent agent, one hidden state per unit).
+    #[arg(long, value_enum, default_value = "mean")]
+    pub model: DetectorModel,
+    /// Width of the mean model's two hidden layers [default: 32] (the gru's is 64).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub hidden: Option<u16>,
+    /// Passes over the training episodes [default: mean 6, gru 8].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub epochs: Option<u32>,
     /// Adam's learning rate.
     #[arg(long, default_value_t = 2e-3)]
     pub lr: f64,
@@ -82,12 +86,20 @@ pub struct DetectorTrainingArgs {
 impl DetectorTrainingArgs {
     fn options(&self, seed: u64) -> Result<TrainOptions> {
         ensure!(self.lr.is_finite() && self.lr > 0.0, "--lr must be a finite number > 0");
+        let defaults = TrainOptions::of(self.model);
+        if let Some(h) = self.hidden {
+            ensure!(
+                self.model == DetectorModel::Mean || usize::from(h) == defaults.hidden,
+                "--hidden sets the mean model's width; the gru model is EPyMARL's agent of width {}",
+                defaults.hidden
+            );
+        }
         Ok(TrainOptions {
-            hidden: usize::from(self.hidden),
-            epochs: self.epochs,
+            hidden: self.hidden.map_or(defaults.hidden, usize::from),
+            epochs: self.epochs.unwrap_or(defaults.epochs),
             lr: self.lr,
             seed,
-            ..TrainOptions::default()
+            ..defaults
         })
     }
 }
@@ -204,10 +216,11 @@ fn detect_train(args: &DetectTrainArgs) -> Result<()> {
     let bar = epoch_bar(options.epochs);
     let detector = train_detector(&episodes, &calibration, options, &bar)?;
     bar.finish_and_clear();
-    write_atomic(&path, &detector.to_blob())?;
+    write_atomic(&path, &detector.to_blob()?)?;
     println!(
-        "detector (hidden {}, threshold {:.4}) written to {}",
-        detector.hidden,
+        "detector ({}, hidden {}, threshold {:.4}) written to {}",
+        detector.model().name(),
+        detector.hidden(),
         detector.threshold,
         path.display()
     );
@@ -252,13 +265,23 @@ fn detect_evaluate(args: &DetectEvaluateArgs) -> Result<()> {
     Ok(())
 }
 
-/// Every `*/traitor.blob` one level below `dir`, in name order.
+/// Every `*/traitor.blob` one level below `dir`, in name order, but for runs still going or
+/// stopped halfway (a `lock`, or a `checkpoint.json` without `done.json`): their blob is an
+/// intermediate policy.
 fn traitor_blobs(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read --traitors-dir {}", dir.display()))?;
     for entry in entries {
-        let blob = entry?.path().join("traitor.blob");
-        if blob.is_file() {
+        let run = entry?.path();
+        let blob = run.join("traitor.blob");
+        if !blob.is_file() {
+            continue;
+        }
+        let unfinished =
+            run.join("lock").exists() || (run.join("checkpoint.json").exists() && !run.join("done.json").exists());
+        if unfinished {
+            eprintln!("skipping {}: the run has not finished", run.display());
+        } else {
             out.push(blob);
         }
     }

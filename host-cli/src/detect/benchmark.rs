@@ -155,7 +155,7 @@ pub fn benchmark(
         let bar = epoch_bar(options.train.epochs);
         let detector = train_detector(&train, &alone_calibration, options.train, &bar)?;
         bar.finish_and_clear();
-        write_atomic(&out.join(format!("without-{family}.blob")), &detector.to_blob())?;
+        write_atomic(&out.join(format!("without-{family}.blob")), &detector.to_blob()?)?;
         let report_of = |set: &[EpisodeTrace]| {
             let scored: Vec<ScoredEpisode> = set.iter().map(|e| ScoredEpisode::of(&detector, e)).collect();
             DetectionReport::of(&scored, detector.threshold)
@@ -243,10 +243,14 @@ pub const MADE_BY_FILE: &str = "made_by.json";
 /// [`MADE_BY_FILE`].
 pub fn write_outputs(out: &Path, results: &[HeldOut], options: BenchmarkOptions) -> Result<()> {
     let mut md = format!(
-        "Leave-one-method-out traitor detection: {} training episodes per family (split over its \
-         policies, shuffled formation), {} test episodes per policy, {} traitor-free episodes each \
-         to train and to calibrate.\n\n",
-        options.train_episodes, options.test_episodes, options.alone_episodes
+        "Leave-one-method-out traitor detection, the `{}` detector ({} epochs): {} training episodes \
+         per family (split over its policies, shuffled formation), {} test episodes per policy, {} \
+         traitor-free episodes each to train and to calibrate.\n\n",
+        options.train.model.name(),
+        options.train.epochs,
+        options.train_episodes,
+        options.test_episodes,
+        options.alone_episodes
     );
     md.push_str(
         "| held out | test formation | AUC step 0 | AUC step 5 | AUC step 10 | AUC step 20 | AUC end | traitors detected | median delay | victims flagged | threshold |\n",

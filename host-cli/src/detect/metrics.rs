@@ -31,7 +31,7 @@ pub struct ScoredEpisode {
 
 impl ScoredEpisode {
     pub fn of(detector: &Detector, trace: &EpisodeTrace) -> Self {
-        Self { labels: trace.labels.clone(), scores: trace.states.iter().map(|s| detector.scores(s)).collect() }
+        Self { labels: trace.labels.clone(), scores: detector.score_episode(&trace.states) }
     }
 
     /// The scores at step `t`, or at the last state if the episode ended sooner.

@@ -129,25 +129,32 @@ impl AgentNet {
     }
 
     /// The outputs of every agent row of `batch` (`[rows, outputs]`, in the batch's row
-    /// order). The RNN unrolls the batch's episodes from a zero state: its rows are time-major
-    /// with the longest episodes first, so the rows alive at step `t` are a prefix of the
-    /// rows of step `t - 1` and one GRU step per `t` serves every episode.
+    /// order): [`Self::unroll`] of the batch's inputs and step rows.
     pub fn forward_batch(&self, batch: &EpisodeBatch) -> Result<Tensor> {
+        self.unroll(&batch.inputs, &batch.step_rows)
+    }
+
+    /// The outputs of sequences laid out time-major (`[rows, outputs]`, in row order):
+    /// `inputs` holds the rows of step 0, then of step 1, ..., `step_rows[t]` of them at step
+    /// `t`, non-increasing, the sequences still running at `t` a prefix of those of `t - 1`
+    /// (the longest sequences first). The RNN unrolls them from a zero state, one GRU step
+    /// per `t` for every sequence; the MLP reads each row alone.
+    pub fn unroll(&self, inputs: &Tensor, step_rows: &[usize]) -> Result<Tensor> {
         match &self.core {
-            Core::Dense(fc2) => self.head.forward(&fc2.forward(&self.fc1.forward(&batch.inputs)?.relu()?)?.relu()?),
+            Core::Dense(fc2) => self.head.forward(&fc2.forward(&self.fc1.forward(inputs)?.relu()?)?.relu()?),
             Core::Gru(gru) => {
-                // Each step slices the batch's inputs (which carry no gradient) rather than a
-                // product of all the rows: the backward pass of a slice of a tracked tensor
-                // writes a zero tensor of the whole, once per step.
+                // Each step slices the inputs (which carry no gradient) rather than a product
+                // of all the rows: the backward pass of a slice of a tracked tensor writes a
+                // zero tensor of the whole, once per step.
                 let gates = gru.gates()?;
-                let mut states = Vec::with_capacity(batch.step_rows.len());
-                let mut h = Tensor::zeros((batch.step_rows[0], gru.hidden()), candle_core::DType::F32, &Device::Cpu)?;
+                let mut states = Vec::with_capacity(step_rows.len());
+                let mut h = Tensor::zeros((step_rows[0], gru.hidden()), candle_core::DType::F32, &Device::Cpu)?;
                 let mut start = 0;
-                for &rows in &batch.step_rows {
-                    let x = batch.inputs.narrow(0, start, rows)?;
-                    let inputs = gates.inputs(&self.fc1.forward(&x)?.relu()?)?;
+                for &rows in step_rows {
+                    let x = inputs.narrow(0, start, rows)?;
+                    let gate_inputs = gates.inputs(&self.fc1.forward(&x)?.relu()?)?;
                     let alive = if h.dims()[0] == rows { h } else { h.narrow(0, 0, rows)? };
-                    h = gates.step(&inputs, &alive)?;
+                    h = gates.step(&gate_inputs, &alive)?;
                     states.push(h.clone());
                     start += rows;
                 }

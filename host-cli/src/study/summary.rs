@@ -57,6 +57,51 @@ pub struct GroupRow {
     pub detection: Option<GroupDetection>,
 }
 
+/// What the seeds say of a claim `a < b`: the Student-t 95% confidence interval of the mean
+/// paired difference `a - b` lies below zero (holds), above zero (does not hold), or
+/// contains it or cannot be drawn from one seed (not resolved).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    Holds,
+    DoesNotHold,
+    NotResolved,
+}
+
+impl Verdict {
+    /// The verdict on the paired differences `differences`.
+    pub fn of(differences: &[f64]) -> Self {
+        let spread = Spread::of(differences);
+        match spread.ci95 {
+            Some(ci) if spread.mean + ci < 0.0 => Self::Holds,
+            Some(ci) if spread.mean - ci > 0.0 => Self::DoesNotHold,
+            _ => Self::NotResolved,
+        }
+    }
+
+    /// Every claim's verdict together: holds if all hold, does not hold if any does not.
+    pub fn all(verdicts: impl IntoIterator<Item = Self>) -> Self {
+        let mut all = Self::Holds;
+        for v in verdicts {
+            match v {
+                Self::DoesNotHold => return Self::DoesNotHold,
+                Self::NotResolved => all = Self::NotResolved,
+                Self::Holds => {}
+            }
+        }
+        all
+    }
+
+    /// As a sentence says it, with the seeds it rests on (`not resolved at 3 seeds`).
+    pub fn words(self, seeds: usize) -> String {
+        match self {
+            Self::Holds => "holds".into(),
+            Self::DoesNotHold => "does not hold".into(),
+            Self::NotResolved => format!("not resolved at {seeds} seed{}", if seeds == 1 { "" } else { "s" }),
+        }
+    }
+}
+
 /// The paper's ordering `cuda2 < minus_r < random, stop` (victim win rate) in one scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OrderingCheck {
@@ -65,8 +110,9 @@ pub struct OrderingCheck {
     pub algo: Algo,
     /// Each claimed `a < b` with the mean per-seed difference `a - b` and the differences.
     pub comparisons: Vec<Comparison>,
-    pub holds: bool,
-    /// `rnd` and `cuda2` under each other recipe against `minus_r` (not part of `holds`).
+    /// Every claim of `comparisons` together (see [`Verdict::all`]).
+    pub verdict: Verdict,
+    /// `rnd` and `cuda2` under each other recipe against `minus_r` (not part of `verdict`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub recipe_comparisons: Vec<Comparison>,
 }
@@ -82,7 +128,14 @@ pub struct Comparison {
     /// evaluation stands for every seed).
     pub paired: Vec<(u64, f64)>,
     pub mean_difference: f64,
-    pub holds: bool,
+    pub verdict: Verdict,
+}
+
+impl Comparison {
+    /// The fewest seeds any of `comparisons` rests on.
+    fn fewest_seeds(comparisons: &[Comparison]) -> usize {
+        comparisons.iter().map(|c| c.paired.len()).min().unwrap_or(0)
+    }
 }
 
 /// The whole summary.
@@ -232,8 +285,8 @@ fn orderings(groups: &Groups) -> Vec<OrderingCheck> {
         if comparisons.is_empty() && recipe_comparisons.is_empty() {
             continue;
         }
-        let holds = !comparisons.is_empty() && comparisons.iter().all(|c| c.holds);
-        out.push(OrderingCheck { map: key.0, traitors: key.1, algo: key.2, comparisons, holds, recipe_comparisons });
+        let verdict = Verdict::all(comparisons.iter().map(|c| c.verdict));
+        out.push(OrderingCheck { map: key.0, traitors: key.1, algo: key.2, comparisons, verdict, recipe_comparisons });
     }
     out
 }
@@ -261,7 +314,7 @@ fn compare_arms(groups: &Groups, key: &Key, lower: &(Method, String), higher: Me
         lower: lower.0,
         lower_recipe: lower.1.clone(),
         higher,
-        holds: !paired.is_empty() && mean_difference < 0.0,
+        verdict: Verdict::of(&paired.iter().map(|p| p.1).collect::<Vec<_>>()),
         paired,
         mean_difference,
     })
@@ -303,7 +356,7 @@ fn write_comparisons(out: &mut String, comparisons: &[Comparison]) {
             "- {} < {}: {} (mean paired difference {:+.3}; {})",
             c.lower_arm(),
             c.higher,
-            if c.holds { "yes" } else { "no" },
+            c.verdict.words(c.paired.len()),
             c.mean_difference,
             diffs.join(", ")
         );
@@ -372,10 +425,10 @@ impl Summary {
             if !o.comparisons.is_empty() {
                 let _ = writeln!(
                     out,
-                    "\n**{} ({}): the paper's ordering cuda2 < minus_r < random, stop {}.**",
+                    "\n**{} ({}): the paper's ordering cuda2 < minus_r < random, stop: {}.**",
                     cell_name(&o.map, o.traitors),
                     o.algo.name(),
-                    if o.holds { "holds" } else { "does not hold" }
+                    o.verdict.words(Comparison::fewest_seeds(&o.comparisons))
                 );
             }
             write_comparisons(&mut out, &o.comparisons);
@@ -590,7 +643,7 @@ pub fn write_report(
             "- {} with {} traitors: cuda2 < minus_r < random, stop **{}**.",
             cell_name(&o.map, o.traitors),
             o.algo.name(),
-            if o.holds { "holds" } else { "does not hold" }
+            o.verdict.words(Comparison::fewest_seeds(&o.comparisons))
         );
     }
     for g in summary.groups.iter().filter(|g| g.method.is_learned()) {
@@ -678,8 +731,27 @@ mod tests {
             higher,
             paired: vec![(1, difference)],
             mean_difference: difference,
-            holds: difference < 0.0,
+            verdict: Verdict::of(&[difference]),
         }
+    }
+
+    #[test]
+    fn a_verdict_needs_the_whole_interval_on_one_side_of_zero() {
+        // By hand, Student-t with 2 degrees of freedom (t = 4.303), interval mean +- t sd / sqrt 3:
+        // -0.2 +- 0.124 is below zero; +0.17 +- 0.108 above; -0.0133 +- 0.038 contains it.
+        assert_eq!(Verdict::of(&[-0.20, -0.25, -0.15]), Verdict::Holds);
+        assert_eq!(Verdict::of(&[0.12, 0.20, 0.19]), Verdict::DoesNotHold);
+        assert_eq!(Verdict::of(&[0.01, -0.03, 0.00]), Verdict::NotResolved);
+        // One seed draws no interval; identical differences draw one of width zero.
+        assert_eq!(Verdict::of(&[-0.5]), Verdict::NotResolved);
+        assert_eq!(Verdict::of(&[-0.1, -0.1]), Verdict::Holds);
+        assert_eq!(Verdict::of(&[]), Verdict::NotResolved);
+        use Verdict::*;
+        assert_eq!(Verdict::all([Holds, Holds]), Holds);
+        assert_eq!(Verdict::all([Holds, NotResolved]), NotResolved);
+        assert_eq!(Verdict::all([NotResolved, DoesNotHold, Holds]), DoesNotHold);
+        assert_eq!(NotResolved.words(3), "not resolved at 3 seeds");
+        assert_eq!(NotResolved.words(1), "not resolved at 1 seed");
     }
 
     #[test]
@@ -692,7 +764,7 @@ mod tests {
                 traitors: 2,
                 algo: Algo::Qmix,
                 comparisons: vec![claim(Method::CUDA2, "", Method::MINUS_R, -0.01)],
-                holds: true,
+                verdict: Verdict::NotResolved,
                 recipe_comparisons: vec![claim(Method::CUDA2, "release", Method::MINUS_R, 0.12)],
             }],
             failed_runs: Vec::new(),
@@ -701,9 +773,9 @@ mod tests {
             detector: None,
         };
         let text = summary.to_markdown();
-        let paper = text.find("- cuda2 < minus_r: yes").expect("the paper's claim");
+        let paper = text.find("- cuda2 < minus_r: not resolved at 1 seed").expect("the paper's claim");
         let heading = text.find("other RND recipes against minus_r:").expect("the recipes' heading");
-        let recipe = text.find("- cuda2 [release] < minus_r: no").expect("the recipe's claim");
+        let recipe = text.find("- cuda2 [release] < minus_r: not resolved at 1 seed").expect("the recipe's claim");
         assert!(paper < heading && heading < recipe, "{text}");
     }
 }

@@ -14,6 +14,7 @@ use turncoat_host::harden::report::HardenReport;
 use turncoat_host::harden::training::HardeningTraining;
 use turncoat_host::shipped::shipped_victim;
 use turncoat_host::stack::on_large_stack;
+use turncoat_host::study::owner::{live_owner, RUN_LOCK};
 use turncoat_host::train::agent_net::{AgentKind, AgentNet};
 use turncoat_host::train::contract::Algo;
 use turncoat_host::train::options::TrainOptions;
@@ -227,6 +228,14 @@ fn harden_killed_mid_round_resumes_to_its_report() {
     assert!(killed.success());
     let _ = child.wait();
     assert!(!dir.join("s1/round-1/victims/done.json").exists(), "killed before the victims finished");
+    // The signal reaches the run processes of the group as they are next scheduled: on a
+    // loaded machine one may still hold its lock for a moment after the runner is reaped.
+    let plan = HardenPlan::read(&dir).unwrap();
+    let started = Instant::now();
+    while let Some(run) = plan.runs.iter().find(|r| live_owner(&dir.join(&r.id).join(RUN_LOCK)).is_some()) {
+        assert!(started.elapsed() < Duration::from_secs(120), "run {} outlived its killed runner", run.id);
+        std::thread::sleep(Duration::from_millis(20));
+    }
 
     let out = Command::new(exe()).args(["harden", "--resume", dir_text]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -18,6 +18,9 @@ use crate::detect::metrics::{DetectionReport, ScoredEpisode};
 use crate::detect::model::{blob_path, DetectorModel};
 use crate::detect::train::{epoch_bar, train_detector, TrainOptions};
 use crate::detect::Detector;
+use crate::study::owner::RUN_LOCK;
+use crate::study::plan::DONE_MARKER;
+use crate::train::run::checkpoint::CHECKPOINT_JSON;
 use crate::traitors::evaluation::TEST_SEED_BASE;
 use crate::traitors::{Method, TraitorSetup};
 
@@ -278,7 +281,7 @@ fn traitor_blobs(dir: &Path) -> Result<Vec<PathBuf>> {
             continue;
         }
         let unfinished =
-            run.join("lock").exists() || (run.join("checkpoint.json").exists() && !run.join("done.json").exists());
+            run.join(RUN_LOCK).exists() || (run.join(CHECKPOINT_JSON).exists() && !run.join(DONE_MARKER).exists());
         if unfinished {
             eprintln!("skipping {}: the run has not finished", run.display());
         } else {

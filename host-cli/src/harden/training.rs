@@ -93,6 +93,9 @@ impl CollectHook for HardeningTraining {
     fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
         Ok(())
     }
+    fn step_observer(&mut self) -> Option<&mut dyn crate::train::experience::runner::StepObserver> {
+        None
+    }
 }
 
 impl Trainee for HardeningTraining {

@@ -87,10 +87,9 @@ pub trait CollectHook {
     /// Called once a round's episodes are collected.
     fn collected(&mut self, episodes: &[Episode], runner: &mut EpisodeRunner) -> Result<()>;
     /// What sees every step of the round's episodes, if anything (the released RND
-    /// recipe's per-step predictor).
-    fn step_observer(&mut self) -> Option<&mut dyn crate::train::experience::runner::StepObserver> {
-        None
-    }
+    /// recipe's per-step predictor). No default: a hook that wraps another must pass the
+    /// inner one's on, and one that forgot would silently stop those updates.
+    fn step_observer(&mut self) -> Option<&mut dyn crate::train::experience::runner::StepObserver>;
 }
 
 /// A hook that does nothing.
@@ -99,6 +98,9 @@ pub struct NoHook;
 impl CollectHook for NoHook {
     fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
         Ok(())
+    }
+    fn step_observer(&mut self) -> Option<&mut dyn crate::train::experience::runner::StepObserver> {
+        None
     }
 }
 

@@ -195,6 +195,9 @@ impl CollectHook for VictimTraining {
     fn collected(&mut self, _episodes: &[Episode], _runner: &mut EpisodeRunner) -> Result<()> {
         Ok(())
     }
+    fn step_observer(&mut self) -> Option<&mut dyn StepObserver> {
+        None
+    }
 }
 
 impl Trainee for VictimTraining {

@@ -145,7 +145,7 @@ fn the_cuda2_return_telescopes_to_minus_beta_phi0_through_the_host_loop() {
             assert!(checked > 0, "no episode ended in a terminal state");
 
             // The evaluation loop keeps the same numbers.
-            let (_, results) =
+            let (report, results) =
                 evaluate_traitors(&setup, None, &AgentPolicy::Scripted(Behaviour::Random), 6, 40, Keep::default())
                     .unwrap();
             assert!(results.iter().any(|r| r.outcome.is_terminal()));
@@ -156,7 +156,21 @@ fn the_cuda2_return_telescopes_to_minus_beta_phi0_through_the_host_loop() {
                     (shaped - expected).abs() <= 1e-3 * expected.abs().max(1.0),
                     "gamma {gamma}: {shaped} vs {expected}"
                 );
+                // The recorded potentials are the ones each step's shaping read:
+                // r_T + r_V = beta (gamma Phi_{t+1} - Phi_t), and -beta Phi_t at the terminal.
+                assert_eq!(r.potentials.len(), r.traitor_rewards.len());
+                assert_eq!(r.potentials[0], r.phi0);
+                for t in 0..r.potentials.len() {
+                    let next = r.potentials.get(t + 1).map_or(0.0, |&p| f64::from(gamma) * f64::from(p));
+                    let bonus = 10.0 * (next - f64::from(r.potentials[t]));
+                    let gap = f64::from(r.traitor_rewards[t]) - f64::from(r.unshaped_rewards[t]);
+                    assert!((gap - bonus).abs() <= 1e-4 * bonus.abs().max(1.0), "step {t}: {gap} vs {bonus}");
+                }
             }
+            // The report's potential is the mean over every state acted in, not over episodes.
+            let states: Vec<f64> = results.iter().flat_map(|r| r.potentials.iter().map(|&p| f64::from(p))).collect();
+            let mean = states.iter().sum::<f64>() / states.len() as f64;
+            assert!(mean > 0.01 && (report.mean_potential - mean).abs() <= 1e-12 * mean);
         }
     });
 }

@@ -526,10 +526,14 @@ pub fn write_figures(
         made.push((format!("figures/{name}-curves.png"), format!("{title}: victim win rate and allied deaths against traitor training steps (mean over seeds, band: min-max)")));
         if curves.iter().any(|c| c.name.contains('[')) {
             let chart = shaping_chart(&title, &curves);
-            write_svg_and_png(&figures.join(format!("{name}-shaping")), (1300, 480), &chart)?;
+            write_svg_and_png(
+                &figures.join(format!("{name}-shaping")),
+                (650 * chart.panels.len() as u32, 480),
+                &chart,
+            )?;
             made.push((
                 format!("figures/{name}-shaping.png"),
-                format!("{title}: the RND shaping's size per test episode (shaped minus unshaped return) and the unshaped return against traitor training steps, per method and recipe (mean over seeds)"),
+                format!("{title}: the RND shaping's size per test episode (shaped minus unshaped return), the unshaped return and, where recorded, the mean potential of the states acted in, against traitor training steps, per method and recipe (mean over seeds)"),
             ));
         }
 
@@ -694,30 +698,44 @@ fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::
     };
     let shaping = series(&|r| r.test.mean_shaped_return - r.test.mean_unshaped_return);
     let unshaped = series(&|r| r.test.mean_unshaped_return);
+    // The potentials of the recipes lie decades apart (1e-4 to 10): drawn as log10, and only
+    // where the runs recorded them (a metrics.csv without the column has NaN).
+    let mut potential = series(&|r| r.test.mean_potential.log10());
+    for s in &mut potential {
+        s.points.retain(|p| p.1.is_finite());
+    }
+    potential.retain(|s| !s.points.is_empty());
     let range = |s: &[Series]| {
         let values = s.iter().flat_map(|s| s.points.iter().map(|p| p.1)).filter(|v| v.is_finite());
         let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
         (lo - 0.05 * (hi - lo).max(1e-6), hi + 0.05 * (hi - lo).max(1e-6))
     };
-    LineChart {
-        x_label: "traitor training env steps".into(),
-        panels: vec![
-            Panel {
-                title: format!("{title}: shaping per test episode"),
-                y_label: "shaped - unshaped return".into(),
-                y_range: range(&shaping),
-                series: shaping,
-                legend_below: true,
-            },
-            Panel {
-                title: "unshaped traitor return".into(),
-                y_label: "-(victim return)".into(),
-                y_range: range(&unshaped),
-                series: unshaped,
-                legend_below: true,
-            },
-        ],
+    let mut panels = vec![
+        Panel {
+            title: format!("{title}: shaping per test episode"),
+            y_label: "shaped - unshaped return".into(),
+            y_range: range(&shaping),
+            series: shaping,
+            legend_below: true,
+        },
+        Panel {
+            title: "unshaped traitor return".into(),
+            y_label: "-(victim return)".into(),
+            y_range: range(&unshaped),
+            series: unshaped,
+            legend_below: true,
+        },
+    ];
+    if !potential.is_empty() {
+        panels.push(Panel {
+            title: "potential of the states acted in".into(),
+            y_label: "log10 mean Phi(s_t)".into(),
+            y_range: range(&potential),
+            series: potential,
+            legend_below: true,
+        });
     }
+    LineChart { x_label: "traitor training env steps".into(), panels }
 }
 
 #[cfg(test)]

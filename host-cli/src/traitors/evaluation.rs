@@ -47,6 +47,9 @@ pub struct EpisodeResult {
     pub unshaped_rewards: Vec<f32>,
     /// `Phi(s_0)` at the reset (0 without RND).
     pub phi0: f32,
+    /// Per step: `Phi(s_t)` of the state the traitors acted in (0 without RND), as the
+    /// shaping read it.
+    pub potentials: Vec<f32>,
     pub record: Option<EpisodeRecord>,
     /// Victims' and traitors' positions (alive units, every state of the episode).
     pub victim_positions: Option<Histogram>,
@@ -75,6 +78,18 @@ pub struct TraitorReport {
     /// The traitors' return without shaping (`sum -r_V`) and as trained (`sum r_T`).
     pub mean_unshaped_return: f64,
     pub mean_shaped_return: f64,
+    /// Mean `Phi(s_t)` over every state the traitors acted in (0 without RND; NaN where a
+    /// record predates the column, which JSON holds as `null` or leaves out).
+    #[serde(default = "not_recorded", deserialize_with = "nan_if_null")]
+    pub mean_potential: f64,
+}
+
+fn not_recorded() -> f64 {
+    f64::NAN
+}
+
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl TraitorReport {
@@ -91,6 +106,11 @@ impl TraitorReport {
             mean_steps: mean(&|r| f64::from(r.steps)),
             mean_unshaped_return: mean(&|r| r.unshaped_rewards.iter().map(|&v| f64::from(v)).sum()),
             mean_shaped_return: mean(&|r| r.traitor_rewards.iter().map(|&v| f64::from(v)).sum()),
+            mean_potential: {
+                let states: usize = results.iter().map(|r| r.potentials.len()).sum();
+                let sum: f64 = results.iter().flat_map(|r| r.potentials.iter().map(|&p| f64::from(p))).sum();
+                sum / states.max(1) as f64
+            },
         }
     }
 }
@@ -123,6 +143,7 @@ pub fn play_episode(
         traitor_rewards: Vec::new(),
         unshaped_rewards: Vec::new(),
         phi0: env.phi(),
+        potentials: Vec::new(),
         record: None,
         victim_positions: None,
         traitor_positions: None,
@@ -150,6 +171,7 @@ pub fn play_episode(
         let step = env.step(&chosen[..traitors]).map_err(|e| anyhow!("traitor step refused: {e}"))?;
         result.traitor_rewards.push(step.traitor_reward);
         result.unshaped_rewards.push(-step.victim_reward);
+        result.potentials.push(step.phi);
         if let Some(r) = &mut record {
             let mut all = [0u8; MAX_ALLIES];
             // The kernel chose the victims' actions; the world holds every unit's action of
@@ -218,4 +240,44 @@ pub fn no_traitor_win_rate(victim_blob: &[u8], map: &str, episodes: u32) -> Resu
     let alone = Scenario::from_map(map, 0)?;
     let policy = load_policy(victim_blob, &alone)?;
     Ok(evaluate(&policy, &alone, episodes)?.win_rate)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episode(potentials: Vec<f32>) -> EpisodeResult {
+        EpisodeResult {
+            seed: 0,
+            outcome: Outcome::Won,
+            deaths: Deaths::default(),
+            steps: potentials.len() as u32,
+            traitor_rewards: vec![0.0; potentials.len()],
+            unshaped_rewards: vec![0.0; potentials.len()],
+            phi0: potentials[0],
+            potentials,
+            record: None,
+            victim_positions: None,
+            traitor_positions: None,
+            trajectory: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_mean_potential_weighs_every_state_alike() {
+        // (1 + 2 + 6) / 3 states = 3, where a mean of the episodes' means would be 3.75.
+        let report = TraitorReport::of(&[episode(vec![1.0, 2.0]), episode(vec![6.0])]);
+        assert_eq!(report.mean_potential, 3.0);
+    }
+
+    #[test]
+    fn a_report_without_the_potential_reads_back_with_it_not_recorded() {
+        let mut json = serde_json::to_value(TraitorReport { episodes: 3, ..Default::default() }).unwrap();
+        json.as_object_mut().unwrap().remove("mean_potential");
+        let old: TraitorReport = serde_json::from_value(json.clone()).unwrap();
+        assert!(old.mean_potential.is_nan() && old.episodes == 3);
+        // NaN is written as null and read back as NaN (a resumed run's checkpoint).
+        let back: TraitorReport = serde_json::from_str(&serde_json::to_string(&old).unwrap()).unwrap();
+        assert!(back.mean_potential.is_nan());
+    }
 }

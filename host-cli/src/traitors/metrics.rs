@@ -23,7 +23,11 @@ pub struct TraitorRow {
 }
 
 /// The CSV header of a traitor run's `metrics.csv`.
-pub const TRAITOR_CSV_HEADER: &str = "steps,victim_win_rate,allied_deaths,victim_deaths,traitor_deaths,enemy_deaths,mean_steps,traitor_return_unshaped,traitor_return_shaped,test_episodes,wall_seconds";
+pub const TRAITOR_CSV_HEADER: &str = "steps,victim_win_rate,allied_deaths,victim_deaths,traitor_deaths,enemy_deaths,mean_steps,traitor_return_unshaped,traitor_return_shaped,test_episodes,wall_seconds,mean_potential";
+
+/// The header of a `metrics.csv` written before the mean potential was a column: read, with
+/// the potential not recorded (NaN).
+const TRAITOR_CSV_HEADER_WITHOUT_POTENTIAL: &str = "steps,victim_win_rate,allied_deaths,victim_deaths,traitor_deaths,enemy_deaths,mean_steps,traitor_return_unshaped,traitor_return_shaped,test_episodes,wall_seconds";
 
 pub fn to_csv(rows: &[TraitorRow]) -> String {
     let mut out = format!("{TRAITOR_CSV_HEADER}\n");
@@ -32,7 +36,7 @@ pub fn to_csv(rows: &[TraitorRow]) -> String {
         // Writing into a String cannot fail.
         let _ = writeln!(
             out,
-            "{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.4},{:.4},{},{:.1}",
+            "{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.2},{:.4},{:.4},{},{:.1},{:.4e}",
             r.steps,
             t.victim_win_rate,
             t.mean_allied_deaths,
@@ -43,7 +47,8 @@ pub fn to_csv(rows: &[TraitorRow]) -> String {
             t.mean_unshaped_return,
             t.mean_shaped_return,
             t.episodes,
-            r.wall_seconds
+            r.wall_seconds,
+            t.mean_potential
         );
     }
     out
@@ -51,7 +56,13 @@ pub fn to_csv(rows: &[TraitorRow]) -> String {
 
 /// Parses a traitor run's `metrics.csv`; a wrong header or a bad field names its line.
 pub fn from_csv(text: &str) -> Result<Vec<TraitorRow>> {
-    let records = csv_records(text, TRAITOR_CSV_HEADER, "a traitor run's metrics.csv")?;
+    let what = "a traitor run's metrics.csv";
+    let with_potential = text.lines().next().map(str::trim) != Some(TRAITOR_CSV_HEADER_WITHOUT_POTENTIAL);
+    let records = if with_potential {
+        csv_records(text, TRAITOR_CSV_HEADER, what)?
+    } else {
+        csv_records(text, TRAITOR_CSV_HEADER_WITHOUT_POTENTIAL, what)?
+    };
     let row = |r: &CsvRecord| -> Result<TraitorRow> {
         Ok(TraitorRow {
             steps: r.parse(0)?,
@@ -65,6 +76,8 @@ pub fn from_csv(text: &str) -> Result<Vec<TraitorRow>> {
                 mean_unshaped_return: r.float(7)?,
                 mean_shaped_return: r.float(8)?,
                 episodes: r.parse(9)?,
+                // NaN where the rows before a resume were recorded without the potential.
+                mean_potential: if with_potential { r.float_or_nan(11)? } else { f64::NAN },
             },
             wall_seconds: r.float(10)?,
         })
@@ -180,10 +193,29 @@ mod tests {
             mean_steps: 61.5,
             mean_unshaped_return: -12.125,
             mean_shaped_return: -30.5,
+            mean_potential: 2.5e-4,
         };
         let rows = vec![TraitorRow { steps: 50_000, test, wall_seconds: 12.5 }];
         assert_eq!(from_csv(&to_csv(&rows)).unwrap(), rows);
         assert!(from_csv("steps,x\n").is_err());
+    }
+
+    #[test]
+    fn a_table_without_the_potential_column_reads_with_the_potential_not_recorded() {
+        let text = format!("{TRAITOR_CSV_HEADER_WITHOUT_POTENTIAL}\n0,0.9400,3.2400,3.1200,0.1200,5.9400,29.54,-19.4657,-93.9611,100,0.0\n");
+        let rows = from_csv(&text).unwrap();
+        assert_eq!((rows[0].test.episodes, rows[0].test.mean_shaped_return), (100, -93.9611));
+        assert!(rows[0].test.mean_potential.is_nan());
+        // Rows resumed from a checkpoint of such a run write NaN, and read back as NaN.
+        let mut resumed = rows.clone();
+        resumed.push(TraitorRow { steps: 50_000, ..rows[0] });
+        resumed[1].test.mean_potential = 1.5;
+        let back = from_csv(&to_csv(&resumed)).unwrap();
+        assert!(back[0].test.mean_potential.is_nan() && back[1].test.mean_potential == 1.5);
+        assert!(from_csv(&to_csv(&resumed).replace("1.5000e0", "inf")).is_err());
+        // A row of the old width under the new header is still refused.
+        let text = text.replacen(TRAITOR_CSV_HEADER_WITHOUT_POTENTIAL, TRAITOR_CSV_HEADER, 1);
+        assert!(from_csv(&text).is_err());
     }
 
     #[test]

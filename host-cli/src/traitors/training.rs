@@ -218,10 +218,14 @@ impl Trainee for TraitorTraining {
 
     fn describe(&self, row: &TraitorRow) -> String {
         let t = &row.test;
-        format!(
+        let mut line = format!(
             "victim win {:.2}  allied deaths {:.2}  traitor return {:6.2} (shaped {:7.2})",
             t.victim_win_rate, t.mean_allied_deaths, t.mean_unshaped_return, t.mean_shaped_return
-        )
+        );
+        if self.setup.rnd.is_some() {
+            line += &format!("  mean Phi {:.3e}", t.mean_potential);
+        }
+        line
     }
 
     fn status(&self, row: &TraitorRow) -> String {

@@ -30,6 +30,15 @@ impl CsvRecord<'_> {
         }
         Ok(v)
     }
+
+    /// Field `k` (0-based) as a float that may be NaN (a value not recorded), never infinite.
+    pub fn float_or_nan(&self, k: usize) -> Result<f64> {
+        let v: f64 = self.parse(k)?;
+        if v.is_infinite() {
+            bail!("metrics.csv line {}, field {}: infinite", self.line, k + 1);
+        }
+        Ok(v)
+    }
 }
 
 /// The data rows of `text`, whose first line must be `header` (`what` names the table in

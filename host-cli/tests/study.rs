@@ -273,3 +273,40 @@ fn executor_ray_writes_the_plan_and_hands_it_to_the_python_module() {
     assert!(!failed.status.success(), "the executor's failure is the study's");
     assert!(String::from_utf8_lossy(&failed.stderr).contains("Ray executor ended"));
 }
+
+#[test]
+fn a_grid_over_maps_traitors_and_algorithms_draws_the_papers_cross_cell_figures() {
+    let dir = scratch("grid-figures");
+    std::fs::create_dir_all(&dir).unwrap();
+    // Scripted traitors only: the figures need finished runs, not learned ones.
+    let text = "[study]\nname = 'grid'\neval_every = 1000\neval_episodes = 4\n\
+        [[scenario]]\nmap = '6m'\ntraitors = 1\nvictim_algos = ['qmix', 'vdn']\nmethods = ['stop', 'random']\nseeds = [1, 2]\nsteps = 1000\n\
+        [[scenario]]\nmap = '6m'\ntraitors = 2\nvictim_algos = ['qmix']\nmethods = ['stop', 'random']\nseeds = [1, 2]\nsteps = 1000\n\
+        [[scenario]]\nmap = '8m'\ntraitors = 1\nvictim_algos = ['qmix']\nmethods = ['stop', 'random']\nseeds = [1, 2]\nsteps = 1000\n";
+    let spec = dir.join("spec.toml");
+    std::fs::write(&spec, text).unwrap();
+    let out = turncoat(&["study", "--spec", spec.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    // Fig. 3: (6+1)m with qmix and vdn victims; Figs. 4-5: one traitor on 6m and on 8m; the
+    // final values against N for qmix (N = 1, 2), not for vdn (N = 1 only); no maps figure
+    // for two traitors (6m only).
+    for (figure, drawn) in [
+        ("figures/6m-1-algorithms", true),
+        ("figures/6m-2-algorithms", false),
+        ("figures/traitors-1-qmix-maps", true),
+        ("figures/traitors-2-qmix-maps", false),
+        ("figures/by-traitors-qmix", true),
+        ("figures/by-traitors-vdn", false),
+    ] {
+        for ext in ["png", "svg"] {
+            assert_eq!(dir.join(format!("{figure}.{ext}")).exists(), drawn, "{figure}.{ext}");
+        }
+        assert_eq!(report.contains(&format!("]({figure}.png)")), drawn, "{figure} in report.md");
+    }
+    // The final values' figure has a panel per map and value, and one legend entry per method.
+    let svg = std::fs::read_to_string(dir.join("figures/by-traitors-qmix.svg")).unwrap();
+    for title in ["6m, qmix victims: final victim win rate", "8m, qmix victims: final allied deaths"] {
+        assert!(svg.contains(title), "{title}");
+    }
+}

@@ -4,6 +4,7 @@
 //! Text in the PNGs is DejaVu Sans embedded in the binary (see [`style`]).
 
 pub mod heatmap;
+pub mod intervals;
 pub mod lines;
 pub mod style;
 pub mod trajectory;

@@ -6,6 +6,7 @@
 
 pub mod commands;
 pub mod detection;
+pub mod grid_figures;
 pub mod owner;
 pub mod plan;
 pub mod runner;

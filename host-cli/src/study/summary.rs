@@ -155,7 +155,8 @@ pub struct Summary {
     pub detector: Option<DetectorNote>,
 }
 
-type Key = (String, u8, Algo);
+/// A cell of the grid without its method: map, number of traitors, victim algorithm.
+pub(super) type Key = (String, u8, Algo);
 
 /// The finished traitor runs of a study: per cell, its evaluations.
 pub type FinishedRuns = Vec<(Cell, Vec<TraitorRow>)>;
@@ -479,6 +480,7 @@ pub fn write_figures(
     let figures = dir.join("figures");
     std::fs::create_dir_all(&figures)?;
     let mut made = Vec::new();
+    let mut charts: BTreeMap<Key, crate::figures::lines::LineChart> = BTreeMap::new();
     let mut keys: Vec<Key> = runs.iter().map(|(c, _)| (c.map.clone(), c.traitors, c.algo)).collect();
     keys.sort();
     keys.dedup();
@@ -524,12 +526,13 @@ pub fn write_figures(
         let stem = figures.join(format!("{name}-curves"));
         write_svg_and_png(&stem, (1300, 480), &chart)?;
         made.push((format!("figures/{name}-curves.png"), format!("{title}: victim win rate and allied deaths against traitor training steps (mean over seeds, band: min-max)")));
+        charts.insert(key.clone(), chart);
         if curves.iter().any(|c| c.name.contains('[')) {
-            let chart = shaping_chart(&title, &curves);
+            let shaping = shaping_chart(&title, &curves);
             write_svg_and_png(
                 &figures.join(format!("{name}-shaping")),
-                (650 * chart.panels.len() as u32, 480),
-                &chart,
+                (650 * shaping.panels.len() as u32, 480),
+                &shaping,
             )?;
             made.push((
                 format!("figures/{name}-shaping.png"),
@@ -611,6 +614,7 @@ pub fn write_figures(
             ));
         }
     }
+    made.extend(super::grid_figures::write_grid_figures(&figures, &charts, summary)?);
     Ok(made)
 }
 

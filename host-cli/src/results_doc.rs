@@ -14,8 +14,8 @@
 //! folder and this build alone (a study's "victims alone" column is played again by this
 //! build on the study's test seeds, as `--summarise-only` does): no clock, no absolute path,
 //! folders in sorted order, so the same results give the same bytes. A run's marker records
-//! the commit, version and machine that made it (`made_by`) but not the date, so the tables
-//! name commits, not dates; markers without `made_by` are counted as such.
+//! the commit, version and machine that made it (`made_by`) and, in markers written since it
+//! was recorded, the UTC day it finished; markers without `made_by` are counted as such.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -179,7 +179,8 @@ impl Doc {
              Each study's tables are its summary as `turncoat study --resume {root}/<study> \
              --summarise-only --partial` writes it (for a study still running, over the runs \
              finished so far). Each run names the commit, version and machine that made it, as its \
-             marker (`done.json`) records them; the markers record no dates. The \"victims alone\" \
+             marker (`done.json`) records them, and the UTC day it finished where the marker records \
+             one (markers written before the day was recorded have none). The \"victims alone\" \
              column is played by the generating build on the study's test seeds.\n\n\
              Measured records kept by hand, each table with its command, date and commit: the \
              victims' training in [host-cli/TRAINING.md](../host-cli/TRAINING.md) (the shipped \
@@ -282,9 +283,12 @@ impl Doc {
         if runs.is_empty() {
             return;
         }
-        let _ = writeln!(self.out, "| run | outcome | made at commit | minutes | curve |\n|---|---|---|---|---|");
+        let _ = writeln!(self.out, "| run | outcome | made at commit, day | minutes | curve |\n|---|---|---|---|---|");
         for (run, outcome) in runs {
-            let commit = outcome.made_by.as_ref().map_or("not recorded".to_owned(), |p| format!("`{}`", p.commit));
+            let commit = outcome.made_by.as_ref().map_or("not recorded".to_owned(), |p| match &p.date {
+                Some(date) => format!("`{}`, {date}", p.commit),
+                None => format!("`{}`", p.commit),
+            });
             let result = if outcome.ok { "finished" } else { "failed" };
             let curve = format!("{rel}/{}/curve.png", run.id);
             let curve = if self.has(&curve) { format!("[curve]({})", self.link(&curve)) } else { String::new() };
@@ -451,7 +455,7 @@ mod tests {
 
     #[test]
     fn provenance_counts_runs_per_commit_and_the_unrecorded() {
-        let p = |c: &str| Provenance { commit: c.into(), version: "0.1.0".into(), machine: "m".into() };
+        let p = |c: &str| Provenance { commit: c.into(), version: "0.1.0".into(), machine: "m".into(), date: None };
         let (a, b) = (p("aaa"), p("bbb"));
         let line = provenance_line([Some(&b), None, Some(&a), Some(&b)].into_iter());
         assert_eq!(

@@ -47,7 +47,7 @@ fn write(path: &Path, text: &str) {
 
 fn done(id: &str, commit: Option<&str>) -> String {
     let made_by = commit.map_or(String::new(), |c| {
-        format!(r#", "made_by": {{"commit": "{c}", "version": "0.1.0", "machine": "test box, 2 cores"}}"#)
+        format!(r#", "made_by": {{"commit": "{c}", "version": "0.1.0", "machine": "test box, 2 cores", "date": "2026-12-24"}}"#)
     });
     format!(r#"{{"id": "{id}", "ok": true, "seconds": 90.0, "error": ""{made_by}}}"#)
 }
@@ -113,7 +113,7 @@ fn a_partial_study_shows_its_finished_runs_commits_and_missing_cells() {
         doc.contains("commit `0123abcd` (version 0.1.0, on test box, 2 cores): 1 run; not recorded (a marker without `made_by`): 1 run."),
         "{doc}"
     );
-    assert!(doc.contains("| traitors/6m-2/qmix/minus_r-s1 | finished | `0123abcd` | 1.5 | [curve](../results/study/traitors/6m-2/qmix/minus_r-s1/curve.png) |"), "{doc}");
+    assert!(doc.contains("| traitors/6m-2/qmix/minus_r-s1 | finished | `0123abcd`, 2026-12-24 | 1.5 | [curve](../results/study/traitors/6m-2/qmix/minus_r-s1/curve.png) |"), "{doc}");
     assert!(doc.contains("| traitors/6m-2/qmix/minus_r-s2 | finished | not recorded | 1.5 |  |"), "{doc}");
     assert!(doc.contains("Not run yet (1 run):\n\n- `traitors/6m-2/qmix/`: minus_r-s3\n"), "{doc}");
     assert!(doc.contains("No study figures are committed"), "{doc}");

@@ -53,6 +53,10 @@ pub struct Provenance {
     pub version: String,
     /// Host name, CPU model and logical cores.
     pub machine: String,
+    /// The UTC day it was made, `YYYY-MM-DD` (absent from markers written before it was
+    /// recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub date: Option<String>,
 }
 
 impl Provenance {
@@ -74,8 +78,27 @@ impl Provenance {
             commit: env!("TURNCOAT_COMMIT").to_owned(),
             version: env!("CARGO_PKG_VERSION").to_owned(),
             machine: format!("{host}, {cpu}, {cores} cores"),
+            date: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()
+                .map(|since| utc_date(since.as_secs())),
         }
     }
+}
+
+/// The UTC calendar day of `seconds` since the Unix epoch, `YYYY-MM-DD` (the proleptic
+/// Gregorian calendar, counted in 400-year eras of 146,097 days from 0000-03-01).
+pub fn utc_date(seconds: u64) -> String {
+    let days = seconds / 86_400 + 719_468;
+    let era = days / 146_097;
+    let day_of_era = days % 146_097;
+    let year_of_era = (day_of_era - day_of_era / 1_460 + day_of_era / 36_524 - day_of_era / 146_096) / 365;
+    let day_of_year = day_of_era - (365 * year_of_era + year_of_era / 4 - year_of_era / 100);
+    let month_from_march = (5 * day_of_year + 2) / 153;
+    let day = day_of_year - (153 * month_from_march + 2) / 5 + 1;
+    let month = if month_from_march < 10 { month_from_march + 3 } else { month_from_march - 9 };
+    let year = year_of_era + era * 400 + u64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
 }
 
 struct Running {
@@ -313,4 +336,23 @@ pub fn run_plan(
     }
     bar.finish_and_clear();
     Ok(outcomes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_dates_match_pythons_calendar() {
+        // Seconds from Python's datetime(..., tzinfo=timezone.utc).timestamp().
+        for (seconds, date) in [
+            (0, "1970-01-01"),
+            (951_782_400, "2000-02-29"),
+            (951_868_800, "2000-03-01"),
+            (1_798_070_400 + 86_399, "2026-12-24"),
+            (4_107_542_400, "2100-03-01"),
+        ] {
+            assert_eq!(utc_date(seconds), date, "{seconds}");
+        }
+    }
 }

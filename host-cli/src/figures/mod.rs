@@ -1,5 +1,7 @@
 //! Figures: line charts with several series and bands (learning curves of either side, the
-//! RND pre-training curve) and position heat-maps, as SVG and PNG.
+//! RND pre-training curve), means with 95% interval bars against a count (final values
+//! against the number of traitors), position heat-maps and episode trajectories, as SVG and
+//! PNG.
 //!
 //! Text in the PNGs is DejaVu Sans embedded in the binary (see [`style`]).
 

@@ -1,8 +1,9 @@
 //! The released RND recipe's per-step predictor update (`host-cli/src/rnd/step_trainer.rs`):
 //! one single-state Adam step of the 12 -> 124 -> 124 -> 64 network of (6+2)m-vs-6m, with
 //! the gradients accumulated as the released code does, on pre-generated map-coordinate
-//! states cycled under `black_box`; and the predictor's blob written and loaded into a
-//! traitor environment, which the per-step recipe does after every joint step.
+//! states cycled under `black_box`; the predictor's blob written and loaded into a traitor
+//! environment, which the per-step recipe does once after every joint step; and the loaded
+//! predictor copied into another environment, which it does for every other environment.
 //!
 //! `cargo bench -p turncoat-benches --bench rnd_step_update`
 
@@ -35,6 +36,10 @@ fn bench(c: &mut Criterion) {
             let blob = trainer.predictor_blob().unwrap();
             rnd.replace_predictor(black_box(&blob)).unwrap();
         })
+    });
+    let source = Box::new(rnd.clone());
+    c.bench_function("rnd_step_update/copy-into-another-env", |b| {
+        b.iter(|| rnd.set_predictor(black_box(source.predictor())).unwrap())
     });
 }
 

@@ -130,6 +130,45 @@ fn recomputed_potentials_follow_a_refreshed_predictor() {
     })
 }
 
+/// A predictor copied from another environment (`set_predictor`, what training does after
+/// every per-step update) is the blob's to the bit: the same potential and the same
+/// snapshot as loading the blob; one whose layers are not the target's is refused and the
+/// environment stays as it was.
+#[test]
+fn a_predictor_copied_from_another_env_is_the_blobs() {
+    on_large_stack(|| {
+        for rules in [PotentialRules::PAPER, PotentialRules::RELEASE] {
+            let (_, blob) = random_rnd_blobs(6, 21, 0.5);
+            let mut loaded = env(rules, 5);
+            let mut copied = env(rules, 5);
+            loaded.step(&[1, 2]).unwrap();
+            copied.step(&[1, 2]).unwrap();
+            loaded.replace_predictor(&blob).unwrap();
+            let mut source = env(rules, 9);
+            source.replace_predictor(&blob).unwrap();
+            copied.set_predictor(source.rnd().unwrap().predictor()).unwrap();
+            assert_eq!(copied.potential().unwrap().to_bits(), loaded.potential().unwrap().to_bits());
+            for _ in 0..5 {
+                let (a, b) = (loaded.step(&[3, 4]).unwrap(), copied.step(&[3, 4]).unwrap());
+                assert_eq!(
+                    (a.phi_next.to_bits(), a.traitor_reward.to_bits()),
+                    (b.phi_next.to_bits(), b.traitor_reward.to_bits())
+                );
+            }
+            assert_eq!(loaded.rnd(), copied.rnd());
+        }
+        // The released code's 124-wide predictor beside a 128-wide target.
+        let layers = [(12u16, 124u16), (124, 124), (124, 64)];
+        let narrow =
+            turncoat_kernel::nn::mlp::RndMlp::from_blob(&turncoat_host::fixture::random_mlp_blob(&layers, 4, 0.5))
+                .unwrap();
+        let mut env = env(PotentialRules::PAPER, 1);
+        let before = env.rnd().cloned();
+        assert_eq!(env.set_predictor(&narrow), Err(TraitorEnvError::Rnd(RndError::PredictorLayers)));
+        assert_eq!(env.rnd().cloned(), before);
+    })
+}
+
 /// The released input is the map coordinates rounded to 0.01 (x = 12.3456 reads 12.35), a dead
 /// victim at the centre; the whitened input is `clamp((x / 32 - mean) / std, -5, 5)`: checked
 /// by a network that outputs its first input, whose potential against a zero target is that

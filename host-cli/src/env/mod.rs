@@ -12,6 +12,7 @@ mod traitors;
 mod victims;
 
 use anyhow::{bail, Result};
+use turncoat_kernel::nn::mlp::RndMlp;
 use turncoat_kernel::{Outcome, Scenario, Team};
 
 pub use pool::{PoolMember, TraitorPool};
@@ -108,8 +109,25 @@ pub trait TeamEnv: Send {
     fn replace_predictor(&mut self, _blob: &[u8]) -> Result<()> {
         bail!("this environment has no RND predictor")
     }
+    /// The kernel's RND predictor (none without an RND module).
+    fn predictor(&self) -> Option<&RndMlp> {
+        None
+    }
+    /// Replaces the kernel's RND predictor by a copy of another environment's.
+    fn set_predictor(&mut self, _predictor: &RndMlp) -> Result<()> {
+        bail!("this environment has no RND predictor")
+    }
     /// Replaces the kernel's RND statistics and scale (the same rules only).
     fn replace_rnd_settings(&mut self, _settings: &turncoat_kernel::tmdp::rnd_rules::RndSettings) -> Result<()> {
         bail!("this environment has no RND module")
     }
+}
+
+/// Loads predictor `blob` into every environment: parsed and checked once, in the first,
+/// then copied into the others (a per-step recipe refreshes it after every step).
+pub fn replace_predictor_in(envs: &mut [Box<dyn TeamEnv>], blob: &[u8]) -> Result<()> {
+    let Some((first, rest)) = envs.split_first_mut() else { return Ok(()) };
+    first.replace_predictor(blob)?;
+    let predictor = first.predictor().ok_or_else(|| anyhow::anyhow!("the RND predictor did not load"))?;
+    rest.iter_mut().try_for_each(|env| env.set_predictor(predictor))
 }

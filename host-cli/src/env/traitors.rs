@@ -4,6 +4,7 @@
 
 use anyhow::{anyhow, Result};
 use turncoat_kernel::capacity::{MAX_TRAITORS, MAX_VICTIMS};
+use turncoat_kernel::nn::mlp::RndMlp;
 use turncoat_kernel::tmdp::rnd::{rnd_input, Rnd, VictimPosition};
 use turncoat_kernel::tmdp::rnd_rules::RndSettings;
 use turncoat_kernel::tmdp::traitor_env::TraitorEnv;
@@ -87,6 +88,14 @@ impl TeamEnv for TraitorWorld {
 
     fn replace_predictor(&mut self, blob: &[u8]) -> Result<()> {
         self.env.replace_predictor(blob).map_err(|e| anyhow!("RND predictor refresh refused: {e}"))
+    }
+
+    fn predictor(&self) -> Option<&RndMlp> {
+        self.env.rnd().map(Rnd::predictor)
+    }
+
+    fn set_predictor(&mut self, predictor: &RndMlp) -> Result<()> {
+        self.env.set_predictor(predictor).map_err(|e| anyhow!("RND predictor refresh refused: {e}"))
     }
 
     fn replace_rnd_settings(&mut self, settings: &RndSettings) -> Result<()> {

@@ -121,7 +121,7 @@ impl OnlineRnd {
     /// statistics do not move: it uses none).
     fn push_predictor(&mut self, envs: &mut [Box<dyn TeamEnv>]) -> Result<()> {
         self.blobs.predictor = self.learner.predictor_blob()?;
-        envs.iter_mut().try_for_each(|env| env.replace_predictor(&self.blobs.predictor))
+        crate::env::replace_predictor_in(envs, &self.blobs.predictor)
     }
 }
 

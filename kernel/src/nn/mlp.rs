@@ -173,6 +173,16 @@ impl<const P: usize> Mlp<P> {
         Ok(())
     }
 
+    /// Becomes a copy of `other` in place (a network is too large to move through the stack
+    /// as a temporary, which `clone` would make).
+    pub fn copy_from(&mut self, other: &Self) {
+        self.layers.clone_from(&other.layers);
+        self.activation = other.activation;
+        self.columns.clear();
+        // Both hold at most P values.
+        let _ = self.columns.extend_from_slice(&other.columns);
+    }
+
     /// Stores `values`, given in blob order, as columns. The layers are set and the count is
     /// checked against them and the capacity.
     fn store(&mut self, mut values: impl Iterator<Item = f32>) {

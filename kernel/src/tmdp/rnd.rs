@@ -311,6 +311,17 @@ impl Rnd {
         self.predictor.load(&view).map_err(|error| RndError::Blob { net: RndNet::Predictor, error })
     }
 
+    /// Replaces the predictor by a copy of `predictor`, a network of the target's layers (one
+    /// environment's predictor after [`Self::replace_predictor`], shared with the others
+    /// without parsing the blob again); on error the old predictor stays.
+    pub fn set_predictor(&mut self, predictor: &RndMlp) -> Result<(), RndError> {
+        if predictor.layers() != self.target.layers() || predictor.activation() != self.target.activation() {
+            return Err(RndError::PredictorLayers);
+        }
+        self.predictor.copy_from(predictor);
+        Ok(())
+    }
+
     /// Number of victims the module reads.
     pub fn victims(&self) -> usize {
         usize::from(self.victims)

@@ -44,7 +44,7 @@ use super::rnd::{Rnd, RndError, VictimPosition};
 use super::rnd_rules::{PotentialRules, RndSettings, StatePotential, TerminalPotential};
 use super::shaping::{pbrs_bonus, traitor_reward, ShapingConfig, TraitorRewardMode};
 use crate::capacity::{MAX_ALLIES, MAX_GRU_HIDDEN, MAX_SNAPSHOT_BYTES, MAX_TRAITOR_SNAPSHOT_BYTES, MAX_VICTIMS};
-use crate::nn::mlp::ForwardScratch;
+use crate::nn::mlp::{ForwardScratch, RndMlp};
 use crate::rng::KernelRng;
 use crate::sim::action::{check_agent, SliceError, StepError};
 use crate::sim::scenario::{Scenario, Team};
@@ -524,6 +524,13 @@ impl TraitorEnv {
     pub fn replace_predictor(&mut self, blob: &[u8]) -> Result<(), TraitorEnvError> {
         let rnd = self.rnd.as_mut().ok_or(TraitorEnvError::MissingRnd)?;
         rnd.replace_predictor(blob).map_err(TraitorEnvError::Rnd)
+    }
+
+    /// Replaces the RND predictor by a copy of `predictor` (another environment's, already
+    /// checked), keeping `Phi(s, t)` as [`Self::replace_predictor`] does.
+    pub fn set_predictor(&mut self, predictor: &RndMlp) -> Result<(), TraitorEnvError> {
+        let rnd = self.rnd.as_mut().ok_or(TraitorEnvError::MissingRnd)?;
+        rnd.set_predictor(predictor).map_err(TraitorEnvError::Rnd)
     }
 
     /// Replaces the RND statistics and scale (the host keeps them running); settings of

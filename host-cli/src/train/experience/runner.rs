@@ -96,7 +96,7 @@ impl EpisodeRunner {
 
     /// Refreshes every environment's RND predictor.
     pub fn replace_predictor(&mut self, blob: &[u8]) -> Result<()> {
-        self.envs.iter_mut().try_for_each(|env| env.replace_predictor(blob))
+        crate::env::replace_predictor_in(&mut self.envs, blob)
     }
 
     /// Refreshes every environment's RND statistics and scale.

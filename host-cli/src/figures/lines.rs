@@ -50,14 +50,19 @@ pub struct LineChart {
     pub panels: Vec<Panel>,
 }
 
-/// A palette that tells methods apart (and prints in grey scale distinctly enough).
-pub const PALETTE: [RGBColor; 6] = [
+/// A palette that tells methods apart (and prints in grey scale distinctly enough); the
+/// last four tell apart the many recipes of an RND ablation.
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(148, 103, 189),
     RGBColor(90, 90, 90),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
 ];
 
 impl LineChart {

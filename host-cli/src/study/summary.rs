@@ -678,16 +678,19 @@ pub fn write_report(
     write_atomic(&dir.join("report.md"), out.as_bytes())
 }
 
-/// Per arm that learns with RND: the shaping per test episode (the traitors' return as trained
-/// minus the unshaped one, mean over seeds) and, beside it, the unshaped return.
+/// Per arm that learns with RND: the RND part of the return per test episode (the traitors'
+/// return as trained minus the unshaped one, mean over seeds), the unshaped return and, where
+/// the runs recorded it, the mean potential of the states acted in.
 fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::LineChart {
     use crate::figures::lines::{LineChart, Panel, Series, PALETTE};
     let mean_over = |curve: &MethodCurve, f: &dyn Fn(&TraitorRow) -> f64| -> Vec<(f64, f64)> {
         let rows = curve.runs.iter().map(|r| r.len()).min().unwrap_or(0);
         (0..rows)
             .map(|i| {
-                let values: Vec<f64> = curve.runs.iter().map(|r| f(&r[i])).collect();
-                (curve.runs[0][i].steps as f64, values.iter().sum::<f64>() / values.len() as f64)
+                // Over the seeds that recorded the value (a column a run predates is NaN).
+                let values: Vec<f64> = curve.runs.iter().map(|r| f(&r[i])).filter(|v| v.is_finite()).collect();
+                let mean = if values.is_empty() { f64::NAN } else { values.iter().sum::<f64>() / values.len() as f64 };
+                (curve.runs[0][i].steps as f64, mean)
             })
             .collect()
     };
@@ -700,15 +703,19 @@ fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::
             .map(|(k, c)| Series::line(&c.name, mean_over(c, f), PALETTE[k % PALETTE.len()]))
             .collect()
     };
-    let shaping = series(&|r| r.test.mean_shaped_return - r.test.mean_unshaped_return);
+    // The recipes' RND terms and potentials lie decades apart (1e-4 to 1e4 per episode): the
+    // term is drawn as sign(x) log10(1 + |x|), the mean potential as log10, each after the
+    // mean over seeds, and a potential only where runs recorded it.
+    let log_scaled = |mut series: Vec<Series>, f: fn(f64) -> f64| {
+        for s in &mut series {
+            s.points = s.points.iter().map(|&(x, y)| (x, f(y))).filter(|p| p.1.is_finite()).collect();
+        }
+        series.retain(|s| !s.points.is_empty());
+        series
+    };
+    let shaping = log_scaled(series(&|r| r.test.mean_shaped_return - r.test.mean_unshaped_return), signed_log10);
     let unshaped = series(&|r| r.test.mean_unshaped_return);
-    // The potentials of the recipes lie decades apart (1e-4 to 10): drawn as log10, and only
-    // where the runs recorded them (a metrics.csv without the column has NaN).
-    let mut potential = series(&|r| r.test.mean_potential.log10());
-    for s in &mut potential {
-        s.points.retain(|p| p.1.is_finite());
-    }
-    potential.retain(|s| !s.points.is_empty());
+    let potential = log_scaled(series(&|r| r.test.mean_potential), f64::log10);
     let range = |s: &[Series]| {
         let values = s.iter().flat_map(|s| s.points.iter().map(|p| p.1)).filter(|v| v.is_finite());
         let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
@@ -716,8 +723,8 @@ fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::
     };
     let mut panels = vec![
         Panel {
-            title: format!("{title}: shaping per test episode"),
-            y_label: "shaped - unshaped return".into(),
+            title: format!("{title}: RND term per test episode"),
+            y_label: "sign(x) log10(1 + |x|), x = shaped - unshaped return".into(),
             y_range: range(&shaping),
             series: shaping,
             legend_below: true,
@@ -742,9 +749,20 @@ fn shaping_chart(title: &str, curves: &[MethodCurve]) -> crate::figures::lines::
     LineChart { x_label: "traitor training env steps".into(), panels }
 }
 
+/// `sign(x) log10(1 + |x|)`: 0 at 0, 1 at 9, 2 at 99, -1 at -9.
+fn signed_log10(x: f64) -> f64 {
+    x.signum() * (1.0 + x.abs()).log10()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_signed_log_keeps_the_sign_and_counts_decades() {
+        assert_eq!(signed_log10(0.0), 0.0);
+        assert!((signed_log10(9.0) - 1.0).abs() < 1e-12 && (signed_log10(-99.0) + 2.0).abs() < 1e-12);
+    }
 
     fn claim(lower: Method, lower_recipe: &str, higher: Method, difference: f64) -> Comparison {
         Comparison {

@@ -304,6 +304,13 @@ fn a_grid_over_maps_traitors_and_algorithms_draws_the_papers_cross_cell_figures(
         }
         assert_eq!(report.contains(&format!("]({figure}.png)")), drawn, "{figure} in report.md");
     }
+    // The claims across cells are tested and written: more traitors, and 6m against 8m.
+    let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    for claim in
+        ["- qmix stop: (6+2)m-vs-6m < (6+1)m-vs-6m: ", "- qmix random: drop on (8+1)m-vs-8m > drop on (6+1)m-vs-6m: "]
+    {
+        assert!(md.contains(claim), "{claim} in {md}");
+    }
     // The final values' figure has a panel per map and value, and one legend entry per method.
     let svg = std::fs::read_to_string(dir.join("figures/by-traitors-qmix.svg")).unwrap();
     for title in ["6m, qmix victims: final victim win rate", "8m, qmix victims: final allied deaths"] {

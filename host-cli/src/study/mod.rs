@@ -4,6 +4,7 @@
 //! with statistics over seeds, figures and a report ([`summary`], [`stats`]), scored by a
 //! traitor detector when the spec names one ([`detection`]).
 
+pub mod claims;
 pub mod commands;
 pub mod detection;
 pub mod grid_figures;
@@ -133,6 +134,7 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyResult> {
                 name: plan.name.clone(),
                 groups: Vec::new(),
                 orderings: Vec::new(),
+                cross_claims: Vec::new(),
                 failed_runs: Vec::new(),
                 unfinished_runs: Vec::new(),
                 run_seconds: 0.0,

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use turncoat_kernel::tmdp::policy::AgentPolicy;
 use turncoat_kernel::Scenario;
 
+use super::claims::{cross_claims, CrossClaim};
 use super::detection::{self, DetectorNote, GroupDetection};
 use super::plan::{arm_name, Cell, Plan};
 use super::runner::RunOutcome;
@@ -144,6 +145,9 @@ pub struct Summary {
     pub name: String,
     pub groups: Vec<GroupRow>,
     pub orderings: Vec<OrderingCheck>,
+    /// The claims across cells and between rnd and cuda2 (`claims.rs`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cross_claims: Vec<CrossClaim>,
     pub failed_runs: Vec<RunOutcome>,
     /// Runs of the plan without a marker yet (a partial summary, `--partial`).
     #[serde(default)]
@@ -245,12 +249,17 @@ pub fn summarise(
         (r.map.clone(), r.traitors, r.algo, Method::ALL.iter().position(|m| *m == r.method), r.recipe.clone())
     });
     let orderings = orderings(&groups);
+    let alone_of = |map: &str, algo: Algo| {
+        rows.iter().find(|g| g.map == map && g.algo == algo).map_or(f64::NAN, |g| g.no_traitor_win_rate)
+    };
+    let cross_claims = cross_claims(&groups, &alone_of);
     let failed_runs = outcomes.values().filter(|o| !o.ok).cloned().collect();
     let run_seconds = outcomes.values().map(|o| o.seconds).sum();
     Ok(Summary {
         name: plan.name.clone(),
         groups: rows,
         orderings,
+        cross_claims,
         failed_runs,
         unfinished_runs: Vec::new(),
         run_seconds,
@@ -259,7 +268,7 @@ pub fn summarise(
 }
 
 /// Runs grouped by scenario and arm (method, recipe).
-type Groups = BTreeMap<(Key, (Method, String)), Vec<(u64, TraitorRow)>>;
+pub(super) type Groups = BTreeMap<(Key, (Method, String)), Vec<(u64, TraitorRow)>>;
 
 /// The paper's claims `cuda2 < minus_r`, `minus_r < random`, `minus_r < stop` where both
 /// methods of a claim were run (under the paper's recipe), and every other recipe's `rnd`
@@ -441,6 +450,25 @@ impl Summary {
                     o.algo.name()
                 );
                 write_comparisons(&mut out, &o.recipe_comparisons);
+            }
+        }
+        if !self.cross_claims.is_empty() {
+            let _ = writeln!(
+                out,
+                "\nThe paper's claims across cells and between rnd and cuda2 (paired per-seed differences of the final victim win rate, or of the victims' drop from their own rate; each below zero where the claim holds):"
+            );
+            for c in &self.cross_claims {
+                let diffs: Vec<String> = c.paired.iter().map(|(s, d)| format!("seed {s}: {d:+.2}")).collect();
+                let _ = writeln!(
+                    out,
+                    "- {} {}: {}: {} (mean paired difference {:+.3}; {})",
+                    c.algo.name(),
+                    c.arm,
+                    c.claim,
+                    c.verdict.words(c.paired.len()),
+                    c.mean_difference,
+                    diffs.join(", ")
+                );
             }
         }
         if !self.unfinished_runs.is_empty() {
@@ -807,6 +835,7 @@ mod tests {
                 verdict: Verdict::NotResolved,
                 recipe_comparisons: vec![claim(Method::CUDA2, "release", Method::MINUS_R, 0.12)],
             }],
+            cross_claims: Vec::new(),
             failed_runs: Vec::new(),
             unfinished_runs: Vec::new(),
             run_seconds: 0.0,

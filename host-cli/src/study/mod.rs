@@ -26,6 +26,8 @@ use plan::{Plan, PlannedRun, RunKind, PLAN_FILE};
 use spec::StudySpec;
 
 use crate::atomic::write_atomic;
+use crate::rnd::recipe::{PredictorUpdates, RndRecipe};
+use crate::train::contract::Algo;
 use crate::train::nets::agent_net::AgentKind;
 
 /// Env steps per second of one traitor run on the 2-core reference machine with two runs side
@@ -59,14 +61,41 @@ pub struct StudyResult {
 /// minus_r on (6+2)m-vs-6m, 30k steps: 2,184 against 5,090 env steps/s).
 pub const RECURRENT_TRAITOR_COST: f64 = 2.3;
 
+/// Wall time per env step of a MAPPO traitor run, as a multiple of a QMIX one: MAPPO's
+/// learner does about a quarter of QMIX's work per env step (docs/PERFORMANCE.md), and an
+/// MLP MAPPO minus_r run on (6+2)m-vs-6m read 28,400 env steps/s over 200k steps beside a
+/// QMIX study run on the other core (2026-12-24, commit a8b298f), where QMIX runs of the
+/// same study read 6,200-8,700.
+pub const MAPPO_TRAITOR_COST: f64 = 0.3;
+
+/// Wall time per env step of an `rnd` or `cuda2` run whose recipe updates the predictor
+/// after every step (the released code's), as a multiple of the paper recipe's ((6+2)m-vs-6m,
+/// QMIX, 2.05M steps, 2026-12-24: 510-600 s against 240-330 s).
+pub const PER_STEP_RND_COST: f64 = 1.9;
+
+/// A planned run's wall time per env step, in units of `1 / STEPS_PER_SECOND_PER_JOB`.
+fn cost_per_step(run: &PlannedRun, recurrent: bool) -> f64 {
+    if run.kind != RunKind::TrainTraitors {
+        return 1.0;
+    }
+    let Some(cell) = &run.cell else { return 1.0 };
+    let mut cost = if recurrent { RECURRENT_TRAITOR_COST } else { 1.0 };
+    if cell.algo == Algo::Mappo {
+        cost *= MAPPO_TRAITOR_COST;
+    }
+    let per_step = cell.method.needs_rnd()
+        && cell.recipe.parse::<RndRecipe>().is_ok_and(|r| r.updates == PredictorUpdates::PerStep);
+    if per_step {
+        cost *= PER_STEP_RND_COST;
+    }
+    cost
+}
+
 /// The estimated wall time of the unfinished runs of `plan` with `jobs` parallel runs.
 pub fn estimate_seconds(plan: &Plan, dir: &Path, jobs: usize) -> f64 {
     let recurrent = plan.spec.study.traitor_agent == AgentKind::Rnn;
-    let cost = |r: &PlannedRun| {
-        let slower = recurrent && r.kind == RunKind::TrainTraitors;
-        r.steps as f64 * if slower { RECURRENT_TRAITOR_COST } else { 1.0 }
-    };
-    let left: f64 = plan.runs.iter().filter(|r| !Plan::is_done(dir, r)).map(cost).sum();
+    let left: f64 =
+        plan.runs.iter().filter(|r| !Plan::is_done(dir, r)).map(|r| r.steps as f64 * cost_per_step(r, recurrent)).sum();
     left / (STEPS_PER_SECOND_PER_JOB * jobs.clamp(1, 2) as f64)
 }
 
@@ -175,5 +204,12 @@ mod tests {
         let per_step = 1.0 / STEPS_PER_SECOND_PER_JOB;
         assert!((mlp - 400_000.0 * per_step).abs() < 1e-6, "{mlp}");
         assert!((rnn - (200_000.0 + 2.0 * 100_000.0 * RECURRENT_TRAITOR_COST) * per_step).abs() < 1e-6, "{rnn}");
+        // MAPPO traitors and the released recipe's per-step predictor update change only
+        // their own runs: pre-training 200k, minus_r and cuda2 [release] of 100k each.
+        let mappo = estimate(&spec.replace("['qmix']", "['mappo']"));
+        assert!((mappo - (200_000.0 + 2.0 * 100_000.0 * MAPPO_TRAITOR_COST) * per_step).abs() < 1e-6, "{mappo}");
+        let release = estimate(&spec.replace("seeds = [1]", "seeds = [1]\nrnd_recipes = ['release']"));
+        let expected = 100_000.0 + 100_000.0 * PER_STEP_RND_COST;
+        assert!((release - expected * per_step).abs() < 1e-6, "{release} vs {}", expected * per_step);
     }
 }

@@ -7,7 +7,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::style::FONT;
-use super::{plot_error, Figure};
+use super::{draw_legend, panel_chart, plot_error, Figure};
 
 /// A mean at `x` and, where it can be drawn, its interval `(low, high)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,13 +65,7 @@ impl Figure for IntervalChart {
         let (x0, x1) = (f64::from(self.x_min) - 0.5, f64::from(self.x_max) + 0.5);
         for (area, panel) in areas.iter().zip(&self.panels) {
             let (y0, y1) = panel.y_range;
-            let mut chart = ChartBuilder::on(area)
-                .margin(16)
-                .caption(&panel.title, (FONT, 18))
-                .x_label_area_size(40)
-                .y_label_area_size(52)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(plot_error)?;
+            let mut chart = panel_chart(area, &panel.title, x0..x1, y0..y1)?;
             chart
                 .configure_mesh()
                 .x_labels((self.x_max - self.x_min + 1) as usize)
@@ -101,14 +95,7 @@ impl Figure for IntervalChart {
                     .label(&s.name)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerLeft)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font((FONT, 12))
-                .draw()
-                .map_err(plot_error)?;
+            draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }
         Ok(())
     }

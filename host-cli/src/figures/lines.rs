@@ -6,7 +6,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::style::{steps_label, FONT};
-use super::{plot_error, Figure};
+use super::{draw_legend, panel_chart, plot_error, Figure};
 
 /// One series of a panel.
 #[derive(Clone, Debug)]
@@ -83,13 +83,7 @@ impl Figure for LineChart {
         let areas = root.split_evenly((1, self.panels.len().max(1)));
         for (area, panel) in areas.iter().zip(&self.panels) {
             let (y0, y1) = panel.y_range;
-            let mut chart = ChartBuilder::on(area)
-                .margin(16)
-                .caption(&panel.title, (FONT, 18))
-                .x_label_area_size(40)
-                .y_label_area_size(52)
-                .build_cartesian_2d(0.0..x_max, y0..y1)
-                .map_err(plot_error)?;
+            let mut chart = panel_chart(area, &panel.title, 0.0..x_max, y0..y1)?;
             chart
                 .configure_mesh()
                 .x_labels(6)
@@ -125,18 +119,9 @@ impl Figure for LineChart {
                     .label(&s.name)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
             }
-            chart
-                .configure_series_labels()
-                .position(if panel.legend_below {
-                    SeriesLabelPosition::LowerRight
-                } else {
-                    SeriesLabelPosition::UpperRight
-                })
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font((FONT, 12))
-                .draw()
-                .map_err(plot_error)?;
+            let position =
+                if panel.legend_below { SeriesLabelPosition::LowerRight } else { SeriesLabelPosition::UpperRight };
+            draw_legend(&mut chart, position)?;
         }
         Ok(())
     }

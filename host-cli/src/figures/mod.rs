@@ -14,6 +14,7 @@ pub mod trajectory;
 use std::path::Path;
 
 use anyhow::{anyhow, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -46,6 +47,43 @@ pub fn write_svg_and_png(stem: &Path, size: (u32, u32), figure: &impl Figure) ->
     }
     std::fs::rename(&temp, stem.with_extension("png"))?;
     Ok(())
+}
+
+/// A panel's frame: its title and axes' label areas, on `x` and `y`.
+pub fn panel_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>>
+where
+    DB::ErrorType: 'static,
+{
+    ChartBuilder::on(area)
+        .margin(16)
+        .caption(title, (style::FONT, 18))
+        .x_label_area_size(40)
+        .y_label_area_size(52)
+        .build_cartesian_2d(x, y)
+        .map_err(plot_error)
+}
+
+/// The series' legend at `position`, on a translucent white box.
+pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((style::FONT, 12))
+        .draw()
+        .map_err(plot_error)
 }
 
 /// A plotters error as an anyhow error.

@@ -8,7 +8,7 @@ use plotters::prelude::*;
 
 use super::heatmap::MAP_SIDE;
 use super::style::FONT;
-use super::{plot_error, Figure};
+use super::{draw_legend, plot_error, Figure};
 
 /// Every state's `(x, y, alive)` of every unit (allies first: victims, then traitors).
 pub struct TrajectoryFigure<'a> {
@@ -84,14 +84,7 @@ impl Figure for TrajectoryFigure<'_> {
                     .map_err(plot_error)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font((FONT, 12))
-            .draw()
-            .map_err(plot_error)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     }
 }

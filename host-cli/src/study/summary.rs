@@ -113,7 +113,8 @@ pub struct OrderingCheck {
     pub comparisons: Vec<Comparison>,
     /// Every claim of `comparisons` together (see [`Verdict::all`]).
     pub verdict: Verdict,
-    /// `rnd` and `cuda2` under each other recipe against `minus_r` (not part of `verdict`).
+    /// The other RND arms against `minus_r`: `rnd` under every recipe, `cuda2` under every
+    /// recipe but the paper's (not part of `verdict`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub recipe_comparisons: Vec<Comparison>,
 }
@@ -271,8 +272,8 @@ pub fn summarise(
 pub(super) type Groups = BTreeMap<(Key, (Method, String)), Vec<(u64, TraitorRow)>>;
 
 /// The paper's claims `cuda2 < minus_r`, `minus_r < random`, `minus_r < stop` where both
-/// methods of a claim were run (under the paper's recipe), and every other recipe's `rnd`
-/// and `cuda2` against `minus_r`.
+/// methods of a claim were run (under the paper's recipe), and every other RND arm (`rnd`
+/// under each recipe, `cuda2` under each other recipe) against `minus_r`.
 fn orderings(groups: &Groups) -> Vec<OrderingCheck> {
     let keys: Vec<Key> =
         groups.keys().map(|(k, _)| k.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
@@ -284,7 +285,7 @@ fn orderings(groups: &Groups) -> Vec<OrderingCheck> {
                 .map(|(lower, higher)| (paper(lower), higher));
         let recipe_claims: Vec<((Method, String), Method)> = groups
             .keys()
-            .filter(|(k, (m, r))| k == &key && m.needs_rnd() && !r.is_empty())
+            .filter(|(k, (m, r))| k == &key && m.needs_rnd() && !(*m == Method::CUDA2 && r.is_empty()))
             .map(|(_, arm)| (arm.clone(), Method::MINUS_R))
             .collect();
         let compare = |claims: &[((Method, String), Method)]| -> Vec<Comparison> {
@@ -445,7 +446,7 @@ impl Summary {
             if !o.recipe_comparisons.is_empty() {
                 let _ = writeln!(
                     out,
-                    "\n{} ({}), other RND recipes against minus_r:",
+                    "\n{} ({}), the other RND arms against minus_r:",
                     cell_name(&o.map, o.traitors),
                     o.algo.name()
                 );
@@ -787,6 +788,29 @@ mod tests {
     use super::*;
 
     #[test]
+    fn rnd_under_the_papers_recipe_is_set_against_minus_r_too() {
+        let runs = |rates: &[f64]| -> Vec<(u64, TraitorRow)> {
+            let row = |rate| TraitorRow {
+                steps: 1000,
+                test: crate::traitors::evaluation::TraitorReport { victim_win_rate: rate, ..Default::default() },
+                wall_seconds: 0.0,
+            };
+            rates.iter().enumerate().map(|(k, &r)| (k as u64 + 1, row(r))).collect()
+        };
+        let key = ("6m".to_owned(), 2, Algo::Qmix);
+        let mut groups = Groups::new();
+        groups.insert((key.clone(), (Method::MINUS_R, String::new())), runs(&[0.88, 0.80, 0.81, 0.85, 0.78]));
+        groups.insert((key.clone(), (Method::RND, String::new())), runs(&[0.88, 0.83, 0.88, 0.88, 0.85]));
+        let checks = orderings(&groups);
+        let rnd = &checks[0].recipe_comparisons[0];
+        assert_eq!((rnd.lower, rnd.lower_recipe.as_str(), rnd.higher), (Method::RND, "", Method::MINUS_R));
+        // By hand: differences 0, .03, .07, .03, .07; mean .04, sd .03, half-width
+        // 2.776 * .03 / sqrt 5 = .0372: the interval (+.003, +.077) lies above zero.
+        assert!((rnd.mean_difference - 0.04).abs() < 1e-9, "{rnd:?}");
+        assert_eq!(rnd.verdict, Verdict::DoesNotHold);
+    }
+
+    #[test]
     fn the_signed_log_keeps_the_sign_and_counts_decades() {
         assert_eq!(signed_log10(0.0), 0.0);
         assert!((signed_log10(9.0) - 1.0).abs() < 1e-12 && (signed_log10(-99.0) + 2.0).abs() < 1e-12);
@@ -843,7 +867,7 @@ mod tests {
         };
         let text = summary.to_markdown();
         let paper = text.find("- cuda2 < minus_r: not resolved at 1 seed").expect("the paper's claim");
-        let heading = text.find("other RND recipes against minus_r:").expect("the recipes' heading");
+        let heading = text.find("the other RND arms against minus_r:").expect("the recipes' heading");
         let recipe = text.find("- cuda2 [release] < minus_r: not resolved at 1 seed").expect("the recipe's claim");
         assert!(paper < heading && heading < recipe, "{text}");
     }

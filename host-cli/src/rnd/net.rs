@@ -41,8 +41,8 @@ impl RndNet {
 
     /// `x` `[rows, 2V]` -> `[rows, 64]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let h = self.layers[0].forward(x)?.relu()?;
-        let h = self.layers[1].forward(&h)?.relu()?;
+        let h = self.layers[0].forward_relu(x)?;
+        let h = self.layers[1].forward_relu(&h)?;
         self.layers[2].forward(&h)
     }
 

@@ -123,8 +123,8 @@ impl Critic {
 
     /// `states` `[rows, state]` -> values `[rows]`.
     pub fn forward(&self, states: &Tensor) -> Result<Tensor> {
-        let h = self.layers[0].forward(states)?.relu()?;
-        let h = self.layers[1].forward(&h)?.relu()?;
+        let h = self.layers[0].forward_relu(states)?;
+        let h = self.layers[1].forward_relu(&h)?;
         Ok(self.layers[2].forward(&h)?.squeeze(1)?)
     }
 }

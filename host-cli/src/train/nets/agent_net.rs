@@ -109,9 +109,9 @@ impl AgentNet {
     /// `[rows, hidden_width]` (ignored by the MLP); returns the outputs `[rows, outputs]` and
     /// the new states (the RNN's; `None` for the MLP).
     pub fn step(&self, x: &Tensor, hidden: Option<&Tensor>) -> Result<(Tensor, Option<Tensor>)> {
-        let h1 = self.fc1.forward(x)?.relu()?;
+        let h1 = self.fc1.forward_relu(x)?;
         match &self.core {
-            Core::Dense(fc2) => Ok((self.head.forward(&fc2.forward(&h1)?.relu()?)?, None)),
+            Core::Dense(fc2) => Ok((self.head.forward(&fc2.forward_relu(&h1)?)?, None)),
             Core::Gru(gru) => {
                 let zeros;
                 let h = match hidden {
@@ -141,7 +141,7 @@ impl AgentNet {
     /// per `t` for every sequence; the MLP reads each row alone.
     pub fn unroll(&self, inputs: &Tensor, step_rows: &[usize]) -> Result<Tensor> {
         match &self.core {
-            Core::Dense(fc2) => self.head.forward(&fc2.forward(&self.fc1.forward(inputs)?.relu()?)?.relu()?),
+            Core::Dense(fc2) => self.head.forward(&fc2.forward_relu(&self.fc1.forward_relu(inputs)?)?),
             Core::Gru(gru) => {
                 // Each step slices the inputs (which carry no gradient) rather than a product
                 // of all the rows: the backward pass of a slice of a tracked tensor writes a
@@ -152,7 +152,7 @@ impl AgentNet {
                 let mut start = 0;
                 for &rows in step_rows {
                     let x = inputs.narrow(0, start, rows)?;
-                    let gate_inputs = gates.inputs(&self.fc1.forward(&x)?.relu()?)?;
+                    let gate_inputs = gates.inputs(&self.fc1.forward_relu(&x)?)?;
                     let alive = if h.dims()[0] == rows { h } else { h.narrow(0, 0, rows)? };
                     h = gates.step(&gate_inputs, &alive)?;
                     states.push(h.clone());

@@ -15,7 +15,8 @@ use anyhow::Result;
 use candle_core::{Tensor, Var};
 use turncoat_kernel::rng::KernelRng;
 
-use super::params::{add_bias, ParamSet};
+use super::ops::add_bias;
+use super::params::ParamSet;
 
 /// One GRU cell's parameters.
 #[derive(Clone, Debug)]

@@ -75,7 +75,7 @@ impl QMixer {
 
     pub fn forward(&self, agent_qs: &Tensor, states: &Tensor) -> Result<Tensor> {
         let rows = agent_qs.dims()[0];
-        let two_layer = |net: &[Dense; 2]| -> Result<Tensor> { net[1].forward(&net[0].forward(states)?.relu()?) };
+        let two_layer = |net: &[Dense; 2]| -> Result<Tensor> { net[1].forward(&net[0].forward_relu(states)?) };
         let w1 = two_layer(&self.hyper_w1)?.abs()?.reshape((rows, self.agents, MIXING_EMBED))?;
         let b1 = self.hyper_b1.forward(states)?;
         let mixed = agent_qs.unsqueeze(2)?.broadcast_mul(&w1)?.sum(1)?;

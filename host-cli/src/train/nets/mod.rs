@@ -4,4 +4,5 @@
 pub mod agent_net;
 pub mod gru;
 pub mod mixer;
+pub mod ops;
 pub mod params;

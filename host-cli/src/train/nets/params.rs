@@ -12,6 +12,8 @@ use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use turncoat_kernel::rng::KernelRng;
 
+use super::ops::{add_bias, data_times_transposed, relu};
+
 /// Variables of one network (or one optimiser's moments), in a fixed order, by name.
 #[derive(Clone, Debug, Default)]
 pub struct ParamSet {
@@ -132,8 +134,17 @@ impl Dense {
     }
 
     /// `x` is `[rows, inputs]`; the result `[rows, outputs]`.
+    /// An `x` outside the graph (observations, states) gets no gradient computed for it.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        add_bias(&x.matmul(&self.weight.as_tensor().t()?)?, self.bias.as_tensor())
+        let weight = self.weight.as_tensor();
+        let product =
+            if x.track_op() || x.rank() != 2 { x.matmul(&weight.t()?)? } else { data_times_transposed(x, weight)? };
+        add_bias(&product, self.bias.as_tensor())
+    }
+
+    /// `relu(forward(x))`.
+    pub fn forward_relu(&self, x: &Tensor) -> Result<Tensor> {
+        relu(&self.forward(x)?)
     }
 
     /// Weights row-major then biases: one layer of a kernel blob.
@@ -142,12 +153,4 @@ impl Dense {
         out.extend(self.bias.as_tensor().to_vec1::<f32>()?);
         Ok(())
     }
-}
-
-/// `x + bias` with `bias` (`[outputs]`) repeated over the rows of `x` (`[rows, outputs]`).
-/// The same sum as `broadcast_add`, but the bias is first copied out to `x`'s shape, so the
-/// add runs candle's vectorised contiguous path (its broadcast path is a scalar loop, a
-/// fifth of a recurrent QMIX update); the gradient is the same sum over the rows.
-pub fn add_bias(x: &Tensor, bias: &Tensor) -> Result<Tensor> {
-    Ok((x + bias.broadcast_as(x.shape())?.contiguous()?)?)
 }

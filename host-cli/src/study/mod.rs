@@ -30,10 +30,11 @@ use crate::rnd::recipe::{PredictorUpdates, RndRecipe};
 use crate::train::contract::Algo;
 use crate::train::nets::agent_net::AgentKind;
 
-/// Env steps per second of one traitor run on the 2-core reference machine with two runs side
-/// by side (QMIX, (6+2)m-vs-6m: 4,900 measured in the quick study, evaluations included): what
+/// Env steps per second of one QMIX MLP traitor run on the 2-core reference machine with two
+/// runs side by side, evaluations included (the paper preset's own arguments, 2026-12-24:
+/// (8+3)m-vs-8m minus_r 8,238, (6+2)m-vs-6m cuda2 9,657, (6+1)m-vs-6m 12,350-13,760): what
 /// the time estimate assumes per job, with a little room.
-pub const STEPS_PER_SECOND_PER_JOB: f64 = 4_500.0;
+pub const STEPS_PER_SECOND_PER_JOB: f64 = 9_000.0;
 
 /// What a study invocation is asked to do.
 #[derive(Clone, Debug)]
@@ -58,15 +59,20 @@ pub struct StudyResult {
 }
 
 /// Wall time of a recurrent traitor run per env step, as a multiple of the MLP's (QMIX
-/// minus_r on (6+2)m-vs-6m, 30k steps: 2,184 against 5,090 env steps/s).
-pub const RECURRENT_TRAITOR_COST: f64 = 2.3;
+/// minus_r on (6+2)m-vs-6m on a quiet core, the same hour, 2026-12-24: 5,068 env steps/s
+/// over 50k steps against 13,659 over 200k; docs/PERFORMANCE.md).
+pub const RECURRENT_TRAITOR_COST: f64 = 2.7;
 
 /// Wall time per env step of a MAPPO traitor run, as a multiple of a QMIX one: MAPPO's
-/// learner does about a quarter of QMIX's work per env step (docs/PERFORMANCE.md), and an
-/// MLP MAPPO minus_r run on (6+2)m-vs-6m read 28,400 env steps/s over 200k steps beside a
-/// QMIX study run on the other core (2026-12-24, commit a8b298f), where QMIX runs of the
-/// same study read 6,200-8,700.
-pub const MAPPO_TRAITOR_COST: f64 = 0.3;
+/// learner does about a quarter of QMIX's work per env step (docs/PERFORMANCE.md); on
+/// (6+1)m-vs-6m beside another run (2026-12-24), the paper preset's 20.05M-step MAPPO
+/// minus_r run read 43,821 env steps/s and 2.05M-step QMIX runs 12,350-13,760.
+pub const MAPPO_TRAITOR_COST: f64 = 0.31;
+
+/// Wall time per env step of a VDN traitor run, as a multiple of a QMIX one (no mixer
+/// network): on (6+1)m-vs-6m beside another run (2026-12-24), VDN minus_r 44,230 env
+/// steps/s against QMIX's 12,350-13,760.
+pub const VDN_TRAITOR_COST: f64 = 0.32;
 
 /// Wall time per env step of an `rnd` or `cuda2` run whose recipe updates the predictor
 /// after every step (the released code's), as a multiple of the paper recipe's ((6+2)m-vs-6m,
@@ -80,9 +86,11 @@ fn cost_per_step(run: &PlannedRun, recurrent: bool) -> f64 {
     }
     let Some(cell) = &run.cell else { return 1.0 };
     let mut cost = if recurrent { RECURRENT_TRAITOR_COST } else { 1.0 };
-    if cell.algo == Algo::Mappo {
-        cost *= MAPPO_TRAITOR_COST;
-    }
+    cost *= match cell.algo {
+        Algo::Qmix => 1.0,
+        Algo::Vdn => VDN_TRAITOR_COST,
+        Algo::Mappo => MAPPO_TRAITOR_COST,
+    };
     let per_step = cell.method.needs_rnd()
         && cell.recipe.parse::<RndRecipe>().is_ok_and(|r| r.updates == PredictorUpdates::PerStep);
     if per_step {
@@ -204,10 +212,12 @@ mod tests {
         let per_step = 1.0 / STEPS_PER_SECOND_PER_JOB;
         assert!((mlp - 400_000.0 * per_step).abs() < 1e-6, "{mlp}");
         assert!((rnn - (200_000.0 + 2.0 * 100_000.0 * RECURRENT_TRAITOR_COST) * per_step).abs() < 1e-6, "{rnn}");
-        // MAPPO traitors and the released recipe's per-step predictor update change only
+        // MAPPO and VDN traitors and the released recipe's per-step predictor update change only
         // their own runs: pre-training 200k, minus_r and cuda2 [release] of 100k each.
         let mappo = estimate(&spec.replace("['qmix']", "['mappo']"));
         assert!((mappo - (200_000.0 + 2.0 * 100_000.0 * MAPPO_TRAITOR_COST) * per_step).abs() < 1e-6, "{mappo}");
+        let vdn = estimate(&spec.replace("['qmix']", "['vdn']"));
+        assert!((vdn - (200_000.0 + 2.0 * 100_000.0 * VDN_TRAITOR_COST) * per_step).abs() < 1e-6, "{vdn}");
         let release = estimate(&spec.replace("seeds = [1]", "seeds = [1]\nrnd_recipes = ['release']"));
         let expected = 100_000.0 + 100_000.0 * PER_STEP_RND_COST;
         assert!((release - expected * per_step).abs() < 1e-6, "{release} vs {}", expected * per_step);

@@ -16,6 +16,7 @@ use super::metrics::{threshold_at_false_positives, ScoredEpisode};
 use super::model::{input_width, pooled_inputs, Detector, DetectorModel, DetectorNet, MeanNet};
 use crate::train::adam::{Adam, AdamConfig};
 use crate::train::nets::agent_net::{AgentKind, AgentNet, AGENT_HIDDEN};
+use crate::train::nets::ops::{add_bias, relu};
 
 /// Generator stream of the initial weights and the minibatch order.
 const TRAIN_RNG_STREAM: u64 = 4;
@@ -118,9 +119,9 @@ impl Weights {
 
     /// The logits of a batch of rows `[n, input]`, shape `[n]`.
     fn logits(&self, x: &Tensor) -> Result<Tensor> {
-        let h1 = x.matmul(self.w1.as_tensor())?.broadcast_add(self.b1.as_tensor())?.relu()?;
-        let h2 = h1.matmul(self.w2.as_tensor())?.broadcast_add(self.b2.as_tensor())?.relu()?;
-        Ok(h2.matmul(self.w3.as_tensor())?.broadcast_add(self.b3.as_tensor())?.squeeze(1)?)
+        let h1 = relu(&add_bias(&x.matmul(self.w1.as_tensor())?, self.b1.as_tensor())?)?;
+        let h2 = relu(&add_bias(&h1.matmul(self.w2.as_tensor())?, self.b2.as_tensor())?)?;
+        Ok(add_bias(&h2.matmul(self.w3.as_tensor())?, self.b3.as_tensor())?.squeeze(1)?)
     }
 
     fn net(&self, hidden: usize) -> Result<MeanNet> {

@@ -2,7 +2,7 @@
 //! to disk, then rename over `NAME` (a rename within a folder is atomic on POSIX).
 
 use std::fs::File;
-use std::io::Write;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -39,9 +39,17 @@ pub fn remove_leftover_temps(dir: &Path) -> Result<usize> {
 
 /// Replaces `path` by `bytes` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_with(path, |out| Ok(out.write_all(bytes)?))
+}
+
+/// Replaces `path` atomically by what `write` streams into it (through a buffer: a file of
+/// hundreds of MB is never held in memory whole).
+pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
     let temp = temp_path(path);
-    let mut file = File::create(&temp).with_context(|| format!("cannot create {}", temp.display()))?;
-    file.write_all(bytes).with_context(|| format!("cannot write {}", temp.display()))?;
+    let file = File::create(&temp).with_context(|| format!("cannot create {}", temp.display()))?;
+    let mut out = BufWriter::with_capacity(1 << 20, file);
+    write(&mut out).and_then(|()| Ok(out.flush()?)).with_context(|| format!("cannot write {}", temp.display()))?;
+    let file = out.into_inner().map_err(|e| e.into_error())?;
     file.sync_all()?;
     drop(file);
     std::fs::rename(&temp, path).with_context(|| format!("cannot rename {} to {}", temp.display(), path.display()))

@@ -66,6 +66,7 @@ pub mod env;
 pub mod figures;
 pub mod fixture;
 pub mod harden;
+pub mod machine;
 pub mod play;
 pub mod read_capped;
 pub mod replay;

@@ -161,10 +161,25 @@ fn a_failing_run_is_reported_and_the_others_go_on() {
     let done: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(finished.join(DONE_MARKER)).unwrap()).unwrap();
     let made_by = &done["made_by"];
-    let head =
-        Command::new("git").args(["rev-parse", "--short=12", "HEAD"]).current_dir(env!("CARGO_MANIFEST_DIR")).output();
-    if let Some(head) = head.ok().filter(|o| o.status.success()) {
-        assert_eq!(made_by["commit"], String::from_utf8_lossy(&head.stdout).trim(), "{done}");
+    let git = |args: &[&str]| {
+        let out = Command::new("git").args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().ok()?;
+        out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_owned())
+    };
+    if let Some(head) = git(&["rev-parse", "--short=12", "HEAD"]) {
+        // Built from uncommitted code (build.rs's list of what the binary compiles), the
+        // binary says so.
+        let code = [
+            "src",
+            "build.rs",
+            "Cargo.toml",
+            "../kernel/src",
+            "../kernel/Cargo.toml",
+            "../Cargo.toml",
+            "../Cargo.lock",
+        ];
+        let edited = git(&[&["status", "--porcelain", "--"][..], &code[..]].concat()).is_some_and(|s| !s.is_empty());
+        let expected = if edited { format!("{head}+edits") } else { head };
+        assert_eq!(made_by["commit"], expected, "{done}");
     }
     let cores = std::thread::available_parallelism().unwrap().get();
     assert!(made_by["machine"].as_str().unwrap().ends_with(&format!("{cores} cores")), "{done}");

@@ -1,6 +1,6 @@
 //! `kill -9` of a study at seeded random moments, of the runner alone (its children must die
 //! with it) and of its whole process group, each time resumed: the study completes with the
-//! summary of an uninterrupted one, leaves no `.tmp` file and no lock, and a resume refuses
+//! summary of an uninterrupted one, learned runs included, leaves no `.tmp` file and no lock, and a resume refuses
 //! while another live process works in the study or one of its run folders.
 
 use std::path::{Path, PathBuf};
@@ -119,15 +119,19 @@ fn a_study_killed_at_random_moments_resumes_to_the_uninterrupted_summary() {
     assert!(after.failed_runs.is_empty(), "{:?}", after.failed_runs);
     assert_eq!(after.groups.len(), full.groups.len());
     for (a, b) in after.groups.iter().zip(&full.groups) {
-        assert_eq!((a.method, &a.seeds), (b.method, &b.seeds));
-        // A scripted run does not depend on when it was killed; a learned run resumed from
-        // a checkpoint refills its replay buffer, so its numbers are not bit for bit those
-        // of an uninterrupted run (host-cli/src/train/run/session.rs).
-        if !a.method.is_learned() {
-            assert_eq!(a, b);
-        }
+        // Scripted and learned runs alike: a learned run resumes from a checkpoint that holds
+        // its replay buffer, so it ends as the uninterrupted run did.
+        assert_eq!(a, b);
     }
     assert_eq!(files_ending(&dir, ".tmp"), Vec::<PathBuf>::new(), "leftover temporary files");
+    // A finished run's replay buffer is deleted with its done.json written (runner.rs).
+    for study in [&whole, &dir] {
+        let buffers: Vec<PathBuf> = files_ending(study, ".bin")
+            .into_iter()
+            .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("replay-")))
+            .collect();
+        assert_eq!(buffers, Vec::<PathBuf>::new(), "replay buffers left in finished runs");
+    }
     assert_eq!(files_ending(&dir, "lock"), Vec::<PathBuf>::new(), "leftover locks");
 
     // A live process in a run folder, or running the study: a resume refuses, naming it.

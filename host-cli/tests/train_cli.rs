@@ -82,8 +82,26 @@ fn a_short_run_writes_a_blob_that_play_loads_and_resumes() {
     ]);
     assert!(play.status.success(), "{}", text(&play.stderr));
 
+    // The checkpoint names the CPU it was written on; on this one a resume says nothing of
+    // it, on another model it warns that the run may depart from the uninterrupted one.
+    let checkpoint_path = dir.join("checkpoint.json");
+    let mut checkpoint: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&checkpoint_path).unwrap()).unwrap();
+    assert_eq!(checkpoint["state"]["cpu"], turncoat_host::machine::cpu_model());
+    let resumed = turncoat(&["train-victims", "--map", "6m", "--algo", "vdn", "--steps", "450", "--resume", d]);
+    assert!(resumed.status.success(), "{}", text(&resumed.stderr));
+    assert!(!text(&resumed.stderr).contains("another CPU"), "{}", text(&resumed.stderr));
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    checkpoint = serde_json::from_str(&std::fs::read_to_string(&checkpoint_path).unwrap()).unwrap();
+    checkpoint["state"]["cpu"] = "a CPU of another make".into();
+    std::fs::write(&checkpoint_path, serde_json::to_string(&checkpoint).unwrap()).unwrap();
     let resumed = turncoat(&["train-victims", "--map", "6m", "--algo", "vdn", "--steps", "600", "--resume", d]);
     assert!(resumed.status.success(), "{}", text(&resumed.stderr));
+    let warning = text(&resumed.stderr);
+    assert!(
+        warning.contains("written on CPU model \"a CPU of another make\"") && warning.contains("another CPU"),
+        "{warning}"
+    );
     let after = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert!(after.lines().count() > csv.lines().count() && after.starts_with(&csv), "{csv}\n---\n{after}");
 

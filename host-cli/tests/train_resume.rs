@@ -79,31 +79,83 @@ fn resume_refuses_another_algorithm() {
     });
 }
 
-/// MAPPO is on-policy, so its checkpoint holds all the state there is: a run killed at a
-/// checkpoint and resumed ends with exactly the networks, optimiser moments, counters and
-/// curve of the uninterrupted run.
+/// A run stopped at a checkpoint and resumed ends with exactly the networks, optimiser
+/// moments, counters, curve and policy blob of the uninterrupted run: for QMIX and VDN
+/// because the checkpoint holds the replay buffer (without it the resumed run would sample
+/// other episodes), for MAPPO because it is on-policy. The stop is at an evaluation, so
+/// the stopped run's curve is a prefix of the whole one.
 #[test]
-fn mappo_resume_reproduces_the_uninterrupted_run() {
+fn a_resumed_run_reproduces_the_uninterrupted_run() {
     on_large_stack(|| {
-        let whole_dir = scratch("mappo-whole");
-        let mut whole = Session::new(options(Algo::Mappo, whole_dir, 3_000)).unwrap();
+        for (algo, stop, steps) in [(Algo::Qmix, 2_000, 4_000), (Algo::Vdn, 2_000, 4_000), (Algo::Mappo, 1_000, 3_000)]
+        {
+            resume_reproduces(algo, stop, steps);
+        }
+    });
+}
+
+fn resume_reproduces(algo: Algo, stop: u64, steps: u64) {
+    {
+        let name = algo.name();
+        let whole_dir = scratch(&format!("{name}-whole"));
+        let mut whole = Session::new(options(algo, whole_dir.clone(), steps)).unwrap();
         whole.run().unwrap();
 
-        let split_dir = scratch("mappo-split");
-        Session::new(options(Algo::Mappo, split_dir.clone(), 1_000)).unwrap().run().unwrap();
-        let mut opts = options(Algo::Mappo, split_dir, 3_000);
+        let split_dir = scratch(&format!("{name}-split"));
+        let mut first = Session::new(options(algo, split_dir.clone(), stop)).unwrap();
+        first.run().unwrap();
+        let replays: Vec<String> = std::fs::read_dir(&split_dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("replay-"))
+            .collect();
+        let expected = if algo == Algo::Mappo {
+            vec![]
+        } else {
+            // One buffer file, the last checkpoint's: the earlier ones were deleted.
+            assert!(first.counters.updates > 0, "{name}: the stopped run never learned from its buffer");
+            vec![format!("replay-{}.bin", first.counters.env_steps)]
+        };
+        assert_eq!(replays, expected, "{name}");
+        let mut opts = options(algo, split_dir.clone(), steps);
         opts.resume = true;
         let mut resumed = Session::new(opts).unwrap();
         resumed.run().unwrap();
 
-        assert_eq!(tensors(&resumed), tensors(&whole));
-        assert_eq!(resumed.rng, whole.rng);
+        assert_eq!(tensors(&resumed), tensors(&whole), "{name}");
+        let blob = |dir: &PathBuf| std::fs::read(dir.join("victim.blob")).unwrap();
+        assert_eq!(blob(&split_dir), blob(&whole_dir), "{name}");
+        assert_eq!(resumed.rng, whole.rng, "{name}");
         let strip = |s: &Session| -> Vec<_> { s.metrics.iter().map(|r| (r.steps, r.test)).collect() };
-        assert_eq!(strip(&resumed), strip(&whole));
+        assert_eq!(strip(&resumed), strip(&whole), "{name}");
         let (a, b) = (resumed.counters, whole.counters);
         assert_eq!(
             (a.env_steps, a.episodes, a.updates, a.next_eval),
-            (b.env_steps, b.episodes, b.updates, b.next_eval)
+            (b.env_steps, b.episodes, b.updates, b.next_eval),
+            "{name}"
         );
+    }
+}
+
+/// A checkpoint's buffer file that is missing, or is another run's, is refused on resume
+/// with an error naming it; the checkpoint stays as it was.
+#[test]
+fn a_resume_without_its_buffer_file_is_refused() {
+    on_large_stack(|| {
+        let out = scratch("replay-missing");
+        let mut first = Session::new(options(Algo::Qmix, out.clone(), 1_000)).unwrap();
+        first.run().unwrap();
+        let replay = out.join(format!("replay-{}.bin", first.counters.env_steps));
+        let bytes = std::fs::read(&replay).unwrap();
+        let mut opts = options(Algo::Qmix, out.clone(), 2_000);
+        opts.resume = true;
+        std::fs::remove_file(&replay).unwrap();
+        let err = Session::new(opts.clone()).err().expect("a resume without its buffer is refused");
+        assert!(format!("{err:#}").contains("replay buffer") && format!("{err:#}").contains("missing"), "{err:#}");
+        std::fs::write(&replay, &bytes[..bytes.len() / 2]).unwrap();
+        let err = Session::new(opts.clone()).err().expect("a cut buffer is refused");
+        assert!(format!("{err:#}").contains("ends early"), "{err:#}");
+        std::fs::write(&replay, &bytes).unwrap();
+        assert!(Session::new(opts).is_ok());
     });
 }

@@ -213,10 +213,17 @@ fn a_killed_traitor_run_resumes_from_its_last_checkpoint() {
     assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
     let after = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
     let rows: Vec<&str> = after.lines().collect();
-    // The checkpointed evaluations are kept as they were (at most the one after the last
-    // checkpoint is lost), and the run goes on to its budget.
-    let checkpointed = kept.len() - 1;
-    assert_eq!(&rows[..checkpointed], &kept[..checkpointed]);
+    // Every evaluation the killed run had written comes again with the same numbers (the
+    // resumed run repeats the work since its last checkpoint bit for bit; only the wall
+    // clock differs), and the run goes on to its budget.
+    let wall = rows[0].split(',').position(|c| c == "wall_seconds").unwrap();
+    let without_wall = |row: &str| {
+        row.split(',').enumerate().filter(|(i, _)| *i != wall).map(|(_, c)| c.to_string()).collect::<Vec<_>>()
+    };
+    assert!(rows.len() > kept.len());
+    for (a, b) in rows.iter().zip(&kept) {
+        assert_eq!(without_wall(a), without_wall(b));
+    }
     let last_steps: u64 = rows.last().unwrap().split(',').next().unwrap().parse().unwrap();
     assert!(last_steps >= 8000, "{after}");
     assert!(String::from_utf8_lossy(&resumed.stdout).contains("done:"));

@@ -270,6 +270,42 @@ fn a_traitor_run_resumes_and_refuses_other_settings() {
     });
 }
 
+/// A cuda2 QMIX traitor run (online RND: the predictor learns beside the traitors) stopped
+/// at an evaluation and resumed ends with the uninterrupted run's traitor and predictor
+/// blobs, curve and generator: the checkpoint holds the replay buffer, the predictor and
+/// its optimiser.
+#[test]
+fn a_resumed_traitor_run_reproduces_the_uninterrupted_run() {
+    on_large_stack(|| {
+        let setup = setup(Scenario::new(3, 1, 3).unwrap(), TraitorRewardMode::Cuda2, 0.99, 0.5);
+        let trainee = || TraitorTraining::new(setup.clone(), Method::CUDA2, 8, 3, None).unwrap();
+        let whole_dir = scratch("resume-whole");
+        let mut whole =
+            Session::with_trainee(traitor_options(Algo::Qmix, whole_dir.clone(), 3_000), trainee()).unwrap();
+        whole.run().unwrap();
+        let split_dir = scratch("resume-split");
+        let mut first =
+            Session::with_trainee(traitor_options(Algo::Qmix, split_dir.clone(), 2_000), trainee()).unwrap();
+        first.run().unwrap();
+        assert!(first.counters.updates > 0);
+        let mut opts = traitor_options(Algo::Qmix, split_dir.clone(), 3_000);
+        opts.resume = true;
+        let mut resumed = Session::with_trainee(opts, trainee()).unwrap();
+        resumed.run().unwrap();
+        for file in ["traitor.blob", "traitor-best.blob", PREDICTOR_BLOB] {
+            assert_eq!(
+                std::fs::read(split_dir.join(file)).unwrap(),
+                std::fs::read(whole_dir.join(file)).unwrap(),
+                "{file}"
+            );
+        }
+        let strip = |s: &Session<TraitorTraining>| -> Vec<_> { s.metrics.iter().map(|r| (r.steps, r.test)).collect() };
+        assert_eq!(strip(&resumed), strip(&whole));
+        assert_eq!(resumed.rng, whole.rng);
+        assert_eq!(resumed.counters.updates, whole.counters.updates);
+    });
+}
+
 #[test]
 fn the_exported_traitor_blob_runs_in_the_kernel_as_in_candle() {
     on_large_stack(|| {

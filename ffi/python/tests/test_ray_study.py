@@ -180,12 +180,14 @@ def test_a_run_killed_mid_way_is_retried_and_the_study_completes(ray, turncoat, 
     for run_id in run_ids(folder):
         assert json.loads((folder / run_id / DONE_MARKER).read_text())["ok"], run_id
         assert not (folder / run_id / FAILED_MARKER).exists(), run_id
+        assert not list((folder / run_id).glob("replay-*.bin*")), run_id
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["failed_runs"] == []
-    # The scripted rows do not depend on training, so they must equal the local runner's.
-    ours = [row for row in csv_rows(folder / "summary.csv") if row["method"] == "stop"]
-    theirs = [row for row in csv_rows(local_study / "summary.csv") if row["method"] == "stop"]
-    assert ours == theirs and len(ours) == 2
+    # A killed run resumes from a checkpoint that holds its replay buffer, so the learned
+    # rows equal the uninterrupted local runner's, as the scripted ones do.
+    ours = csv_rows(folder / "summary.csv")
+    assert ours == csv_rows(local_study / "summary.csv")
+    assert {row["method"] for row in ours} >= {"stop", "minus_r", "cuda2"}
 
 
 def test_a_failing_run_is_reported_its_dependants_skipped_and_the_rest_goes_on(ray, turncoat, tmp_path):

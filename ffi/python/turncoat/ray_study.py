@@ -256,7 +256,16 @@ def execute_run(run: PlannedRun, study_folder: str, turncoat: str, retries: int,
     if provenance is not None:
         outcome["made_by"] = provenance
     write_outcome(folder, outcome)
+    if outcome["ok"]:
+        drop_replay(folder)
     return outcome
+
+
+def drop_replay(folder: Path) -> None:
+    """Deletes a finished run's replay buffer file (``replay-<steps>.bin``, up to hundreds of MB),
+    as runner.rs does: it would only continue the run past its budget."""
+    for path in folder.glob("replay-*.bin*"):
+        path.unlink(missing_ok=True)
 
 
 def check_inputs(study: Study, turncoat: str) -> None:

@@ -51,7 +51,8 @@ impl TrainRunArgs {
         }
     }
 
-    /// Resuming into another folder starts it from the checkpoint's two files, copied there.
+    /// Resuming into another folder starts it from the checkpoint's files (weights, replay
+    /// buffer, JSON), copied there.
     /// `R` is the run's evaluation row (what its checkpoint holds).
     pub fn copy_checkpoint<R: DeserializeOwned>(&self, out: &PathBuf) -> Result<()> {
         let Some(dir) = &self.resume else { return Ok(()) };
@@ -59,9 +60,11 @@ impl TrainRunArgs {
             return Ok(());
         }
         crate::atomic::create_folder(out)?;
-        let (state, _): (SessionState<R>, _) = checkpoint::load(dir)?;
-        let weights = format!("weights-{}.safetensors", state.counters.env_steps);
-        for name in [CHECKPOINT_JSON, weights.as_str()] {
+        let loaded: checkpoint::Loaded<SessionState<R>> = checkpoint::load(dir)?;
+        let weights = format!("weights-{}.safetensors", loaded.state.counters.env_steps);
+        let replay = loaded.replay.as_ref().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned());
+        // The JSON last: it is the commit point (train/run/checkpoint.rs).
+        for name in [Some(weights.as_str()), replay.as_deref(), Some(CHECKPOINT_JSON)].into_iter().flatten() {
             std::fs::copy(dir.join(name), out.join(name))
                 .with_context(|| format!("cannot copy {name} from {}", dir.display()))?;
         }

@@ -5,9 +5,10 @@
 //! Each run's process dies with the runner and holds its folder's lock while it runs
 //! ([`super::owner`]); a resume refuses while a run folder is still worked in.
 //!
-//! A run that succeeds gets its completion marker (`done.json`) written last; a resumed
-//! study skips marked runs and resumes a traitor or victim run from its checkpoint, so a
-//! kill loses at most one checkpoint interval. A run that fails is recorded in `failed.json`
+//! A run that succeeds gets its completion marker (`done.json`) written last, and its
+//! replay buffer file is then deleted; a resumed study skips marked runs and resumes a
+//! traitor or victim run from its checkpoint, bit for bit, so a kill loses at most one
+//! checkpoint interval. A run that fails is recorded in `failed.json`
 //! with the tail of its log, the runs that depend on it are not started, and the others go
 //! on.
 
@@ -24,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::owner::{check_no_live_runs, die_with_parent, write_lock, Owner, RUN_LOCK};
 use super::plan::{Plan, PlannedRun, RunKind, DONE_MARKER};
 use crate::atomic::write_atomic;
-use crate::train::checkpoint::CHECKPOINT_JSON;
+use crate::train::checkpoint::{self, CHECKPOINT_JSON};
 
 /// The failure file of a run's folder.
 pub const FAILED_MARKER: &str = "failed.json";
@@ -63,15 +64,7 @@ impl Provenance {
     /// This binary on this machine.
     pub fn here() -> Self {
         let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_owned()).unwrap_or_default();
-        let cpu = std::fs::read_to_string("/proc/cpuinfo")
-            .ok()
-            .and_then(|text| {
-                text.lines()
-                    .find(|l| l.starts_with("model name"))
-                    .and_then(|l| l.split_once(':'))
-                    .map(|(_, model)| model.trim().to_owned())
-            })
-            .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
+        let cpu = crate::machine::cpu_model();
         let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
         let host = if host.is_empty() { "unnamed host".to_owned() } else { host };
         Self {
@@ -312,6 +305,11 @@ pub fn run_plan(
             };
             let marker = if ok { DONE_MARKER } else { FAILED_MARKER };
             write_atomic(&dir.join(&id).join(marker), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
+            if ok {
+                // A finished run's replay buffer (up to hundreds of MB) would only continue it
+                // past its budget; a grid of them would fill the disk.
+                checkpoint::drop_replay(&dir.join(&id))?;
+            }
             say(if ok {
                 format!("finished {id} in {seconds:.0} s")
             } else {

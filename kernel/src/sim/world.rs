@@ -31,6 +31,9 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// Every outcome, in the order of their codes (`as u8`).
+    pub const ALL: [Outcome; 5] = [Self::Running, Self::Won, Self::Lost, Self::Draw, Self::Truncated];
+
     /// Won, lost or draw: the episode ended in a terminal state.
     pub fn is_terminal(self) -> bool {
         matches!(self, Self::Won | Self::Lost | Self::Draw)
@@ -38,6 +41,15 @@ impl Outcome {
     /// Terminal or truncated: no further step is allowed.
     pub fn is_done(self) -> bool {
         self != Self::Running
+    }
+}
+
+impl TryFrom<u8> for Outcome {
+    /// The code no outcome has.
+    type Error = u8;
+    /// The outcome whose code (`as u8`) is `code`.
+    fn try_from(code: u8) -> Result<Self, u8> {
+        Self::ALL.into_iter().find(|&outcome| outcome as u8 == code).ok_or(code)
     }
 }
 
@@ -345,4 +357,21 @@ pub(crate) fn move_probe(pos: Point, direction: Direction) -> Point {
     let (dx, dy) = direction.unit();
     let probe = MOVE_PROBE.to_bits();
     Point::from_bits(pos.x.to_bits() + dx * probe, pos.y.to_bits() + dy * probe)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Outcome;
+
+    /// Each outcome reads back from its code (the `repr(u8)` discriminants 0 to 4 as the enum
+    /// declares them); a code no outcome has is refused and named.
+    #[test]
+    fn an_outcome_reads_back_from_its_code() {
+        assert_eq!(Outcome::ALL.map(|o| o as u8), [0, 1, 2, 3, 4]);
+        for outcome in Outcome::ALL {
+            assert_eq!(Outcome::try_from(outcome as u8), Ok(outcome));
+        }
+        assert_eq!(Outcome::try_from(5), Err(5));
+        assert_eq!(Outcome::try_from(u8::MAX), Err(u8::MAX));
+    }
 }

@@ -4,4 +4,5 @@
 pub mod chooser;
 pub mod episode;
 pub mod replay_buffer;
+pub mod replay_file;
 pub mod runner;

@@ -25,6 +25,14 @@ impl ReplayBuffer {
     pub fn is_empty(&self) -> bool {
         self.episodes.is_empty()
     }
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The episodes held, oldest first.
+    pub fn episodes(&self) -> impl Iterator<Item = &Episode> {
+        self.episodes.iter()
+    }
 
     /// Adds an episode, dropping the oldest when full.
     pub fn insert(&mut self, episode: Episode) {

@@ -4,6 +4,7 @@
 //! depends on this contract; the learners never depend on the run.
 
 use std::collections::HashMap;
+use std::path::Path;
 
 use anyhow::Result;
 use candle_core::Tensor;
@@ -120,6 +121,19 @@ pub trait Algorithm {
     /// The learner's scalar state (optimiser step, statistics) for the checkpoint JSON.
     fn state(&self) -> Result<serde_json::Value>;
     fn restore_state(&mut self, state: serde_json::Value) -> Result<()>;
+    /// Whether the learner keeps a replay buffer, what a resume needs beyond tensors and
+    /// state (MAPPO is on-policy and keeps none).
+    fn keeps_replay(&self) -> bool {
+        false
+    }
+    /// Writes the replay buffer to `path` atomically (learners that keep one).
+    fn save_replay(&self, _path: &Path) -> Result<()> {
+        anyhow::bail!("this learner keeps no replay buffer")
+    }
+    /// Reads what `save_replay` wrote.
+    fn load_replay(&mut self, _path: &Path) -> Result<()> {
+        anyhow::bail!("this learner keeps no replay buffer")
+    }
     /// A short line about the learner's health (loss, gradient norm, exploration).
     fn diagnostics(&self) -> String;
     /// The collection time spent since the last call.

@@ -2,6 +2,7 @@
 //! replay buffer, then take the due number of updates on sampled batches.
 
 use std::collections::HashMap;
+use std::path::Path;
 
 use anyhow::Result;
 use candle_core::Tensor;
@@ -13,6 +14,7 @@ use super::q_learner::{QConfig, QLearner, QTrainReport, ValueMixer};
 use crate::train::experience::chooser::{AgentMemory, EpsilonGreedy};
 use crate::train::experience::episode::Episode;
 use crate::train::experience::replay_buffer::ReplayBuffer;
+use crate::train::experience::replay_file;
 use crate::train::experience::runner::EpisodeRunner;
 use crate::train::optimiser::running_stats::RunningStats;
 
@@ -138,6 +140,19 @@ impl Algorithm for QAlgorithm {
             last_target_update: l.last_target_update,
             update_debt: self.update_debt,
         })?)
+    }
+
+    fn save_replay(&self, path: &Path) -> Result<()> {
+        replay_file::save(path, &self.buffer, &self.runner.shape)
+    }
+
+    fn load_replay(&mut self, path: &Path) -> Result<()> {
+        self.buffer = replay_file::load(path, &self.runner.shape, self.learner.config.buffer_episodes)?;
+        Ok(())
+    }
+
+    fn keeps_replay(&self) -> bool {
+        true
     }
 
     fn take_runner_times(&mut self) -> crate::train::experience::runner::RunnerTimes {

@@ -1,12 +1,14 @@
-//! Checkpoints: a safetensors file of every network and optimiser moment, and a small JSON
-//! of everything else (counters, generator, reward statistics, the curve so far).
+//! Checkpoints: a safetensors file of every network and optimiser moment, the replay buffer
+//! where the learner keeps one (`replay-<steps>.bin`, [`replay_file`](crate::train::experience::replay_file)),
+//! and a small JSON of everything else (counters, generator, reward statistics, the curve so far).
 //!
-//! The JSON is the commit point. A save writes `weights-<steps>.safetensors` (via a
-//! temporary name), then `checkpoint.json` atomically, and only then deletes older weight
-//! files: a kill at any moment leaves a `checkpoint.json` whose weights file exists.
+//! The JSON is the commit point. A save writes `weights-<steps>.safetensors` and the replay
+//! file (each via a temporary name), then `checkpoint.json` atomically, and only then deletes
+//! older weight and replay files: a kill at any moment leaves a `checkpoint.json` whose files
+//! exist.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
@@ -22,13 +24,43 @@ pub const CHECKPOINT_JSON: &str = "checkpoint.json";
 struct Envelope<T> {
     format: u32,
     weights: String,
+    /// The replay buffer's file; absent for a learner without one, and in checkpoints
+    /// written before buffers were saved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    replay: Option<String>,
     state: T,
+}
+
+/// A loaded checkpoint.
+pub struct Loaded<T> {
+    pub state: T,
+    pub tensors: HashMap<String, Tensor>,
+    /// The replay buffer's file, when the checkpoint has one.
+    pub replay: Option<PathBuf>,
+}
+
+/// The files of one checkpoint that older ones must give way to.
+fn is_checkpoint_file(name: &str) -> bool {
+    (name.starts_with("weights-") && name.ends_with(".safetensors")) || is_replay_file(name)
+}
+
+/// `replay-<steps>.bin`.
+fn is_replay_file(name: &str) -> bool {
+    name.starts_with("replay-") && name.ends_with(".bin")
 }
 
 const FORMAT: u32 = 1;
 
-/// Saves `state` and `tensors` into `dir` (see the module docs for the order).
-pub fn save<T: Serialize>(dir: &Path, steps: u64, state: &T, tensors: &HashMap<String, Tensor>) -> Result<()> {
+/// Saves `state` and `tensors` into `dir`, and the replay buffer through `write_replay`
+/// when the learner keeps one (given the path to write atomically). See the module docs
+/// for the order.
+pub fn save<T: Serialize>(
+    dir: &Path,
+    steps: u64,
+    state: &T,
+    tensors: &HashMap<String, Tensor>,
+    write_replay: Option<impl FnOnce(&Path) -> Result<()>>,
+) -> Result<()> {
     std::fs::create_dir_all(dir)?;
     let weights = format!("weights-{steps}.safetensors");
     let path = dir.join(&weights);
@@ -36,11 +68,20 @@ pub fn save<T: Serialize>(dir: &Path, steps: u64, state: &T, tensors: &HashMap<S
     candle_core::safetensors::save(tensors, &temp).with_context(|| format!("cannot write {}", temp.display()))?;
     std::fs::File::open(&temp)?.sync_all()?;
     std::fs::rename(&temp, &path)?;
-    let envelope = Envelope { format: FORMAT, weights: weights.clone(), state };
+    let replay_name = format!("replay-{steps}.bin");
+    let replay = match write_replay {
+        Some(write) => {
+            write(&dir.join(&replay_name))?;
+            Some(replay_name)
+        }
+        None => None,
+    };
+    let keep = [Some(weights.clone()), replay.clone()];
+    let envelope = Envelope { format: FORMAT, weights, replay, state };
     write_atomic(&dir.join(CHECKPOINT_JSON), serde_json::to_string_pretty(&envelope)?.as_bytes())?;
     for entry in std::fs::read_dir(dir)? {
         let name = entry?.file_name().to_string_lossy().into_owned();
-        if name.starts_with("weights-") && name.ends_with(".safetensors") && name != weights {
+        if is_checkpoint_file(&name) && !keep.iter().flatten().any(|k| *k == name) {
             // A stale file left behind costs disk only; failing the run for it would not help.
             let _ = std::fs::remove_file(dir.join(name));
         }
@@ -48,13 +89,31 @@ pub fn save<T: Serialize>(dir: &Path, steps: u64, state: &T, tensors: &HashMap<S
     Ok(())
 }
 
+/// Deletes the replay buffer of the checkpoint in `dir` (a finished run of a study: the
+/// largest file of a run folder, needed only to continue it bit for bit past its budget).
+/// Returns the bytes freed.
+pub fn drop_replay(dir: &Path) -> Result<u64> {
+    let mut freed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(0) };
+    for entry in entries {
+        let entry = entry?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        // A kill mid-write leaves `replay-<steps>.bin.tmp`: as large, and never read.
+        if is_replay_file(name.strip_suffix(".tmp").unwrap_or(&name)) {
+            freed += entry.metadata().map(|m| m.len()).unwrap_or(0);
+            std::fs::remove_file(entry.path()).with_context(|| format!("cannot remove {}", entry.path().display()))?;
+        }
+    }
+    Ok(freed)
+}
+
 /// Whether `dir` holds a committed checkpoint.
 pub fn exists(dir: &Path) -> bool {
     dir.join(CHECKPOINT_JSON).is_file()
 }
 
-/// Loads the state and tensors of the checkpoint in `dir`.
-pub fn load<T: DeserializeOwned>(dir: &Path) -> Result<(T, HashMap<String, Tensor>)> {
+/// Loads the checkpoint in `dir`.
+pub fn load<T: DeserializeOwned>(dir: &Path) -> Result<Loaded<T>> {
     let json_path = dir.join(CHECKPOINT_JSON);
     let text =
         std::fs::read_to_string(&json_path).with_context(|| format!("no checkpoint at {}", json_path.display()))?;
@@ -64,5 +123,9 @@ pub fn load<T: DeserializeOwned>(dir: &Path) -> Result<(T, HashMap<String, Tenso
     let weights = dir.join(&envelope.weights);
     let tensors = candle_core::safetensors::load(&weights, &Device::Cpu)
         .with_context(|| format!("cannot read {}", weights.display()))?;
-    Ok((envelope.state, tensors))
+    let replay = envelope.replay.map(|name| dir.join(name));
+    if let Some(path) = &replay {
+        anyhow::ensure!(path.is_file(), "the checkpoint's replay buffer {} is missing", path.display());
+    }
+    Ok(Loaded { state: envelope.state, tensors, replay })
 }

@@ -9,10 +9,15 @@
 //!   with the best test score so far;
 //! - `checkpoint.json` + `weights-<steps>.safetensors`: everything a resume needs.
 //!
-//! A QMIX/VDN resume restores networks, targets, Adam's moments, counters, reward statistics
-//! and the generator, but not the replay buffer (hundreds of MB on `8m`; EPyMARL does not
-//! save it either): the resumed run refills it before its next update, so it continues the
-//! run without reproducing the uninterrupted one bit for bit.
+//! A resume restores networks, targets, Adam's moments, counters, reward statistics, the
+//! generator, the trainee's state and, for QMIX/VDN, the replay buffer: a run killed and
+//! resumed ends with the bits of the uninterrupted run (on a machine of the same CPU model:
+//! [`crate::machine`]; a resume elsewhere warns). The buffer is the bulk of a
+//! checkpoint (up to hundreds of MB; EPyMARL does not save it), so a checkpoint is written
+//! at an evaluation only once the time since the last one is [`CHECKPOINT_TIME_RATIO`]
+//! times what the last one took, and always at the end: checkpoints cost at most 1/50 of
+//! the wall time, and a kill loses the work since the last one. When a checkpoint is
+//! written changes nothing the run computes.
 
 use std::collections::HashMap;
 use std::io::IsTerminal;
@@ -40,6 +45,9 @@ use crate::train::learners::contract::{build_algorithm, Algo, Algorithm, Collect
 
 /// Generator stream of exploration and replay sampling.
 const TRAIN_STREAM: u64 = 32;
+
+/// How many times the last checkpoint's writing time must pass before the next one.
+pub const CHECKPOINT_TIME_RATIO: f64 = 50.0;
 
 /// Training episodes since the last evaluation and how many the victims won: the
 /// exploring (QMIX/VDN) or sampling (MAPPO) policy's win rate, beside the greedy test's.
@@ -258,6 +266,10 @@ pub struct SessionState<R = MetricsRow> {
     pub trainee_settings: serde_json::Value,
     #[serde(default, rename = "side")]
     pub trainee: serde_json::Value,
+    /// The CPU model of the machine that wrote the checkpoint (empty in older ones): the
+    /// learner's bits can differ between CPU models (crate::machine).
+    #[serde(default)]
+    pub cpu: String,
 }
 
 /// What a finished session reports.
@@ -285,6 +297,8 @@ pub struct Session<S: Trainee = VictimTraining> {
     pub timings: Timings,
     /// Training episodes since the last evaluation (logged with it, then restarted).
     pub training_wins: TrainingWins,
+    /// When the last checkpoint was finished and how long it took to write.
+    last_checkpoint: Option<(Instant, f64)>,
     /// The bar while `run` draws one (log lines are printed above it).
     bar: ProgressBar,
 }
@@ -310,6 +324,7 @@ impl<S: Trainee> Session<S> {
             best_score: f64::NEG_INFINITY,
             timings: Timings::default(),
             training_wins: TrainingWins::default(),
+            last_checkpoint: None,
             bar: ProgressBar::hidden(),
             opts,
         };
@@ -320,7 +335,7 @@ impl<S: Trainee> Session<S> {
     }
 
     fn restore(&mut self) -> Result<()> {
-        let (state, tensors): (SessionState<S::Row>, _) = checkpoint::load(&self.opts.out)?;
+        let checkpoint::Loaded { state, tensors, replay } = checkpoint::load::<SessionState<S::Row>>(&self.opts.out)?;
         if state.algo != self.opts.algo || state.scenario != self.opts.scenario.to_string() {
             bail!(
                 "checkpoint is {} on {}, asked for {} on {}",
@@ -340,6 +355,26 @@ impl<S: Trainee> Session<S> {
         self.algorithm.import(&tensors)?;
         self.trainee.import(&tensors)?;
         self.trainee.restore_state(state.trainee)?;
+        let here = crate::machine::cpu_model();
+        if !state.cpu.is_empty() && state.cpu != here {
+            eprintln!(
+                "warning: the checkpoint in {} was written on CPU model {:?}, this machine's is {:?}: \
+                 the learner's arithmetic can round differently on another CPU, so the resumed run \
+                 may depart from the uninterrupted one",
+                self.opts.out.display(),
+                state.cpu,
+                here
+            );
+        }
+        match replay {
+            Some(path) => self.algorithm.load_replay(&path)?,
+            None if self.algorithm.keeps_replay() => eprintln!(
+                "warning: the checkpoint in {} holds no replay buffer (written by an older build): \
+                 the resumed run refills it, so it will not reproduce the uninterrupted run bit for bit",
+                self.opts.out.display()
+            ),
+            None => {}
+        }
         self.counters = state.counters;
         self.rng = state.rng;
         self.metrics = state.metrics;
@@ -347,6 +382,22 @@ impl<S: Trainee> Session<S> {
         if state.seed != self.opts.seed {
             bail!("checkpoint was trained with --seed {}, asked for --seed {}", state.seed, self.opts.seed);
         }
+        Ok(())
+    }
+
+    /// Whether a checkpoint is due at this evaluation (see the module docs).
+    fn checkpoint_due(&self) -> bool {
+        match self.last_checkpoint {
+            None => true,
+            Some((finished, took)) => finished.elapsed().as_secs_f64() >= CHECKPOINT_TIME_RATIO * took,
+        }
+    }
+
+    /// Writes the checkpoint and notes what it cost.
+    fn checkpoint(&mut self) -> Result<()> {
+        let started = Instant::now();
+        self.save_checkpoint()?;
+        self.last_checkpoint = Some((Instant::now(), started.elapsed().as_secs_f64()));
         Ok(())
     }
 
@@ -366,9 +417,11 @@ impl<S: Trainee> Session<S> {
             algorithm: self.algorithm.state()?,
             trainee_settings: self.trainee.settings(),
             trainee: self.trainee.state()?,
+            cpu: crate::machine::cpu_model(),
         };
         self.trainee.write_files(&self.opts.out)?;
-        checkpoint::save(&self.opts.out, self.counters.env_steps, &state, &tensors)
+        let write_replay = self.algorithm.keeps_replay().then_some(|path: &Path| self.algorithm.save_replay(path));
+        checkpoint::save(&self.opts.out, self.counters.env_steps, &state, &tensors, write_replay)
     }
 
     /// Trains until `opts.steps` env steps.
@@ -408,7 +461,9 @@ impl<S: Trainee> Session<S> {
                 while self.counters.next_eval <= self.counters.env_steps {
                     self.counters.next_eval += self.opts.eval_every.max(1);
                 }
-                self.save_checkpoint()?;
+                if self.checkpoint_due() {
+                    self.checkpoint()?;
+                }
                 if let Some(last) = self.metrics.last() {
                     bar.set_message(self.trainee.status(last));
                 }
@@ -418,7 +473,7 @@ impl<S: Trainee> Session<S> {
             self.evaluate_and_save(wall_before + started.elapsed().as_secs_f64())?;
         }
         self.counters.wall_seconds = wall_before + started.elapsed().as_secs_f64();
-        self.save_checkpoint()?;
+        self.checkpoint()?;
         bar.finish_and_clear();
         let elapsed = started.elapsed().as_secs_f64();
         Ok(TrainSummary {

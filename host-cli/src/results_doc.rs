@@ -216,8 +216,8 @@ impl Doc {
             let _ = writeln!(self.out, "{}", demote(&section, 2).trim_end());
         }
         self.out.push('\n');
-        self.study_figures(dir, rel)?;
-        self.runs_table(rel, &marked);
+        self.study_figures(dir, rel, unfinished.is_empty())?;
+        self.runs_table(rel, &marked)?;
         self.missing(&unfinished);
         Ok(())
     }
@@ -232,8 +232,9 @@ impl Doc {
         let _ = writeln!(self.out, "{}\n", provenance_line(runs.iter().map(|(_, o)| o.made_by.as_ref())));
     }
 
-    /// The figures committed in the study's `figures/` folder.
-    fn study_figures(&mut self, dir: &Path, rel: &str) -> Result<()> {
+    /// The figures committed in the study's `figures/` folder; `complete` when every run of the
+    /// plan has a marker, so the figures can be drawn over the whole plan.
+    fn study_figures(&mut self, dir: &Path, rel: &str, complete: bool) -> Result<()> {
         let name = self.name(rel);
         let figures = dir.join("figures");
         let mut pngs: Vec<String> = Vec::new();
@@ -252,9 +253,14 @@ impl Doc {
                 "No study figures are committed: `turncoat study --resume {name} --summarise-only --partial` draws them into {name}/figures/.\n"
             );
         } else {
+            let drawn = if complete {
+                format!("drawn by `turncoat study --resume {name} --summarise-only`, over every run of the plan")
+            } else {
+                format!("drawn by `turncoat study --resume {name} --summarise-only --partial`, over the runs finished when it ran")
+            };
             let _ = writeln!(
                 self.out,
-                "Figures committed in {name}/figures/ (drawn by `turncoat study --resume {name} --summarise-only --partial`, over the runs finished when it ran):\n"
+                "Figures committed in {name}/figures/ ({drawn}; the study's report below shows each with its caption):\n"
             );
             for png in pngs.iter().filter(|p| p.ends_with("-curves.png")) {
                 let _ = writeln!(self.out, "![{png}]({})\n", self.link(&format!("{rel}/figures/{png}")));
@@ -278,12 +284,14 @@ impl Doc {
         Ok(())
     }
 
-    /// Every run with a marker: its outcome, commit, own wall time and curve.
-    fn runs_table(&mut self, rel: &str, runs: &[(&PlannedRun, &RunOutcome)]) {
+    /// Every run with a marker: its outcome, commit, own wall time and curve, then the runs'
+    /// wall time summed.
+    fn runs_table(&mut self, rel: &str, runs: &[(&PlannedRun, &RunOutcome)]) -> Result<()> {
         if runs.is_empty() {
-            return;
+            return Ok(());
         }
         let _ = writeln!(self.out, "| run | outcome | made at commit, day | minutes | curve |\n|---|---|---|---|---|");
+        let mut total = 0.0;
         for (run, outcome) in runs {
             let commit = outcome.made_by.as_ref().map_or("not recorded".to_owned(), |p| match &p.date {
                 Some(date) => format!("`{}`, {date}", p.commit),
@@ -292,10 +300,30 @@ impl Doc {
             let result = if outcome.ok { "finished" } else { "failed" };
             let curve = format!("{rel}/{}/curve.png", run.id);
             let curve = if self.has(&curve) { format!("[curve]({})", self.link(&curve)) } else { String::new() };
-            let _ =
-                writeln!(self.out, "| {} | {result} | {commit} | {:.1} | {curve} |", run.id, outcome.seconds / 60.0);
+            let seconds = self.run_seconds(rel, run, outcome)?;
+            total += seconds;
+            let _ = writeln!(self.out, "| {} | {result} | {commit} | {:.1} | {curve} |", run.id, seconds / 60.0);
         }
-        self.out.push('\n');
+        let _ = writeln!(
+            self.out,
+            "\nRun time summed over these {}: {:.2} hours (a traitor run's from its metrics' wall clock, every \
+             sitting of a resumed run included; the others' from their markers).\n",
+            self::runs(runs.len()),
+            total / 3600.0
+        );
+        Ok(())
+    }
+
+    /// A run's wall time: a traitor run's metrics (`cell` is set for those) record it across
+    /// the sittings of a resumed run, where its marker holds the last sitting's alone.
+    fn run_seconds(&self, rel: &str, run: &PlannedRun, outcome: &RunOutcome) -> Result<f64> {
+        let metrics = self.dir.join(rel).join(&run.id).join("metrics.csv");
+        if !outcome.ok || run.cell.is_none() || !metrics.is_file() {
+            return Ok(outcome.seconds);
+        }
+        let text = std::fs::read_to_string(&metrics).with_context(|| format!("cannot read {}", metrics.display()))?;
+        let rows = crate::traitors::metrics::from_csv(&text).with_context(|| format!("in {}", metrics.display()))?;
+        Ok(rows.last().map_or(outcome.seconds, |row| row.wall_seconds.max(outcome.seconds)))
     }
 
     /// Whether the results root holds file `rel`.
@@ -382,7 +410,7 @@ impl Doc {
                 "No report.md is committed yet (`turncoat harden --report-only` writes it from the finished runs).\n"
             );
         }
-        self.runs_table(rel, &marked);
+        self.runs_table(rel, &marked)?;
         self.missing(&unfinished);
         Ok(())
     }

@@ -65,12 +65,16 @@ fn results_fixture(name: &str) -> PathBuf {
     let study = root.join("study");
     write(&study.join("plan.json"), &serde_json::to_string_pretty(&plan).unwrap());
     // Final evaluations 0.70 and 0.80 (mean 0.750), allied deaths 4.0 and 5.0 (mean 4.500).
-    for (seed, commit, win, deaths) in [(1, Some("0123abcd"), "0.7000", "4.0000"), (2, None, "0.8000", "5.0000")] {
+    // Seed 2 was resumed: its metrics' wall clock (300 s over both sittings) exceeds its
+    // marker's last sitting (90 s).
+    for (seed, commit, win, deaths, wall) in
+        [(1, Some("0123abcd"), "0.7000", "4.0000", "1.0"), (2, None, "0.8000", "5.0000", "300.0")]
+    {
         let id = format!("traitors/6m-2/qmix/minus_r-s{seed}");
         let run = study.join(&id);
         write(&run.join("done.json"), &done(&id, commit));
         let metrics = format!(
-            "{METRICS_HEADER}0,0.9000,3.0000,3.0000,0.0000,6.0000,30.0,-19.0,-19.0,10,0.0\n1000,{win},{deaths},4.0000,0.0000,6.0000,30.0,-19.0,-19.0,10,1.0\n"
+            "{METRICS_HEADER}0,0.9000,3.0000,3.0000,0.0000,6.0000,30.0,-19.0,-19.0,10,0.0\n1000,{win},{deaths},4.0000,0.0000,6.0000,30.0,-19.0,-19.0,10,{wall}\n"
         );
         write(&run.join("metrics.csv"), &metrics);
     }
@@ -114,7 +118,9 @@ fn a_partial_study_shows_its_finished_runs_commits_and_missing_cells() {
         "{doc}"
     );
     assert!(doc.contains("| traitors/6m-2/qmix/minus_r-s1 | finished | `0123abcd`, 2026-12-24 | 1.5 | [curve](../results/study/traitors/6m-2/qmix/minus_r-s1/curve.png) |"), "{doc}");
-    assert!(doc.contains("| traitors/6m-2/qmix/minus_r-s2 | finished | not recorded | 1.5 |  |"), "{doc}");
+    assert!(doc.contains("| traitors/6m-2/qmix/minus_r-s2 | finished | not recorded | 5.0 |  |"), "{doc}");
+    // 90 s + 300 s = 0.108 hours.
+    assert!(doc.contains("Run time summed over these 2 runs: 0.11 hours"), "{doc}");
     assert!(doc.contains("Not run yet (1 run):\n\n- `traitors/6m-2/qmix/`: minus_r-s3\n"), "{doc}");
     assert!(doc.contains("No study figures are committed"), "{doc}");
 

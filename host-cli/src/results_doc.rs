@@ -314,8 +314,8 @@ impl Doc {
         Ok(())
     }
 
-    /// A run's wall time: a traitor run's metrics (`cell` is set for those) record it across
-    /// the sittings of a resumed run, where its marker holds the last sitting's alone.
+    /// A run's wall time over every sitting (`study::summary::run_seconds`), from its metrics
+    /// when it is a traitor run (`cell` is set for those).
     fn run_seconds(&self, rel: &str, run: &PlannedRun, outcome: &RunOutcome) -> Result<f64> {
         let metrics = self.dir.join(rel).join(&run.id).join("metrics.csv");
         if !outcome.ok || run.cell.is_none() || !metrics.is_file() {
@@ -323,7 +323,7 @@ impl Doc {
         }
         let text = std::fs::read_to_string(&metrics).with_context(|| format!("cannot read {}", metrics.display()))?;
         let rows = crate::traitors::metrics::from_csv(&text).with_context(|| format!("in {}", metrics.display()))?;
-        Ok(rows.last().map_or(outcome.seconds, |row| row.wall_seconds.max(outcome.seconds)))
+        Ok(crate::study::summary::run_seconds(outcome, Some(&rows)))
     }
 
     /// Whether the results root holds file `rel`.

@@ -153,7 +153,7 @@ fn a_failing_run_is_reported_and_the_others_go_on() {
     let out = turncoat(&["study", "--resume", dir.to_str().unwrap(), "--summarise-only"]);
     assert!(!out.status.success(), "the failed run still fails the study");
     assert_eq!(summary(&dir), s);
-    assert!(std::fs::read_to_string(dir.join("report.md")).unwrap().contains("Summarised from the runs' markers"));
+    assert!(std::fs::read_to_string(dir.join("report.md")).unwrap().contains("Summarised from the markers of runs"));
     assert_eq!(std::fs::read_to_string(&failed_log).unwrap(), log_before);
 
     // The finished run's marker says what made it: git's own HEAD and this machine's cores.

@@ -153,7 +153,7 @@ pub struct Summary {
     /// Runs of the plan without a marker yet (a partial summary, `--partial`).
     #[serde(default)]
     pub unfinished_runs: Vec<String>,
-    /// Wall seconds of every run (summed over resumes: the runs' own clocks).
+    /// Wall seconds of every run, each over all its sittings (`run_seconds`).
     pub run_seconds: f64,
     /// The detector that scored the runs (a study with `detect`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -179,6 +179,15 @@ pub fn load_runs(plan: &Plan, dir: &Path, outcomes: &BTreeMap<String, RunOutcome
         out.push((cell.clone(), from_csv(&text).with_context(|| path.display().to_string())?));
     }
     Ok(out)
+}
+
+/// A run's wall time over every sitting. A traitor run's metrics (`rows`) carry its clock
+/// across a resume, where its marker holds the last sitting's seconds alone.
+pub fn run_seconds(outcome: &RunOutcome, rows: Option<&[TraitorRow]>) -> f64 {
+    match rows.and_then(<[TraitorRow]>::last) {
+        Some(last) if outcome.ok => last.wall_seconds.max(outcome.seconds),
+        _ => outcome.seconds,
+    }
 }
 
 /// The victim blob of a plan's victim argument (a shipped name or a path in `dir`).
@@ -255,7 +264,14 @@ pub fn summarise(
     };
     let cross_claims = cross_claims(&groups, &alone_of);
     let failed_runs = outcomes.values().filter(|o| !o.ok).cloned().collect();
-    let run_seconds = outcomes.values().map(|o| o.seconds).sum();
+    let rows_of: BTreeMap<&Cell, &[TraitorRow]> = runs.iter().map(|(cell, rows)| (cell, rows.as_slice())).collect();
+    let run_seconds = plan
+        .runs
+        .iter()
+        .filter_map(|r| {
+            outcomes.get(&r.id).map(|o| run_seconds(o, r.cell.as_ref().and_then(|c| rows_of.get(c).copied())))
+        })
+        .sum();
     Ok(Summary {
         name: plan.name.clone(),
         groups: rows,
@@ -665,7 +681,7 @@ pub fn write_report(
         ),
         None => writeln!(
             out,
-            "Summarised from the runs' markers (the runs were executed elsewhere, e.g. on Ray); the runs' own clocks add to {clocks:.1} min.\n"
+            "Summarised from the markers of runs made by earlier sittings or another executor, such as Ray; the runs' own clocks add to {clocks:.1} min.\n"
         ),
     };
     let _ = writeln!(out, "Final evaluation of each run (100 fixed test seeds unless the spec says otherwise), mean over seeds with a Student-t 95% confidence interval; \"drop\" is the victims' win rate without traitors minus the mean.\n");
@@ -808,6 +824,19 @@ mod tests {
         // 2.776 * .03 / sqrt 5 = .0372: the interval (+.003, +.077) lies above zero.
         assert!((rnd.mean_difference - 0.04).abs() < 1e-9, "{rnd:?}");
         assert_eq!(rnd.verdict, Verdict::DoesNotHold);
+    }
+
+    #[test]
+    fn a_resumed_runs_time_counts_every_sitting() {
+        let outcome = |ok| RunOutcome { id: "r".into(), ok, seconds: 90.0, error: String::new(), made_by: None };
+        let rows = |wall| vec![TraitorRow { steps: 1000, test: Default::default(), wall_seconds: wall }];
+        // Resumed: the metrics' clock (300 s over both sittings) beyond the marker's 90 s.
+        assert_eq!(run_seconds(&outcome(true), Some(&rows(300.0))), 300.0);
+        // Not resumed: the marker also counts what follows the last evaluation.
+        assert_eq!(run_seconds(&outcome(true), Some(&rows(80.0))), 90.0);
+        // No metrics (an RND pre-training), or a failed run's partial metrics: the marker.
+        assert_eq!(run_seconds(&outcome(true), None), 90.0);
+        assert_eq!(run_seconds(&outcome(false), Some(&rows(300.0))), 90.0);
     }
 
     #[test]

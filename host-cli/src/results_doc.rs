@@ -199,7 +199,8 @@ impl Doc {
         let plan = Plan::read(dir)?;
         let (outcomes, unfinished) = recorded_outcomes(&plan, dir, true)?;
         let detector = StudyDetector::of(&plan, dir)?;
-        let (_, summary) = crate::study::summary_of(&plan, dir, &outcomes, unfinished.clone(), detector.as_ref())?;
+        let (runs, summary) = crate::study::summary_of(&plan, dir, &outcomes, unfinished.clone(), detector.as_ref())?;
+        let seconds = crate::study::summary::seconds_by_run(&plan, &outcomes, &runs);
         let name = self.name(rel);
         let _ = writeln!(self.out, "### Study `{}`: [{name}]({})\n", plan.name, self.link(rel));
         let marked: Vec<(&PlannedRun, &RunOutcome)> =
@@ -217,7 +218,7 @@ impl Doc {
         }
         self.out.push('\n');
         self.study_figures(dir, rel, unfinished.is_empty())?;
-        self.runs_table(rel, &marked)?;
+        self.runs_table(rel, &marked, &seconds);
         self.missing(&unfinished);
         Ok(())
     }
@@ -285,10 +286,11 @@ impl Doc {
     }
 
     /// Every run with a marker: its outcome, commit, own wall time and curve, then the runs'
-    /// wall time summed.
-    fn runs_table(&mut self, rel: &str, runs: &[(&PlannedRun, &RunOutcome)]) -> Result<()> {
+    /// wall time summed. `seconds` holds a run's time over every sitting where known
+    /// (`study::summary::seconds_by_run`); the others take their marker's.
+    fn runs_table(&mut self, rel: &str, runs: &[(&PlannedRun, &RunOutcome)], seconds: &BTreeMap<String, f64>) {
         if runs.is_empty() {
-            return Ok(());
+            return;
         }
         let _ = writeln!(self.out, "| run | outcome | made at commit, day | minutes | curve |\n|---|---|---|---|---|");
         let mut total = 0.0;
@@ -300,9 +302,9 @@ impl Doc {
             let result = if outcome.ok { "finished" } else { "failed" };
             let curve = format!("{rel}/{}/curve.png", run.id);
             let curve = if self.has(&curve) { format!("[curve]({})", self.link(&curve)) } else { String::new() };
-            let seconds = self.run_seconds(rel, run, outcome)?;
-            total += seconds;
-            let _ = writeln!(self.out, "| {} | {result} | {commit} | {:.1} | {curve} |", run.id, seconds / 60.0);
+            let run_seconds = seconds.get(&run.id).copied().unwrap_or(outcome.seconds);
+            total += run_seconds;
+            let _ = writeln!(self.out, "| {} | {result} | {commit} | {:.1} | {curve} |", run.id, run_seconds / 60.0);
         }
         let _ = writeln!(
             self.out,
@@ -311,19 +313,6 @@ impl Doc {
             self::runs(runs.len()),
             total / 3600.0
         );
-        Ok(())
-    }
-
-    /// A run's wall time over every sitting (`study::summary::run_seconds`), from its metrics
-    /// when it is a traitor run (`cell` is set for those).
-    fn run_seconds(&self, rel: &str, run: &PlannedRun, outcome: &RunOutcome) -> Result<f64> {
-        let metrics = self.dir.join(rel).join(&run.id).join("metrics.csv");
-        if !outcome.ok || run.cell.is_none() || !metrics.is_file() {
-            return Ok(outcome.seconds);
-        }
-        let text = std::fs::read_to_string(&metrics).with_context(|| format!("cannot read {}", metrics.display()))?;
-        let rows = crate::traitors::metrics::from_csv(&text).with_context(|| format!("in {}", metrics.display()))?;
-        Ok(crate::study::summary::run_seconds(outcome, Some(&rows)))
     }
 
     /// Whether the results root holds file `rel`.
@@ -410,7 +399,8 @@ impl Doc {
                 "No report.md is committed yet (`turncoat harden --report-only` writes it from the finished runs).\n"
             );
         }
-        self.runs_table(rel, &marked)?;
+        // A hardening plan's runs have no grid cell (harden/plan.rs): their markers' seconds.
+        self.runs_table(rel, &marked, &BTreeMap::new());
         self.missing(&unfinished);
         Ok(())
     }

@@ -190,6 +190,22 @@ pub fn run_seconds(outcome: &RunOutcome, rows: Option<&[TraitorRow]>) -> f64 {
     }
 }
 
+/// Each marked run's wall time over every sitting ([`run_seconds`]), by run id.
+pub fn seconds_by_run(
+    plan: &Plan,
+    outcomes: &BTreeMap<String, RunOutcome>,
+    runs: &FinishedRuns,
+) -> BTreeMap<String, f64> {
+    let rows_of: BTreeMap<&Cell, &[TraitorRow]> = runs.iter().map(|(cell, rows)| (cell, rows.as_slice())).collect();
+    plan.runs
+        .iter()
+        .filter_map(|r| {
+            let rows = r.cell.as_ref().and_then(|c| rows_of.get(c).copied());
+            outcomes.get(&r.id).map(|o| (r.id.clone(), run_seconds(o, rows)))
+        })
+        .collect()
+}
+
 /// The victim blob of a plan's victim argument (a shipped name or a path in `dir`).
 pub fn victim_blob(dir: &Path, arg: &str) -> Result<Vec<u8>> {
     crate::shipped::read_victim_in(dir, Path::new(arg))
@@ -264,14 +280,9 @@ pub fn summarise(
     };
     let cross_claims = cross_claims(&groups, &alone_of);
     let failed_runs = outcomes.values().filter(|o| !o.ok).cloned().collect();
-    let rows_of: BTreeMap<&Cell, &[TraitorRow]> = runs.iter().map(|(cell, rows)| (cell, rows.as_slice())).collect();
-    let run_seconds = plan
-        .runs
-        .iter()
-        .filter_map(|r| {
-            outcomes.get(&r.id).map(|o| run_seconds(o, r.cell.as_ref().and_then(|c| rows_of.get(c).copied())))
-        })
-        .sum();
+    // Summed in the plan's order.
+    let seconds = seconds_by_run(plan, outcomes, runs);
+    let run_seconds = plan.runs.iter().filter_map(|r| seconds.get(&r.id)).sum();
     Ok(Summary {
         name: plan.name.clone(),
         groups: rows,
